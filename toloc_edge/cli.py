@@ -1,0 +1,54 @@
+"""The `toloc-edge` command line: runtime verbs and lazily imported build verbs."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from toloc_edge import __version__
+from toloc_edge.commands import maps_cmd
+from toloc_edge.errors import UserError
+
+app = typer.Typer(
+    name="toloc-edge",
+    help="Offline text-to-OpenStreetMap localization on CPU.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+app.add_typer(maps_cmd.app, name="maps")
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(f"toloc-edge {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version_callback, is_eager=True, help="Show version."),
+) -> None:
+    """Offline text-to-OpenStreetMap localization on CPU."""
+
+
+def main() -> None:
+    """Entry point: run the app, turning user errors into one line on stderr and their exit code."""
+    try:
+        app(standalone_mode=False)
+    except UserError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        sys.exit(exc.exit_code)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        typer.echo("error: aborted", err=True)
+        sys.exit(1)
+    except Exception as exc:
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            exc.show()
+            sys.exit(exc.exit_code)
+        raise
