@@ -1,0 +1,164 @@
+"""Reading a query's text: find the five hints (T, N, S, W, E) and rewrite them as the training templates.
+
+Everything about the wording (class names, templates, direction order, the None word, list joining) comes from
+the bundle manifest's "templates" dict, so the runtime needs no code of the build side.
+
+Decisions (see docs/RUNTIME.md):
+- Sentences end at '.', '!', '?', ';' or a line break. A hint is recognised in any letter case, in the paper's
+  form (`The pose is north of building and tree.`) or the authors' (`The pose is north of: building tree`).
+- A missing hint becomes its None sentence and is reported in `missing`.
+- Repeated hints for one direction are merged: the union of their classes (None adds nothing), reported in
+  `merged`.
+- Unknown words in a class list are ignored and reported in `unknown_words`; a hint left with no known class
+  is None.
+- Classes keep the order the text gives them (training lists them nearest first), without repeats, capped at
+  the manifest's `max_classes_per_hint`; classes beyond the cap are dropped and reported in `dropped_classes`.
+- Text over MAX_TEXT_BYTES, or with no recognisable hint, is refused with one line (UsageError, exit 2).
+"""
+
+from __future__ import annotations
+
+import re
+import unicodedata
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from toloc_edge.errors import UsageError
+
+MAX_TEXT_BYTES = 64 * 1024
+_SENTENCE_END = re.compile(r"[.!?;\n\r]+")
+_HINT_SHAPE = "a hint looks like 'The pose is north of building.' or 'The pose is on top of road.'"
+
+
+@dataclass(frozen=True)
+class Hints:
+    """The five canonical hint sentences in manifest direction order, and what reading the text noticed."""
+
+    sentences: tuple[str, ...]
+    classes: tuple[tuple[str, ...], ...]
+    missing: tuple[str, ...]
+    merged: tuple[str, ...]
+    unknown_words: tuple[str, ...]
+    dropped_classes: tuple[str, ...]
+
+
+def _phrase_regex(template: str) -> str:
+    """Regex for the words of a template before its {semantic} slot: any case, any run of spaces."""
+    head = template.split("{semantic}")[0].strip()
+    parts = re.split(r"(\{direction\})", head)
+    out = []
+    for part in parts:
+        if part == "{direction}":
+            out.append("(?P<direction>[a-z]+)")
+        else:
+            out.append(r"\s+".join(re.escape(word.casefold()) for word in part.split()))
+    return r"\s+".join(p for p in out if p)
+
+
+class HintReader:
+    """Parses free text into the five hints of one bundle's template manifest."""
+
+    def __init__(self, templates: Mapping[str, Any]) -> None:
+        self.directions: tuple[str, ...] = tuple(templates["directions"])
+        self._top = self.directions[0]
+        self._top_template: str = templates["top_template"]
+        self._dir_template: str = templates["direction_template"]
+        self._none_word: str = templates["none_word"]
+        self._sep: str = templates["list_separator"]
+        self._last_sep: str = templates["list_last_separator"]
+        self._max_classes: int | None = templates.get("max_classes_per_hint")
+        self.class_names: tuple[str, ...] = tuple(templates["classes"])
+        self._by_words = {tuple(n.casefold().split()): n for n in self.class_names}
+        self._longest = max(len(k) for k in self._by_words)
+        self._joiners = {w.casefold() for w in (self._sep + " " + self._last_sep).replace(",", " ").split()}
+        self._top_re = re.compile(r"^(?:.*?\s)?" + _phrase_regex(self._top_template) + r"\s*:?(?P<rest>.*)$")
+        self._dir_re = re.compile(r"^(?:.*?\s)?" + _phrase_regex(self._dir_template) + r"\s*:?(?P<rest>.*)$")
+
+    def _words_to_classes(self, rest: str, unknown: list[str]) -> list[str]:
+        """Greedy longest match of class names over the words of a class list."""
+        words = rest.replace(",", " ").split()
+        found: list[str] = []
+        i = 0
+        while i < len(words):
+            for n in range(min(self._longest, len(words) - i), 0, -1):
+                name = self._by_words.get(tuple(words[i : i + n]))
+                if name is not None:
+                    found.append(name)
+                    i += n
+                    break
+            else:
+                word = words[i]
+                if word not in self._joiners and word != self._none_word.casefold():
+                    unknown.append(word)
+                i += 1
+        return found
+
+    def _match(self, sentence: str) -> tuple[str, str] | None:
+        """(direction, class list text) of one normalized sentence, or None when it is not a hint."""
+        m = self._top_re.match(sentence)
+        if m is not None:
+            return self._top, m.group("rest")
+        m = self._dir_re.match(sentence)
+        if m is not None and m.group("direction") in self.directions[1:]:
+            return m.group("direction"), m.group("rest")
+        return None
+
+    def sentence(self, direction: str, classes: Sequence[str]) -> str:
+        """The canonical template sentence for a direction and its classes (None when empty)."""
+        if not classes:
+            semantic = self._none_word
+        elif len(classes) == 1:
+            semantic = classes[0]
+        else:
+            semantic = self._sep.join(classes[:-1]) + self._last_sep + classes[-1]
+        if direction == self._top:
+            return self._top_template.format(semantic=semantic)
+        return self._dir_template.format(direction=direction, semantic=semantic)
+
+    def read(self, text: str) -> Hints:
+        """Parse `text` into five canonical hints; refuse (UsageError) text too long or without a hint."""
+        if len(text.encode("utf-8", errors="replace")) > MAX_TEXT_BYTES:
+            raise UsageError(f"query text is over {MAX_TEXT_BYTES // 1024} KiB; {_HINT_SHAPE}")
+        found: dict[str, list[str]] = {}
+        seen_count: dict[str, int] = {}
+        unknown: list[str] = []
+        for sentence in _SENTENCE_END.split(_normalize(text)):
+            hit = self._match(sentence.strip())
+            if hit is None:
+                continue
+            direction, rest = hit
+            seen_count[direction] = seen_count.get(direction, 0) + 1
+            found.setdefault(direction, []).extend(self._words_to_classes(rest, unknown))
+        if not seen_count:
+            raise UsageError(f"no hint found in the query text; {_HINT_SHAPE}")
+        dropped: list[str] = []
+        classes = tuple(self._canonical_classes(found.get(d, []), dropped) for d in self.directions)
+        return Hints(
+            sentences=tuple(self.sentence(d, c) for d, c in zip(self.directions, classes, strict=True)),
+            classes=classes,
+            missing=tuple(d for d in self.directions if d not in seen_count),
+            merged=tuple(d for d in self.directions if seen_count.get(d, 0) > 1),
+            unknown_words=tuple(dict.fromkeys(unknown)),
+            dropped_classes=tuple(dropped),
+        )
+
+    def _canonical_classes(self, names: list[str], dropped: list[str]) -> tuple[str, ...]:
+        """Unique classes in the text's order, capped at max_classes_per_hint; the rest go to `dropped`."""
+        ordered = list(dict.fromkeys(names))
+        if self._max_classes is not None and len(ordered) > self._max_classes:
+            dropped.extend(ordered[self._max_classes :])
+            ordered = ordered[: self._max_classes]
+        return tuple(ordered)
+
+
+def _normalize(text: str) -> str:
+    """NFKC, control characters to spaces, casefold: so any letter case or odd spacing reads the same."""
+    text = unicodedata.normalize("NFKC", text)
+    text = "".join(" " if _is_control(ch) else ch for ch in text)
+    return text.casefold()
+
+
+def _is_control(ch: str) -> bool:
+    """Control/format/unassigned characters other than line breaks (they end sentences)."""
+    return unicodedata.category(ch).startswith("C") and ch not in "\n\r"

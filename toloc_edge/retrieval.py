@@ -1,0 +1,60 @@
+"""Cosine top-K of text descriptors over tile descriptors d_O: one matrix product, then np.argpartition."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Rows are re-normalized at load only when a stored row is off unit length by more than this (fp16 rounding of
+# a unit vector stays well inside it).
+_UNIT_TOLERANCE = 1e-2
+
+
+def widen_descriptors(d_o: np.ndarray) -> np.ndarray:
+    """d_O as a C-contiguous float32 [Z, D] matrix with unit rows, widened once at load (fp16 -> fp32)."""
+    mat = np.ascontiguousarray(d_o, dtype=np.float32)
+    norms = np.linalg.norm(mat, axis=1)
+    if mat.size and np.max(np.abs(norms - 1.0)) > _UNIT_TOLERANCE:
+        mat = mat / np.maximum(norms, 1e-12)[:, None]
+    return mat
+
+
+def order_top_k(scores: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the k best scores of each row, best first; ties go to the lower tile index."""
+    n = scores.shape[-1]
+    k = min(k, n)
+    if k < n:
+        part = np.argpartition(-scores, k - 1, axis=-1)[..., :k]
+    else:
+        part = np.broadcast_to(np.arange(n), scores.shape).copy()
+    picked = np.take_along_axis(scores, part, axis=-1)
+    out = np.empty_like(part)
+    for row in range(part.shape[0]):
+        order = np.lexsort((part[row], -picked[row]))
+        out[row] = part[row][order]
+    return out
+
+
+def top_k(d_o: np.ndarray, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(indices [B, k], cosine scores [B, k]) of the best tiles for unit text descriptors d_t [B, D]."""
+    scores = d_t.astype(np.float32, copy=False) @ d_o.T
+    idx = order_top_k(scores, k)
+    return idx, np.take_along_axis(scores, idx, axis=-1)
+
+
+def quantize_rows_int8(d_o: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Symmetric int8 per-row quantization of d_O: (int8 [Z, D], float32 scale [Z])."""
+    mat = np.asarray(d_o, dtype=np.float32)
+    scale = np.maximum(np.max(np.abs(mat), axis=1), 1e-12) / 127.0
+    q = np.clip(np.rint(mat / scale[:, None]), -127, 127).astype(np.int8)
+    return q, scale.astype(np.float32)
+
+
+def top_k_int8(q: np.ndarray, scale: np.ndarray, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """top_k over int8 rows with per-row scales: the int8 matrix is widened block by block to bound memory."""
+    block = 65536
+    scores = np.empty((d_t.shape[0], q.shape[0]), dtype=np.float32)
+    for start in range(0, q.shape[0], block):
+        stop = min(start + block, q.shape[0])
+        scores[:, start:stop] = (d_t @ q[start:stop].astype(np.float32).T) * scale[start:stop]
+    idx = order_top_k(scores, k)
+    return idx, np.take_along_axis(scores, idx, axis=-1)

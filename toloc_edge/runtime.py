@@ -1,0 +1,179 @@
+"""The on-device localizer: text -> five hints -> d_T -> top-K tiles -> TOA offset -> x, y -> lat, lon.
+
+One loaded Localizer may answer from many threads at once: after construction nothing it holds is mutated
+except the lazily created sessions, which are guarded by a lock, and onnxruntime's `run` is thread-safe.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from toloc_edge import bundle_schema as schema
+from toloc_edge.bundle import Bundle, open_bundle
+from toloc_edge.errors import BundleError
+from toloc_edge.hints import HintReader, Hints
+from toloc_edge.retrieval import top_k, widen_descriptors
+from toloc_edge.sessions import DEFAULT_THREADS, LazySession
+from toloc_edge.tokenize import HintTokenizer
+
+STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One retrieved tile: bundle index, cosine score and centre in the local frame."""
+
+    tile: int
+    score: float
+    centre_xy_m: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Answer:
+    """A localized query: position, top-1 tile offset, the top-K candidates and what the reader noticed."""
+
+    lat_deg: float
+    lon_deg: float
+    x_m: float
+    y_m: float
+    offset_m: tuple[float, float]
+    candidates: tuple[Candidate, ...]
+    hints: Hints
+    timings_ms: dict[str, float]
+
+    @property
+    def top(self) -> Candidate:
+        """The top-1 tile."""
+        return self.candidates[0]
+
+
+class Localizer:
+    """A loaded bundle ready to localize text; build it once per process and share it between threads."""
+
+    def __init__(self, bundle: Bundle, threads: int = DEFAULT_THREADS) -> None:
+        self.bundle = bundle
+        self.threads = threads
+        manifest = bundle.manifest
+        try:
+            self.reader = HintReader(manifest["templates"])
+            tok_json = bundle.blob(schema.TOKENIZER).decode("utf-8")
+            self.tokenizer = HintTokenizer(tok_json, manifest["tokenizer"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise BundleError(f"bundle manifest lacks a usable templates/tokenizer entry: {exc}") from exc
+        self.d_o = widen_descriptors(bundle.array(schema.D_O))
+        self.centres_xy_m = np.asarray(bundle.array(schema.TILE_CENTRES), dtype=np.float64)
+        self.frame = bundle.frame
+        self.text_session = LazySession(lambda: bundle.blob(schema.TEXT_GRAPH), threads, schema.TEXT_GRAPH)
+        self.toa_session = LazySession(lambda: bundle.blob(schema.TOA_GRAPH), threads, schema.TOA_GRAPH)
+
+    @classmethod
+    def open(cls, path: str | Path, threads: int = DEFAULT_THREADS) -> Localizer:
+        """Open and verify the bundle at `path`, then build a Localizer over it."""
+        return cls(open_bundle(path), threads=threads)
+
+    def warm_up(self) -> None:
+        """Create both sessions now (otherwise the first query pays for it)."""
+        self.text_session.get()
+        self.toa_session.get()
+
+    def encode(self, token_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Text graph on token ids [B, 5, L] -> (d_T [B, D], hint_tokens [B, 5, H]), float32."""
+        d_t, hint_tokens = self.text_session.get().run(["d_T", "hint_tokens"], {"token_ids": token_ids})
+        return d_t, hint_tokens
+
+    def offsets(self, d_t: np.ndarray, hint_tokens: np.ndarray, tiles: np.ndarray) -> np.ndarray:
+        """TOA graph for each query's tile in `tiles` [B] -> offset_m float64 [B, 2] (east, north)."""
+        f_o = self.bundle.features_f32(tiles)
+        feeds = {"d_T": d_t, "hint_tokens": hint_tokens, "F_O": f_o}
+        (offset,) = self.toa_session.get().run(["offset_m"], feeds)
+        return np.asarray(offset, dtype=np.float64)
+
+    def localize(self, text: str, top_k_tiles: int = 5) -> Answer:
+        """Localize one query text; refuses text without a hint (UsageError)."""
+        clock = _Clock()
+        hints = self.reader.read(text)
+        clock.lap("hints")
+        token_ids = self.tokenizer.encode([hints.sentences])
+        clock.lap("tokenize")
+        d_t, hint_tokens = self.encode(token_ids)
+        clock.lap("text_graph")
+        idx, scores = top_k(self.d_o, d_t, max(1, top_k_tiles))
+        clock.lap("retrieval")
+        offset = self.offsets(d_t, hint_tokens, idx[:, 0])[0]
+        clock.lap("toa")
+        xy = self.centres_xy_m[idx[0, 0]] + offset
+        lat, lon = self.frame.to_latlon(xy)
+        clock.lap(None)
+        candidates = tuple(
+            Candidate(int(t), float(s), (float(self.centres_xy_m[t, 0]), float(self.centres_xy_m[t, 1])))
+            for t, s in zip(idx[0], scores[0], strict=True)
+        )
+        return Answer(
+            lat_deg=float(lat),
+            lon_deg=float(lon),
+            x_m=float(xy[0]),
+            y_m=float(xy[1]),
+            offset_m=(float(offset[0]), float(offset[1])),
+            candidates=candidates,
+            hints=hints,
+            timings_ms=clock.done(),
+        )
+
+    def predict_batch(
+        self, sentence_sets: Sequence[Sequence[str]], k: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Batched pipeline for evaluation: (top-k indices [B, k], scores [B, k], predicted xy [B, 2])."""
+        d_t, hint_tokens = self.encode(self.tokenizer.encode(sentence_sets))
+        idx, scores = top_k(self.d_o, d_t, k)
+        xy = self.centres_xy_m[idx[:, 0]] + self.offsets(d_t, hint_tokens, idx[:, 0])
+        return idx, scores, xy
+
+
+class _Clock:
+    """Per-stage wall times in milliseconds, from perf_counter_ns."""
+
+    def __init__(self) -> None:
+        self._start = self._last = time.perf_counter_ns()
+        self._laps: dict[str, float] = {}
+
+    def lap(self, stage: str | None) -> None:
+        now = time.perf_counter_ns()
+        if stage is not None:
+            self._laps[stage] = (now - self._last) / 1e6
+        self._last = now
+
+    def done(self) -> dict[str, float]:
+        self._laps["total"] = (self._last - self._start) / 1e6
+        return self._laps
+
+
+def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
+    """The JSON object of one answer: rounded floats keep output bitwise stable; timings only if profiling."""
+    hints = answer.hints
+    record: dict[str, Any] = {
+        "lat_deg": round(answer.lat_deg, 7),
+        "lon_deg": round(answer.lon_deg, 7),
+        "x_m": round(answer.x_m, 3),
+        "y_m": round(answer.y_m, 3),
+        "offset_m": [round(v, 3) for v in answer.offset_m],
+        "tile": answer.top.tile,
+        "score": round(answer.top.score, 6),
+        "candidates": [
+            {"tile": c.tile, "score": round(c.score, 6), "centre_xy_m": [round(v, 3) for v in c.centre_xy_m]}
+            for c in answer.candidates
+        ],
+        "hints": list(hints.sentences),
+        "missing_hints": list(hints.missing),
+        "merged_hints": list(hints.merged),
+        "unknown_words": list(hints.unknown_words),
+        "dropped_classes": list(hints.dropped_classes),
+    }
+    if profile:
+        record["timings_ms"] = {k: round(v, 4) for k, v in answer.timings_ms.items()}
+    return record
