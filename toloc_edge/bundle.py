@@ -1,0 +1,203 @@
+"""Reader of .tolb bundles: checks header, limits, checksums and shapes, then maps arrays without copying."""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import mmap
+import os
+import struct
+from pathlib import Path
+from types import TracebackType
+
+import msgpack
+import numpy as np
+
+from toloc_edge import bundle_schema as s
+from toloc_edge.bundle_validate import PayloadSpec, check_manifest, payload_specs
+from toloc_edge.errors import BundleError
+from toloc_edge.geo import LocalFrame
+
+# Tiles per finiteness check, so the check's scratch memory stays small beside the mapped file.
+_FINITE_CHUNK = 256
+
+
+def _refuse_ext(code: int, data: bytes) -> object:
+    raise BundleError(f"bundle manifest holds a msgpack ext type ({code}), which this reader refuses")
+
+
+def data_start(manifest_len: int) -> int:
+    """Offset of the first payload byte: the end of the manifest rounded up to the alignment."""
+    end = s.PREFIX_BYTES + manifest_len
+    return -(-end // s.ALIGN) * s.ALIGN
+
+
+def decode_manifest(raw: bytes) -> object:
+    """Unpack the manifest with tight limits, no ext types, no timestamps; one-line BundleError otherwise."""
+    try:
+        return msgpack.unpackb(
+            raw,
+            raw=False,
+            use_list=True,
+            strict_map_key=True,
+            ext_hook=_refuse_ext,
+            timestamp=0,
+            max_str_len=s.MAX_STR_LEN,
+            max_bin_len=s.MAX_BIN_LEN,
+            max_array_len=s.MAX_ARRAY_LEN,
+            max_map_len=s.MAX_MAP_LEN,
+            max_ext_len=0,
+        )
+    except BundleError:
+        raise
+    except Exception as exc:
+        raise BundleError(f"bundle manifest is not valid msgpack ({type(exc).__name__})") from None
+
+
+class Bundle:
+    """An open, verified bundle: its manifest, read-only array views into the mapped file, and its blobs."""
+
+    def __init__(self, path: Path, mm: mmap.mmap, manifest: dict, specs: dict[str, PayloadSpec]) -> None:
+        self.path = path
+        self.manifest = manifest
+        self._mm: mmap.mmap | None = mm
+        self._specs = specs
+        self._arrays: dict[str, np.ndarray] = {}
+
+    def _map(self) -> mmap.mmap:
+        if self._mm is None:
+            raise BundleError(f"bundle {self.path} is closed")
+        return self._mm
+
+    def _spec(self, name: str, kind: str) -> PayloadSpec:
+        spec = self._specs.get(name)
+        if spec is None or spec.kind != kind:
+            raise BundleError(f"bundle has no {kind} named {name!r}")
+        return spec
+
+    def names(self) -> list[str]:
+        """Names of every payload, in file order."""
+        return [p.name for p in sorted(self._specs.values(), key=lambda p: p.offset)]
+
+    def payload(self, name: str) -> PayloadSpec:
+        """The manifest entry of one payload."""
+        spec = self._specs.get(name)
+        if spec is None:
+            raise BundleError(f"bundle has no payload named {name!r}")
+        return spec
+
+    def array(self, name: str) -> np.ndarray:
+        """A read-only, zero-copy view of one array payload."""
+        if name not in self._arrays:
+            spec = self._spec(name, s.KIND_ARRAY)
+            count = spec.length // np.dtype(spec.dtype).itemsize
+            view = np.frombuffer(self._map(), dtype=np.dtype(spec.dtype), count=count, offset=spec.offset)
+            self._arrays[name] = view.reshape(spec.shape)
+        return self._arrays[name]
+
+    def blob(self, name: str) -> bytes:
+        """The bytes of one blob payload (a copy: ONNX graphs and the tokenizer JSON are small)."""
+        spec = self._spec(name, s.KIND_BLOB)
+        return self._map()[spec.offset : spec.offset + spec.length]
+
+    @property
+    def frame(self) -> LocalFrame:
+        """The local ENU frame the tile centres are expressed in."""
+        geo = self.manifest["geo"]
+        return LocalFrame(float(geo["origin_lat_deg"]), float(geo["origin_lon_deg"]))
+
+    @property
+    def num_tiles(self) -> int:
+        """Z, the number of database tiles."""
+        return self._specs[s.D_O].shape[0]
+
+    def features_f32(self, tile_indices: np.ndarray | list[int]) -> np.ndarray:
+        """Patch features F_O of the given tiles as float32 [k, Q*Q, C], dequantized when stored int8."""
+        idx = np.asarray(tile_indices, dtype=np.int64).reshape(-1)
+        if idx.size and (idx.min() < 0 or idx.max() >= self.num_tiles):
+            raise IndexError(f"tile index out of range [0, {self.num_tiles})")
+        features = self.array(s.F_O)[idx].astype(np.float32)
+        if s.F_O_SCALE in self._specs:
+            features *= self.array(s.F_O_SCALE)[idx][:, None, None]
+        return features
+
+    def close(self) -> None:
+        """Release the mapping; views handed out earlier keep it alive until they are dropped."""
+        self._arrays.clear()
+        if self._mm is not None:
+            # An array view may still export the buffer; the mapping then closes when the view goes.
+            with contextlib.suppress(BufferError):
+                self._mm.close()
+            self._mm = None
+
+    def __enter__(self) -> Bundle:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def _read_header(mm: mmap.mmap, size: int) -> tuple[dict, int]:
+    if size < s.PREFIX_BYTES or mm[: len(s.MAGIC)] != s.MAGIC:
+        raise BundleError("not a .tolb bundle (bad magic)")
+    (manifest_len,) = struct.unpack("<Q", mm[len(s.MAGIC) : s.PREFIX_BYTES])
+    if manifest_len > s.MAX_MANIFEST_BYTES:
+        raise BundleError(
+            f"bundle manifest length {manifest_len} exceeds the limit of {s.MAX_MANIFEST_BYTES}"
+        )
+    if s.PREFIX_BYTES + manifest_len > size:
+        raise BundleError(f"bundle is truncated: manifest of {manifest_len} bytes in a file of {size}")
+    manifest = check_manifest(decode_manifest(mm[s.PREFIX_BYTES : s.PREFIX_BYTES + manifest_len]))
+    return manifest, manifest_len
+
+
+def _verify_payloads(mm: mmap.mmap, specs: dict[str, PayloadSpec]) -> None:
+    view = memoryview(mm)
+    try:
+        for spec in specs.values():
+            digest = hashlib.sha256(view[spec.offset : spec.offset + spec.length]).hexdigest()
+            if digest != spec.sha256:
+                raise BundleError(f"bundle payload {spec.name!r} fails its sha256 check (corrupt file)")
+    finally:
+        view.release()
+
+
+def _check_finite(bundle: Bundle) -> None:
+    for name in (s.D_O, s.F_O_SCALE, s.TILE_CENTRES, s.F_O):
+        if name not in bundle._specs or bundle._specs[name].dtype == "|i1":
+            continue
+        values = bundle.array(name)
+        for start in range(0, values.shape[0], _FINITE_CHUNK):
+            if not np.isfinite(values[start : start + _FINITE_CHUNK]).all():
+                raise BundleError(f"bundle array {name!r} holds NaN or infinity")
+    if s.F_O_SCALE in bundle._specs and not (bundle.array(s.F_O_SCALE) > 0).all():
+        raise BundleError(f"bundle array {s.F_O_SCALE!r} must be positive")
+
+
+def open_bundle(path: str | os.PathLike[str]) -> Bundle:
+    """Open and fully verify a bundle (header, limits, every sha256, shapes); BundleError names any fault."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size < s.PREFIX_BYTES:
+                raise BundleError(f"not a .tolb bundle: {path} has only {size} bytes")
+            mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+    except OSError as exc:
+        raise BundleError(f"cannot read bundle {path}: {exc.strerror or exc}") from None
+    bundle: Bundle | None = None
+    try:
+        manifest, manifest_len = _read_header(mm, size)
+        specs = payload_specs(manifest, data_start(manifest_len), size)
+        _verify_payloads(mm, specs)
+        bundle = Bundle(path, mm, manifest, specs)
+        _check_finite(bundle)
+    except BaseException:
+        if bundle is not None:
+            bundle.close()
+        else:
+            mm.close()
+        raise
+    return bundle

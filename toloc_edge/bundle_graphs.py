@@ -1,0 +1,79 @@
+"""Check a bundle's two ONNX graphs against the manifest: open them in onnxruntime and compare signatures."""
+
+from __future__ import annotations
+
+import onnxruntime as ort
+
+from toloc_edge import bundle_schema as s
+from toloc_edge.bundle import Bundle
+from toloc_edge.errors import BundleError
+
+# Expected I/O per graph: name -> (onnxruntime type, dims); an int dim is fixed, a str names a manifest dim,
+# "B" is the batch axis, which must be dynamic.
+Signature = dict[str, tuple[str, tuple[int | str, ...]]]
+
+
+def expected_signatures(bundle: Bundle) -> dict[str, tuple[Signature, Signature]]:
+    """(inputs, outputs) each graph must have, from docs/INTERFACES.md and the bundle's array shapes."""
+    f32, i64 = "tensor(float)", "tensor(int64)"
+    context = bundle.manifest["tokenizer"]["context_length"]
+    dim = bundle.payload(s.D_O).shape[1]
+    patches, channels = bundle.payload(s.F_O).shape[1:]
+    text_in: Signature = {"token_ids": (i64, ("B", 5, context))}
+    text_out: Signature = {"d_T": (f32, ("B", dim)), "hint_tokens": (f32, ("B", 5, "H"))}
+    toa_in: Signature = {
+        "d_T": (f32, ("B", dim)),
+        "hint_tokens": (f32, ("B", 5, "H")),
+        "F_O": (f32, ("B", patches, channels)),
+    }
+    toa_out: Signature = {"offset_m": (f32, ("B", 2))}
+    return {s.TEXT_GRAPH: (text_in, text_out), s.TOA_GRAPH: (toa_in, toa_out)}
+
+
+def open_session(model: bytes, name: str, threads: int = 1) -> ort.InferenceSession:
+    """An onnxruntime CPU session for a graph blob; BundleError when onnxruntime cannot load it."""
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3
+    try:
+        return ort.InferenceSession(model, sess_options=options, providers=["CPUExecutionProvider"])
+    except Exception as exc:
+        first = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
+        raise BundleError(f"bundle graph {name!r} does not load in onnxruntime: {first}") from None
+
+
+def _check_args(name: str, role: str, args: list, expected: Signature, bound: dict[str, int]) -> None:
+    got = {a.name: a for a in args}
+    if set(got) != set(expected):
+        raise BundleError(f"bundle graph {name!r} has {role}s {sorted(got)}, expected {sorted(expected)}")
+    for arg_name, (dtype, dims) in expected.items():
+        arg = got[arg_name]
+        shape = list(arg.shape)
+        if arg.type != dtype or len(shape) != len(dims):
+            raise BundleError(
+                f"bundle graph {name!r} {role} {arg_name!r} is {arg.type} rank {len(shape)}, "
+                f"expected {dtype} rank {len(dims)}"
+            )
+        for axis, (have, want) in enumerate(zip(shape, dims, strict=True)):
+            if want == "B":
+                if isinstance(have, int):
+                    raise BundleError(
+                        f"bundle graph {name!r} {role} {arg_name!r} has a fixed batch axis ({have})"
+                    )
+                continue
+            if isinstance(want, str):
+                want = bound.setdefault(want, have) if isinstance(have, int) else bound.get(want, have)
+            if isinstance(have, int) and have != want:
+                raise BundleError(
+                    f"bundle graph {name!r} {role} {arg_name!r} axis {axis} is {have}, manifest says {want}"
+                )
+
+
+def check_graphs(bundle: Bundle) -> None:
+    """Open both graphs in onnxruntime and check their input/output names, ranks, dtypes and dims."""
+    bound: dict[str, int] = {}
+    for name, (inputs, outputs) in expected_signatures(bundle).items():
+        session = open_session(bundle.blob(name), name)
+        _check_args(name, "input", session.get_inputs(), inputs, bound)
+        _check_args(name, "output", session.get_outputs(), outputs, bound)

@@ -1,0 +1,78 @@
+"""The one home of the .tolb bundle schema: format name, version, layout constants, limits and dtypes.
+
+File layout: MAGIC (8 bytes) | manifest length (uint64 little-endian) | msgpack manifest | payloads. Each
+payload starts on an ALIGN-byte boundary at or after the end of the manifest and is stored raw (arrays
+little-endian, C order), so the reader maps it without copying. Payloads stay outside msgpack because a
+msgpack `bin` over 100 MiB fails in a default Unpacker.
+"""
+
+from __future__ import annotations
+
+FORMAT_NAME = "toloc-bundle"
+SCHEMA_MAJOR = 1
+SCHEMA_MINOR = 0
+
+MAGIC = b"TOLB\r\n\x1a\n"
+LENGTH_BYTES = 8
+PREFIX_BYTES = len(MAGIC) + LENGTH_BYTES
+ALIGN = 64
+PROJECTION = "enu-wgs84"
+
+# Limits, checked against the file size before anything is allocated.
+MAX_MANIFEST_BYTES = 4 * 1024 * 1024
+MAX_PAYLOADS = 32
+MAX_NDIM = 4
+MAX_DIM = 1 << 28
+MAX_PAYLOAD_BYTES = 1 << 34
+MAX_NAME_CHARS = 64
+MAX_MANIFEST_DEPTH = 16
+# msgpack Unpacker limits: the manifest holds only short strings, small lists and maps, and no bin at all.
+MAX_STR_LEN = 1 << 20
+MAX_BIN_LEN = 0
+MAX_ARRAY_LEN = 1 << 16
+MAX_MAP_LEN = 1 << 12
+
+# Little-endian numeric dtypes a payload array may have (numpy `dtype.str` spelling).
+DTYPE_WHITELIST = frozenset({"|u1", "|i1", "<i4", "<i8", "<f2", "<f4", "<f8"})
+
+KIND_ARRAY = "array"
+KIND_BLOB = "blob"
+PAYLOAD_KEYS = frozenset({"name", "kind", "dtype", "shape", "offset", "length", "sha256"})
+
+TOKENIZER = "tokenizer.json"
+TEXT_GRAPH = "text.onnx"
+TOA_GRAPH = "toa.onnx"
+D_O = "d_O"
+F_O = "F_O"
+F_O_SCALE = "F_O_scale"
+TILE_CENTRES = "tile_centres_xy"
+
+REQUIRED_BLOBS = (TOKENIZER, TEXT_GRAPH, TOA_GRAPH)
+REQUIRED_ARRAYS = (D_O, F_O, TILE_CENTRES)
+# Allowed dtypes per known array; F_O_scale is present exactly when F_O is int8.
+ARRAY_DTYPES = {
+    D_O: frozenset({"<f2", "<f4"}),
+    F_O: frozenset({"|i1", "<f2", "<f4"}),
+    F_O_SCALE: frozenset({"<f4"}),
+    TILE_CENTRES: frozenset({"<f8"}),
+}
+ARRAY_NDIM = {D_O: 2, F_O: 3, F_O_SCALE: 1, TILE_CENTRES: 2}
+
+# Manifest keys the writer fills itself; callers pass everything else in `manifest_fields`.
+WRITER_KEYS = ("format", "schema_version", "writer_version", "payloads")
+# Manifest keys the caller must supply, with the Python type each must have.
+REQUIRED_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "backbone": str,
+    "model_config": dict,
+    "taxonomy_version": (int, str),
+    "template_version": (int, str),
+    "templates": dict,
+    "tile_size_m": (int, float),
+    "px_per_m": (int, float),
+    "geo": dict,
+    "metrics": dict,
+    "tokenizer": dict,
+}
+GEO_KEYS = ("origin_lat_deg", "origin_lon_deg", "projection")
+TOKENIZER_KEYS = ("context_length", "pad_id")
+MAX_CONTEXT_LENGTH = 1024
