@@ -98,7 +98,8 @@ def write_bundle(
     path = Path(path)
     tmp = path.with_name(path.name + ".part")
     with open(tmp, "wb") as fh:
-        fh.write(s.MAGIC + struct.pack("<Q", len(raw_manifest)) + raw_manifest)
+        digest = hashlib.sha256(raw_manifest).digest()
+        fh.write(s.MAGIC + struct.pack("<Q", len(raw_manifest)) + digest + raw_manifest)
         for entry, raw in items:
             fh.write(b"\0" * (entry["offset"] - fh.tell()))
             fh.write(raw)

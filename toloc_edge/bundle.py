@@ -142,14 +142,17 @@ class Bundle:
 def _read_header(mm: mmap.mmap, size: int) -> tuple[dict, int]:
     if size < s.PREFIX_BYTES or mm[: len(s.MAGIC)] != s.MAGIC:
         raise BundleError("not a .tolb bundle (bad magic)")
-    (manifest_len,) = struct.unpack("<Q", mm[len(s.MAGIC) : s.PREFIX_BYTES])
+    (manifest_len,) = struct.unpack("<Q", mm[len(s.MAGIC) : len(s.MAGIC) + s.LENGTH_BYTES])
     if manifest_len > s.MAX_MANIFEST_BYTES:
         raise BundleError(
             f"bundle manifest length {manifest_len} exceeds the limit of {s.MAX_MANIFEST_BYTES}"
         )
     if s.PREFIX_BYTES + manifest_len > size:
         raise BundleError(f"bundle is truncated: manifest of {manifest_len} bytes in a file of {size}")
-    manifest = check_manifest(decode_manifest(mm[s.PREFIX_BYTES : s.PREFIX_BYTES + manifest_len]))
+    raw = mm[s.PREFIX_BYTES : s.PREFIX_BYTES + manifest_len]
+    if hashlib.sha256(raw).digest() != mm[s.PREFIX_BYTES - s.DIGEST_BYTES : s.PREFIX_BYTES]:
+        raise BundleError("bundle manifest fails its sha256 check (corrupt file)")
+    manifest = check_manifest(decode_manifest(raw))
     return manifest, manifest_len
 
 

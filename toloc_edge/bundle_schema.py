@@ -1,9 +1,10 @@
 """The one home of the .tolb bundle schema: format name, version, layout constants, limits and dtypes.
 
-File layout: MAGIC (8 bytes) | manifest length (uint64 little-endian) | msgpack manifest | payloads. Each
-payload starts on an ALIGN-byte boundary at or after the end of the manifest and is stored raw (arrays
-little-endian, C order), so the reader maps it without copying. Payloads stay outside msgpack because a
-msgpack `bin` over 100 MiB fails in a default Unpacker.
+File layout: MAGIC (8 bytes) | manifest length (uint64 little-endian) | sha256 of the manifest (32 bytes) |
+msgpack manifest | payloads. The manifest checksum turns any flipped manifest bit into a refusal. Each payload
+starts on an ALIGN-byte boundary at or after the end of the manifest and is stored raw (arrays little-endian,
+C order), so the reader maps it without copying. Payloads stay outside msgpack because a msgpack `bin` over
+100 MiB fails in a default Unpacker.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ SCHEMA_MINOR = 0
 
 MAGIC = b"TOLB\r\n\x1a\n"
 LENGTH_BYTES = 8
-PREFIX_BYTES = len(MAGIC) + LENGTH_BYTES
+DIGEST_BYTES = 32
+PREFIX_BYTES = len(MAGIC) + LENGTH_BYTES + DIGEST_BYTES
 ALIGN = 64
 PROJECTION = "enu-wgs84"
 
