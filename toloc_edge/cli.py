@@ -7,7 +7,7 @@ import sys
 import typer
 
 from toloc_edge import __version__
-from toloc_edge.commands import maps_cmd
+from toloc_edge.commands import maps_cmd, runtime_cmd
 from toloc_edge.errors import UserError
 
 app = typer.Typer(
@@ -18,6 +18,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(maps_cmd.app, name="maps")
+runtime_cmd.register(app)
 
 
 def _version_callback(value: bool) -> None:

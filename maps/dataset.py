@@ -1,0 +1,157 @@
+"""Datasets: building them from an OSM extract, splitting by region, writing them to a folder and reading back.
+
+Folder layout (docs/INTERFACES.md): meta.json, raster.npy.gz, tiles.npz, queries_<split>.jsonl, stats.json.
+Every file is written deterministically for a seed (gzip and zip timestamps fixed), so two builds compare
+byte for byte.
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import json
+import zipfile
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from maps.tiles import TILE_SIZE_M, crop, tile_size_px
+from toloc_edge.errors import InputFileError
+from toloc_edge.geo import LocalFrame, RasterGrid
+
+DATASET_FORMAT = "toloc-dataset"
+DATASET_VERSION = 1
+SPLIT_NAMES = ("train", "val", "test")
+
+
+@dataclass(frozen=True)
+class QueryRecord:
+    """One text query: its five hints, the tile it belongs to and where it truly is (local metres)."""
+
+    query_id: int
+    tile_id: int
+    tile_centre_xy: tuple[float, float]
+    position_xy: tuple[float, float]
+    hints: tuple[str, str, str, str, str]
+
+
+def split_by_region(centres_xy: np.ndarray, grid: RasterGrid, val_share: float,
+                    tile_size_m: float = TILE_SIZE_M) -> np.ndarray:  # fmt: skip
+    """Split codes (0 train, 1 val, 255 dropped): val is the southern band holding about val_share of the tiles.
+
+    The dividing line lies on a pixel boundary; tiles that would reach across it are dropped, so no raster pixel
+    belongs to a train tile and a val tile both.
+    """
+    y_split = float(np.quantile(centres_xy[:, 1], val_share))
+    y_split = grid.y_max_m - round((grid.y_max_m - y_split) * grid.px_per_m) / grid.px_per_m
+    half = tile_size_m / 2.0
+    codes = np.full(len(centres_xy), 255, dtype=np.uint8)
+    codes[centres_xy[:, 1] - half >= y_split] = SPLIT_NAMES.index("train")
+    codes[centres_xy[:, 1] + half <= y_split] = SPLIT_NAMES.index("val")
+    return codes
+
+
+def _zip_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An .npz archive with fixed timestamps (numpy's savez stamps the current time)."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, array in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            payload = io.BytesIO()
+            np.save(payload, array, allow_pickle=False)
+            archive.writestr(info, payload.getvalue())
+    return buffer.getvalue()
+
+
+def write_dataset(out_dir: Path, meta: dict, raster: np.ndarray, centres_xy: np.ndarray, splits: np.ndarray,
+                  queries: dict[str, list[QueryRecord]], stats: dict) -> None:  # fmt: skip
+    """Write every file of a dataset folder."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    raw = io.BytesIO()
+    np.save(raw, raster, allow_pickle=False)
+    with open(out_dir / "raster.npy.gz", "wb") as fh, gzip.GzipFile(fileobj=fh, mode="wb", mtime=0,
+                                                                    compresslevel=6) as gz:  # fmt: skip
+        gz.write(raw.getvalue())
+    (out_dir / "tiles.npz").write_bytes(_zip_bytes({"centre_xy": centres_xy, "split": splits}))
+    for split, records in queries.items():
+        with open(out_dir / f"queries_{split}.jsonl", "w") as fh:
+            for r in records:
+                fh.write(json.dumps({"query_id": r.query_id, "tile_id": r.tile_id,
+                                     "tile_centre": list(r.tile_centre_xy), "position": list(r.position_xy),
+                                     "hints": list(r.hints)}) + "\n")  # fmt: skip
+    (out_dir / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
+
+
+class Dataset:
+    """A dataset folder, read lazily: the city raster, its tiles and the queries of each split."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        meta_path = root / "meta.json"
+        if not meta_path.is_file():
+            raise InputFileError(f"not a dataset folder (no meta.json): {root}")
+        try:
+            self.meta = json.loads(meta_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise InputFileError(f"corrupt meta.json in {root}: {exc}") from exc
+        if self.meta.get("format") != DATASET_FORMAT or self.meta.get("version") != DATASET_VERSION:
+            raise InputFileError(f"unsupported dataset format in {root}: {self.meta.get('format')}")
+        g = self.meta["grid"]
+        self.grid = RasterGrid(g["x_min_m"], g["y_max_m"], g["px_per_m"], g["rows"], g["cols"])
+        self.frame = LocalFrame(self.meta["origin_lat_deg"], self.meta["origin_lon_deg"])
+        with np.load(root / "tiles.npz", allow_pickle=False) as tiles:
+            self.tile_centres_xy = tiles["centre_xy"]
+            self.tile_split = tiles["split"]
+
+    @cached_property
+    def raster(self) -> np.ndarray:
+        """The city raster, uint8 [3, rows, cols]."""
+        with gzip.open(self.root / "raster.npy.gz", "rb") as gz:
+            return np.lib.format.read_array(gz, allow_pickle=False)
+
+    @property
+    def tile_size_px(self) -> int:
+        return tile_size_px(self.grid, self.meta.get("tile_size_m", TILE_SIZE_M))
+
+    def splits(self) -> list[str]:
+        """The split names that hold queries."""
+        return [s for s in SPLIT_NAMES if (self.root / f"queries_{s}.jsonl").is_file()]
+
+    def tile_ids(self, split: str) -> np.ndarray:
+        """Indices of the split's tiles: its retrieval database."""
+        if split not in SPLIT_NAMES:
+            raise InputFileError(f"unknown split {split!r}; this dataset has {self.splits()}")
+        return np.flatnonzero(self.tile_split == SPLIT_NAMES.index(split))
+
+    def queries(self, split: str) -> list[QueryRecord]:
+        """Every query of a split, in file order."""
+        path = self.root / f"queries_{split}.jsonl"
+        if not path.is_file():
+            raise InputFileError(f"dataset {self.root} has no split {split!r}; it has {self.splits()}")
+        out = []
+        with open(path) as fh:
+            for line in fh:
+                d = json.loads(line)
+                out.append(QueryRecord(d["query_id"], d["tile_id"], tuple(d["tile_centre"]),
+                                       tuple(d["position"]), tuple(d["hints"])))  # fmt: skip
+        return out
+
+    def crop_at(self, centre_xy: tuple[float, float]) -> np.ndarray:
+        """The tile window of the raster at any centre, uint8 [3, 200, 200], zero-padded at the edge."""
+        return crop(self.raster, self.grid, centre_xy, self.tile_size_px)
+
+    def crop_tile(self, tile_id: int) -> np.ndarray:
+        """The raster window of tile `tile_id`."""
+        if not 0 <= tile_id < len(self.tile_centres_xy):
+            raise InputFileError(f"tile {tile_id} does not exist (this dataset has {len(self.tile_centres_xy)})")
+        centre = self.tile_centres_xy[tile_id]
+        return self.crop_at((float(centre[0]), float(centre[1])))
+
+
+def load_dataset(root: Path | str) -> Dataset:
+    """Open a dataset folder written by `toloc-edge maps build`."""
+    return Dataset(Path(root))

@@ -1,0 +1,175 @@
+"""Reading an OSM extract with pyosmium into typed elements in the map's local metric frame."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from maps.taxonomy import classify, raster_value, way_width_m
+from toloc_edge.errors import InputFileError
+from toloc_edge.geo import LocalFrame
+
+TRAJECTORY_CLASSES = frozenset({"road", "busway", "cycleway", "path"})
+
+
+@dataclass(frozen=True)
+class Polygon:
+    """An area: exterior ring and holes, each an [n, 2] array of local (x, y) metres."""
+
+    exterior: np.ndarray
+    holes: tuple[np.ndarray, ...]
+
+
+@dataclass(frozen=True)
+class Element:
+    """One typed map element: its class, channel, raster value and geometry in the local frame."""
+
+    osm_id: str
+    cls: str
+    channel: int
+    value: int
+    polygons: tuple[Polygon, ...] = ()
+    line_xy: np.ndarray | None = None
+    point_xy: tuple[float, float] | None = None
+    width_m: float = 0.0
+
+
+@dataclass
+class OsmMap:
+    """All typed elements of an extract, the frame they are in, the extract's bounds and what was dropped."""
+
+    frame: LocalFrame
+    bounds_xy: tuple[float, float, float, float]  # x_min, y_min, x_max, y_max in metres
+    elements: list[Element]
+    untyped_count: int
+    class_counts: Counter[str] = field(default_factory=Counter)
+
+    def trajectory_lines(self) -> list[np.ndarray]:
+        """Centrelines of the ways a vehicle or pedestrian travels along (roads, busways, cycleways, paths)."""
+        return [e.line_xy for e in self.elements if e.cls in TRAJECTORY_CLASSES and e.line_xy is not None]
+
+
+def _ring_xy(ring: Any, frame: LocalFrame) -> np.ndarray:
+    """Local (x, y) of a node list; nodes whose location the extract lacks (clipped ways) are skipped."""
+    lat_lon = np.array([(n.location.lat, n.location.lon) for n in ring if n.location.valid()], dtype=np.float64)
+    if len(lat_lon) == 0:
+        return np.zeros((0, 2))
+    return frame.to_xy(lat_lon[:, 0], lat_lon[:, 1])
+
+
+def _header_bounds(path: Path) -> tuple[float, float, float, float] | None:
+    """The extract's declared (lat_min, lon_min, lat_max, lon_max), or None when the header has none."""
+    import osmium
+
+    reader = osmium.io.Reader(str(path), osmium.osm.osm_entity_bits.NOTHING)
+    try:
+        box = reader.header().box()
+    finally:
+        reader.close()
+    if not box.valid():
+        return None
+    return box.bottom_left.lat, box.bottom_left.lon, box.top_right.lat, box.top_right.lon
+
+
+def _node_bounds(path: Path) -> tuple[float, float, float, float] | None:
+    import osmium
+
+    lats: list[float] = []
+    lons: list[float] = []
+    for obj in osmium.FileProcessor(str(path), osmium.osm.NODE):
+        if obj.location.valid():
+            lats.append(obj.location.lat)
+            lons.append(obj.location.lon)
+    if not lats:
+        return None
+    return min(lats), min(lons), max(lats), max(lons)
+
+
+def _open_checked(path: Path) -> tuple[float, float, float, float]:
+    """Check that `path` is a readable OSM file and return its lat/lon bounds; one clear error otherwise."""
+    if not path.is_file():
+        raise InputFileError(f"OSM file not found: {path}")
+    if path.suffix not in {".pbf", ".osm", ".bz2", ".gz", ".o5m"}:
+        raise InputFileError(f"not an OSM file (expected .osm.pbf or .osm): {path}")
+    try:
+        bounds = _header_bounds(path) or _node_bounds(path)
+    except RuntimeError as exc:
+        raise InputFileError(f"not a readable OSM file: {path} ({exc})") from exc
+    if bounds is None:
+        raise InputFileError(f"OSM file holds no nodes: {path}")
+    return bounds
+
+
+def read_osm(path: Path) -> OsmMap:
+    """Read and type every element of an extract; the frame's origin is the extract's centre."""
+    import osmium
+
+    lat_min, lon_min, lat_max, lon_max = _open_checked(path)
+    frame = LocalFrame((lat_min + lat_max) / 2.0, (lon_min + lon_max) / 2.0)
+    corners = frame.to_xy(np.array([lat_min, lat_max]), np.array([lon_min, lon_max]))
+    bounds_xy = (float(corners[0, 0]), float(corners[0, 1]), float(corners[1, 0]), float(corners[1, 1]))
+
+    elements: list[Element] = []
+    counts: Counter[str] = Counter()
+    untyped = 0
+    area_typed_way_ids: set[int] = set()
+    untyped_closed_way_ids: set[int] = set()
+    try:
+        processor = osmium.FileProcessor(str(path)).with_areas().with_locations()
+        for obj in processor:
+            element, was_typed = _element_of(obj, frame)
+            if element is not None:
+                elements.append(element)
+                counts[element.cls] += 1
+            if obj.is_area() and obj.from_way():
+                if was_typed:
+                    area_typed_way_ids.add(obj.orig_id())
+            elif obj.is_way() and not was_typed and len(obj.tags) > 0:
+                if obj.is_closed():
+                    untyped_closed_way_ids.add(obj.id)
+                else:
+                    untyped += 1
+            elif not was_typed and len(obj.tags) > 0 and not obj.is_relation() and not obj.is_area():
+                untyped += 1
+    except RuntimeError as exc:
+        raise InputFileError(f"not a readable OSM file: {path} ({exc})") from exc
+    untyped += len(untyped_closed_way_ids - area_typed_way_ids)
+    return OsmMap(frame, bounds_xy, elements, untyped, counts)
+
+
+def _element_of(obj: Any, frame: LocalFrame) -> tuple[Element | None, bool]:
+    """The typed element for one pyosmium object (None if untyped or geometry-less), and whether it typed."""
+    tags = {t.k: t.v for t in obj.tags}
+    if not tags:
+        return None, False
+    if obj.is_node():
+        cls = classify(tags, "node")
+        if cls is None or not obj.location.valid():
+            return None, cls is not None
+        channel, value = raster_value(cls)
+        xy = frame.to_xy(obj.location.lat, obj.location.lon)
+        return Element(f"n{obj.id}", cls, channel, value, point_xy=(float(xy[0]), float(xy[1]))), True
+    if obj.is_area():
+        cls = classify(tags, "area")
+        if cls is None:
+            return None, False
+        polygons = []
+        for outer in obj.outer_rings():
+            holes = tuple(_ring_xy(inner, frame) for inner in obj.inner_rings(outer))
+            polygons.append(Polygon(_ring_xy(outer, frame), holes))
+        channel, value = raster_value(cls)
+        return Element(f"a{obj.id}", cls, channel, value, polygons=tuple(polygons)), True
+    if obj.is_way():
+        cls = classify(tags, "way")
+        if cls is None:
+            return None, False
+        line = _ring_xy(obj.nodes, frame)
+        if len(line) < 2:
+            return None, True
+        channel, value = raster_value(cls)
+        return Element(f"w{obj.id}", cls, channel, value, line_xy=line, width_m=way_width_m(cls, tags)), True
+    return None, False

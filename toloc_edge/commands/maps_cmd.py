@@ -1,0 +1,58 @@
+"""`toloc-edge maps build|render`: the map side, imported lazily (needs the [maps] extra)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+
+from toloc_edge.commands.lazy import import_build_module
+
+app = typer.Typer(help="Build datasets from OpenStreetMap extracts and look at their tiles.", no_args_is_help=True)
+
+
+@app.command()
+def build(
+    osm_file: Path = typer.Argument(..., help="OSM extract (.osm.pbf or .osm)."),
+    out: Path = typer.Option(..., "--out", help="Dataset folder to write."),
+    layout: str = typer.Option("trajectory", help="trajectory (along roads and paths) or grid (whole map)."),
+    stride_m: float = typer.Option(None, "--stride-m", help="Tile spacing in metres [trajectory 2, grid 25]."),
+    seed: int = typer.Option(0, help="Seed for query positions."),
+    split: str = typer.Option("regions", help="regions (train/val bands) or whole (all tiles in 'test')."),
+    val_share: float = typer.Option(0.15, help="Share of tiles in the val band (split=regions)."),
+) -> None:
+    """Build a dataset folder: city raster, tiles, text queries, splits and stats.json."""
+    build_mod = import_build_module("maps.build", "maps")
+    from toloc_edge.errors import UsageError
+
+    if stride_m is not None and stride_m <= 0:
+        raise UsageError("--stride-m must be positive")
+    if not 0.0 < val_share < 1.0:
+        raise UsageError("--val-share must lie in (0, 1)")
+    options = build_mod.BuildOptions(layout=layout, stride_m=stride_m, seed=seed, split=split, val_share=val_share)
+    with typer.progressbar(length=1, label="queries", file=sys.stderr) as bar:
+        last = [0]
+
+        def progress(done: int, total: int) -> None:
+            bar.length = total
+            bar.update(done - last[0])
+            last[0] = done
+
+        stats = build_mod.build_dataset(osm_file, out, options, progress)
+    summary = {k: stats[k] for k in ("queries", "tiles", "trajectory_km", "classes_in_sentences",
+                                     "none_sentence_share", "seconds_total")}  # fmt: skip
+    typer.echo(json.dumps(summary, sort_keys=True))
+
+
+@app.command()
+def render(
+    data_dir: Path = typer.Argument(..., help="Dataset folder."),
+    tile_id: int = typer.Argument(..., help="Tile id (its query is drawn too)."),
+    out: Path = typer.Option(..., "--out", help="PNG to write."),
+) -> None:
+    """Draw a tile's three channels with its query position and five sentences, to check a query by eye."""
+    render_mod = import_build_module("maps.render", "maps")
+    render_mod.render_tile(Path(data_dir), tile_id, out)
+    typer.echo(str(out))
