@@ -1,0 +1,179 @@
+"""`toloc-edge bench`: bundle load time, first-query and warm per-stage latency, queries/s and peak memory.
+
+Numbers are measured, printed and saved; nothing here asserts on time. Each thread setting gets a fresh
+Localizer (its own sessions). The cold first answer is timed as a fresh `toloc-edge localize` process.
+"""
+
+from __future__ import annotations
+
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnxruntime
+import tokenizers
+
+from toloc_edge.runtime import STAGES, Localizer
+from toloc_edge.sessions import available_cores
+
+WARMUP_QUERIES = 30
+COLD_RUNS = 3
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, cores and library versions, reported beside every number."""
+    cpu = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "cores_available": available_cores(),
+        "python": platform.python_version(),
+        "onnxruntime": onnxruntime.__version__,
+        "numpy": np.__version__,
+        "tokenizers": tokenizers.__version__,
+    }
+
+
+def synthetic_texts(templates: dict[str, Any], count: int, seed: int = 0) -> list[str]:
+    """Deterministic random queries in the template wording: 0-3 classes per hint, some hints None."""
+    rng = np.random.default_rng(seed)
+    classes = list(templates["classes"])
+    texts = []
+    for _ in range(count):
+        parts = []
+        for direction in templates["directions"]:
+            picked = [
+                classes[i] for i in rng.choice(len(classes), size=int(rng.integers(0, 4)), replace=False)
+            ]
+            semantic = " and ".join(picked) if picked else templates["none_word"]
+            if direction == templates["directions"][0]:
+                parts.append(templates["top_template"].format(semantic=semantic))
+            else:
+                parts.append(templates["direction_template"].format(direction=direction, semantic=semantic))
+        texts.append(" ".join(parts))
+    return texts
+
+
+def percentiles_ms(values: list[float]) -> dict[str, float]:
+    """p50 / p95 / p99 / mean of a list of milliseconds."""
+    arr = np.asarray(values, dtype=np.float64)
+    return {
+        "p50": round(float(np.percentile(arr, 50)), 4),
+        "p95": round(float(np.percentile(arr, 95)), 4),
+        "p99": round(float(np.percentile(arr, 99)), 4),
+        "mean": round(float(arr.mean()), 4),
+    }
+
+
+def bench_threads(bundle: Path, texts: list[str], threads: int) -> dict[str, Any]:
+    """Load, first query and warm latency per stage at one intra-op thread count."""
+    t0 = time.perf_counter()
+    localizer = Localizer.open(bundle, threads=threads)
+    load_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    localizer.localize(texts[0])
+    first_ms = (time.perf_counter() - t0) * 1e3
+    for text in texts[:WARMUP_QUERIES]:
+        localizer.localize(text)
+    stage_ms: dict[str, list[float]] = {s: [] for s in STAGES}
+    t0 = time.perf_counter()
+    for text in texts:
+        timings = localizer.localize(text).timings_ms
+        for stage in STAGES:
+            stage_ms[stage].append(timings[stage])
+    wall_s = time.perf_counter() - t0
+    return {
+        "threads": threads,
+        "bundle_load_s": round(load_s, 4),
+        "first_query_ms_incl_session_creation": round(first_ms, 3),
+        "warm_ms": {stage: percentiles_ms(v) for stage, v in stage_ms.items()},
+        "queries_per_s": round(len(texts) / wall_s, 1),
+        "queries_timed": len(texts),
+    }
+
+
+def cold_cli_seconds(bundle: Path, text: str) -> dict[str, Any]:
+    """Wall time of fresh `toloc-edge localize --json` processes (interpreter start to answer), median."""
+    cmd = [sys.executable, "-c", "from toloc_edge.cli import main; main()", "localize", text]
+    cmd += ["--bundle", str(bundle), "--json"]
+    walls = []
+    for _ in range(COLD_RUNS):
+        t0 = time.perf_counter()
+        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        walls.append(time.perf_counter() - t0)
+        if done.returncode != 0:
+            return {"error": done.stderr.strip().splitlines()[-1:]}
+    return {"median_s": round(statistics.median(walls), 3), "runs_s": [round(w, 3) for w in walls]}
+
+
+def _texts(bundle: Path, count: int, data: Path | None, split: str) -> tuple[list[str], str]:
+    """Benchmark queries: a dataset split's hints, else synthetic template sentences."""
+    if data is not None:
+        from toloc_edge.evaluate import read_queries
+
+        hints, _ = read_queries(data, split)
+        texts = [" ".join(h) for h in hints]
+        return (texts * (count // len(texts) + 1))[:count], f"dataset {data} split {split}"
+    localizer = Localizer.open(bundle)
+    return synthetic_texts(
+        localizer.bundle.manifest["templates"], count
+    ), "synthetic template sentences (seed 0)"
+
+
+def bench_report(
+    bundle: Path,
+    queries: int,
+    threads: list[int],
+    data: Path | None,
+    split: str,
+    scaling: bool,
+    vs_torch: Path | None,
+) -> dict[str, Any]:
+    """The whole benchmark as one JSON-ready dict."""
+    texts, source = _texts(bundle, queries, data, split)
+    report: dict[str, Any] = {
+        "bundle": str(bundle),
+        "bundle_bytes": bundle.stat().st_size,
+        "queries_source": source,
+        "machine": machine_info(),
+        "runs": [bench_threads(bundle, texts, t) for t in threads],
+        "cold_cli_first_answer": cold_cli_seconds(bundle, texts[0]),
+        "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+    }
+    if scaling:
+        from toloc_edge.scaling import scaling_report
+
+        report["scaling"] = scaling_report(Localizer.open(bundle))
+    if vs_torch is not None:
+        from toloc_edge.bench_torch import torch_comparison
+
+        report["vs_torch"] = torch_comparison(bundle, vs_torch, texts, threads)
+    return report
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """Human-readable summary of a bench report."""
+    m = report["machine"]
+    lines = [f"{m['cpu']} ({m['cores_available']} cores), onnxruntime {m['onnxruntime']}, numpy {m['numpy']}"]
+    for run in report["runs"]:
+        lines.append(
+            f"threads {run['threads']}: load {run['bundle_load_s'] * 1e3:.1f} ms, first query "
+            f"{run['first_query_ms_incl_session_creation']:.1f} ms, {run['queries_per_s']} q/s"
+        )
+        for stage, p in run["warm_ms"].items():
+            lines.append(f"  {stage:>10s}  p50 {p['p50']:8.3f}  p95 {p['p95']:8.3f}  p99 {p['p99']:8.3f} ms")
+    lines.append(f"cold CLI first answer: {report['cold_cli_first_answer']}")
+    lines.append(f"peak RSS: {report['peak_rss_mib']} MiB")
+    return "\n".join(lines)

@@ -1,0 +1,163 @@
+"""Runtime verbs: `localize` (text -> position), `bench` (latency, scaling), `evaluate --bundle` (metrics)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from toloc_edge.errors import BundleError, UsageError, UserError
+from toloc_edge.sessions import DEFAULT_THREADS
+
+DEFAULT_BUNDLE = Path(__file__).resolve().parent.parent / "data" / "default.tolb"
+
+BUNDLE_OPT = typer.Option(None, "--bundle", help="Bundle (.tolb); default: the one shipped in the package.")
+THREADS_OPT = typer.Option(DEFAULT_THREADS, "--threads", min=1, help="onnxruntime intra-op threads.")
+
+
+def resolve_bundle(bundle: Path | None) -> Path:
+    """The bundle to use: the given path, else the packaged default; exit 3 with one line if absent."""
+    if bundle is not None:
+        return bundle
+    if not DEFAULT_BUNDLE.is_file():
+        raise BundleError(
+            f"no --bundle given and the default bundle is not installed ({DEFAULT_BUNDLE}); "
+            "pass --bundle PATH"
+        )
+    return DEFAULT_BUNDLE
+
+
+def _queries(text: str) -> Iterator[str]:
+    """The query texts: the argument itself, or one per line of stdin when it is '-'."""
+    if text != "-":
+        yield text
+        return
+    for line in sys.stdin:
+        yield line.rstrip("\r\n")
+
+
+def _format_text(record: dict[str, Any]) -> str:
+    """The human-readable answer."""
+    lines = [
+        f"lat, lon: {record['lat_deg']:.7f}, {record['lon_deg']:.7f}",
+        f"x, y: {record['x_m']:.3f} m, {record['y_m']:.3f} m (local frame, east/north)",
+        f"top-1 tile: {record['tile']} (score {record['score']:.6f}), "
+        f"offset {record['offset_m'][0]:.3f} m east, "
+        f"{record['offset_m'][1]:.3f} m north of its centre",
+        f"top-{len(record['candidates'])} tiles:",
+    ]
+    for rank, cand in enumerate(record["candidates"], start=1):
+        x_m, y_m = cand["centre_xy_m"]
+        lines.append(
+            f"  {rank:2d}. tile {cand['tile']:6d}  score {cand['score']:.6f}  centre ({x_m:.3f}, {y_m:.3f})"
+        )
+    if "timings_ms" in record:
+        stages = ", ".join(f"{k} {v:.3f}" for k, v in record["timings_ms"].items())
+        lines.append(f"time (ms): {stages}")
+    return "\n".join(lines)
+
+
+def _warn(record: dict[str, Any]) -> None:
+    """What the hint reader noticed, on stderr."""
+    notes = {
+        "missing_hints": "hints missing, read as None",
+        "merged_hints": "repeated hints merged",
+        "unknown_words": "unknown words ignored",
+        "dropped_classes": "classes beyond the per-hint cap dropped",
+    }
+    for key, words in notes.items():
+        if record[key]:
+            typer.echo(f"note: {words}: {', '.join(record[key])}", err=True)
+
+
+def localize(
+    text: str = typer.Argument(
+        ..., help="Query text (hint sentences), or '-' to read one query per stdin line."
+    ),
+    bundle: Path | None = BUNDLE_OPT,
+    top_k: int = typer.Option(5, "--top-k", min=1, help="Candidate tiles to report."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object per query on stdout, nothing else."),
+    profile: bool = typer.Option(False, "--profile", help="Add per-stage times (ms)."),
+    threads: int = THREADS_OPT,
+) -> None:
+    """Localize hint text on the bundle's map: latitude/longitude, local x/y, top-1 tile, top-K tiles."""
+    from toloc_edge.runtime import Localizer, answer_record
+
+    localizer = Localizer.open(resolve_bundle(bundle), threads=threads)
+    failed = 0
+    for line_no, query in enumerate(_queries(text), start=1):
+        try:
+            record = answer_record(_run(localizer, query, top_k), profile)
+        except UsageError as exc:
+            if text != "-":
+                raise
+            failed += 1
+            typer.echo(f"error: line {line_no}: {exc}", err=True)
+            if as_json:
+                typer.echo(json.dumps({"error": str(exc), "line": line_no}, sort_keys=True))
+            continue
+        if as_json:
+            typer.echo(json.dumps(record, sort_keys=True))
+        else:
+            _warn(record)
+            typer.echo(_format_text(record))
+    if failed:
+        raise UsageError(f"{failed} of the queries were refused")
+
+
+def _run(localizer: Any, query: str, top_k: int) -> Any:
+    """One localization; onnxruntime failures become one-line runtime errors (exit 1)."""
+    try:
+        return localizer.localize(query, top_k_tiles=top_k)
+    except UserError:
+        raise
+    except Exception as exc:
+        raise UserError(f"localization failed: {type(exc).__name__}: {exc}".splitlines()[0]) from exc
+
+
+def bench(
+    bundle: Path | None = BUNDLE_OPT,
+    queries: int = typer.Option(300, "--queries", min=10, help="Warm queries timed per thread setting."),
+    threads: list[int] = typer.Option([1, 2], "--threads", help="Thread counts to measure (repeatable)."),
+    data: Path | None = typer.Option(None, "--data", help="Dataset folder to draw real queries from."),
+    split: str = typer.Option("val", "--split", help="Split of --data."),
+    scaling: bool = typer.Option(False, "--scaling", help="Also time retrieval over synthetic 10K-1M tiles."),
+    vs_torch: Path | None = typer.Option(None, "--vs-torch", help="Checkpoint: compare with torch eager."),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
+    out: Path | None = typer.Option(None, "--out", help="Also save the JSON report here."),
+) -> None:
+    """Measure load time, first-query and warm per-stage latency, queries/s and memory."""
+    from toloc_edge.bench import bench_report, format_report
+
+    report = bench_report(resolve_bundle(bundle), queries, threads, data, split, scaling, vs_torch)
+    _emit(report, as_json, out, format_report)
+
+
+def evaluate_bundle(
+    bundle: Path, data: Path, split: str, batch: int, threads: int, as_json: bool, out: Path | None
+) -> None:
+    """The paper's metrics through the runtime on exactly what ships (`evaluate --bundle`)."""
+    from toloc_edge.evaluate import evaluate_bundle as run_eval
+    from toloc_edge.evaluate import format_metrics
+
+    report = run_eval(bundle, data, split, batch=batch, threads=threads)
+    _emit(report, as_json, out, format_metrics)
+
+
+def _emit(report: dict[str, Any], as_json: bool, out: Path | None, fmt: Any) -> None:
+    """Print a report (JSON or text) and optionally save it as JSON."""
+    text = json.dumps(report, sort_keys=True, indent=2)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n", encoding="utf-8")
+    typer.echo(text if as_json else fmt(report))
+
+
+def register(app: typer.Typer) -> None:
+    """Add the runtime verbs to the CLI."""
+    app.command("localize")(localize)
+    app.command("bench")(bench)

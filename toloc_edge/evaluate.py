@@ -1,0 +1,87 @@
+"""The paper's metrics through the runtime (ONNX graphs + bundle arrays): what ships is what is scored.
+
+Queries come from a dataset folder's `queries_<split>.jsonl` (plain JSON lines, docs/INTERFACES.md), read with
+json so the runtime needs nothing of maps/. Each query's five sentences go through the same hint reader as
+`localize`; the database is every tile of the bundle.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from toloc_edge import metrics
+from toloc_edge.errors import InputFileError
+from toloc_edge.runtime import Localizer
+
+MAX_K = max(metrics.RECALL_KS)
+
+
+def read_queries(data_dir: Path, split: str) -> tuple[list[list[str]], np.ndarray]:
+    """(hint sentence lists, true positions float64 [N, 2]) of a dataset split."""
+    path = Path(data_dir) / f"queries_{split}.jsonl"
+    if not path.is_file():
+        raise InputFileError(f"no query file {path} (is {data_dir} a dataset folder with a {split!r} split?)")
+    hints: list[list[str]] = []
+    positions: list[list[float]] = []
+    with open(path, encoding="utf-8") as fh:
+        for line_no, line in enumerate(fh, start=1):
+            if not line.strip():
+                continue
+            try:
+                record = json.loads(line)
+                hints.append([str(s) for s in record["hints"]])
+                positions.append([float(v) for v in record["position"]])
+            except (ValueError, KeyError, TypeError) as exc:
+                raise InputFileError(f"{path}:{line_no} is not a query record ({exc})") from None
+    if not hints:
+        raise InputFileError(f"{path} holds no queries")
+    return hints, np.asarray(positions, dtype=np.float64)
+
+
+def evaluate_bundle(
+    bundle_path: Path, data_dir: Path, split: str, batch: int = 64, threads: int = 2
+) -> dict[str, Any]:
+    """Recall@K, SR@d and LE percentiles of a bundle on a dataset split, with counts and timing."""
+    hint_lists, positions = read_queries(data_dir, split)
+    localizer = Localizer.open(bundle_path, threads=threads)
+    sentences = [localizer.reader.read(" ".join(h)).sentences for h in hint_lists]
+    rewritten = sum(tuple(h) != s for h, s in zip(hint_lists, sentences, strict=True))
+    k = min(MAX_K, localizer.d_o.shape[0])
+    start = time.perf_counter()
+    top_idx, predicted = [], []
+    for lo in range(0, len(sentences), batch):
+        idx, _, xy = localizer.predict_batch(sentences[lo : lo + batch], k)
+        top_idx.append(idx)
+        predicted.append(xy)
+    seconds = time.perf_counter() - start
+    idx_all = np.concatenate(top_idx)
+    report = metrics.localization_report(
+        localizer.centres_xy_m[idx_all], np.concatenate(predicted), positions
+    )
+    return {
+        "bundle": str(bundle_path),
+        "data": str(data_dir),
+        "split": split,
+        "queries": len(sentences),
+        "Z": int(localizer.d_o.shape[0]),
+        "hints_rewritten_by_reader": int(rewritten),
+        "metrics": {key: round(value, 4) for key, value in report.items()},
+        "seconds": round(seconds, 3),
+        "threads": threads,
+        "batch": batch,
+        "pipeline": "onnxruntime (toloc_edge.runtime)",
+    }
+
+
+def format_metrics(report: dict[str, Any]) -> str:
+    """Human-readable metrics."""
+    lines = [
+        f"{report['split']}: {report['queries']} queries over Z = {report['Z']} tiles ({report['seconds']} s)"
+    ]
+    lines += [f"  {key:>16s}  {value:8.2f}" for key, value in report["metrics"].items()]
+    return "\n".join(lines)
