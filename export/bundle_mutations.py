@@ -34,15 +34,15 @@ def base_bundle(path: Path, **kwargs: object) -> bytes:
     return path.read_bytes()
 
 
-def _split(data: bytes) -> tuple[dict, int]:
+def split_manifest(data: bytes) -> tuple[dict, int]:
     (length,) = struct.unpack("<Q", data[len(s.MAGIC) : len(s.MAGIC) + s.LENGTH_BYTES])
     return msgpack.unpackb(data[s.PREFIX_BYTES : s.PREFIX_BYTES + length], raw=False), length
 
 
-def _with_manifest(data: bytes, manifest: object, length_field: int | None = None) -> bytes:
+def rewrite_manifest(data: bytes, manifest: object, length_field: int | None = None) -> bytes:
     """Re-encode the manifest (checksum honest) in place; payloads keep their offsets if it still fits."""
     raw = msgpack.packb(manifest, use_bin_type=True)
-    _, old_len = _split(data)
+    _, old_len = split_manifest(data)
     body = data[data_start(old_len) :]
     pad = max(0, data_start(old_len) - s.PREFIX_BYTES - len(raw))
     length = len(raw) if length_field is None else length_field
@@ -52,7 +52,7 @@ def _with_manifest(data: bytes, manifest: object, length_field: int | None = Non
 
 def truncations(data: bytes) -> list[Mutation]:
     """Cut the file at every section boundary and one byte either side."""
-    manifest, length = _split(data)
+    manifest, length = split_manifest(data)
     cuts = {0, 4, len(s.MAGIC), s.PREFIX_BYTES - 1, s.PREFIX_BYTES, s.PREFIX_BYTES + length // 2}
     cuts |= {s.PREFIX_BYTES + length, data_start(length), len(data) - 1}
     for entry in manifest["payloads"]:
@@ -122,20 +122,20 @@ def _manifest_lie(rng: np.random.Generator, manifest: dict) -> str:
 
 def lying_header(data: bytes, rng: np.random.Generator) -> Mutation:
     """A well-formed msgpack manifest that lies about payloads, versions or its own length."""
-    manifest, length = _split(data)
+    manifest, length = split_manifest(data)
     roll = rng.random()
     if roll < 0.6:
         entry = manifest["payloads"][int(rng.integers(0, len(manifest["payloads"])))]
-        return f"lie_{_entry_lie(rng, entry, manifest['payloads'])}", _with_manifest(data, manifest)
+        return f"lie_{_entry_lie(rng, entry, manifest['payloads'])}", rewrite_manifest(data, manifest)
     if roll < 0.9:
-        return f"lie_{_manifest_lie(rng, manifest)}", _with_manifest(data, manifest)
+        return f"lie_{_manifest_lie(rng, manifest)}", rewrite_manifest(data, manifest)
     bogus = [length + 1, length - 1, 1 << 40, 0, len(data)][int(rng.integers(0, 5))]
-    return "lie_manifest_length", _with_manifest(data, manifest, length_field=bogus)
+    return "lie_manifest_length", rewrite_manifest(data, manifest, length_field=bogus)
 
 
 def _rehash(data: bytes, blobs: dict[str, bytes]) -> bytes:
     """Replace blobs and rewrite offsets, lengths and checksums honestly, so only the graphs are wrong."""
-    manifest, _ = _split(data)
+    manifest, _ = split_manifest(data)
     fields = {k: v for k, v in manifest.items() if k not in s.WRITER_KEYS}
     arrays, old_blobs = {}, {}
     for e in manifest["payloads"]:
@@ -153,7 +153,7 @@ def _rehash(data: bytes, blobs: dict[str, bytes]) -> bytes:
 
 def graph_swaps(data: bytes, rng: np.random.Generator) -> Mutation:
     """Honestly checksummed bundles whose graphs do not fit: swapped, wrong dims, fixed batch, garbage."""
-    manifest, _ = _split(data)
+    manifest, _ = split_manifest(data)
     blob = {e["name"]: data[e["offset"] : e["offset"] + e["length"]] for e in manifest["payloads"]}
     cfg = manifest["model_config"]
     dim, hidden, q, ch = cfg["dim"], cfg["hidden"], cfg["q"], cfg["channels"]

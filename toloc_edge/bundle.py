@@ -46,7 +46,7 @@ def decode_manifest(raw: bytes) -> object:
             max_bin_len=s.MAX_BIN_LEN,
             max_array_len=s.MAX_ARRAY_LEN,
             max_map_len=s.MAX_MAP_LEN,
-            max_ext_len=0,
+            max_ext_len=s.MAX_EXT_LEN,
         )
     except BundleError:
         raise

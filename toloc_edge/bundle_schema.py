@@ -33,6 +33,8 @@ MAX_STR_LEN = 1 << 20
 MAX_BIN_LEN = 0
 MAX_ARRAY_LEN = 1 << 16
 MAX_MAP_LEN = 1 << 12
+# Small ext payloads reach ext_hook, which refuses them by name; larger ones fail in the Unpacker.
+MAX_EXT_LEN = 64
 
 # Little-endian numeric dtypes a payload array may have (numpy `dtype.str` spelling).
 DTYPE_WHITELIST = frozenset({"|u1", "|i1", "<i4", "<i8", "<f2", "<f4", "<f8"})
