@@ -13,7 +13,7 @@ import numpy as np
 
 from maps.dataset import DATASET_FORMAT, DATASET_VERSION, SPLIT_NAMES, QueryRecord, split_by_region, write_dataset
 from maps.osm_reader import read_osm
-from maps.queries import iter_hint_batches, sample_position
+from maps.queries import iter_hint_batches, sample_position, semantic_mask
 from maps.raster import PX_PER_M, rasterize_map
 from maps.taxonomy import ALL_CLASSES, TAXONOMY_VERSION
 from maps.templates import NONE_WORD, TEMPLATES_VERSION
@@ -24,7 +24,6 @@ from maps.tiles import (
     grid_centres,
     trajectory_centres,
 )
-from maps.visibility import pack_raster
 from toloc_edge.errors import InputFileError
 
 
@@ -97,8 +96,8 @@ def build_dataset(osm_path: Path, out_dir: Path, options: BuildOptions,
         raise InputFileError(f"{osm_path} gives no tiles for layout {options.layout!r}")
 
     rng = np.random.default_rng(options.seed)
-    positions = np.stack([sample_position(raster, grid, c, rng) for c in centres])
-    packed = pack_raster(raster)
+    mask = semantic_mask(raster)
+    positions = np.stack([sample_position(mask, grid, c, rng) for c in centres])
     done = 0
 
     def _tick(n: int) -> None:
@@ -107,7 +106,7 @@ def build_dataset(osm_path: Path, out_dir: Path, options: BuildOptions,
         if progress is not None:
             progress(done, len(positions))
 
-    hints = list(iter_hint_batches(packed, grid, positions, _tick))
+    hints = list(iter_hint_batches(raster, grid, positions, _tick))
     queries: dict[str, list[QueryRecord]] = {}
     for tile_id, (centre, pos, five) in enumerate(zip(centres, positions, hints, strict=True)):
         split = SPLIT_NAMES[splits[tile_id]]

@@ -11,7 +11,7 @@ import numpy as np
 from toloc_edge.geo import RasterGrid
 
 TILE_SIZE_M = 50.0
-DEFAULT_TRAJECTORY_STRIDE_M = 2.0
+DEFAULT_TRAJECTORY_STRIDE_M = 3.0
 DEFAULT_GRID_STRIDE_M = 25.0
 
 

@@ -4,7 +4,8 @@ The disc of radius H/2 = 25 m around the query is split into U = 25 radial bins 
 (1 degree). Each cell (u, v) is sampled along its sector's centre ray every raster pixel (4 samples a bin, at
 r = 0.125, 0.375, ... m). In each sector, cells beyond the first cell holding a building are invisible; the
 building cell itself is seen. A class is seen in a direction when any visible sample of a cell with that
-direction (the cell's centre decides, Eq. direction) holds it. Batched over positions, for the dataset builder
+direction (the cell's centre decides, Eq. direction) holds it. Rays start at the centre of the query's
+pixel, so positions are resolved to 0.25 m. Batched over positions, for the dataset builder
 and the oracle alike.
 """
 
@@ -29,9 +30,9 @@ _NODE_OFFSET = len(AREA_CLASSES) + len(WAY_CLASSES)
 
 @dataclass(frozen=True)
 class PolarGrid:
-    """Sample offsets of the polar grid and the direction of each sample's cell."""
+    """Sample offsets of the polar grid, in raster pixels from the query's pixel, and each sample's direction."""
 
-    offsets_xy: np.ndarray  # [V, K, 2] metres, K = U * SAMPLES_PER_BIN samples a ray
+    pixel_offsets: np.ndarray  # [V, K, 2] int (d_row, d_col); K = U * SAMPLES_PER_BIN samples a ray
     sample_bin: np.ndarray  # [K] radial bin u of each sample
     sample_direction: np.ndarray  # [V, K] index into DIRECTIONS of each sample's cell
 
@@ -39,19 +40,27 @@ class PolarGrid:
     def samples_per_ray(self) -> int:
         return int(self.sample_bin.shape[0])
 
+    @property
+    def reach_px(self) -> int:
+        return int(np.abs(self.pixel_offsets).max())
 
-def polar_grid(radius_m: float = RADIUS_M, bins: int = RADIAL_BINS, sectors: int = SECTORS,
-               samples_per_bin: int = SAMPLES_PER_BIN, sigma_m: float = SIGMA_M) -> PolarGrid:  # fmt: skip
-    """The paper's grid: cell centres r = (u + 0.5) dr, phi = (v + 0.5) da; samples spread along each cell."""
+
+def polar_grid(px_per_m: float = 4.0, radius_m: float = RADIUS_M, bins: int = RADIAL_BINS,
+               sectors: int = SECTORS, samples_per_bin: int = SAMPLES_PER_BIN,
+               sigma_m: float = SIGMA_M) -> PolarGrid:  # fmt: skip
+    """The paper's grid: cell centres r = (u + 0.5) dr, phi = (v + 0.5) da; samples spread along each cell.
+
+    Rays start at the centre of the pixel that holds the query, so every sample falls on a fixed pixel offset.
+    """
     dr = radius_m / bins
     k = np.arange(bins * samples_per_bin)
     sample_r = (k + 0.5) * dr / samples_per_bin
     sample_bin = k // samples_per_bin
     phi_deg = (np.arange(sectors) + 0.5) * 360.0 / sectors
     phi = np.radians(phi_deg)
-    offsets = np.stack(
-        [np.cos(phi)[:, None] * sample_r[None, :], np.sin(phi)[:, None] * sample_r[None, :]], axis=-1
-    )
+    dx = np.cos(phi)[:, None] * sample_r[None, :] * px_per_m
+    dy = np.sin(phi)[:, None] * sample_r[None, :] * px_per_m
+    offsets = np.stack([np.floor(0.5 - dy), np.floor(0.5 + dx)], axis=-1).astype(np.int64)
     cell_r = (sample_bin + 0.5) * dr
     sample_direction = direction_index(cell_r[None, :], phi_deg[:, None], sigma_m)
     return PolarGrid(offsets, sample_bin, sample_direction)
@@ -59,17 +68,36 @@ def polar_grid(radius_m: float = RADIUS_M, bins: int = RADIAL_BINS, sectors: int
 
 def pack_raster(raster: np.ndarray) -> np.ndarray:
     """One uint16 code a pixel (area | way << 3 | node << 7), so a sample is one gather, not three."""
-    return (raster[0].astype(np.uint16) | (raster[1].astype(np.uint16) << 3) | (raster[2].astype(np.uint16) << 7))
+    return raster[0].astype(np.uint16) | (raster[1].astype(np.uint16) << 3) | (raster[2].astype(np.uint16) << 7)
 
 
-def _sample_codes(packed: np.ndarray, grid: RasterGrid, positions_xy: np.ndarray, polar: PolarGrid) -> np.ndarray:
+@dataclass(frozen=True)
+class PackedRaster:
+    """The packed city raster with an empty margin wide enough that no ray leaves the array."""
+
+    codes: np.ndarray  # [rows + 2 m, cols + 2 m] uint16
+    margin_px: int
+    grid: RasterGrid
+
+    @classmethod
+    def from_raster(cls, raster: np.ndarray, grid: RasterGrid, polar: PolarGrid,
+                    extra_px: int = 200) -> PackedRaster:  # fmt: skip
+        """Pad by the polar grid's reach plus extra_px, so positions up to extra_px outside the map still work."""
+        margin = polar.reach_px + extra_px + 1
+        return cls(np.pad(pack_raster(raster), margin), margin, grid)
+
+
+def _sample_codes(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGrid) -> np.ndarray:
     """Packed codes at every polar sample of every position, [n, V, K]; outside the raster is empty."""
-    pts = positions_xy[:, None, None, :] + polar.offsets_xy[None]
-    col = np.floor((pts[..., 0] - grid.x_min_m) * grid.px_per_m).astype(np.int64)
-    row = np.floor((grid.y_max_m - pts[..., 1]) * grid.px_per_m).astype(np.int64)
-    inside = (row >= 0) & (row < grid.rows) & (col >= 0) & (col < grid.cols)
-    codes = packed[np.clip(row, 0, grid.rows - 1), np.clip(col, 0, grid.cols - 1)]
-    return np.where(inside, codes, 0).astype(np.uint16)
+    grid = packed.grid
+    rc = grid.xy_to_pixel(positions_xy)
+    limit = packed.margin_px - polar.reach_px - 1
+    rows = np.clip(rc[:, 0], -limit, grid.rows - 1 + limit) + packed.margin_px
+    cols = np.clip(rc[:, 1], -limit, grid.cols - 1 + limit) + packed.margin_px
+    width = packed.codes.shape[1]
+    flat_offsets = (polar.pixel_offsets[..., 0] * width + polar.pixel_offsets[..., 1]).astype(np.int64)
+    flat = (rows * width + cols)[:, None, None] + flat_offsets[None]
+    return packed.codes.ravel()[flat]
 
 
 def _visible(codes: np.ndarray, polar: PolarGrid) -> np.ndarray:
@@ -81,7 +109,7 @@ def _visible(codes: np.ndarray, polar: PolarGrid) -> np.ndarray:
     return polar.sample_bin[None, None, :] <= first_bin[:, :, None]
 
 
-def seen_classes(packed: np.ndarray, grid: RasterGrid, positions_xy: np.ndarray,
+def seen_classes(packed: PackedRaster, positions_xy: np.ndarray,
                  polar: PolarGrid) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Which classes each position sees in each direction, and the nearest sample index where it does.
 
@@ -89,20 +117,18 @@ def seen_classes(packed: np.ndarray, grid: RasterGrid, positions_xy: np.ndarray,
     """
     n = positions_xy.shape[0]
     k_count = polar.samples_per_ray
-    codes = _sample_codes(packed, grid, np.asarray(positions_xy, dtype=np.float64), polar)
+    codes = _sample_codes(packed, np.asarray(positions_xy, dtype=np.float64), polar)
     visible = _visible(codes, polar)
-    direction = np.broadcast_to(polar.sample_direction[None], codes.shape)
-    k_index = np.broadcast_to(np.arange(k_count)[None, None, :], codes.shape)
-    q_index = np.broadcast_to(np.arange(n)[:, None, None], codes.shape)
-    hit = np.zeros((n, len(DIRECTIONS), NUM_CLASSES, k_count), dtype=bool)
+    per_query = len(DIRECTIONS) * NUM_CLASSES * k_count
+    base_vk = polar.sample_direction * (NUM_CLASSES * k_count) + np.arange(k_count)[None, :]
+    base = (np.arange(n) * per_query)[:, None, None] + base_vk[None]
+    hit = np.zeros(n * per_query, dtype=bool)
     channel_values = ((codes & 7, 0), ((codes >> 3) & 15, _WAY_OFFSET), ((codes >> 7) & 63, _NODE_OFFSET))
     for values, offset in channel_values:
         keep = visible & (values > 0)
-        cls = values[keep].astype(np.int64) - 1 + offset
-        hit[q_index[keep], direction[keep], cls, k_index[keep]] = True
-    seen = hit.any(axis=3)
-    nearest = np.argmax(hit, axis=3)
-    return seen, nearest
+        hit[base[keep] + (values[keep].astype(np.int64) - 1 + offset) * k_count] = True
+    hit = hit.reshape(n, len(DIRECTIONS), NUM_CLASSES, k_count)
+    return hit.any(axis=3), np.argmax(hit, axis=3)
 
 
 def ordered_classes(seen: np.ndarray, nearest: np.ndarray, cap: int) -> list[list[list[str]]]:

@@ -18,7 +18,7 @@ def build(
     osm_file: Path = typer.Argument(..., help="OSM extract (.osm.pbf or .osm)."),
     out: Path = typer.Option(..., "--out", help="Dataset folder to write."),
     layout: str = typer.Option("trajectory", help="trajectory (along roads and paths) or grid (whole map)."),
-    stride_m: float = typer.Option(None, "--stride-m", help="Tile spacing in metres [trajectory 2, grid 25]."),
+    stride_m: float = typer.Option(None, "--stride-m", help="Tile spacing in metres [trajectory 3, grid 25]."),
     seed: int = typer.Option(0, help="Seed for query positions."),
     split: str = typer.Option("regions", help="regions (train/val bands) or whole (all tiles in 'test')."),
     val_share: float = typer.Option(0.15, help="Share of tiles in the val band (split=regions)."),
