@@ -2,7 +2,8 @@
 
 Queries come from a dataset folder's `queries_<split>.jsonl` (plain JSON lines, docs/INTERFACES.md), read with
 json so the runtime needs nothing of maps/. Each query's five sentences go through the same hint reader as
-`localize`; the database is every tile of the bundle.
+`localize`. As in the torch evaluation, the database is the split's tiles: the bundle tiles whose centres are
+the split's tile centres in the folder's tiles.npz (all bundle tiles when the folder names none of them).
 """
 
 from __future__ import annotations
@@ -43,12 +44,29 @@ def read_queries(data_dir: Path, split: str) -> tuple[list[list[str]], np.ndarra
     return hints, np.asarray(positions, dtype=np.float64)
 
 
+def split_tile_mask(data_dir: Path, split: str, centres_xy_m: np.ndarray) -> np.ndarray:
+    """Bool [Z]: bundle tiles whose centre (to the millimetre) is a tile centre of `split` in the dataset."""
+    meta_path, tiles_path = Path(data_dir) / "meta.json", Path(data_dir) / "tiles.npz"
+    if not (meta_path.is_file() and tiles_path.is_file()):
+        return np.ones(len(centres_xy_m), dtype=bool)
+    codes = json.loads(meta_path.read_text(encoding="utf-8")).get("split_codes", [])
+    if split not in codes:
+        return np.ones(len(centres_xy_m), dtype=bool)
+    with np.load(tiles_path, allow_pickle=False) as tiles:
+        split_xy = tiles["centre_xy"][tiles["split"] == codes.index(split)]
+    keys = {(round(x * 1000), round(y * 1000)) for x, y in split_xy}
+    mask = np.array([(round(x * 1000), round(y * 1000)) in keys for x, y in centres_xy_m], dtype=bool)
+    return mask if mask.any() else np.ones(len(centres_xy_m), dtype=bool)
+
+
 def evaluate_bundle(
     bundle_path: Path, data_dir: Path, split: str, batch: int = 64, threads: int = 2
 ) -> dict[str, Any]:
     """Recall@K, SR@d and LE percentiles of a bundle on a dataset split, with counts and timing."""
     hint_lists, positions = read_queries(data_dir, split)
     localizer = Localizer.open(bundle_path, threads=threads)
+    mask = split_tile_mask(data_dir, split, localizer.centres_xy_m)
+    localizer.restrict_database(mask)
     sentences = [localizer.reader.read(" ".join(h)).sentences for h in hint_lists]
     rewritten = sum(tuple(h) != s for h, s in zip(hint_lists, sentences, strict=True))
     k = min(MAX_K, localizer.d_o.shape[0])
@@ -69,6 +87,7 @@ def evaluate_bundle(
         "split": split,
         "queries": len(sentences),
         "Z": int(localizer.d_o.shape[0]),
+        "bundle_tiles": int(mask.size),
         "hints_rewritten_by_reader": int(rewritten),
         "metrics": {key: round(value, 4) for key, value in report.items()},
         "seconds": round(seconds, 3),

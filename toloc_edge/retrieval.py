@@ -22,15 +22,17 @@ def order_top_k(scores: np.ndarray, k: int) -> np.ndarray:
     """Indices of the k best scores of each row, best first; ties go to the lower tile index."""
     n = scores.shape[-1]
     k = min(k, n)
-    if k < n:
-        part = np.argpartition(-scores, k - 1, axis=-1)[..., :k]
-    else:
-        part = np.broadcast_to(np.arange(n), scores.shape).copy()
-    picked = np.take_along_axis(scores, part, axis=-1)
-    out = np.empty_like(part)
-    for row in range(part.shape[0]):
-        order = np.lexsort((part[row], -picked[row]))
-        out[row] = part[row][order]
+    part = np.argpartition(-scores, k - 1, axis=-1)[..., :k] if k < n else None
+    out = np.empty((scores.shape[0], k), dtype=np.int64)
+    for row in range(scores.shape[0]):
+        if part is None:
+            cand = np.arange(n)
+        else:
+            # argpartition breaks ties at the k-th score arbitrarily: take every tile tied with it.
+            kth = scores[row, part[row]].min()
+            cand = np.flatnonzero(scores[row] >= kth)
+        order = np.lexsort((cand, -scores[row, cand]))
+        out[row] = cand[order[:k]]
     return out
 
 

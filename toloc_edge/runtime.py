@@ -69,6 +69,7 @@ class Localizer:
         self.d_o = widen_descriptors(bundle.array(schema.D_O))
         self.centres_xy_m = np.asarray(bundle.array(schema.TILE_CENTRES), dtype=np.float64)
         self.frame = bundle.frame
+        self._tile_ids = np.arange(self.d_o.shape[0])
         self.text_session = LazySession(lambda: bundle.blob(schema.TEXT_GRAPH), threads, schema.TEXT_GRAPH)
         self.toa_session = LazySession(lambda: bundle.blob(schema.TOA_GRAPH), threads, schema.TOA_GRAPH)
 
@@ -76,6 +77,12 @@ class Localizer:
     def open(cls, path: str | Path, threads: int = DEFAULT_THREADS) -> Localizer:
         """Open and verify the bundle at `path`, then build a Localizer over it."""
         return cls(open_bundle(path), threads=threads)
+
+    def restrict_database(self, mask: np.ndarray) -> None:
+        """Retrieve only among tiles where `mask` [Z] is true (one split, for evaluation); not thread-safe."""
+        self._tile_ids = np.flatnonzero(mask)
+        self.d_o = np.ascontiguousarray(self.d_o[self._tile_ids])
+        self.centres_xy_m = self.centres_xy_m[self._tile_ids]
 
     def warm_up(self) -> None:
         """Create both sessions now (otherwise the first query pays for it)."""
@@ -88,8 +95,8 @@ class Localizer:
         return d_t, hint_tokens
 
     def offsets(self, d_t: np.ndarray, hint_tokens: np.ndarray, tiles: np.ndarray) -> np.ndarray:
-        """TOA graph for each query's tile in `tiles` [B] -> offset_m float64 [B, 2] (east, north)."""
-        f_o = self.bundle.features_f32(tiles)
+        """TOA graph on each query's tile (database rows `tiles` [B]) -> offset_m float64 [B, 2] (E, N)."""
+        f_o = self.bundle.features_f32(self._tile_ids[tiles])
         feeds = {"d_T": d_t, "hint_tokens": hint_tokens, "F_O": f_o}
         (offset,) = self.toa_session.get().run(["offset_m"], feeds)
         return np.asarray(offset, dtype=np.float64)
@@ -111,7 +118,11 @@ class Localizer:
         lat, lon = self.frame.to_latlon(xy)
         clock.lap(None)
         candidates = tuple(
-            Candidate(int(t), float(s), (float(self.centres_xy_m[t, 0]), float(self.centres_xy_m[t, 1])))
+            Candidate(
+                int(self._tile_ids[t]),
+                float(s),
+                (float(self.centres_xy_m[t, 0]), float(self.centres_xy_m[t, 1])),
+            )
             for t, s in zip(idx[0], scores[0], strict=True)
         )
         return Answer(

@@ -1,0 +1,76 @@
+"""`evaluate --bundle`: the paper's metrics through the runtime agree with answering each query one by one."""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from maps.templates import template_manifest
+from toloc_edge.bench import synthetic_texts
+from toloc_edge.evaluate import evaluate_bundle, read_queries
+from toloc_edge.hints import HintReader
+from toloc_edge.metrics import localization_report
+from toloc_edge.runtime import Localizer
+
+
+def _write_dataset(root: Path, centres: np.ndarray, val_tiles: np.ndarray, count: int = 30) -> None:
+    """A minimal dataset folder: meta.json, tiles.npz, queries_val.jsonl on val tiles."""
+    reader = HintReader(template_manifest())
+    rng = np.random.default_rng(1)
+    splits = np.zeros(len(centres), dtype=np.uint8)
+    splits[val_tiles] = 1
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for name, arr in {"centre_xy": centres, "split": splits}.items():
+            with zf.open(f"{name}.npy", "w") as fh:
+                np.lib.format.write_array(fh, arr)
+    (root / "tiles.npz").write_bytes(buf.getvalue())
+    (root / "meta.json").write_text(json.dumps({"split_codes": ["train", "val", "test"]}))
+    with open(root / "queries_val.jsonl", "w") as fh:
+        for i, text in enumerate(synthetic_texts(template_manifest(), count, seed=5)):
+            tile = int(val_tiles[i % len(val_tiles)])
+            pos = centres[tile] + rng.uniform(-12.5, 12.5, size=2)
+            hints = list(reader.read(text).sentences)
+            record = {"query_id": i, "tile_id": tile, "tile_centre": centres[tile].tolist(),
+                      "position": pos.tolist(), "hints": hints}  # fmt: skip
+            fh.write(json.dumps(record) + "\n")
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory, localizer: Localizer) -> Path:
+    root = tmp_path_factory.mktemp("dataset")
+    _write_dataset(root, localizer.centres_xy_m, np.arange(0, localizer.d_o.shape[0], 2))
+    return root
+
+
+def test_runtime_metrics_match_one_by_one_answers_on_the_split_database(
+    dataset: Path, bundle_path: Path
+) -> None:
+    report = evaluate_bundle(bundle_path, dataset, "val", batch=7, threads=1)
+    hints, positions = read_queries(dataset, "val")
+    loc = Localizer.open(bundle_path)
+    mask = np.zeros(loc.d_o.shape[0], dtype=bool)
+    mask[::2] = True
+    loc.restrict_database(mask)
+    answers = [loc.localize(" ".join(h), top_k_tiles=10) for h in hints]
+    top = np.array([[c.centre_xy_m for c in a.candidates] for a in answers])
+    predicted = np.array([[a.x_m, a.y_m] for a in answers])
+    expected = localization_report(top, predicted, positions)
+    assert report["queries"] == len(hints) and report["Z"] == int(mask.sum())
+    assert report["hints_rewritten_by_reader"] == 0
+    assert set(report["metrics"]) == set(expected)
+    for key, value in expected.items():
+        assert report["metrics"][key] == pytest.approx(value, abs=1e-3)
+    assert all(a.top.tile % 2 == 0 for a in answers)
+
+
+def test_missing_query_file_is_a_usage_error(tmp_path: Path, bundle_path: Path) -> None:
+    from toloc_edge.errors import InputFileError
+
+    with pytest.raises(InputFileError, match=r"queries_val\.jsonl"):
+        evaluate_bundle(bundle_path, tmp_path, "val")

@@ -1,0 +1,37 @@
+"""Top-K retrieval: argpartition order equals a stable full sort; int8 rows barely change the top 10."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from toloc_edge.retrieval import order_top_k, quantize_rows_int8, top_k, top_k_int8, widen_descriptors
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 300), st.integers(1, 20), st.integers(0, 10_000))
+def test_top_k_equals_a_stable_full_sort(z: int, k: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    scores = np.round(rng.standard_normal((3, z)), 1).astype(np.float32)  # rounding makes ties common
+    expected = np.argsort(-scores, axis=1, kind="stable")[:, :k]
+    assert np.array_equal(order_top_k(scores, k), expected)
+
+
+def test_fp16_descriptors_are_widened_to_unit_float32_rows() -> None:
+    rng = np.random.default_rng(0)
+    raw = rng.standard_normal((50, 16)).astype(np.float16) * 3
+    wide = widen_descriptors(raw)
+    assert wide.dtype == np.float32 and wide.flags.c_contiguous
+    assert np.allclose(np.linalg.norm(wide, axis=1), 1.0, atol=1e-5)
+
+
+def test_int8_rows_with_scales_keep_the_top_10_nearly_unchanged() -> None:
+    rng = np.random.default_rng(0)
+    d_o = widen_descriptors(rng.standard_normal((5000, 64)).astype(np.float32))
+    queries = widen_descriptors(rng.standard_normal((20, 64)).astype(np.float32))
+    exact, _ = top_k(d_o, queries, 10)
+    q, scale = quantize_rows_int8(d_o)
+    approx, _ = top_k_int8(q, scale, queries, 10)
+    overlap = np.mean([len(set(a) & set(b)) for a, b in zip(exact, approx, strict=True)]) / 10
+    assert overlap >= 0.9
