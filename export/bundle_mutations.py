@@ -175,27 +175,40 @@ def graph_swaps(data: bytes, rng: np.random.Generator) -> Mutation:
     return f"graph_{choice}", _rehash(data, new)
 
 
+def verify_mutated(path: Path) -> tuple[str, Bundle | None]:
+    """Open and graph-check a bundle: (REFUSED, None), or (LOADED or WARNED, the open bundle)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            bundle = open_bundle(path)
+        except BundleError:
+            return REFUSED, None
+        try:
+            check_graphs(bundle)
+        except BundleError:
+            bundle.close()
+            return REFUSED, None
+    return (WARNED if caught else LOADED), bundle
+
+
 def outcome(path: Path, original: dict[str, bytes] | None, manifest: dict | None = None) -> str:
     """Open and verify the bundle at `path`: REFUSED, LOADED or WARNED; AssertionError if a load lies.
 
     A load must give back the original payloads (unless None: a graph was replaced on purpose), and the
     original manifest when one is given.
     """
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            with open_bundle(path) as bundle:
-                check_graphs(bundle)
-                if manifest is not None and bundle.manifest != manifest:
-                    raise AssertionError("bundle loaded with its manifest altered")
-                if original is not None and _payloads(bundle) != original:
-                    raise AssertionError("bundle loaded with a payload altered")
-        except BundleError:
-            return REFUSED
-    return WARNED if caught else LOADED
+    status, bundle = verify_mutated(path)
+    if bundle is not None:
+        with bundle:
+            if manifest is not None and bundle.manifest != manifest:
+                raise AssertionError("bundle loaded with its manifest altered")
+            if original is not None and payloads_of(bundle) != original:
+                raise AssertionError("bundle loaded with a payload altered")
+    return status
 
 
-def _payloads(bundle: Bundle) -> dict[str, bytes]:
+def payloads_of(bundle: Bundle) -> dict[str, bytes]:
+    """Every payload of an open bundle by name, as raw bytes."""
     return {
         n: bundle.blob(n) if bundle.payload(n).kind == s.KIND_BLOB else bundle.array(n).tobytes()
         for n in bundle.names()
@@ -205,7 +218,7 @@ def _payloads(bundle: Bundle) -> dict[str, bytes]:
 def payload_bytes(path: Path) -> dict[str, bytes]:
     """Every payload of a valid bundle by name, as raw bytes."""
     with open_bundle(path) as bundle:
-        return _payloads(bundle)
+        return payloads_of(bundle)
 
 
 def mutation(data: bytes, rng: np.random.Generator) -> Mutation:
