@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 import onnxruntime as ort
 
 from toloc_edge import bundle_schema as s
@@ -11,6 +14,7 @@ from toloc_edge.errors import BundleError
 # Expected I/O per graph: name -> (onnxruntime type, dims); an int dim is fixed, a str names a manifest dim,
 # "B" is the batch axis, which must be dynamic.
 Signature = dict[str, tuple[str, tuple[int | str, ...]]]
+Arg = tuple[str, str, list]
 
 
 def expected_signatures(bundle: Bundle) -> dict[str, tuple[Signature, Signature]]:
@@ -37,22 +41,35 @@ def open_session(model: bytes, name: str, threads: int = 1) -> ort.InferenceSess
     options.inter_op_num_threads = 1
     options.log_severity_level = 3
     try:
-        return ort.InferenceSession(model, sess_options=options, providers=["CPUExecutionProvider"])
+        # onnxruntime prints its provider-fallback notice on stdout, which must stay clean for --json output.
+        with contextlib.redirect_stdout(io.StringIO()):
+            return ort.InferenceSession(model, sess_options=options, providers=["CPUExecutionProvider"])
     except Exception as exc:
         first = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
         raise BundleError(f"bundle graph {name!r} does not load in onnxruntime: {first}") from None
 
 
-def _check_args(name: str, role: str, args: list, expected: Signature, bound: dict[str, int]) -> None:
-    got = {a.name: a for a in args}
-    if set(got) != set(expected):
+def _read_args(session: ort.InferenceSession, name: str) -> tuple[list[Arg], list[Arg]]:
+    """(inputs, outputs) as plain (name, type, shape) tuples; a corrupt graph may hold undecodable strings."""
+    try:
+        inputs = [(a.name, a.type, list(a.shape)) for a in session.get_inputs()]
+        outputs = [(a.name, a.type, list(a.shape)) for a in session.get_outputs()]
+    except Exception as exc:
+        raise BundleError(
+            f"bundle graph {name!r} has unreadable inputs or outputs ({type(exc).__name__})"
+        ) from None
+    return inputs, outputs
+
+
+def _check_args(name: str, role: str, args: list[Arg], expected: Signature, bound: dict[str, int]) -> None:
+    got = {arg[0]: arg for arg in args}
+    if len(got) != len(args) or set(got) != set(expected):
         raise BundleError(f"bundle graph {name!r} has {role}s {sorted(got)}, expected {sorted(expected)}")
     for arg_name, (dtype, dims) in expected.items():
-        arg = got[arg_name]
-        shape = list(arg.shape)
-        if arg.type != dtype or len(shape) != len(dims):
+        _, arg_type, shape = got[arg_name]
+        if arg_type != dtype or len(shape) != len(dims):
             raise BundleError(
-                f"bundle graph {name!r} {role} {arg_name!r} is {arg.type} rank {len(shape)}, "
+                f"bundle graph {name!r} {role} {arg_name!r} is {arg_type} rank {len(shape)}, "
                 f"expected {dtype} rank {len(dims)}"
             )
         for axis, (have, want) in enumerate(zip(shape, dims, strict=True)):
@@ -74,6 +91,6 @@ def check_graphs(bundle: Bundle) -> None:
     """Open both graphs in onnxruntime and check their input/output names, ranks, dtypes and dims."""
     bound: dict[str, int] = {}
     for name, (inputs, outputs) in expected_signatures(bundle).items():
-        session = open_session(bundle.blob(name), name)
-        _check_args(name, "input", session.get_inputs(), inputs, bound)
-        _check_args(name, "output", session.get_outputs(), outputs, bound)
+        graph_inputs, graph_outputs = _read_args(open_session(bundle.blob(name), name), name)
+        _check_args(name, "input", graph_inputs, inputs, bound)
+        _check_args(name, "output", graph_outputs, outputs, bound)

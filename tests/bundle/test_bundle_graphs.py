@@ -47,3 +47,9 @@ def test_text_graph_with_a_frozen_batch_axis_is_refused(tmp_path: Path) -> None:
 def test_bytes_that_are_no_graph_are_refused(tmp_path: Path) -> None:
     with pytest.raises(BundleError, match="does not load in onnxruntime"):
         _check(tmp_path, toa_onnx=b"\x08\x07 not a protobuf")
+
+
+def test_graph_with_undecodable_names_is_refused_not_crashed(tmp_path: Path) -> None:
+    graph = text_graph(80, 16, 8, 6).replace(b"token_ids", b"\xff\xfeken_ids")
+    with pytest.raises(BundleError, match="graph 'text.onnx'"):
+        _check(tmp_path, text_onnx=graph)
