@@ -85,6 +85,7 @@ def bench_threads(bundle: Path, texts: list[str], threads: int) -> dict[str, Any
     t0 = time.perf_counter()
     localizer.localize(texts[0])
     first_ms = (time.perf_counter() - t0) * 1e3
+    localizer.warm_up()
     for text in texts[:WARMUP_QUERIES]:
         localizer.localize(text)
     stage_ms: dict[str, list[float]] = {s: [] for s in STAGES}

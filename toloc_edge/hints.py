@@ -152,8 +152,13 @@ class HintReader:
         return tuple(ordered)
 
 
+_ASCII_CONTROLS = {c: " " for c in [*range(32), 127] if chr(c) not in "\n\r"}
+
+
 def _normalize(text: str) -> str:
     """NFKC, control characters to spaces, casefold: so any letter case or odd spacing reads the same."""
+    if text.isascii():
+        return text.translate(_ASCII_CONTROLS).casefold()
     text = unicodedata.normalize("NFKC", text)
     text = "".join(" " if _is_control(ch) else ch for ch in text)
     return text.casefold()

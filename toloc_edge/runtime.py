@@ -20,6 +20,7 @@ from toloc_edge.errors import BundleError
 from toloc_edge.hints import HintReader, Hints
 from toloc_edge.retrieval import top_k, widen_descriptors
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession
+from toloc_edge.tile_geo import TileGeo
 from toloc_edge.tokenize import HintTokenizer
 
 STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
@@ -69,6 +70,7 @@ class Localizer:
         self.d_o = widen_descriptors(bundle.array(schema.D_O))
         self.centres_xy_m = np.asarray(bundle.array(schema.TILE_CENTRES), dtype=np.float64)
         self.frame = bundle.frame
+        self.geo = TileGeo(self.frame, self.centres_xy_m)
         self._tile_ids = np.arange(self.d_o.shape[0])
         self.text_session = LazySession(lambda: bundle.blob(schema.TEXT_GRAPH), threads, schema.TEXT_GRAPH)
         self.toa_session = LazySession(lambda: bundle.blob(schema.TOA_GRAPH), threads, schema.TOA_GRAPH)
@@ -85,9 +87,10 @@ class Localizer:
         self.centres_xy_m = self.centres_xy_m[self._tile_ids]
 
     def warm_up(self) -> None:
-        """Create both sessions now (otherwise the first query pays for it)."""
+        """Create both sessions and the per-tile geo terms now (otherwise the first query pays for them)."""
         self.text_session.get()
         self.toa_session.get()
+        self.geo.precompute()
 
     def encode(self, token_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Text graph on token ids [B, 5, L] -> (d_T [B, D], hint_tokens [B, 5, H]), float32."""
@@ -115,7 +118,7 @@ class Localizer:
         offset = self.offsets(d_t, hint_tokens, idx[:, 0])[0]
         clock.lap("toa")
         xy = self.centres_xy_m[idx[0, 0]] + offset
-        lat, lon = self.frame.to_latlon(xy)
+        lat, lon = self.geo.latlon(int(self._tile_ids[idx[0, 0]]), offset)
         clock.lap(None)
         candidates = tuple(
             Candidate(

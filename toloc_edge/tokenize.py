@@ -10,6 +10,8 @@ from tokenizers import Tokenizer
 
 from toloc_edge.errors import BundleError
 
+_SEQUENTIAL_MAX = 16
+
 
 class HintTokenizer:
     """Encodes canonical hint sentences exactly as training did: fixed length L, the bundle's pad id."""
@@ -24,17 +26,22 @@ class HintTokenizer:
         # Open_clip's cleaning (whitespace, lower()) is what training applied before the BPE; canonical
         # sentences are ASCII, so for them the cleaning reduces to this.
         self._lowercase = bool(settings.get("lowercase", False))
-        self._tok.no_padding()
+        pad_token = self._tok.id_to_token(self.pad_id)
+        if pad_token is None:
+            raise BundleError(f"bundle tokenizer has no token for pad_id {self.pad_id}")
         self._tok.enable_truncation(self.context_length)
+        self._tok.enable_padding(length=self.context_length, pad_id=self.pad_id, pad_token=pad_token)
 
     def encode(self, hint_sets: Sequence[Sequence[str]]) -> np.ndarray:
         """B sets of 5 sentences -> int64 [B, 5, L], each row truncated to L and padded with pad_id."""
         flat = [" ".join(s.split()) for hints in hint_sets for s in hints]
         if self._lowercase:
             flat = [s.lower() for s in flat]
-        out = np.full((len(flat), self.context_length), self.pad_id, dtype=np.int64)
-        for row, enc in zip(out, self._tok.encode_batch(flat, add_special_tokens=True), strict=True):
-            ids = enc.ids
-            row[: len(ids)] = ids
+        # One query's five sentences encode faster one by one than through the parallel batch path.
+        if len(flat) > _SEQUENTIAL_MAX:
+            encodings = self._tok.encode_batch(flat)
+        else:
+            encodings = [self._tok.encode(s) for s in flat]
+        ids = np.array([e.ids for e in encodings], dtype=np.int64)
         per_set = len(hint_sets[0]) if hint_sets else 5
-        return out.reshape(len(hint_sets), per_set, self.context_length)
+        return ids.reshape(len(hint_sets), per_set, self.context_length)

@@ -88,6 +88,8 @@ def localize(
     from toloc_edge.runtime import Localizer, answer_record
 
     localizer = Localizer.open(resolve_bundle(bundle), threads=threads)
+    if text == "-":
+        localizer.warm_up()
     failed = 0
     for line_no, query in enumerate(_queries(text), start=1):
         try:

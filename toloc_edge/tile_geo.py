@@ -1,0 +1,47 @@
+"""Local x, y -> lat, lon near tile centres, by a first-order expansion around each centre.
+
+`LocalFrame.to_latlon` is exact but costs ~0.5 ms for one point (many small numpy steps); a query's position
+is its top-1 tile's centre plus an offset of at most ~25 m, where the expansion (1 m finite differences of the
+exact projection) stays within 0.2 mm of it. Per-tile terms are computed once: for every tile at warm-up when
+the bundle is small, else on a tile's first use (a dict write, safe under the GIL; a race computes twice).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from toloc_edge.geo import LocalFrame
+
+EAGER_MAX_TILES = 20_000
+
+
+class TileGeo:
+    """Per-tile (lat, lon) of the centre and its derivatives in degrees per metre east and north."""
+
+    def __init__(self, frame: LocalFrame, centres_xy_m: np.ndarray) -> None:
+        self._frame = frame
+        self._centres = centres_xy_m
+        self._terms: dict[int, np.ndarray] = {}
+
+    def _compute(self, tiles: np.ndarray) -> np.ndarray:
+        """[k, 3, 2]: centre (lat, lon), d/dx, d/dy for the given tiles."""
+        c = self._centres[tiles]
+        east, north = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+        pts = np.concatenate([c, c + east, c + north])
+        ll = self._frame.to_latlon(pts).reshape(3, len(tiles), 2)
+        return np.stack([ll[0], ll[1] - ll[0], ll[2] - ll[0]], axis=1)
+
+    def precompute(self) -> None:
+        """Compute every tile's terms now, if the bundle is small enough for that to be quick."""
+        if len(self._centres) <= EAGER_MAX_TILES and not self._terms:
+            tiles = np.arange(len(self._centres))
+            self._terms.update(zip(tiles.tolist(), self._compute(tiles), strict=True))
+
+    def latlon(self, tile: int, offset_m: np.ndarray) -> tuple[float, float]:
+        """(lat, lon) degrees of the tile's centre moved by offset_m (east, north)."""
+        terms = self._terms.get(tile)
+        if terms is None:
+            terms = self._compute(np.array([tile]))[0]
+            self._terms[tile] = terms
+        lat_lon = terms[0] + offset_m[0] * terms[1] + offset_m[1] * terms[2]
+        return float(lat_lon[0]), float(lat_lon[1])
