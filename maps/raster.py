@@ -10,10 +10,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import shapely
 from PIL import Image, ImageDraw
 
 from maps.osm_reader import Element, OsmMap, Polygon
-from maps.taxonomy import NODE_CLASSES, NODE_RADIUS_M
+from maps.taxonomy import AREA, NODE_CLASSES, NODE_RADIUS_M
 from toloc_edge.geo import RasterGrid
 
 PX_PER_M = 4.0
@@ -41,27 +42,29 @@ def _to_pil(grid: RasterGrid, xy: np.ndarray) -> list[tuple[float, float]]:
     return list(zip(u.tolist(), v.tolist(), strict=True))
 
 
-def _draw_polygon(canvas: Image.Image, grid: RasterGrid, polygon: Polygon, value: int) -> None:
-    """Fill a polygon, keeping what lies under its holes untouched."""
+def _fill_polygon(canvas: np.ndarray, grid: RasterGrid, polygon: Polygon, value: int) -> None:
+    """Set every pixel whose centre lies inside the polygon (holes excluded) to value; exact, unlike PIL's
+    polygon fill, which also paints the rounded outline."""
     if len(polygon.exterior) < 3:
         return
-    if not polygon.holes:
-        ImageDraw.Draw(canvas).polygon(_to_pil(grid, polygon.exterior), fill=value)
+    shape = shapely.Polygon(polygon.exterior, [h for h in polygon.holes if len(h) >= 3])
+    if not shape.is_valid:
+        shape = shapely.make_valid(shape)
+    x0, y0, x1, y1 = shape.bounds
+    (r0, c0), (r1, c1) = grid.xy_to_pixel(np.array([[x0, y1], [x1, y0]]))
+    r0, c0 = max(int(r0), 0), max(int(c0), 0)
+    r1, c1 = min(int(r1) + 1, grid.rows), min(int(c1) + 1, grid.cols)
+    if r1 <= r0 or c1 <= c0:
         return
-    mask = Image.new("1", canvas.size, 0)
-    draw = ImageDraw.Draw(mask)
-    draw.polygon(_to_pil(grid, polygon.exterior), fill=1)
-    for hole in polygon.holes:
-        if len(hole) >= 3:
-            draw.polygon(_to_pil(grid, hole), fill=0)
-    canvas.paste(value, mask=mask)
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    centres = grid.pixel_centre_xy(np.stack([rr, cc], axis=-1))
+    shapely.prepare(shape)
+    inside = shapely.contains_xy(shape, centres[..., 0], centres[..., 1])
+    canvas[r0:r1, c0:c1][inside] = value
 
 
 def _draw_element(canvas: Image.Image, grid: RasterGrid, element: Element) -> None:
-    if element.polygons:
-        for polygon in element.polygons:
-            _draw_polygon(canvas, grid, polygon, element.value)
-    elif element.line_xy is not None:
+    if element.line_xy is not None:
         width_px = max(1, int(round(element.width_m * grid.px_per_m)))
         ImageDraw.Draw(canvas).line(_to_pil(grid, element.line_xy), fill=element.value, width=width_px, joint="curve")
     elif element.point_xy is not None:
@@ -76,6 +79,11 @@ def rasterize(elements: list[Element], grid: RasterGrid) -> np.ndarray:
     for channel in range(3):
         order = {cls: i for i, cls in enumerate(DRAW_ORDER[channel])}
         mine = sorted((e for e in elements if e.channel == channel), key=lambda e: (order[e.cls], e.osm_id))
+        if channel == AREA:
+            for element in mine:
+                for polygon in element.polygons:
+                    _fill_polygon(raster[channel], grid, polygon, element.value)
+            continue
         canvas = Image.new("L", (grid.cols, grid.rows), 0)
         for element in mine:
             _draw_element(canvas, grid, element)
