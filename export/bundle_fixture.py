@@ -15,7 +15,7 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 from tokenizers import Tokenizer, models, normalizers, pre_tokenizers
 
-from export.bundle_writer import write_bundle
+from export.bundle_writer import quantize_features, write_bundle
 from maps.taxonomy import TAXONOMY_VERSION
 from maps.templates import TEMPLATES_VERSION, template_manifest
 
@@ -87,14 +87,6 @@ def toa_graph(dim: int, hidden: int, patches: int, channels: int, seed: int = 1)
     ]
     outputs = [helper.make_tensor_value_info("offset_m", TensorProto.FLOAT, ["batch", 2])]
     return _model(nodes, inputs, outputs, inits)
-
-
-def quantize_features(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-tile symmetric int8: q = round(x / scale), scale = max |x| / 127 (1 for an all-zero tile)."""
-    peak = np.abs(features).reshape(features.shape[0], -1).max(axis=1).astype(np.float32)
-    scale = np.where(peak > 0, peak / 127.0, 1.0).astype(np.float32)
-    q = np.clip(np.rint(features / scale[:, None, None]), -127, 127).astype(np.int8)
-    return q, scale
 
 
 def fixture_payloads(

@@ -17,6 +17,14 @@ from toloc_edge.bundle_validate import PayloadSpec, check_contents, check_fields
 from toloc_edge.errors import BundleError
 
 
+def quantize_features(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-tile symmetric int8: q = round(x / scale), scale = max |x| / 127 (1 for an all-zero tile)."""
+    peak = np.abs(features).reshape(features.shape[0], -1).max(axis=1).astype(np.float32)
+    scale = np.where(peak > 0, peak / 127.0, 1.0).astype(np.float32)
+    q = np.clip(np.rint(features / scale[:, None, None]), -127, 127).astype(np.int8)
+    return q, scale
+
+
 def _array_bytes(name: str, array: np.ndarray) -> tuple[str, bytes]:
     if not isinstance(array, np.ndarray) or array.dtype.str not in s.DTYPE_WHITELIST:
         kind = array.dtype.str if isinstance(array, np.ndarray) else type(array).__name__

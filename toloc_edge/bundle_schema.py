@@ -50,6 +50,7 @@ D_O = "d_O"
 F_O = "F_O"
 F_O_SCALE = "F_O_scale"
 TILE_CENTRES = "tile_centres_xy"
+TILE_IDS = "tile_ids"  # optional: each bundle tile's id in the dataset it was exported from
 
 REQUIRED_BLOBS = (TOKENIZER, TEXT_GRAPH, TOA_GRAPH)
 REQUIRED_ARRAYS = (D_O, F_O, TILE_CENTRES)
@@ -59,8 +60,9 @@ ARRAY_DTYPES = {
     F_O: frozenset({"|i1", "<f2", "<f4"}),
     F_O_SCALE: frozenset({"<f4"}),
     TILE_CENTRES: frozenset({"<f8"}),
+    TILE_IDS: frozenset({"<i8"}),
 }
-ARRAY_NDIM = {D_O: 2, F_O: 3, F_O_SCALE: 1, TILE_CENTRES: 2}
+ARRAY_NDIM = {D_O: 2, F_O: 3, F_O_SCALE: 1, TILE_CENTRES: 2, TILE_IDS: 1}
 
 # Manifest keys the writer fills itself; callers pass everything else in `manifest_fields`.
 WRITER_KEYS = ("format", "schema_version", "writer_version", "payloads")

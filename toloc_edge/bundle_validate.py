@@ -142,7 +142,7 @@ def check_contents(specs: dict[str, PayloadSpec]) -> None:
                 f"expected one of {sorted(dtypes)} with {s.ARRAY_NDIM[name]} dims"
             )
     num_tiles = specs[s.D_O].shape[0]
-    for name in (s.F_O, s.F_O_SCALE, s.TILE_CENTRES):
+    for name in (s.F_O, s.F_O_SCALE, s.TILE_CENTRES, s.TILE_IDS):
         if name in specs and specs[name].shape[0] != num_tiles:
             raise BundleError(
                 f"bundle array {name!r} has {specs[name].shape[0]} tiles but d_O has {num_tiles}"

@@ -7,7 +7,7 @@ import sys
 import typer
 
 from toloc_edge import __version__
-from toloc_edge.commands import maps_cmd, runtime_cmd
+from toloc_edge.commands import bundle_cmd, export_cmd, maps_cmd, runtime_cmd, train_cmd
 from toloc_edge.errors import UserError
 
 app = typer.Typer(
@@ -18,7 +18,11 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(maps_cmd.app, name="maps")
+app.add_typer(bundle_cmd.app, name="bundle")
+app.command("export")(export_cmd.export)
 runtime_cmd.register(app)
+app.command("train")(train_cmd.train)
+app.command("evaluate")(train_cmd.evaluate)
 
 
 def _version_callback(value: bool) -> None:

@@ -51,5 +51,5 @@ def test_bytes_that_are_no_graph_are_refused(tmp_path: Path) -> None:
 
 def test_graph_with_undecodable_names_is_refused_not_crashed(tmp_path: Path) -> None:
     graph = text_graph(80, 16, 8, 6).replace(b"token_ids", b"\xff\xfeken_ids")
-    with pytest.raises(BundleError, match="graph 'text.onnx'"):
+    with pytest.raises(BundleError, match=r"graph 'text\.onnx' has unreadable"):
         _check(tmp_path, text_onnx=graph)

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from export.bundle_fixture import fixture_payloads, quantize_features, write_fixture_bundle
-from export.bundle_writer import write_bundle
+from export.bundle_fixture import fixture_payloads, write_fixture_bundle
+from export.bundle_writer import quantize_features, write_bundle
 from toloc_edge import __version__
 from toloc_edge import bundle_schema as s
 from toloc_edge.bundle import open_bundle

@@ -1,0 +1,99 @@
+"""`toloc-edge export`: checkpoint + dataset -> one .tolb bundle (database encoded by torch, graphs checked).
+
+The database is encoded exactly as the torch evaluation does (export.evaluate.encode_database on TileInputs),
+so the bundle and the torch pipeline score the same d_O and F_O.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from export.bundle_writer import quantize_features, write_bundle
+from export.checkpoint import load_model
+from export.evaluate import encode_database
+from export.onnx_export import export_graphs
+from export.tokenizer import special_ids
+from export.train_data import TileInputs
+from maps.dataset import load_dataset
+from maps.taxonomy import TAXONOMY_VERSION
+from maps.templates import TEMPLATES_VERSION, template_manifest
+from toloc_edge import bundle_schema as s
+from toloc_edge.bundle import open_bundle
+from toloc_edge.bundle_summary import summarize
+
+FEATURE_STORAGE = ("none", "fp16", "int8")
+
+
+def database_tile_ids(dataset: Any, split: str) -> np.ndarray:
+    """Tile ids of the database: every tile ("all") or one split's."""
+    if split == "all":
+        return np.arange(len(dataset.tile_centres_xy), dtype=np.int64)
+    return np.asarray(dataset.tile_ids(split), dtype=np.int64)
+
+
+def feature_arrays(f_o: np.ndarray, quantize: str) -> dict[str, np.ndarray]:
+    """F_O as stored: float32 ("none"), float16, or per-tile symmetric int8 with its float32 scales."""
+    if quantize == "int8":
+        q, scale = quantize_features(f_o)
+        return {s.F_O: q, s.F_O_SCALE: scale}
+    return {s.F_O: f_o.astype(np.float16 if quantize == "fp16" else np.float32)}
+
+
+def _metrics(payload: dict[str, Any]) -> dict[str, float]:
+    history = payload.get("history") or [{}]
+    last = history[-1]
+    return {k: float(v) for k, v in last.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+
+
+def manifest_fields(
+    model: Any, tokenizer_json: str, dataset: Any, metrics: dict[str, float]
+) -> dict[str, Any]:
+    """Everything the writer does not fill: model, templates, geometry, geo-reference, metrics, tokenizer."""
+    _, pad_id, _ = special_ids(tokenizer_json)
+    frame = dataset.frame
+    return {
+        "backbone": model.cfg.name,
+        "model_config": model.cfg.to_dict(),
+        "taxonomy_version": TAXONOMY_VERSION,
+        "template_version": TEMPLATES_VERSION,
+        "templates": template_manifest(),
+        "tile_size_m": float(dataset.meta["tile_size_m"]),
+        "px_per_m": float(dataset.meta["px_per_m"]),
+        "geo": {
+            "origin_lat_deg": float(frame.origin_lat_deg),
+            "origin_lon_deg": float(frame.origin_lon_deg),
+            "projection": s.PROJECTION,
+        },
+        "metrics": metrics,
+        "tokenizer": {"context_length": model.cfg.context_length, "pad_id": pad_id},
+    }
+
+
+def build_bundle(
+    checkpoint: Path, data_dir: Path, out: Path, quantize: str = "none", split: str = "all", threads: int = 1
+) -> dict[str, Any]:
+    """Encode the database, export and check both graphs, write the bundle; returns parity and a summary."""
+    torch.set_num_threads(threads)
+    model, tokenizer, payload = load_model(checkpoint)
+    dataset = load_dataset(data_dir)
+    tile_ids = database_tile_ids(dataset, split)
+    centres = np.asarray(dataset.tile_centres_xy[tile_ids], dtype=np.float64)
+    database = encode_database(model, TileInputs(dataset, tile_ids, model.cfg), centres)
+    vocab, pad_id, eos_id = special_ids(tokenizer.json)
+    graphs, parity = export_graphs(model, vocab, pad_id, eos_id)
+    arrays = {
+        s.D_O: database.d_o.numpy().astype(np.float32),
+        s.TILE_CENTRES: centres,
+        s.TILE_IDS: tile_ids,
+        **feature_arrays(database.f_o.numpy(), quantize),
+    }
+    blobs = {s.TOKENIZER: tokenizer.json.encode("utf-8"), **graphs}
+    fields = manifest_fields(model, tokenizer.json, dataset, _metrics(payload))
+    write_bundle(out, fields, arrays, blobs)
+    with open_bundle(out) as bundle:
+        summary = summarize(bundle)
+    return {"parity_max_abs_diff": parity, "split": split, "quantize": quantize, "bundle": summary}

@@ -1,0 +1,144 @@
+"""Export the text and TOA graphs to ONNX (fp32, dynamic batch) and check each against torch before use.
+
+TorchScript exporter (dynamo=False) with the fused MHA fast path off, an example batch of 2 (a batch of 1 can
+freeze the batch axis), and every graph compared with torch at batch 1, 3 and 8 (max abs diff < 1e-4).
+"""
+
+from __future__ import annotations
+
+import io
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+import onnxruntime as ort
+import torch
+from torch import nn
+
+from export.model import TOLocModel
+from export.model.text import N_HINTS
+
+OPSET = 17
+EXAMPLE_BATCH = 2
+PARITY_BATCHES = (1, 3, 8)
+PARITY_TOLERANCE = 1e-4
+
+
+class ExportError(RuntimeError):
+    """A graph failed to export or disagrees with torch beyond the tolerance."""
+
+
+class _TextGraph(nn.Module):
+    def __init__(self, model: TOLocModel) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, token_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.model.encode_text(token_ids)
+
+
+class _ToaGraph(nn.Module):
+    def __init__(self, model: TOLocModel) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, d_t: torch.Tensor, hint_tokens: torch.Tensor, f_o: torch.Tensor) -> torch.Tensor:
+        return self.model.toa(d_t, hint_tokens, f_o)
+
+
+def example_token_ids(
+    rng: np.random.Generator, batch: int, length: int, vocab: int, pad_id: int, eos_id: int
+) -> torch.Tensor:
+    """Hint-shaped ids [B, 5, L]: 1..L-1 ordinary tokens, then [EOS], then padding."""
+    ids = np.full((batch, N_HINTS, length), pad_id, dtype=np.int64)
+    specials = {pad_id, eos_id}
+    ordinary = np.array([t for t in range(vocab) if t not in specials])
+    for row in ids.reshape(-1, length):
+        n = int(rng.integers(1, length))
+        row[:n] = rng.choice(ordinary, size=n)
+        row[n] = eos_id
+    return torch.from_numpy(ids)
+
+
+def example_toa_inputs(
+    model: TOLocModel, rng: np.random.Generator, token_ids: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(d_T, hint_tokens, F_O) for a batch: text from the model, F_O of random feature magnitude."""
+    with torch.no_grad():
+        d_t, hints = model.encode_text(token_ids)
+    cfg = model.cfg
+    shape = (token_ids.shape[0], cfg.f_o_grid * cfg.f_o_grid, cfg.map_token_dim)
+    return d_t, hints, torch.from_numpy(rng.standard_normal(shape).astype(np.float32))
+
+
+def _export(module: nn.Module, args: tuple, inputs: list[str], outputs: list[str]) -> bytes:
+    axes = {name: {0: "batch"} for name in [*inputs, *outputs]}
+    buffer = io.BytesIO()
+    previous = torch.backends.mha.get_fastpath_enabled()
+    torch.backends.mha.set_fastpath_enabled(False)
+    try:
+        with warnings.catch_warnings(), torch.no_grad():
+            warnings.simplefilter("ignore")
+            torch.onnx.export(
+                module, args, buffer, input_names=inputs, output_names=outputs, dynamic_axes=axes,
+                opset_version=OPSET, dynamo=False, do_constant_folding=True,
+            )  # fmt: skip
+    except Exception as exc:
+        raise ExportError(f"ONNX export of {type(module).__name__} failed: {exc}") from exc
+    finally:
+        torch.backends.mha.set_fastpath_enabled(previous)
+    return buffer.getvalue()
+
+
+def session(graph: bytes, threads: int = 1) -> ort.InferenceSession:
+    """A CPU onnxruntime session as the runtime opens it."""
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    return ort.InferenceSession(graph, sess_options=options, providers=["CPUExecutionProvider"])
+
+
+def _max_diff(got: Sequence[np.ndarray], want: Sequence[torch.Tensor]) -> float:
+    return max(float(np.abs(g - w.numpy()).max()) for g, w in zip(got, want, strict=True))
+
+
+def text_parity(model: TOLocModel, graph: bytes, token_ids: torch.Tensor) -> float:
+    """Max abs diff of (d_T, hint_tokens) between the text graph and torch on these ids."""
+    with torch.no_grad():
+        want = model.encode_text(token_ids)
+    got = session(graph).run(["d_T", "hint_tokens"], {"token_ids": token_ids.numpy()})
+    return _max_diff(got, want)
+
+
+def toa_parity(model: TOLocModel, graph: bytes, inputs: tuple[torch.Tensor, ...]) -> float:
+    """Max abs diff of offset_m between the TOA graph and torch on these inputs."""
+    with torch.no_grad():
+        want = model.toa(*inputs)
+    feeds = dict(zip(("d_T", "hint_tokens", "F_O"), (t.numpy() for t in inputs), strict=True))
+    got = session(graph).run(["offset_m"], feeds)
+    return _max_diff(got, [want])
+
+
+def export_graphs(
+    model: TOLocModel, vocab: int, pad_id: int, eos_id: int, seed: int = 0
+) -> tuple[dict[str, bytes], dict[str, dict[int, float]]]:
+    """Both graphs as ONNX bytes and their max abs diff vs torch per batch; ExportError past tolerance."""
+    if model.cfg.text_fusion != "hints":
+        raise ExportError("only text_fusion='hints' models export: the text graph takes [B, 5, L]")
+    model.eval()
+    rng = np.random.default_rng(seed)
+    length = model.cfg.context_length
+    ids = example_token_ids(rng, EXAMPLE_BATCH, length, vocab, pad_id, eos_id)
+    text = _export(_TextGraph(model), (ids,), ["token_ids"], ["d_T", "hint_tokens"])
+    toa_args = example_toa_inputs(model, rng, ids)
+    toa = _export(_ToaGraph(model), toa_args, ["d_T", "hint_tokens", "F_O"], ["offset_m"])
+    diffs: dict[str, dict[int, float]] = {"text.onnx": {}, "toa.onnx": {}}
+    for batch in PARITY_BATCHES:
+        ids = example_token_ids(rng, batch, length, vocab, pad_id, eos_id)
+        diffs["text.onnx"][batch] = text_parity(model, text, ids)
+        diffs["toa.onnx"][batch] = toa_parity(model, toa, example_toa_inputs(model, rng, ids))
+    for name, per_batch in diffs.items():
+        worst = max(per_batch.values())
+        if not worst < PARITY_TOLERANCE:
+            raise ExportError(f"{name} differs from torch by {worst:.2e} (tolerance {PARITY_TOLERANCE:.0e})")
+    return {"text.onnx": text, "toa.onnx": toa}, diffs

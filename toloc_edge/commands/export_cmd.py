@@ -1,0 +1,35 @@
+"""`toloc-edge export`: pack a trained checkpoint and a dataset's tiles into a .tolb bundle (build side)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from toloc_edge.commands.lazy import import_build_module
+from toloc_edge.errors import InputFileError, UsageError
+
+QUANTIZE_CHOICES = ("none", "fp16", "int8")
+
+
+def export(
+    checkpoint: Path = typer.Argument(..., help="Trained checkpoint (last.pt of `toloc-edge train`)."),
+    data: Path = typer.Option(..., "--data", help="Dataset folder (toloc-edge maps build)."),
+    out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
+    quantize: str = typer.Option("none", "--quantize", help="F_O storage: none (fp32) | fp16 | int8."),
+    split: str = typer.Option("all", "--split", help="Database tiles: all, or one split (train, val, test)."),
+    threads: int = typer.Option(1, "--threads", help="torch intra-op threads for encoding the map."),
+) -> None:
+    """Encode the database tiles with the torch map encoder, export and check both graphs, write a bundle."""
+    if quantize not in QUANTIZE_CHOICES:
+        raise UsageError(f"--quantize must be one of {', '.join(QUANTIZE_CHOICES)}")
+    if not checkpoint.is_file():
+        raise InputFileError(f"no checkpoint at {checkpoint}")
+    if not (data / "meta.json").is_file():
+        raise InputFileError(f"{data} is not a dataset folder (no meta.json)")
+    pipeline = import_build_module("export.export_bundle", "train")
+    if split != "all" and split not in pipeline.load_dataset(data).splits():
+        raise UsageError(f"dataset {data} has no split {split!r}")
+    report = pipeline.build_bundle(checkpoint, data, out, quantize=quantize, split=split, threads=threads)
+    typer.echo(json.dumps(report, indent=2, sort_keys=True))
