@@ -6,6 +6,7 @@ Localizer (its own sessions). The cold first answer is timed as a fresh `toloc-e
 
 from __future__ import annotations
 
+import os
 import platform
 import resource
 import statistics
@@ -39,6 +40,7 @@ def machine_info() -> dict[str, Any]:
     return {
         "cpu": cpu,
         "cores_available": available_cores(),
+        "load_average_1m_at_start": round(os.getloadavg()[0], 2),
         "python": platform.python_version(),
         "onnxruntime": onnxruntime.__version__,
         "numpy": np.__version__,

@@ -22,7 +22,7 @@ def order_top_k(scores: np.ndarray, k: int) -> np.ndarray:
     """Indices of the k best scores of each row, best first; ties go to the lower tile index."""
     n = scores.shape[-1]
     k = min(k, n)
-    part = np.argpartition(-scores, k - 1, axis=-1)[..., :k] if k < n else None
+    part = np.argpartition(scores, n - k, axis=-1)[..., n - k :] if k < n else None
     out = np.empty((scores.shape[0], k), dtype=np.int64)
     for row in range(scores.shape[0]):
         if part is None:

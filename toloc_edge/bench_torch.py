@@ -1,0 +1,111 @@
+"""`bench --vs-torch CKPT`: the same queries through torch eager, stage by stage, in this process.
+
+Needs the [train] extra; imported only by that flag. Both sides read the same hints (the runtime's reader),
+retrieve over the same bundle d_O and run TOA on the same F_O, so the per-stage ratio is graph against graph.
+Each side is measured at every requested thread count; the ratio is taken between each side's best setting.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from toloc_edge.bench import WARMUP_QUERIES, bench_threads, percentiles_ms
+from toloc_edge.commands.lazy import import_build_module
+from toloc_edge.runtime import Localizer
+
+TORCH_STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
+
+
+def _torch_one(
+    torch: Any, model: Any, tokenizer: Any, loc: Localizer, d_o: Any, text: str
+) -> dict[str, float]:
+    """One query through torch eager; wall ms per stage."""
+    t0 = time.perf_counter_ns()
+    hints = loc.reader.read(text)
+    t1 = time.perf_counter_ns()
+    ids = torch.from_numpy(tokenizer.encode([hints.sentences]))
+    t2 = time.perf_counter_ns()
+    d_t, hint_tokens = model.encode_text(ids)
+    t3 = time.perf_counter_ns()
+    top = torch.topk(d_t @ d_o.T, k=min(5, d_o.shape[0]), dim=1).indices
+    t4 = time.perf_counter_ns()
+    f_o = torch.from_numpy(loc.bundle.features_f32(top[:, 0].numpy()))
+    model.toa(d_t, hint_tokens, f_o)
+    t5 = time.perf_counter_ns()
+    stamps = (t0, t1, t2, t3, t4, t5)
+    laps = {s: (stamps[i + 1] - stamps[i]) / 1e6 for i, s in enumerate(TORCH_STAGES[:-1])}
+    laps["total"] = (t5 - t0) / 1e6
+    return laps
+
+
+def torch_threads(checkpoint: Path, bundle: Path, texts: list[str], threads: int) -> dict[str, Any]:
+    """Warm per-stage latency of torch eager at one intra-op thread count."""
+    torch = import_build_module("torch", "train")
+    load_model = import_build_module("export.checkpoint", "train").load_model
+    torch.set_num_threads(threads)
+    model, tokenizer, _ = load_model(checkpoint)
+    model.eval()
+    loc = Localizer.open(bundle)
+    d_o = torch.from_numpy(np.ascontiguousarray(loc.d_o))
+    stage_ms: dict[str, list[float]] = {s: [] for s in TORCH_STAGES}
+    with torch.inference_mode():
+        for text in texts[:WARMUP_QUERIES]:
+            _torch_one(torch, model, tokenizer, loc, d_o, text)
+        t0 = time.perf_counter()
+        for text in texts:
+            for stage, ms in _torch_one(torch, model, tokenizer, loc, d_o, text).items():
+                stage_ms[stage].append(ms)
+        wall_s = time.perf_counter() - t0
+    return {
+        "threads": threads,
+        "warm_ms": {s: percentiles_ms(v) for s, v in stage_ms.items()},
+        "queries_per_s": round(len(texts) / wall_s, 1),
+        "torch": torch.__version__,
+    }
+
+
+def _best(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    return min(runs, key=lambda r: r["warm_ms"]["total"]["p50"])
+
+
+def parity(checkpoint: Path, bundle: Path, texts: list[str]) -> dict[str, Any]:
+    """Max |d_T| difference and top-1 tile agreement between torch eager and the shipped graphs."""
+    torch = import_build_module("torch", "train")
+    model, tokenizer, _ = import_build_module("export.checkpoint", "train").load_model(checkpoint)
+    model.eval()
+    loc = Localizer.open(bundle)
+    sentences = [loc.reader.read(t).sentences for t in texts]
+    with torch.inference_mode():
+        d_t_torch = model.encode_text(torch.from_numpy(tokenizer.encode(sentences)))[0].numpy()
+    d_t_ort, _ = loc.encode(loc.tokenizer.encode(sentences))
+    same_top = (d_t_torch @ loc.d_o.T).argmax(1) == (d_t_ort @ loc.d_o.T).argmax(1)
+    return {
+        "max_abs_diff_d_T": float(np.abs(d_t_torch - d_t_ort).max()),
+        "top1_agreement": float(same_top.mean()),
+    }
+
+
+def torch_comparison(bundle: Path, checkpoint: Path, texts: list[str], threads: list[int]) -> dict[str, Any]:
+    """Runtime and torch eager at each thread count, and the per-stage p50 ratio of the best of each."""
+    ort_runs = [bench_threads(bundle, texts, t) for t in threads]
+    torch_runs = [torch_threads(checkpoint, bundle, texts, t) for t in threads]
+    best_ort, best_torch = _best(ort_runs), _best(torch_runs)
+    ratios = {
+        s: round(best_torch["warm_ms"][s]["p50"] / max(best_ort["warm_ms"][s]["p50"], 1e-6), 2)
+        for s in TORCH_STAGES
+    }
+    return {
+        "checkpoint": str(checkpoint),
+        "runtime_runs": ort_runs,
+        "torch_runs": torch_runs,
+        "best_runtime_threads": best_ort["threads"],
+        "best_torch_threads": best_torch["threads"],
+        "torch_over_runtime_p50": ratios,
+        "parity": parity(checkpoint, bundle, texts[:64]),
+        "note": "torch eager at batch 1 with 2 threads was seen to fall into a ~100x slower mode on these "
+        "2-core machines; compare p95 as well as p50",
+    }
