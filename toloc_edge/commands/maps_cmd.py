@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import typing
 from pathlib import Path
 
 import typer
@@ -11,6 +12,26 @@ import typer
 from toloc_edge.commands.lazy import import_build_module
 
 app = typer.Typer(help="Build datasets from OpenStreetMap extracts and look at their tiles.", no_args_is_help=True)
+
+
+class _LazyBar:
+    """A progress bar on stderr that appears only once there is progress to show (so errors stay one line)."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+        self.bar: typing.Any = None
+        self.done = 0
+
+    def update(self, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = typer.progressbar(length=total, label=self.label, file=sys.stderr)
+            self.bar.__enter__()
+        self.bar.update(done - self.done)
+        self.done = done
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
 
 
 @app.command()
@@ -32,15 +53,11 @@ def build(
     if not 0.0 < val_share < 1.0:
         raise UsageError("--val-share must lie in (0, 1)")
     options = build_mod.BuildOptions(layout=layout, stride_m=stride_m, seed=seed, split=split, val_share=val_share)
-    with typer.progressbar(length=1, label="queries", file=sys.stderr) as bar:
-        last = [0]
-
-        def progress(done: int, total: int) -> None:
-            bar.length = total
-            bar.update(done - last[0])
-            last[0] = done
-
-        stats = build_mod.build_dataset(osm_file, out, options, progress)
+    bar = _LazyBar("queries")
+    try:
+        stats = build_mod.build_dataset(osm_file, out, options, bar.update)
+    finally:
+        bar.close()
     summary = {k: stats[k] for k in ("queries", "tiles", "trajectory_km", "classes_in_sentences",
                                      "none_sentence_share", "seconds_total")}  # fmt: skip
     typer.echo(json.dumps(summary, sort_keys=True))

@@ -1,0 +1,92 @@
+"""Datasets built from a real crop: determinism for a seed, disjoint split regions, queries inside tiles."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from maps.build import BuildOptions, build_dataset
+from maps.dataset import load_dataset
+from maps.directions import DIRECTIONS
+from tests.maps.conftest import CROP
+
+STATS_TIMING_KEYS = ("seconds_rasterize", "seconds_total")
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(root.iterdir()) if p.name != "stats.json"}
+
+
+def _stats_without_timing(root: Path) -> dict:
+    stats = json.loads((root / "stats.json").read_text())
+    return {k: v for k, v in stats.items() if k not in STATS_TIMING_KEYS}
+
+
+def test_same_seed_gives_byte_identical_files(crop_dataset_dir: Path, tmp_path: Path) -> None:
+    again = tmp_path / "again"
+    build_dataset(CROP, again, BuildOptions(stride_m=10.0, seed=0))
+    assert _files(again) == _files(crop_dataset_dir)
+    assert _stats_without_timing(again) == _stats_without_timing(crop_dataset_dir)
+
+
+def test_another_seed_moves_the_queries(crop_dataset_dir: Path, tmp_path: Path) -> None:
+    other = tmp_path / "other"
+    build_dataset(CROP, other, BuildOptions(stride_m=10.0, seed=1))
+    a = load_dataset(crop_dataset_dir).queries("train")
+    b = load_dataset(other).queries("train")
+    assert [q.tile_id for q in a] == [q.tile_id for q in b]
+    assert any(qa.position_xy != qb.position_xy for qa, qb in zip(a, b, strict=True))
+
+
+def test_train_and_val_tiles_share_no_raster_pixel(crop_dataset_dir: Path) -> None:
+    ds = load_dataset(crop_dataset_dir)
+    size = ds.tile_size_px
+    train_rows = [ds.grid.window(tuple(ds.tile_centres_xy[i]), size)[0] for i in ds.tile_ids("train")]
+    val_rows = [ds.grid.window(tuple(ds.tile_centres_xy[i]), size)[0] for i in ds.tile_ids("val")]
+    assert len(train_rows) > 0 and len(val_rows) > 0
+    assert max(train_rows) + size <= min(val_rows)
+
+
+def test_every_query_lies_in_its_tiles_central_square_with_five_ordered_hints(crop_dataset_dir: Path) -> None:
+    ds = load_dataset(crop_dataset_dir)
+    for split in ("train", "val"):
+        for q in ds.queries(split):
+            offset = np.subtract(q.position_xy, q.tile_centre_xy)
+            assert np.abs(offset).max() <= 12.5
+            assert np.allclose(ds.tile_centres_xy[q.tile_id], q.tile_centre_xy)
+            assert len(q.hints) == 5
+            assert q.hints[0].startswith("The pose is on top of ")
+            for hint, direction in zip(q.hints[1:], DIRECTIONS[1:], strict=True):
+                assert hint.startswith(f"The pose is {direction} of ")
+
+
+def test_tile_crop_is_the_raster_window_and_pads_at_the_edge(crop_dataset_dir: Path) -> None:
+    ds = load_dataset(crop_dataset_dir)
+    tile = ds.crop_tile(0)
+    assert tile.shape == (3, 200, 200) and tile.dtype == np.uint8
+    row0, col0 = ds.grid.window(tuple(ds.tile_centres_xy[0]), 200)
+    if row0 >= 0 and col0 >= 0 and row0 + 200 <= ds.grid.rows and col0 + 200 <= ds.grid.cols:
+        assert np.array_equal(tile, ds.raster[:, row0 : row0 + 200, col0 : col0 + 200])
+    corner = ds.crop_at((ds.grid.x_min_m, ds.grid.y_max_m))
+    assert not corner[:, :100, :].any() and not corner[:, :, :100].any()
+
+
+def test_stats_count_queries_classes_and_none_share(crop_dataset_dir: Path) -> None:
+    stats = json.loads((crop_dataset_dir / "stats.json").read_text())
+    ds = load_dataset(crop_dataset_dir)
+    assert stats["queries"] == {s: len(ds.queries(s)) for s in ("train", "val")}
+    assert stats["classes_in_sentences"] == len(stats["sentence_class_counts"]) >= 20
+    assert 0.0 <= stats["none_sentence_share"] < 0.5
+    assert stats["trajectory_km"] > 1.0
+
+
+def test_grid_layout_covers_the_map_at_its_stride(tmp_path: Path) -> None:
+    out = tmp_path / "grid"
+    build_dataset(CROP, out, BuildOptions(layout="grid", stride_m=50.0, split="whole"))
+    ds = load_dataset(out)
+    centres = ds.tile_centres_xy
+    assert len(ds.queries("test")) == len(centres)
+    steps = np.diff(np.unique(np.round(centres[:, 0], 2)))
+    assert np.allclose(steps, 50.0, atol=0.25)
