@@ -1,0 +1,124 @@
+"""ONNX graphs, bundle tokenizer and runtime pipeline agree with torch (tiny seeded model, real map crop)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from export.checkpoint import build_model, load_model, save_checkpoint
+from export.configs import TINY
+from export.evaluate import encode_database
+from export.export_bundle import build_bundle
+from export.metrics import top_k_indices
+from export.onnx_export import PARITY_TOLERANCE, ExportError, export_graphs, text_parity, toa_parity
+from export.tokenizer import special_ids, train_wordlevel
+from export.train_data import TileInputs
+from maps.build import BuildOptions, build_dataset
+from maps.dataset import load_dataset
+from maps.taxonomy import ALL_CLASSES
+from toloc_edge.bundle import open_bundle
+from toloc_edge.bundle_graphs import check_graphs
+from toloc_edge.runtime import Localizer
+from toloc_edge.tokenize import HintTokenizer as RuntimeTokenizer
+
+CROP = Path(__file__).resolve().parents[1] / "data" / "helsinki_crop.osm.pbf"
+SMALL = TINY.with_overrides(
+    text_width=32, text_layers=1, hint_dim=32, vision_width=32, vision_layers=1, embed_dim=32,
+    toa_width=16, map_token_dim=16,
+)  # fmt: skip
+POSITION_TOLERANCE_M = 0.01
+# Rankings closer than this are float noise (ORT and torch sum in different orders); they are not compared.
+SCORE_GAP = 1e-5
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("parity")
+    build_dataset(CROP, root / "ds", BuildOptions(stride_m=25.0, seed=0))
+    dataset = load_dataset(root / "ds")
+    corpus = [h for q in dataset.queries("train") for h in q.hints]
+    tokenizer_json = train_wordlevel(corpus, SMALL.context_length, list(ALL_CLASSES))
+    torch.manual_seed(0)
+    model = build_model(SMALL, tokenizer_json)
+    state = {"epoch_done": 0, "history": [], "train_seconds": 0.0}
+    save_checkpoint(root / "tiny.pt", model, tokenizer_json, state)
+    report = build_bundle(root / "tiny.pt", root / "ds", root / "tiny.tolb", quantize="none", split="val")
+    model, tokenizer, _ = load_model(root / "tiny.pt")
+    queries = dataset.queries("val")
+    return {"dataset": dataset, "model": model, "tokenizer": tokenizer, "bundle_path": root / "tiny.tolb",
+            "report": report, "hints": [q.hints for q in queries]}  # fmt: skip
+
+
+def test_export_checked_both_graphs_within_tolerance(setup: dict) -> None:
+    parity = setup["report"]["parity_max_abs_diff"]
+    assert set(parity["text.onnx"]) == {1, 3, 8} == set(parity["toa.onnx"])
+    assert max(max(p.values()) for p in parity.values()) < PARITY_TOLERANCE
+
+
+@pytest.mark.parametrize("batch", [1, 3, 8])
+def test_text_graph_matches_torch_on_real_hints(setup: dict, batch: int) -> None:
+    with open_bundle(setup["bundle_path"]) as bundle:
+        graph = bundle.blob("text.onnx")
+    ids = torch.from_numpy(setup["tokenizer"].encode(setup["hints"][:batch]))
+    assert text_parity(setup["model"], graph, ids) <= PARITY_TOLERANCE
+
+
+@pytest.mark.parametrize("batch", [1, 3, 8])
+def test_toa_graph_matches_torch_on_real_map_features(setup: dict, batch: int) -> None:
+    model = setup["model"]
+    with open_bundle(setup["bundle_path"]) as bundle:
+        graph = bundle.blob("toa.onnx")
+        f_o = torch.from_numpy(bundle.features_f32(np.arange(batch) * 7))
+    with torch.no_grad():
+        d_t, hints = model.encode_text(torch.from_numpy(setup["tokenizer"].encode(setup["hints"][-batch:])))
+    assert toa_parity(model, graph, (d_t, hints, f_o)) <= PARITY_TOLERANCE
+
+
+def test_bundle_graphs_have_the_interface_signatures(setup: dict) -> None:
+    with open_bundle(setup["bundle_path"]) as bundle:
+        check_graphs(bundle)
+
+
+def test_bundle_tokenizer_gives_the_training_ids(setup: dict) -> None:
+    odd = ["The pose is  NORTH of building,   tree and bench.", "The pose is on top of " + "road " * 30 + "."]
+    sets = [*setup["hints"], [*odd, "The pose is south of zeppelin.", "", "The pose is east of None."]]
+    with open_bundle(setup["bundle_path"]) as bundle:
+        tokenizer_json = bundle.blob("tokenizer.json").decode("utf-8")
+        runtime = RuntimeTokenizer(tokenizer_json, bundle.manifest["tokenizer"])
+    np.testing.assert_array_equal(runtime.encode(sets), setup["tokenizer"].encode(sets))
+
+
+def _torch_pipeline(setup: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    model, dataset = setup["model"], setup["dataset"]
+    tile_ids = dataset.tile_ids("val")
+    centres = dataset.tile_centres_xy[tile_ids]
+    database = encode_database(model, TileInputs(dataset, tile_ids, model.cfg), centres)
+    with torch.no_grad():
+        d_t, hints = model.encode_text(torch.from_numpy(setup["tokenizer"].encode(setup["hints"])))
+        scores = (d_t @ database.d_o.T).numpy()
+        top = top_k_indices(scores, 5)
+        offset = model.toa(d_t, hints, database.f_o[torch.from_numpy(top[:, 0])]).double().numpy()
+    return top, centres[top[:, 0]] + offset, scores
+
+
+def test_runtime_pipeline_gives_torch_top5_and_positions(setup: dict) -> None:
+    top, xy, scores = _torch_pipeline(setup)
+    with open_bundle(setup["bundle_path"]) as bundle:
+        localizer = Localizer(bundle, threads=1)
+        got_top, _, got_xy = localizer.predict_batch(setup["hints"], 5)
+    ranked = -np.sort(-scores, axis=1)[:, :6]
+    separated = np.all(-np.diff(ranked, axis=1) > SCORE_GAP, axis=1)
+    assert separated.mean() >= 0.8, "too many near-ties to compare rankings"
+    np.testing.assert_array_equal(got_top[separated], top[separated])
+    assert np.abs(got_xy - xy)[got_top[:, 0] == top[:, 0]].max() < POSITION_TOLERANCE_M
+
+
+def test_paragraph_models_are_refused_by_the_exporter() -> None:
+    tokenizer_json = train_wordlevel(["The pose is north of tree."], 16, list(ALL_CLASSES))
+    model = build_model(SMALL.with_overrides(text_fusion="paragraph"), tokenizer_json)
+    with pytest.raises(ExportError, match="hints"):
+        export_graphs(model, *special_ids(tokenizer_json))
