@@ -6,6 +6,7 @@ so the bundle and the torch pipeline score the same d_O and F_O.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -14,8 +15,9 @@ import torch
 
 from export.bundle_writer import quantize_features, write_bundle
 from export.checkpoint import load_model
-from export.evaluate import encode_database
+from export.evaluate import Database, encode_database
 from export.onnx_export import export_graphs
+from export.onnx_quantize import quantize_graph
 from export.tokenizer import special_ids
 from export.train_data import TileInputs
 from maps.dataset import load_dataset
@@ -73,27 +75,61 @@ def manifest_fields(
     }
 
 
-def build_bundle(
-    checkpoint: Path, data_dir: Path, out: Path, quantize: str = "none", split: str = "all", threads: int = 1
-) -> dict[str, Any]:
-    """Encode the database, export and check both graphs, write the bundle; returns parity and a summary."""
+@dataclass
+class Encoded:
+    """A checkpoint's model and tokenizer, one database encoded by torch: what all bundle variants share."""
+
+    model: Any
+    tokenizer: Any
+    dataset: Any
+    tile_ids: np.ndarray
+    database: Database
+    metrics: dict[str, float]
+
+
+def encode(checkpoint: Path, data_dir: Path, split: str = "all", threads: int = 1) -> Encoded:
+    """Load the checkpoint and dataset, and encode the database tiles with the torch map encoder."""
     torch.set_num_threads(threads)
     model, tokenizer, payload = load_model(checkpoint)
     dataset = load_dataset(data_dir)
     tile_ids = database_tile_ids(dataset, split)
     centres = np.asarray(dataset.tile_centres_xy[tile_ids], dtype=np.float64)
     database = encode_database(model, TileInputs(dataset, tile_ids, model.cfg), centres)
-    vocab, pad_id, eos_id = special_ids(tokenizer.json)
-    graphs, parity = export_graphs(model, vocab, pad_id, eos_id)
+    return Encoded(model, tokenizer, dataset, tile_ids, database, _metrics(payload))
+
+
+def write(
+    encoded: Encoded, out: Path, quantize: str = "none", quantize_graphs: bool = False
+) -> dict[str, Any]:
+    """Export and check both graphs (int8-quantize them if asked), write the bundle; parity and a summary."""
+    vocab, pad_id, eos_id = special_ids(encoded.tokenizer.json)
+    graphs, parity = export_graphs(encoded.model, vocab, pad_id, eos_id)
+    if quantize_graphs:
+        graphs = {name: quantize_graph(graph) for name, graph in graphs.items()}
     arrays = {
-        s.D_O: database.d_o.numpy().astype(np.float32),
-        s.TILE_CENTRES: centres,
-        s.TILE_IDS: tile_ids,
-        **feature_arrays(database.f_o.numpy(), quantize),
+        s.D_O: encoded.database.d_o.numpy().astype(np.float32),
+        s.TILE_CENTRES: encoded.database.centres_xy,
+        s.TILE_IDS: encoded.tile_ids,
+        **feature_arrays(encoded.database.f_o.numpy(), quantize),
     }
-    blobs = {s.TOKENIZER: tokenizer.json.encode("utf-8"), **graphs}
-    fields = manifest_fields(model, tokenizer.json, dataset, _metrics(payload))
+    blobs = {s.TOKENIZER: encoded.tokenizer.json.encode("utf-8"), **graphs}
+    fields = manifest_fields(encoded.model, encoded.tokenizer.json, encoded.dataset, encoded.metrics)
+    fields["export"] = {
+        "features": quantize,
+        "graphs": "int8-dynamic-matmul" if quantize_graphs else "fp32",
+        "fp32_parity_max_abs_diff": {name: max(per.values()) for name, per in parity.items()},
+    }
     write_bundle(out, fields, arrays, blobs)
     with open_bundle(out) as bundle:
         summary = summarize(bundle)
-    return {"parity_max_abs_diff": parity, "split": split, "quantize": quantize, "bundle": summary}
+    return {"parity_max_abs_diff": parity, "quantize": quantize, "quantize_graphs": quantize_graphs,
+            "bundle": summary}  # fmt: skip
+
+
+def build_bundle(
+    checkpoint: Path, data_dir: Path, out: Path, quantize: str = "none", split: str = "all", threads: int = 1,
+    quantize_graphs: bool = False,
+) -> dict[str, Any]:  # fmt: skip
+    """Encode the database, export and check both graphs, write the bundle; returns parity and a summary."""
+    report = write(encode(checkpoint, data_dir, split, threads), out, quantize, quantize_graphs)
+    return {**report, "split": split}

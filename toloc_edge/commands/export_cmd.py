@@ -19,6 +19,9 @@ def export(
     out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
     quantize: str = typer.Option("none", "--quantize", help="F_O storage: none (fp32) | fp16 | int8."),
     split: str = typer.Option("all", "--split", help="Database tiles: all, or one split (train, val, test)."),
+    quantize_graphs: bool = typer.Option(
+        False, "--quantize-graphs", help="Also int8-quantize the graphs' MatMul weights (dynamic)."
+    ),
     threads: int = typer.Option(1, "--threads", help="torch intra-op threads for encoding the map."),
 ) -> None:
     """Encode the database tiles with the torch map encoder, export and check both graphs, write a bundle."""
@@ -31,5 +34,13 @@ def export(
     pipeline = import_build_module("export.export_bundle", "train")
     if split != "all" and split not in pipeline.load_dataset(data).splits():
         raise UsageError(f"dataset {data} has no split {split!r}")
-    report = pipeline.build_bundle(checkpoint, data, out, quantize=quantize, split=split, threads=threads)
+    report = pipeline.build_bundle(
+        checkpoint,
+        data,
+        out,
+        quantize=quantize,
+        split=split,
+        threads=threads,
+        quantize_graphs=quantize_graphs,
+    )
     typer.echo(json.dumps(report, indent=2, sort_keys=True))
