@@ -74,3 +74,18 @@ def test_missing_query_file_is_a_usage_error(tmp_path: Path, bundle_path: Path) 
 
     with pytest.raises(InputFileError, match=r"queries_val\.jsonl"):
         evaluate_bundle(bundle_path, tmp_path, "val")
+
+
+REAL = Path(__file__).resolve().parents[1] / "data" / "runtime_tiny"
+
+
+def test_reader_reproduces_every_generated_hint_of_a_real_dataset_verbatim(localizer: Localizer) -> None:
+    hints, _ = read_queries(REAL, "val")
+    assert all(localizer.reader.read(" ".join(h)).sentences == tuple(h) for h in hints)
+
+
+def test_runtime_evaluation_of_the_real_export_covers_the_split(bundle_path: Path) -> None:
+    report = evaluate_bundle(bundle_path, REAL, "val", batch=16, threads=1)
+    assert report["queries"] == 48 and report["Z"] == report["bundle_tiles"] == 48
+    assert report["hints_rewritten_by_reader"] == 0
+    assert 0.0 <= report["metrics"]["R@10_eta25m"] <= 100.0
