@@ -68,8 +68,9 @@ def _class_counts(hints: list[list[str]]) -> tuple[dict[str, int], float]:
     return dict(sorted(counts.items())), (none / total if total else 0.0)
 
 
-def build_dataset(osm_path: Path, out_dir: Path, options: BuildOptions,
-                  progress: Callable[[int, int], None] | None = None) -> dict:  # fmt: skip
+def build_dataset(
+    osm_path: Path, out_dir: Path, options: BuildOptions, progress: Callable[[int, int], None] | None = None
+) -> dict:
     """Build and write a dataset folder; returns its stats. `progress(done, total)` reports queries."""
     t0 = time.perf_counter()
     osm = read_osm(osm_path)
@@ -110,28 +111,44 @@ def build_dataset(osm_path: Path, out_dir: Path, options: BuildOptions,
     queries: dict[str, list[QueryRecord]] = {}
     for tile_id, (centre, pos, five) in enumerate(zip(centres, positions, hints, strict=True)):
         split = SPLIT_NAMES[splits[tile_id]]
-        record = QueryRecord(tile_id, tile_id, (float(centre[0]), float(centre[1])),
-                             (float(pos[0]), float(pos[1])), tuple(five))  # type: ignore[arg-type]  # fmt: skip
+        record = QueryRecord(
+            tile_id, tile_id, (float(centre[0]), float(centre[1])), (float(pos[0]), float(pos[1])), tuple(five)
+        )  # type: ignore[arg-type]
         queries.setdefault(split, []).append(record)
 
     class_counts, none_share = _class_counts(hints)
     meta = {
-        "format": DATASET_FORMAT, "version": DATASET_VERSION,
-        "origin_lat_deg": osm.frame.origin_lat_deg, "origin_lon_deg": osm.frame.origin_lon_deg,
+        "format": DATASET_FORMAT,
+        "version": DATASET_VERSION,
+        "origin_lat_deg": osm.frame.origin_lat_deg,
+        "origin_lon_deg": osm.frame.origin_lon_deg,
         "projection": "enu-wgs84",
-        "grid": {"x_min_m": grid.x_min_m, "y_max_m": grid.y_max_m, "px_per_m": grid.px_per_m,
-                 "rows": grid.rows, "cols": grid.cols},
-        "tile_size_m": TILE_SIZE_M, "px_per_m": PX_PER_M, "channels": ["area", "way", "node"],
-        "taxonomy_version": TAXONOMY_VERSION, "templates_version": TEMPLATES_VERSION,
-        "split_codes": list(SPLIT_NAMES), "layout": options.layout, "stride_m": stride_m,
-        "seed": options.seed, "split_mode": options.split, "val_share": options.val_share,
+        "grid": {
+            "x_min_m": grid.x_min_m,
+            "y_max_m": grid.y_max_m,
+            "px_per_m": grid.px_per_m,
+            "rows": grid.rows,
+            "cols": grid.cols,
+        },
+        "tile_size_m": TILE_SIZE_M,
+        "px_per_m": PX_PER_M,
+        "channels": ["area", "way", "node"],
+        "taxonomy_version": TAXONOMY_VERSION,
+        "templates_version": TEMPLATES_VERSION,
+        "split_codes": list(SPLIT_NAMES),
+        "layout": options.layout,
+        "stride_m": stride_m,
+        "seed": options.seed,
+        "split_mode": options.split,
+        "val_share": options.val_share,
         "source": {"file": osm_path.name, "sha256": _sha256(osm_path)},
-    }  # fmt: skip
+    }
     stats = {
         "queries": {s: len(q) for s, q in queries.items()},
         "tiles": {s: int((splits == SPLIT_NAMES.index(s)).sum()) for s in queries},
         "trajectory_km": round(km, 3),
-        "elements": len(osm.elements), "untyped_elements": osm.untyped_count,
+        "elements": len(osm.elements),
+        "untyped_elements": osm.untyped_count,
         "element_class_counts": dict(sorted(osm.class_counts.items())),
         "sentence_class_counts": class_counts,
         "classes_in_sentences": len(class_counts),
@@ -139,6 +156,6 @@ def build_dataset(osm_path: Path, out_dir: Path, options: BuildOptions,
         "raster_shape": list(raster.shape),
         "seconds_rasterize": round(t_raster - t0, 2),
         "seconds_total": round(time.perf_counter() - t0, 2),
-    }  # fmt: skip
+    }
     write_dataset(out_dir, meta, raster, centres, splits, queries, stats)
     return stats

@@ -37,8 +37,9 @@ class QueryRecord:
     hints: tuple[str, str, str, str, str]
 
 
-def split_by_region(centres_xy: np.ndarray, grid: RasterGrid, val_share: float,
-                    tile_size_m: float = TILE_SIZE_M) -> np.ndarray:  # fmt: skip
+def split_by_region(
+    centres_xy: np.ndarray, grid: RasterGrid, val_share: float, tile_size_m: float = TILE_SIZE_M
+) -> np.ndarray:
     """Split codes (0 train, 1 val, 255 dropped): val is the southern band holding about val_share of the tiles.
 
     The dividing line lies on a pixel boundary; tiles that would reach across it are dropped, so no raster pixel
@@ -66,23 +67,41 @@ def _zip_bytes(arrays: dict[str, np.ndarray]) -> bytes:
     return buffer.getvalue()
 
 
-def write_dataset(out_dir: Path, meta: dict, raster: np.ndarray, centres_xy: np.ndarray, splits: np.ndarray,
-                  queries: dict[str, list[QueryRecord]], stats: dict) -> None:  # fmt: skip
+def write_dataset(
+    out_dir: Path,
+    meta: dict,
+    raster: np.ndarray,
+    centres_xy: np.ndarray,
+    splits: np.ndarray,
+    queries: dict[str, list[QueryRecord]],
+    stats: dict,
+) -> None:
     """Write every file of a dataset folder."""
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
     raw = io.BytesIO()
     np.save(raw, raster, allow_pickle=False)
-    with open(out_dir / "raster.npy.gz", "wb") as fh, gzip.GzipFile(fileobj=fh, mode="wb", mtime=0,
-                                                                    compresslevel=6) as gz:  # fmt: skip
+    with (
+        open(out_dir / "raster.npy.gz", "wb") as fh,
+        gzip.GzipFile(fileobj=fh, mode="wb", mtime=0, compresslevel=6) as gz,
+    ):
         gz.write(raw.getvalue())
     (out_dir / "tiles.npz").write_bytes(_zip_bytes({"centre_xy": centres_xy, "split": splits}))
     for split, records in queries.items():
         with open(out_dir / f"queries_{split}.jsonl", "w") as fh:
             for r in records:
-                fh.write(json.dumps({"query_id": r.query_id, "tile_id": r.tile_id,
-                                     "tile_centre": list(r.tile_centre_xy), "position": list(r.position_xy),
-                                     "hints": list(r.hints)}) + "\n")  # fmt: skip
+                fh.write(
+                    json.dumps(
+                        {
+                            "query_id": r.query_id,
+                            "tile_id": r.tile_id,
+                            "tile_centre": list(r.tile_centre_xy),
+                            "position": list(r.position_xy),
+                            "hints": list(r.hints),
+                        }
+                    )
+                    + "\n"
+                )
     (out_dir / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
 
 
@@ -136,8 +155,11 @@ class Dataset:
         with open(path) as fh:
             for line in fh:
                 d = json.loads(line)
-                out.append(QueryRecord(d["query_id"], d["tile_id"], tuple(d["tile_centre"]),
-                                       tuple(d["position"]), tuple(d["hints"])))  # fmt: skip
+                out.append(
+                    QueryRecord(
+                        d["query_id"], d["tile_id"], tuple(d["tile_centre"]), tuple(d["position"]), tuple(d["hints"])
+                    )
+                )
         return out
 
     def crop_at(self, centre_xy: tuple[float, float]) -> np.ndarray:

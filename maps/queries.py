@@ -21,14 +21,19 @@ def semantic_mask(raster: np.ndarray) -> np.ndarray:
     return raster.any(axis=0) & (raster[0] != BUILDING_VALUE)
 
 
-def sample_position(mask: np.ndarray, grid: RasterGrid, centre_xy: np.ndarray, rng: np.random.Generator,
-                    tile_size_m: float = TILE_SIZE_M) -> np.ndarray:  # fmt: skip
+def sample_position(
+    mask: np.ndarray,
+    grid: RasterGrid,
+    centre_xy: np.ndarray,
+    rng: np.random.Generator,
+    tile_size_m: float = TILE_SIZE_M,
+) -> np.ndarray:
     """A query position in the tile's central (H/2 x H/2) square: the centre of a random pixel holding a
     semantic element when there is one (never inside a building, where nothing would be seen), else of any
     pixel of the square."""
-    half_px = int(round(tile_size_m / 4.0 * grid.px_per_m))
-    row0 = int(round((grid.y_max_m - centre_xy[1]) * grid.px_per_m)) - half_px
-    col0 = int(round((centre_xy[0] - grid.x_min_m) * grid.px_per_m)) - half_px
+    half_px = round(tile_size_m / 4.0 * grid.px_per_m)
+    row0 = round((grid.y_max_m - centre_xy[1]) * grid.px_per_m) - half_px
+    col0 = round((centre_xy[0] - grid.x_min_m) * grid.px_per_m) - half_px
     side = 2 * half_px
     window = np.zeros((side, side), dtype=bool)
     r0, c0 = max(row0, 0), max(col0, 0)
@@ -48,8 +53,9 @@ def hints_for_positions(packed: PackedRaster, positions_xy: np.ndarray, polar: P
     return [[sentence(DIRECTIONS[d], per_dir[d]) for d in range(len(DIRECTIONS))] for per_dir in classes]
 
 
-def iter_hint_batches(raster: np.ndarray, grid: RasterGrid, positions_xy: np.ndarray,
-                      progress: Callable[[int], None] | None = None) -> Iterator[list[str]]:  # fmt: skip
+def iter_hint_batches(
+    raster: np.ndarray, grid: RasterGrid, positions_xy: np.ndarray, progress: Callable[[int], None] | None = None
+) -> Iterator[list[str]]:
     """Hints for many positions, computed in batches that keep memory bounded."""
     polar = polar_grid(grid.px_per_m)
     packed = PackedRaster.from_raster(raster, grid, polar)

@@ -30,8 +30,8 @@ def grid_for_bounds(bounds_xy: tuple[float, float, float, float], px_per_m: floa
     """The raster grid covering bounds (x_min, y_min, x_max, y_max) metres, corners snapped to whole metres."""
     x_min, y_min, x_max, y_max = bounds_xy
     x0, y1 = math.floor(x_min), math.ceil(y_max)
-    cols = int(math.ceil((x_max - x0) * px_per_m))
-    rows = int(math.ceil((y1 - y_min) * px_per_m))
+    cols = math.ceil((x_max - x0) * px_per_m)
+    rows = math.ceil((y1 - y_min) * px_per_m)
     return RasterGrid(float(x0), float(y1), px_per_m, rows, cols)
 
 
@@ -65,7 +65,7 @@ def _fill_polygon(canvas: np.ndarray, grid: RasterGrid, polygon: Polygon, value:
 
 def _draw_element(canvas: Image.Image, grid: RasterGrid, element: Element) -> None:
     if element.line_xy is not None:
-        width_px = max(1, int(round(element.width_m * grid.px_per_m)))
+        width_px = max(1, round(element.width_m * grid.px_per_m))
         ImageDraw.Draw(canvas).line(_to_pil(grid, element.line_xy), fill=element.value, width=width_px, joint="curve")
     elif element.point_xy is not None:
         (u, v) = _to_pil(grid, np.array([element.point_xy]))[0]

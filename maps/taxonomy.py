@@ -16,12 +16,40 @@ CHANNEL_NAMES = ("area", "way", "node")
 AREA_CLASSES = ("building", "parking", "playground", "grass", "park", "forest", "water")
 WAY_CLASSES = ("fence", "wall", "hedge", "kerb", "cycleway", "path", "road", "busway", "tree row")
 NODE_CLASSES = (
-    "parking entrance", "street lamp", "junction", "traffic signal", "stop sign", "give way sign",
-    "bus stop", "stop area", "crossing", "gate", "bollard", "gas station", "bicycle parking",
-    "charging station", "shop", "restaurant", "bar", "vending machine", "pharmacy", "tree", "stone",
-    "ATM", "toilets", "water fountain", "bench", "waste basket", "post box", "artwork",
-    "recycling station", "clock", "fire hydrant", "pole", "street cabinet",
-)  # fmt: skip
+    "parking entrance",
+    "street lamp",
+    "junction",
+    "traffic signal",
+    "stop sign",
+    "give way sign",
+    "bus stop",
+    "stop area",
+    "crossing",
+    "gate",
+    "bollard",
+    "gas station",
+    "bicycle parking",
+    "charging station",
+    "shop",
+    "restaurant",
+    "bar",
+    "vending machine",
+    "pharmacy",
+    "tree",
+    "stone",
+    "ATM",
+    "toilets",
+    "water fountain",
+    "bench",
+    "waste basket",
+    "post box",
+    "artwork",
+    "recycling station",
+    "clock",
+    "fire hydrant",
+    "pole",
+    "street cabinet",
+)
 CLASSES_BY_CHANNEL = (AREA_CLASSES, WAY_CLASSES, NODE_CLASSES)
 ALL_CLASSES = AREA_CLASSES + WAY_CLASSES + NODE_CLASSES
 
@@ -42,9 +70,25 @@ def _rule(cls: str, geometry: str, key: str, *values: str) -> TagRule:
     return TagRule(cls, geometry, key, frozenset(values) if values else None)
 
 
-_ROADS = ("motorway", "trunk", "primary", "secondary", "tertiary", "unclassified", "residential",
-          "service", "living_street", "pedestrian", "motorway_link", "trunk_link", "primary_link",
-          "secondary_link", "tertiary_link", "road", "track")  # fmt: skip
+_ROADS = (
+    "motorway",
+    "trunk",
+    "primary",
+    "secondary",
+    "tertiary",
+    "unclassified",
+    "residential",
+    "service",
+    "living_street",
+    "pedestrian",
+    "motorway_link",
+    "trunk_link",
+    "primary_link",
+    "secondary_link",
+    "tertiary_link",
+    "road",
+    "track",
+)
 _SHOPS_AMENITY = ("marketplace",)
 
 # First matching rule wins, so specific rules come before generic ones. Areas are closed ways or multipolygon
@@ -115,15 +159,35 @@ TAG_RULES: tuple[TagRule, ...] = (
 
 # Drawn width of linear ways, metres: a road is wider than a fence. Roads take their width from the highway type.
 WAY_WIDTH_M = {
-    "fence": 0.5, "wall": 0.75, "hedge": 1.0, "kerb": 0.25, "cycleway": 2.0, "path": 2.0,
-    "road": 6.0, "busway": 4.0, "tree row": 3.0,
-}  # fmt: skip
+    "fence": 0.5,
+    "wall": 0.75,
+    "hedge": 1.0,
+    "kerb": 0.25,
+    "cycleway": 2.0,
+    "path": 2.0,
+    "road": 6.0,
+    "busway": 4.0,
+    "tree row": 3.0,
+}
 ROAD_WIDTH_M = {
-    "motorway": 14.0, "trunk": 12.0, "primary": 10.0, "secondary": 9.0, "tertiary": 8.0,
-    "motorway_link": 6.0, "trunk_link": 6.0, "primary_link": 6.0, "secondary_link": 6.0,
-    "tertiary_link": 6.0, "residential": 6.0, "unclassified": 6.0, "living_street": 5.0,
-    "pedestrian": 5.0, "road": 6.0, "service": 4.0, "track": 3.0,
-}  # fmt: skip
+    "motorway": 14.0,
+    "trunk": 12.0,
+    "primary": 10.0,
+    "secondary": 9.0,
+    "tertiary": 8.0,
+    "motorway_link": 6.0,
+    "trunk_link": 6.0,
+    "primary_link": 6.0,
+    "secondary_link": 6.0,
+    "tertiary_link": 6.0,
+    "residential": 6.0,
+    "unclassified": 6.0,
+    "living_street": 5.0,
+    "pedestrian": 5.0,
+    "road": 6.0,
+    "service": 4.0,
+    "track": 3.0,
+}
 NODE_RADIUS_M = 0.5
 
 

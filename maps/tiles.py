@@ -17,7 +17,7 @@ DEFAULT_GRID_STRIDE_M = 25.0
 
 def tile_size_px(grid: RasterGrid, tile_size_m: float = TILE_SIZE_M) -> int:
     """Side of a tile in pixels (200 at 0.25 m/px)."""
-    return int(round(tile_size_m * grid.px_per_m))
+    return round(tile_size_m * grid.px_per_m)
 
 
 def resample_line(line_xy: np.ndarray, stride_m: float) -> np.ndarray:

@@ -45,9 +45,14 @@ class PolarGrid:
         return int(np.abs(self.pixel_offsets).max())
 
 
-def polar_grid(px_per_m: float = 4.0, radius_m: float = RADIUS_M, bins: int = RADIAL_BINS,
-               sectors: int = SECTORS, samples_per_bin: int = SAMPLES_PER_BIN,
-               sigma_m: float = SIGMA_M) -> PolarGrid:  # fmt: skip
+def polar_grid(
+    px_per_m: float = 4.0,
+    radius_m: float = RADIUS_M,
+    bins: int = RADIAL_BINS,
+    sectors: int = SECTORS,
+    samples_per_bin: int = SAMPLES_PER_BIN,
+    sigma_m: float = SIGMA_M,
+) -> PolarGrid:
     """The paper's grid: cell centres r = (u + 0.5) dr, phi = (v + 0.5) da; samples spread along each cell.
 
     Rays start at the centre of the pixel that holds the query, so every sample falls on a fixed pixel offset.
@@ -80,8 +85,7 @@ class PackedRaster:
     grid: RasterGrid
 
     @classmethod
-    def from_raster(cls, raster: np.ndarray, grid: RasterGrid, polar: PolarGrid,
-                    extra_px: int = 200) -> PackedRaster:  # fmt: skip
+    def from_raster(cls, raster: np.ndarray, grid: RasterGrid, polar: PolarGrid, extra_px: int = 200) -> PackedRaster:
         """Pad by the polar grid's reach plus extra_px, so positions up to extra_px outside the map still work."""
         margin = polar.reach_px + extra_px + 1
         return cls(np.pad(pack_raster(raster), margin), margin, grid)
@@ -109,8 +113,7 @@ def _visible(codes: np.ndarray, polar: PolarGrid) -> np.ndarray:
     return polar.sample_bin[None, None, :] <= first_bin[:, :, None]
 
 
-def seen_classes(packed: PackedRaster, positions_xy: np.ndarray,
-                 polar: PolarGrid) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def seen_classes(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGrid) -> tuple[np.ndarray, np.ndarray]:
     """Which classes each position sees in each direction, and the nearest sample index where it does.
 
     Returns (seen [n, 5, 49] bool, nearest_sample [n, 5, 49] int: radial sample index, meaningful where seen).

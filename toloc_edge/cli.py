@@ -7,7 +7,7 @@ import sys
 import typer
 
 from toloc_edge import __version__
-from toloc_edge.commands import bundle_cmd, export_cmd, maps_cmd, runtime_cmd, train_cmd
+from toloc_edge.commands import bundle_cmd, export_cmd, maps_cmd, oracle_cmd, runtime_cmd, train_cmd
 from toloc_edge.errors import UserError
 
 app = typer.Typer(
@@ -18,6 +18,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(maps_cmd.app, name="maps")
+app.command("oracle")(oracle_cmd.oracle)
 app.add_typer(bundle_cmd.app, name="bundle")
 app.command("export")(export_cmd.export)
 runtime_cmd.register(app)

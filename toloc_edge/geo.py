@@ -57,9 +57,7 @@ class LocalFrame:
         return np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]])
 
     def _origin_ecef(self) -> np.ndarray:
-        return _geodetic_to_ecef(
-            np.asarray(self.origin_lat_deg), np.asarray(self.origin_lon_deg), np.asarray(0.0)
-        )
+        return _geodetic_to_ecef(np.asarray(self.origin_lat_deg), np.asarray(self.origin_lon_deg), np.asarray(0.0))
 
     def to_xy(self, lat_deg: np.ndarray | float, lon_deg: np.ndarray | float) -> np.ndarray:
         """Project WGS84 latitude/longitude (degrees) to local (x east, y north) metres, shape [..., 2]."""
@@ -123,6 +121,6 @@ class RasterGrid:
 
     def window(self, centre_xy_m: tuple[float, float], size_px: int) -> tuple[int, int]:
         """(row0, col0) of the size_px x size_px window whose centre is the pixel corner nearest centre_xy_m."""
-        col_c = int(round((centre_xy_m[0] - self.x_min_m) * self.px_per_m))
-        row_c = int(round((self.y_max_m - centre_xy_m[1]) * self.px_per_m))
+        col_c = round((centre_xy_m[0] - self.x_min_m) * self.px_per_m)
+        row_c = round((self.y_max_m - centre_xy_m[1]) * self.px_per_m)
         return row_c - size_px // 2, col_c - size_px // 2

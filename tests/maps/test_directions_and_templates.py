@@ -11,9 +11,20 @@ from maps.templates import join_classes, sentence, template_manifest
 
 @pytest.mark.parametrize(
     ("phi_deg", "expected"),
-    [(44.9, "east"), (45.1, "north"), (134.9, "north"), (135.1, "west"), (224.9, "west"), (225.1, "south"),
-     (314.9, "south"), (315.1, "east"), (0.0, "east"), (359.9, "east"), (-10.0, "east")],
-)  # fmt: skip
+    [
+        (44.9, "east"),
+        (45.1, "north"),
+        (134.9, "north"),
+        (135.1, "west"),
+        (224.9, "west"),
+        (225.1, "south"),
+        (314.9, "south"),
+        (315.1, "east"),
+        (0.0, "east"),
+        (359.9, "east"),
+        (-10.0, "east"),
+    ],
+)
 def test_sector_boundaries(phi_deg: float, expected: str) -> None:
     assert DIRECTIONS[int(direction_index(10.0, phi_deg))] == expected
 

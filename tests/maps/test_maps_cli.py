@@ -31,8 +31,9 @@ def _assert_one_line_error(result: subprocess.CompletedProcess[str], needle: str
 
 
 def test_missing_osm_file(tmp_path: Path) -> None:
-    _assert_one_line_error(_cli("maps", "build", str(tmp_path / "nope.osm.pbf"), "--out", str(tmp_path / "o")),
-                           "not found")  # fmt: skip
+    _assert_one_line_error(
+        _cli("maps", "build", str(tmp_path / "nope.osm.pbf"), "--out", str(tmp_path / "o")), "not found"
+    )
 
 
 def test_file_that_is_not_osm(tmp_path: Path) -> None:
@@ -48,8 +49,10 @@ def test_extract_with_no_typed_elements(tmp_path: Path) -> None:
 
 
 def test_render_of_a_tile_that_does_not_exist(crop_dataset_dir: Path, tmp_path: Path) -> None:
-    _assert_one_line_error(_cli("maps", "render", str(crop_dataset_dir), "99999", "--out", str(tmp_path / "t.png")),
-                           "tile 99999 does not exist")  # fmt: skip
+    _assert_one_line_error(
+        _cli("maps", "render", str(crop_dataset_dir), "99999", "--out", str(tmp_path / "t.png")),
+        "tile 99999 does not exist",
+    )
 
 
 @pytest.mark.parametrize("bad", [["--stride-m", "0"], ["--layout", "spiral"]])

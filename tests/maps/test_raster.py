@@ -42,8 +42,12 @@ def test_rotated_square_area_is_within_two_percent() -> None:
 
 def test_hole_keeps_what_lies_beneath_it() -> None:
     park = _area("park", [(-20.0, -20.0), (20.0, -20.0), (20.0, 20.0), (-20.0, 20.0)], osm_id="a0")
-    grass = _area("grass", [(-10.0, -10.0), (10.0, -10.0), (10.0, 10.0), (-10.0, 10.0)],
-                  holes=([(-2.0, -2.0), (2.0, -2.0), (2.0, 2.0), (-2.0, 2.0)],), osm_id="a9")  # fmt: skip
+    grass = _area(
+        "grass",
+        [(-10.0, -10.0), (10.0, -10.0), (10.0, 10.0), (-10.0, 10.0)],
+        holes=([(-2.0, -2.0), (2.0, -2.0), (2.0, 2.0), (-2.0, 2.0)],),
+        osm_id="a9",
+    )
     raster = rasterize([park, grass], GRID)
     assert raster[0, 200, 200] == raster_value("park")[1]
     assert raster[0, 200, 170] == raster_value("grass")[1]

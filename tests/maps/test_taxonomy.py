@@ -20,9 +20,16 @@ def test_each_tag_rule_types_its_own_example(rule: TagRule) -> None:
 
 @pytest.mark.parametrize(
     ("tags", "geometry"),
-    [({"highway": "road"}, "node"), ({"building": "yes"}, "way"), ({"building": "no"}, "area"),
-     ({"natural": "tree"}, "area"), ({"amenity": "embassy"}, "node"), ({"name": "Esplanadi"}, "way"), ({}, "node")],
-)  # fmt: skip
+    [
+        ({"highway": "road"}, "node"),
+        ({"building": "yes"}, "way"),
+        ({"building": "no"}, "area"),
+        ({"natural": "tree"}, "area"),
+        ({"amenity": "embassy"}, "node"),
+        ({"name": "Esplanadi"}, "way"),
+        ({}, "node"),
+    ],
+)
 def test_untyped_or_mismatched_tags_are_dropped(tags: dict[str, str], geometry: str) -> None:
     assert classify(tags, geometry) is None
 

@@ -33,9 +33,12 @@ def _hints(raster: np.ndarray, position: np.ndarray = QUERY) -> list[str]:
 
 def test_nothing_seen_says_none_five_times_in_tnswe_order() -> None:
     assert _hints(_empty()) == [
-        "The pose is on top of None.", "The pose is north of None.", "The pose is south of None.",
-        "The pose is west of None.", "The pose is east of None.",
-    ]  # fmt: skip
+        "The pose is on top of None.",
+        "The pose is north of None.",
+        "The pose is south of None.",
+        "The pose is west of None.",
+        "The pose is east of None.",
+    ]
 
 
 def test_building_hides_what_lies_behind_it_and_not_what_lies_beside_it() -> None:

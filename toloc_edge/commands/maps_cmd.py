@@ -58,8 +58,10 @@ def build(
         stats = build_mod.build_dataset(osm_file, out, options, bar.update)
     finally:
         bar.close()
-    summary = {k: stats[k] for k in ("queries", "tiles", "trajectory_km", "classes_in_sentences",
-                                     "none_sentence_share", "seconds_total")}  # fmt: skip
+    summary = {
+        k: stats[k]
+        for k in ("queries", "tiles", "trajectory_km", "classes_in_sentences", "none_sentence_share", "seconds_total")
+    }
     typer.echo(json.dumps(summary, sort_keys=True))
 
 

@@ -1,0 +1,43 @@
+"""`toloc-edge oracle`: the information limit of the hints on a dataset split (needs the [maps] extra)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+
+from toloc_edge.commands.lazy import import_build_module
+
+
+def oracle(
+    data_dir: Path = typer.Argument(..., help="Dataset folder written by `maps build`."),
+    split: str = typer.Option("val", help="Split whose queries and region are matched."),
+    grid_m: float = typer.Option(2.0, "--grid-m", help="Spacing of candidate positions, metres."),
+    limit: int = typer.Option(0, help="Only the first N queries (0: all)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the full JSON report."),
+    out: Path = typer.Option(None, "--out", help="Also write the JSON report here."),
+) -> None:
+    """Match every query against the hints generated on a grid over the split's region; print the metrics."""
+    from toloc_edge.errors import UsageError
+
+    if grid_m <= 0:
+        raise UsageError("--grid-m must be positive")
+    dataset_mod = import_build_module("maps.dataset", "maps")
+    oracle_mod = import_build_module("maps.oracle", "maps")
+    ds = dataset_mod.load_dataset(data_dir)
+    with typer.progressbar(length=1, label="candidates", file=sys.stderr) as bar:
+        seen = [0]
+
+        def progress(done: int, total: int) -> None:
+            bar.length = total
+            bar.update(done - seen[0])
+            seen[0] = done
+
+        report = oracle_mod.run_oracle(ds, split, grid_m, limit or None, progress)
+    text = json.dumps(report, indent=None if as_json else 2, sort_keys=True)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    typer.echo(text)
