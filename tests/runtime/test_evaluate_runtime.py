@@ -48,9 +48,7 @@ def dataset(tmp_path_factory: pytest.TempPathFactory, localizer: Localizer) -> P
     return root
 
 
-def test_runtime_metrics_match_one_by_one_answers_on_the_split_database(
-    dataset: Path, bundle_path: Path
-) -> None:
+def test_runtime_metrics_match_one_by_one_answers_on_the_split_database(dataset: Path, bundle_path: Path) -> None:
     report = evaluate_bundle(bundle_path, dataset, "val", batch=7, threads=1)
     hints, positions = read_queries(dataset, "val")
     loc = Localizer.open(bundle_path)
@@ -89,3 +87,14 @@ def test_runtime_evaluation_of_the_real_export_covers_the_split(bundle_path: Pat
     assert report["queries"] == 48 and report["Z"] == report["bundle_tiles"] == 48
     assert report["hints_rewritten_by_reader"] == 0
     assert 0.0 <= report["metrics"]["R@10_eta25m"] <= 100.0
+
+
+def test_evaluate_bundle_cli_prints_and_saves_the_same_json(bundle_path: Path, tmp_path: Path) -> None:
+    from tests.runtime.conftest import run_cli
+
+    out = tmp_path / "eval.json"
+    args = ["evaluate", "--bundle", str(bundle_path), "--data", str(REAL), "--split", "val"]
+    done = run_cli(*args, "--json", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout) == json.loads(out.read_text())
+    assert json.loads(done.stdout)["queries"] == 48

@@ -139,14 +139,21 @@ def bench(
     _emit(report, as_json, out, format_report)
 
 
+EVAL_BUNDLE_OPT = typer.Option(None, "--bundle", help="Evaluate this bundle through the runtime instead.")
+EVAL_OUT_OPT = typer.Option(None, "--out", help="With --bundle: also save the JSON report here.")
+EVAL_BATCH = 64
+
+
 def evaluate_bundle(
-    bundle: Path, data: Path, split: str, batch: int, threads: int, as_json: bool, out: Path | None
+    bundle: Path | None, data: Path, split: str, threads: int, as_json: bool, out: Path | None
 ) -> None:
-    """The paper's metrics through the runtime on exactly what ships (`evaluate --bundle`)."""
+    """`evaluate --bundle`: the paper's metrics through the runtime on exactly what ships."""
     from toloc_edge.evaluate import evaluate_bundle as run_eval
     from toloc_edge.evaluate import format_metrics
 
-    report = run_eval(bundle, data, split, batch=batch, threads=threads)
+    if bundle is None:
+        raise UsageError("evaluate needs a CHECKPOINT (torch) or --bundle PATH (runtime)")
+    report = run_eval(bundle, data, split, batch=EVAL_BATCH, threads=threads)
     _emit(report, as_json, out, format_metrics)
 
 
