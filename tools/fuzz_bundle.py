@@ -6,7 +6,8 @@ A worker process generates mutation i from (seed, i), reports that it starts, th
 it. The parent counts a crash when the worker dies, a hang when it does not answer within --timeout seconds
 (then kills and replaces it), and a memory fault when the traced peak of opening and verifying exceeds twice
 the file size plus MEMORY_ALLOWANCE_BYTES (or on a MemoryError under the worker's address-space cap). Counts
-are printed and saved as JSON.
+are printed and saved as JSON. `--inject-faults` makes mutation 0 abort its worker and mutation 1 sleep past
+the timeout, to show that the harness counts exactly one crash and one hang.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import argparse
 import collections
 import json
 import multiprocessing as mp
+import os
 import platform
 import resource
 import sys
@@ -65,7 +67,7 @@ def _judge(path: Path, original: dict[str, bytes], graph_changed: bool) -> tuple
     return status, peak
 
 
-def _worker(conn: Connection, data: bytes, seed: int, workdir: str) -> None:
+def _worker(conn: Connection, data: bytes, seed: int, workdir: str, inject: bool) -> None:
     """Serve mutation indices until told to stop; reply ("start", i), then (i, label, status, peak, ...)."""
     path = Path(workdir) / f"m{mp.current_process().pid}.tolb"
     base = Path(workdir) / f"base{mp.current_process().pid}.tolb"
@@ -80,6 +82,10 @@ def _worker(conn: Connection, data: bytes, seed: int, workdir: str) -> None:
         label, mutated = cuts[index] if index < len(cuts) else mutation(data, rng)
         path.write_bytes(mutated)
         conn.send(("start", index))
+        if inject and index == 0:
+            os.abort()
+        if inject and index == 1:
+            time.sleep(10.0)
         try:
             status, peak = _judge(path, original, label.startswith("graph"))
             detail = ""
@@ -93,9 +99,9 @@ def _worker(conn: Connection, data: bytes, seed: int, workdir: str) -> None:
 class _Slot:
     """One worker process and the index it is running."""
 
-    def __init__(self, ctx: mp.context.SpawnContext, data: bytes, seed: int, workdir: str) -> None:
+    def __init__(self, ctx: mp.context.SpawnContext, data: bytes, seed: int, workdir: str, inject: bool) -> None:
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker, args=(child, data, seed, workdir), daemon=True)
+        self.proc = ctx.Process(target=_worker, args=(child, data, seed, workdir, inject), daemon=True)
         self.proc.start()
         if self.conn.recv() != "ready":
             raise RuntimeError("fuzz worker failed to start")
@@ -106,7 +112,7 @@ class _Slot:
         self.proc.join()
 
 
-def run(n: int, seed: int, workers: int, timeout_s: float) -> dict:
+def run(n: int, seed: int, workers: int, timeout_s: float, inject: bool = False) -> dict:
     """Run n mutations (all truncations first) and return the counts and any faults found."""
     ctx = mp.get_context("spawn")
     with tempfile.TemporaryDirectory() as workdir:
@@ -115,7 +121,7 @@ def run(n: int, seed: int, workers: int, timeout_s: float) -> dict:
         by_label: dict[str, collections.Counter[str]] = collections.defaultdict(collections.Counter)
         faults: list[dict] = []
         peak_ratio = 0.0
-        slots = [_Slot(ctx, data, seed, workdir) for _ in range(workers)]
+        slots = [_Slot(ctx, data, seed, workdir, inject) for _ in range(workers)]
         pending = list(range(n - 1, -1, -1))
         start = time.monotonic()
         while pending or any(s.index is not None for s in slots):
@@ -128,9 +134,9 @@ def run(n: int, seed: int, workers: int, timeout_s: float) -> dict:
                 result = _await(slot, timeout_s)
                 if isinstance(result, str):
                     counts[result] += 1
-                    faults.append({"index": slot.index, "kind": result, "exitcode": slot.proc.exitcode})
                     slot.kill()
-                    slots[k] = _Slot(ctx, data, seed, workdir)
+                    faults.append({"index": slot.index, "kind": result, "exitcode": slot.proc.exitcode})
+                    slots[k] = _Slot(ctx, data, seed, workdir, inject)
                     continue
                 _, label, status, peak, size, detail = result
                 counts[status] += 1
@@ -151,6 +157,7 @@ def run(n: int, seed: int, workers: int, timeout_s: float) -> dict:
     return {
         "n": n,
         "seed": seed,
+        "injected_faults": inject,
         "workers": workers,
         "hang_timeout_s": timeout_s,
         "bundle_bytes": len(data),
@@ -189,8 +196,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--timeout", type=float, default=1.0)
     parser.add_argument("--out", type=Path, default=Path("docs/results/fuzz_bundle.json"))
+    parser.add_argument("--inject-faults", action="store_true", help="Self-test: one crash, one hang.")
     args = parser.parse_args(argv)
-    report = run(args.n, args.seed, args.workers, args.timeout)
+    report = run(args.n, args.seed, args.workers, args.timeout, args.inject_faults)
     text = json.dumps(report, indent=2, sort_keys=True)
     sys.stdout.write(text + "\n")
     args.out.parent.mkdir(parents=True, exist_ok=True)
