@@ -90,9 +90,15 @@ def toa_graph(dim: int, hidden: int, patches: int, channels: int, seed: int = 1)
 
 
 def fixture_payloads(
-    num_tiles: int = 6, dim: int = 8, q: int = 2, channels: int = 4, hidden: int = 6, context: int = 16,
-    features: str = "int8", seed: int = 0,
-) -> tuple[dict, dict[str, np.ndarray], dict[str, bytes]]:  # fmt: skip
+    num_tiles: int = 6,
+    dim: int = 8,
+    q: int = 2,
+    channels: int = 4,
+    hidden: int = 6,
+    context: int = 16,
+    features: str = "int8",
+    seed: int = 0,
+) -> tuple[dict, dict[str, np.ndarray], dict[str, bytes]]:
     """Manifest fields, arrays and blobs of a tiny bundle: what write_bundle takes, ready to tamper with."""
     rng = np.random.default_rng(seed)
     tok = tiny_tokenizer()

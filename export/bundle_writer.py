@@ -50,8 +50,15 @@ def _layout(
         entries.append((name, s.KIND_ARRAY, dtype, [int(d) for d in array.shape], raw))
     for name, kind, dtype, shape, raw in entries:
         digest = hashlib.sha256(raw).hexdigest()
-        entry = {"name": name, "kind": kind, "dtype": dtype, "shape": shape, "offset": cursor,
-                 "length": len(raw), "sha256": digest}  # fmt: skip
+        entry = {
+            "name": name,
+            "kind": kind,
+            "dtype": dtype,
+            "shape": shape,
+            "offset": cursor,
+            "length": len(raw),
+            "sha256": digest,
+        }
         specs[name] = PayloadSpec(name, kind, dtype, tuple(shape), cursor, len(raw), digest)
         items.append((entry, raw))
         cursor += -(-len(raw) // s.ALIGN) * s.ALIGN

@@ -51,9 +51,7 @@ def _metrics(payload: dict[str, Any]) -> dict[str, float]:
     return {k: float(v) for k, v in last.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
 
 
-def manifest_fields(
-    model: Any, tokenizer_json: str, dataset: Any, metrics: dict[str, float]
-) -> dict[str, Any]:
+def manifest_fields(model: Any, tokenizer_json: str, dataset: Any, metrics: dict[str, float]) -> dict[str, Any]:
     """Everything the writer does not fill: model, templates, geometry, geo-reference, metrics, tokenizer."""
     _, pad_id, _ = special_ids(tokenizer_json)
     frame = dataset.frame
@@ -98,9 +96,7 @@ def encode(checkpoint: Path, data_dir: Path, split: str = "all", threads: int = 
     return Encoded(model, tokenizer, dataset, tile_ids, database, _metrics(payload))
 
 
-def write(
-    encoded: Encoded, out: Path, quantize: str = "none", quantize_graphs: bool = False
-) -> dict[str, Any]:
+def write(encoded: Encoded, out: Path, quantize: str = "none", quantize_graphs: bool = False) -> dict[str, Any]:
     """Export and check both graphs (int8-quantize them if asked), write the bundle; parity and a summary."""
     vocab, pad_id, eos_id = special_ids(encoded.tokenizer.json)
     graphs, parity = export_graphs(encoded.model, vocab, pad_id, eos_id)
@@ -122,14 +118,18 @@ def write(
     write_bundle(out, fields, arrays, blobs)
     with open_bundle(out) as bundle:
         summary = summarize(bundle)
-    return {"parity_max_abs_diff": parity, "quantize": quantize, "quantize_graphs": quantize_graphs,
-            "bundle": summary}  # fmt: skip
+    return {"parity_max_abs_diff": parity, "quantize": quantize, "quantize_graphs": quantize_graphs, "bundle": summary}
 
 
 def build_bundle(
-    checkpoint: Path, data_dir: Path, out: Path, quantize: str = "none", split: str = "all", threads: int = 1,
+    checkpoint: Path,
+    data_dir: Path,
+    out: Path,
+    quantize: str = "none",
+    split: str = "all",
+    threads: int = 1,
     quantize_graphs: bool = False,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     """Encode the database, export and check both graphs, write the bundle; returns parity and a summary."""
     report = write(encode(checkpoint, data_dir, split, threads), out, quantize, quantize_graphs)
     return {**report, "split": split}

@@ -80,9 +80,16 @@ def _export(module: nn.Module, args: tuple, inputs: list[str], outputs: list[str
         with warnings.catch_warnings(), torch.no_grad():
             warnings.simplefilter("ignore")
             torch.onnx.export(
-                module, args, buffer, input_names=inputs, output_names=outputs, dynamic_axes=axes,
-                opset_version=OPSET, dynamo=False, do_constant_folding=True,
-            )  # fmt: skip
+                module,
+                args,
+                buffer,
+                input_names=inputs,
+                output_names=outputs,
+                dynamic_axes=axes,
+                opset_version=OPSET,
+                dynamo=False,
+                do_constant_folding=True,
+            )
     except Exception as exc:
         raise ExportError(f"ONNX export of {type(module).__name__} failed: {exc}") from exc
     finally:

@@ -20,7 +20,5 @@ def quantize_graph(graph: bytes) -> bytes:
     with tempfile.TemporaryDirectory() as tmp:
         source, target = Path(tmp) / "fp32.onnx", Path(tmp) / "int8.onnx"
         source.write_bytes(graph)
-        quantize_dynamic(
-            source, target, op_types_to_quantize=list(QUANTIZED_OPS), weight_type=QuantType.QInt8
-        )
+        quantize_dynamic(source, target, op_types_to_quantize=list(QUANTIZED_OPS), weight_type=QuantType.QInt8)
         return target.read_bytes()

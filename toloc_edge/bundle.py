@@ -144,9 +144,7 @@ def _read_header(mm: mmap.mmap, size: int) -> tuple[dict, int]:
         raise BundleError("not a .tolb bundle (bad magic)")
     (manifest_len,) = struct.unpack("<Q", mm[len(s.MAGIC) : len(s.MAGIC) + s.LENGTH_BYTES])
     if manifest_len > s.MAX_MANIFEST_BYTES:
-        raise BundleError(
-            f"bundle manifest length {manifest_len} exceeds the limit of {s.MAX_MANIFEST_BYTES}"
-        )
+        raise BundleError(f"bundle manifest length {manifest_len} exceeds the limit of {s.MAX_MANIFEST_BYTES}")
     if s.PREFIX_BYTES + manifest_len > size:
         raise BundleError(f"bundle is truncated: manifest of {manifest_len} bytes in a file of {size}")
     raw = mm[s.PREFIX_BYTES : s.PREFIX_BYTES + manifest_len]

@@ -55,9 +55,7 @@ def _read_args(session: ort.InferenceSession, name: str) -> tuple[list[Arg], lis
         inputs = [(a.name, a.type, list(a.shape)) for a in session.get_inputs()]
         outputs = [(a.name, a.type, list(a.shape)) for a in session.get_outputs()]
     except Exception as exc:
-        raise BundleError(
-            f"bundle graph {name!r} has unreadable inputs or outputs ({type(exc).__name__})"
-        ) from None
+        raise BundleError(f"bundle graph {name!r} has unreadable inputs or outputs ({type(exc).__name__})") from None
     return inputs, outputs
 
 
@@ -75,9 +73,7 @@ def _check_args(name: str, role: str, args: list[Arg], expected: Signature, boun
         for axis, (have, want) in enumerate(zip(shape, dims, strict=True)):
             if want == "B":
                 if isinstance(have, int):
-                    raise BundleError(
-                        f"bundle graph {name!r} {role} {arg_name!r} has a fixed batch axis ({have})"
-                    )
+                    raise BundleError(f"bundle graph {name!r} {role} {arg_name!r} has a fixed batch axis ({have})")
                 continue
             if isinstance(want, str):
                 want = bound.setdefault(want, have) if isinstance(have, int) else bound.get(want, have)

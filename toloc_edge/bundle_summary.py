@@ -62,9 +62,7 @@ def describe(summary: dict) -> list[str]:
         f"taxonomy v{summary['taxonomy_version']}, templates v{summary['template_version']}",
     ]
     metrics = summary["metrics"]
-    lines.append(
-        "metrics at export: " + (", ".join(f"{k} {v}" for k, v in metrics.items()) or "none recorded")
-    )
+    lines.append("metrics at export: " + (", ".join(f"{k} {v}" for k, v in metrics.items()) or "none recorded"))
     lines.append("payloads:")
     for p in summary["payloads"]:
         what = f"{p['dtype']} {p['shape']}" if p["kind"] == s.KIND_ARRAY else "blob"

@@ -60,9 +60,7 @@ def check_manifest(manifest: object) -> dict:
         raise BundleError("bundle schema_version is not [major, minor]")
     major, minor = version
     if major != s.SCHEMA_MAJOR:
-        raise BundleError(
-            f"bundle schema version {major}.{minor} is not supported (this reader: {s.SCHEMA_MAJOR}.x)"
-        )
+        raise BundleError(f"bundle schema version {major}.{minor} is not supported (this reader: {s.SCHEMA_MAJOR}.x)")
     if minor > s.SCHEMA_MINOR:
         warnings.warn(
             f"bundle schema {major}.{minor} is newer than this reader ({s.SCHEMA_MAJOR}.{s.SCHEMA_MINOR}): "
@@ -89,9 +87,7 @@ def check_fields(fields: dict) -> None:
     if not (_is_number(lat) and _is_number(lon) and abs(lat) <= 90.0 and abs(lon) <= 180.0):
         raise BundleError("bundle geo-reference has no valid origin_lat_deg / origin_lon_deg")
     if geo.get("projection") != s.PROJECTION:
-        raise BundleError(
-            f"bundle geo-reference projection {geo.get('projection')!r} is not {s.PROJECTION!r}"
-        )
+        raise BundleError(f"bundle geo-reference projection {geo.get('projection')!r} is not {s.PROJECTION!r}")
     tok = fields["tokenizer"]
     length, pad = tok.get("context_length"), tok.get("pad_id")
     if not (_is_int(length) and 1 <= length <= s.MAX_CONTEXT_LENGTH and _is_int(pad) and pad >= 0):
@@ -144,9 +140,7 @@ def check_contents(specs: dict[str, PayloadSpec]) -> None:
     num_tiles = specs[s.D_O].shape[0]
     for name in (s.F_O, s.F_O_SCALE, s.TILE_CENTRES, s.TILE_IDS):
         if name in specs and specs[name].shape[0] != num_tiles:
-            raise BundleError(
-                f"bundle array {name!r} has {specs[name].shape[0]} tiles but d_O has {num_tiles}"
-            )
+            raise BundleError(f"bundle array {name!r} has {specs[name].shape[0]} tiles but d_O has {num_tiles}")
     if specs[s.TILE_CENTRES].shape[1] != 2:
         raise BundleError("bundle array 'tile_centres_xy' must be [Z, 2]")
     if num_tiles == 0 or min(specs[s.D_O].shape[1], *specs[s.F_O].shape[1:]) == 0:
@@ -178,9 +172,7 @@ def _parse_entry(entry: object) -> PayloadSpec:
         raise BundleError(f"bundle array {name!r} has a dimension out of range")
     expected = math.prod(shape) * np.dtype(dtype).itemsize
     if expected != length:
-        raise BundleError(
-            f"bundle array {name!r}: shape {shape} of {dtype} needs {expected} bytes, not {length}"
-        )
+        raise BundleError(f"bundle array {name!r}: shape {shape} of {dtype} needs {expected} bytes, not {length}")
     return PayloadSpec(name, kind, dtype, tuple(shape), offset, length, digest)
 
 

@@ -86,9 +86,7 @@ def test_reader_refuses_a_missing_file(tmp_path: Path) -> None:
 def test_reader_refuses_a_manifest_length_beyond_the_limit(tmp_path: Path, bundle_path: Path) -> None:
     data = bundle_path.read_bytes()
     huge = struct.pack("<Q", s.MAX_MANIFEST_BYTES + 1)
-    _refused(
-        tmp_path, data[: len(s.MAGIC)] + huge + data[s.PREFIX_BYTES - s.DIGEST_BYTES :], "exceeds the limit"
-    )
+    _refused(tmp_path, data[: len(s.MAGIC)] + huge + data[s.PREFIX_BYTES - s.DIGEST_BYTES :], "exceeds the limit")
 
 
 def test_reader_refuses_a_flipped_manifest_bit(tmp_path: Path, bundle_path: Path) -> None:
