@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import onnxruntime as ort
 
-from toloc_edge.errors import BundleError
+from toloc_edge.bundle_graphs import open_session
 
 # Measured on the 2-core build machines (docs/RUNTIME.md): at batch 1, one intra-op thread was faster and
 # steadier than two for both graphs; batched evaluation may ask for more with --threads.
@@ -24,17 +24,8 @@ def available_cores() -> int:
 
 
 def make_session(model_bytes: bytes, threads: int, name: str) -> ort.InferenceSession:
-    """One CPU session with full graph optimization and `threads` intra-op threads."""
-    opts = ort.SessionOptions()
-    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    opts.log_severity_level = 3
-    try:
-        return ort.InferenceSession(model_bytes, sess_options=opts, providers=["CPUExecutionProvider"])
-    except Exception as exc:
-        raise BundleError(f"bundle graph {name} does not load in onnxruntime: {exc}") from exc
+    """One CPU session (onnxruntime's default ORT_ENABLE_ALL optimization) with `threads` intra-op threads."""
+    return open_session(model_bytes, name, threads=threads)
 
 
 class LazySession:
