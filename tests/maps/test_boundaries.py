@@ -28,7 +28,9 @@ print(len(load_dataset(sys.argv[2]).queries('train')))
 def test_maps_builds_a_dataset_with_torch_and_onnx_unimportable(tmp_path: Path) -> None:
     result = subprocess.run(
         [sys.executable, "-c", BLOCK_TORCH, str(CROP), str(tmp_path / "ds")],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 0, result.stderr
     assert int(result.stdout.strip()) > 0
