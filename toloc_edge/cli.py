@@ -7,7 +7,7 @@ import sys
 import typer
 
 from toloc_edge import __version__
-from toloc_edge.commands import bundle_cmd, export_cmd, maps_cmd, oracle_cmd, runtime_cmd, train_cmd
+from toloc_edge.commands import bundle_cmd, export_cmd, maps_cmd, oracle_cmd, report_cmd, runtime_cmd, train_cmd
 from toloc_edge.errors import UserError
 
 app = typer.Typer(
@@ -19,6 +19,7 @@ app = typer.Typer(
 )
 app.add_typer(maps_cmd.app, name="maps")
 app.command("oracle")(oracle_cmd.oracle)
+app.command("report")(report_cmd.report)
 app.add_typer(bundle_cmd.app, name="bundle")
 app.command("export")(export_cmd.export)
 runtime_cmd.register(app)

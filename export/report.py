@@ -1,0 +1,175 @@
+"""docs/RESULTS.md from the evaluation JSON in docs/results/: the paper's tables with our rows, figures, runtime.
+
+Inputs (all written by commands): `eval_*.json` (toloc-edge evaluate ... --out, or `toloc-edge report
+--evaluate`, one method on one dataset, with per-query errors), `oracle_*.json` (toloc-edge oracle), `bench_*.json`
+(toloc-edge bench). Nothing in RESULTS.md is typed by hand except the paper's published rows, which come from
+export/paper_reference.py and are marked as measured on the paper's own data.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from export import paper_reference as paper
+
+PR_KEYS = ("R@1_eta25m", "R@5_eta25m", "R@10_eta25m", "R@1_eta10m", "R@5_eta10m", "R@10_eta10m")
+LOC_KEYS = ("SR@5m", "SR@10m", "SR@25m", "LE@5%", "LE@10%", "LE@25%")
+METHOD_ORDER = ("oracle", "CT2Loc-like", "PR-only", "MLP", "TOA", "TOA + re-rank")
+
+
+def load_results(results_dir: Path) -> list[dict[str, Any]]:
+    """Every eval_*.json and oracle_*.json, each labelled with its method and dataset."""
+    rows = []
+    for path in sorted(results_dir.glob("eval_*.json")) + sorted(results_dir.glob("oracle_*.json")):
+        record = json.loads(path.read_text())
+        record.setdefault("source_file", path.name)
+        if record.get("method") == "oracle":
+            record.update(record["metrics"])
+            record.setdefault("label", "oracle (hint matching on a 2 m grid)")
+            record.setdefault("dataset", "Helsinki val" if "helsinki" in path.name else "Monaco (unseen)")
+        rows.append(record)
+    return sorted(
+        rows, key=lambda r: (r["dataset"], METHOD_ORDER.index(r["method"]) if r["method"] in METHOD_ORDER else 99)
+    )
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.2f}"
+
+
+def place_recognition_table(rows: list[dict[str, Any]]) -> str:
+    """The paper's Tab. 2 layout: R@1/5/10 at eta 25 and 10 m, ours first, then the paper's rows."""
+    lines = [
+        "| method | data | Z | queries | R@1 (25 m) | R@5 (25 m) | R@10 (25 m) | R@1 (10 m) | R@5 (10 m) "
+        "| R@10 (10 m) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['label']} | {r['dataset']} | {r['Z']} | {r['queries']} | "
+            + " | ".join(_fmt(r[k]) for k in PR_KEYS)
+            + " |"
+        )
+    for method, backbone, r25, r10 in paper.PLACE_RECOGNITION:
+        lines.append(
+            f"| {method} {backbone} (paper) | {paper.PAPER_DATA} | ~3.4K | 3,427 | "
+            + " | ".join(_fmt(v) for v in (*r25, *r10))
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+def localization_table(rows: list[dict[str, Any]]) -> str:
+    """The paper's Tab. 4 layout: SR@5/10/25 m and LE at the 5th/10th/25th percentiles."""
+    lines = [
+        "| method | data | Z | SR@5 m | SR@10 m | SR@25 m | LE@5 % (m) | LE@10 % (m) | LE@25 % (m) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(f"| {r['label']} | {r['dataset']} | {r['Z']} | " + " | ".join(_fmt(r[k]) for k in LOC_KEYS) + " |")
+    for method, pe, sr, le in paper.LOCALIZATION:
+        lines.append(
+            f"| {method} PE={pe} (paper) | {paper.PAPER_DATA} | ~3.4K | "
+            + " | ".join(_fmt(v) for v in (*sr, *le))
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+def cdf_figure(rows: list[dict[str, Any]], out: Path) -> None:
+    """Cumulative distribution of the localization error per method and dataset (rows with per-query errors)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2), dpi=120)
+    for r in rows:
+        if not r.get("errors_m"):
+            continue
+        errors = np.sort(np.asarray(r["errors_m"]))
+        ax.plot(errors, 100.0 * np.arange(1, len(errors) + 1) / len(errors), label=f"{r['label']}, {r['dataset']}")
+    ax.set_xscale("log")
+    ax.set_xlim(0.3, 2000)
+    ax.set_xlabel("localization error (m, log scale)")
+    ax.set_ylabel("queries within (%)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+
+
+def runtime_table(bench: dict[str, Any]) -> str:
+    """Our warm per-stage latency (best thread setting) beside the paper's RTX 4090 figures for TOLoc-C-B32."""
+    best = min(bench["runs"], key=lambda run: run["warm_ms"]["total"]["p50"])
+    machine = bench["machine"]
+    lines = [
+        f"Ours: `{bench['bundle']}` ({bench['bundle_bytes'] / 1e6:.1f} MB) on {machine.get('cpu', 'this CPU')}, "
+        f"{best['threads']} intra-op thread(s), onnxruntime {machine.get('onnxruntime')}, "
+        f"{best['queries_timed']} warm queries.",
+        "",
+        "| stage | ours p50 (ms) | ours p95 (ms) | paper TOLoc-C-B32, RTX 4090 (ms) |",
+        "|---|---|---|---|",
+    ]
+    paper_of = {"text_graph": paper.RUNTIME_MS["text encoder"], "toa": paper.RUNTIME_MS["PE (TOA)"]}
+    for stage, figures in best["warm_ms"].items():
+        ref = paper_of.get(stage, "-")
+        lines.append(f"| {stage} | {figures['p50']:.3f} | {figures['p95']:.3f} | {ref} |")
+    lines.append(f"| map encoder | precomputed in the bundle | - | {paper.RUNTIME_MS['map encoder']} |")
+    lines.append(f"| parameters | {bench.get('parameters', 'see bundle info')} | - | {paper.RUNTIME_PARAMETERS} |")
+    return "\n".join(lines)
+
+
+def render_examples(rows: list[dict[str, Any]], figures_dir: Path, per_row: int = 2) -> list[Path]:
+    """Rendered tiles with the true (black) and predicted (red) position, for rows that carry examples."""
+    from maps.render import render_tile
+
+    written = []
+    for r in rows:
+        for example in r.get("examples", [])[:per_row]:
+            out = figures_dir / f"example_{r['method'].lower().replace(' ', '_')}_{example['tile_id']}.png"
+            render_tile(Path(r["data"]), int(example["tile_id"]), out, tuple(example["predicted_xy"]))
+            written.append(out)
+    return written
+
+
+def write_results(results_dir: Path, out_md: Path) -> str:
+    """Write RESULTS.md and its figures from the JSON files in results_dir; returns the Markdown."""
+    rows = load_results(results_dir)
+    figures = out_md.parent / "figures"
+    cdf_figure(rows, figures / "le_cdf.png")
+    examples = render_examples([r for r in rows if r["method"] == "TOA"], figures)
+    parts = [
+        "# Results",
+        "",
+        "Written by `toloc-edge report` from the JSON in `docs/results/` (each file names the command that made it).",
+        "Our rows: models trained from scratch here on the Helsinki train region; Helsinki val is a held-out region",
+        "of the same city, Monaco a city never seen in training. Paper rows: as published, measured by the paper's",
+        "authors on their own data (TOL-N), with pretrained backbones - a reference, not a like-for-like comparison.",
+        "",
+        "## Place recognition",
+        "",
+        place_recognition_table(rows),
+        "",
+        "## Localization",
+        "",
+        localization_table(rows),
+        "",
+        "![Cumulative distribution of the localization error](figures/le_cdf.png)",
+        "",
+    ]
+    if examples:
+        parts += ["Examples (black: true position, red: predicted):", ""]
+        parts += [f"![{p.stem}](figures/{p.name})" for p in examples] + [""]
+    bench_files = sorted(results_dir.glob("bench_*.json"))
+    if bench_files:
+        parts += ["## Runtime", "", runtime_table(json.loads(bench_files[0].read_text())), ""]
+    text = "\n".join(parts)
+    out_md.write_text(text)
+    return text
