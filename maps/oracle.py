@@ -2,9 +2,8 @@
 
 Candidates lie on a regular grid (grid_m) over the split's region, the union of its 50 m tile windows. Each
 candidate is described by the very generator that wrote the queries (maps.visibility), so nothing is written
-twice. Score of a candidate for a query (the higher the better):
-    mean over the five directions of Jaccard(query classes, candidate classes)   (None vs None counts 1)
-    + 0.01 x the number of directions whose ordered class list is identical      (refines ties)
+twice. The score of a candidate for a query is toloc_edge.hint_match.score (mean per-direction Jaccard of the
+named classes, plus a small bonus per identical ordered list), shared with the runtime's re-ranking.
 A candidate matches exactly when all five sentences are identical. The prediction is the best-scoring
 candidate; several tied at the best score predict their centroid, and the tie count is reported.
 """
@@ -23,31 +22,11 @@ from maps.taxonomy import ALL_CLASSES
 from maps.templates import LIST_LAST_SEPARATOR, LIST_SEPARATOR, MAX_CLASSES_PER_HINT, NONE_WORD
 from maps.tiles import TILE_SIZE_M
 from maps.visibility import PackedRaster, ordered_classes, polar_grid, seen_classes
+from toloc_edge.hint_match import class_masks, encode, exact_matches, score
 from toloc_edge.metrics import localization_report
 
 CLASS_INDEX = {name: i for i, name in enumerate(ALL_CLASSES)}
-EXACT_BONUS = 0.01
 DESCRIBE_BATCH = 16
-
-
-@dataclass(frozen=True)
-class Descriptions:
-    """Hints of many positions in matching form: class bitmasks and ordered-list codes, [n, 5] each."""
-
-    masks: np.ndarray  # uint64: bit c set when class c is named in that direction's sentence
-    codes: np.ndarray  # int64: the ordered, capped class list as one number (0 = None)
-
-
-def _encode(per_direction: list[list[int]]) -> tuple[list[int], list[int]]:
-    masks, codes = [], []
-    for classes in per_direction:
-        mask, code = 0, 0
-        for c in classes:
-            mask |= 1 << c
-            code = code * (len(ALL_CLASSES) + 1) + c + 1
-        masks.append(mask)
-        codes.append(code)
-    return masks, codes
 
 
 def parse_sentence_classes(sentence: str) -> list[int]:
@@ -60,29 +39,26 @@ def parse_sentence_classes(sentence: str) -> list[int]:
     return [CLASS_INDEX[n] for n in names]
 
 
-def describe_queries(queries: list[QueryRecord]) -> Descriptions:
-    """Matching form of the queries' own sentences."""
-    enc = [_encode([parse_sentence_classes(s) for s in q.hints]) for q in queries]
-    return Descriptions(np.array([m for m, _ in enc], dtype=np.uint64), np.array([c for _, c in enc], dtype=np.int64))
+def describe_queries(queries: list[QueryRecord]) -> np.ndarray:
+    """Codes [n, 5, S] of the queries' own sentences."""
+    return np.stack([encode([parse_sentence_classes(s) for s in q.hints], MAX_CLASSES_PER_HINT) for q in queries])
 
 
 def describe_positions(
     ds: Dataset, positions_xy: np.ndarray, progress: Callable[[int, int], None] | None = None
-) -> Descriptions:
-    """Matching form of the hints the generator writes at each position (vectorized polar sampling)."""
+) -> np.ndarray:
+    """Codes [n, 5, S] of the hints the generator writes at each position (vectorized polar sampling)."""
     polar = polar_grid(ds.grid.px_per_m)
     packed = PackedRaster.from_raster(ds.raster, ds.grid, polar)
-    masks = np.zeros((len(positions_xy), len(DIRECTIONS)), dtype=np.uint64)
-    codes = np.zeros((len(positions_xy), len(DIRECTIONS)), dtype=np.int64)
+    codes = np.zeros((len(positions_xy), len(DIRECTIONS), MAX_CLASSES_PER_HINT), dtype=np.uint8)
     for start in range(0, len(positions_xy), DESCRIBE_BATCH):
         batch = positions_xy[start : start + DESCRIBE_BATCH]
         seen, nearest = seen_classes(packed, batch, polar)
         for i, per_dir in enumerate(ordered_classes(seen, nearest, MAX_CLASSES_PER_HINT)):
-            m, c = _encode([[CLASS_INDEX[n] for n in names] for names in per_dir])
-            masks[start + i], codes[start + i] = m, c
+            codes[start + i] = encode([[CLASS_INDEX[n] for n in names] for names in per_dir], MAX_CLASSES_PER_HINT)
         if progress is not None:
             progress(start + len(batch), len(positions_xy))
-    return Descriptions(masks, codes)
+    return codes
 
 
 def candidate_grid(ds: Dataset, split: str, grid_m: float) -> np.ndarray:
@@ -102,15 +78,6 @@ def candidate_grid(ds: Dataset, split: str, grid_m: float) -> np.ndarray:
     return np.stack([xs[gx], ys[gy]], axis=1)
 
 
-def score(query: Descriptions, candidates: Descriptions, q: int) -> np.ndarray:
-    """Agreement of query q with every candidate (see the module docstring), [n]."""
-    inter = np.bitwise_count(candidates.masks & query.masks[q]).astype(np.float32)
-    union = np.bitwise_count(candidates.masks | query.masks[q]).astype(np.float32)
-    jaccard = np.where(union > 0, inter / np.maximum(union, 1.0), 1.0).mean(axis=1)
-    same_list = candidates.codes == query.codes[q]
-    return jaccard + EXACT_BONUS * same_list.sum(axis=1)
-
-
 @dataclass(frozen=True)
 class OracleResult:
     """Per-query predictions and ambiguity counts."""
@@ -121,15 +88,16 @@ class OracleResult:
     exact_counts: np.ndarray  # [N] candidates whose five sentences equal the query's
 
 
-def match(query: Descriptions, candidates: Descriptions, candidate_xy: np.ndarray, k: int = 10) -> OracleResult:
-    """Best position, top-k positions, tie and exact-match counts for every query."""
-    n = len(query.masks)
+def match(query: np.ndarray, candidates: np.ndarray, candidate_xy: np.ndarray, k: int = 10) -> OracleResult:
+    """Best position, top-k positions, tie and exact-match counts for every query ([n, 5, S] codes each)."""
+    n = len(query)
+    masks = class_masks(candidates)
     predicted = np.zeros((n, 2))
     top_k = np.zeros((n, k, 2))
     ties = np.zeros(n, dtype=np.int64)
     exact = np.zeros(n, dtype=np.int64)
     for q in range(n):
-        s = score(query, candidates, q)
+        s = score(query[q], candidates, masks)
         best = s.max()
         tied = np.flatnonzero(s >= best - 1e-6)
         ties[q] = len(tied)
@@ -137,7 +105,7 @@ def match(query: Descriptions, candidates: Descriptions, candidate_xy: np.ndarra
         part = np.argpartition(-s, k)[:k]
         order = part[np.lexsort((part, -s[part]))]
         top_k[q] = candidate_xy[order]
-        exact[q] = int((candidates.codes == query.codes[q]).all(axis=1).sum())
+        exact[q] = int(exact_matches(query[q], candidates).sum())
     return OracleResult(predicted, top_k, ties, exact)
 
 

@@ -8,17 +8,16 @@ import numpy as np
 
 from maps.dataset import load_dataset
 from maps.oracle import (
-    Descriptions,
     candidate_grid,
     describe_positions,
     describe_queries,
     match,
     parse_sentence_classes,
     run_oracle,
-    score,
 )
 from maps.taxonomy import ALL_CLASSES
 from maps.templates import sentence
+from toloc_edge.hint_match import encode, exact_matches, score
 
 
 def test_parsing_a_sentence_gives_back_its_classes_in_order() -> None:
@@ -27,22 +26,32 @@ def test_parsing_a_sentence_gives_back_its_classes_in_order() -> None:
     assert parse_sentence_classes(sentence("top", ["ATM"])) == [ALL_CLASSES.index("ATM")]
 
 
+def _codes(*lists: list[list[int]]) -> np.ndarray:
+    return np.stack([encode(five, 3) for five in lists])
+
+
 def test_identical_description_scores_highest_and_none_matches_none() -> None:
-    query = Descriptions(np.array([[1, 2, 0, 0, 4]], dtype=np.uint64), np.array([[1, 2, 0, 0, 3]]))
-    cands = Descriptions(
-        np.array([[1, 2, 0, 0, 4], [1, 2, 0, 0, 6], [8, 8, 8, 8, 8]], dtype=np.uint64),
-        np.array([[1, 2, 0, 0, 3], [1, 2, 0, 0, 9], [5, 5, 5, 5, 5]]),
-    )
-    s = score(query, cands, 0)
-    assert np.isclose(s[0], 1.05)
+    query = encode([[0], [1], [], [], [2, 3]], 3)
+    cands = _codes([[0], [1], [], [], [2, 3]], [[0], [1], [], [], [2]], [[4], [4], [4], [4], [4]])
+    s = score(query, cands)
+    assert np.isclose(s[0], 1.0 + 0.05)
     assert s[0] > s[1] > s[2]
     assert np.isclose(s[1], (4 + 0.5) / 5 + 0.04)
     assert np.isclose(s[2], 0.0)
+    assert exact_matches(query, cands).tolist() == [True, False, False]
+
+
+def test_order_of_classes_only_breaks_ties() -> None:
+    query = encode([[0], [1, 2], [], [], []], 3)
+    cands = _codes([[0], [2, 1], [], [], []], [[0], [1, 2], [], [], []])
+    s = score(query, cands)
+    assert s[1] > s[0] and np.isclose(s[1] - s[0], 0.01)
 
 
 def test_ties_predict_their_centroid_and_are_counted() -> None:
-    query = Descriptions(np.array([[1, 1, 1, 1, 1]], dtype=np.uint64), np.array([[1, 1, 1, 1, 1]]))
-    cands = Descriptions(np.ones((3, 5), dtype=np.uint64), np.ones((3, 5), dtype=np.int64))
+    five = [[0], [1], [2], [3], [4]]
+    query = _codes(five)
+    cands = _codes(five, five, five)
     xy = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 30.0]])
     result = match(query, cands, xy, k=2)
     assert result.tie_counts[0] == 3 and result.exact_counts[0] == 3
@@ -53,9 +62,7 @@ def test_a_querys_own_position_matches_it_exactly(crop_dataset_dir: Path) -> Non
     ds = load_dataset(crop_dataset_dir)
     queries = ds.queries("val")[:20]
     own = describe_positions(ds, np.array([q.position_xy for q in queries]))
-    parsed = describe_queries(queries)
-    assert np.array_equal(own.masks, parsed.masks)
-    assert np.array_equal(own.codes, parsed.codes)
+    assert np.array_equal(own, describe_queries(queries))
 
 
 def test_candidate_grid_covers_the_split_tiles_only(crop_dataset_dir: Path) -> None:
