@@ -50,7 +50,7 @@ def torch_threads(checkpoint: Path, bundle: Path, texts: list[str], threads: int
     model, tokenizer, _ = load_model(checkpoint)
     model.eval()
     loc = Localizer.open(bundle)
-    d_o = torch.from_numpy(np.ascontiguousarray(loc.d_o))
+    d_o = torch.from_numpy(np.array(loc.d_o, dtype=np.float32))
     stage_ms: dict[str, list[float]] = {s: [] for s in TORCH_STAGES}
     with torch.inference_mode():
         for text in texts[:WARMUP_QUERIES]:

@@ -36,9 +36,19 @@ def order_top_k(scores: np.ndarray, k: int) -> np.ndarray:
     return out
 
 
+def scores_of(d_o: np.ndarray, d_t: np.ndarray) -> np.ndarray:
+    """Cosine scores [B, Z] by numpy's own einsum loop, not BLAS.
+
+    OpenBLAS's worker threads spin after each call and fight onnxruntime for the two cores: measured here,
+    a BLAS matrix-vector product beside the sessions slowed the text graph 2.3x and itself 25x (0.6 -> 15 ms at
+    Z = 5K). The einsum loop is single-threaded, memory-bound like BLAS at large Z, and summation-order fixed.
+    """
+    return np.einsum("zd,bd->bz", d_o, d_t.astype(np.float32, copy=False))
+
+
 def top_k(d_o: np.ndarray, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """(indices [B, k], cosine scores [B, k]) of the best tiles for unit text descriptors d_t [B, D]."""
-    scores = d_t.astype(np.float32, copy=False) @ d_o.T
+    scores = scores_of(d_o, d_t)
     idx = order_top_k(scores, k)
     return idx, np.take_along_axis(scores, idx, axis=-1)
 
@@ -57,6 +67,6 @@ def top_k_int8(q: np.ndarray, scale: np.ndarray, d_t: np.ndarray, k: int) -> tup
     scores = np.empty((d_t.shape[0], q.shape[0]), dtype=np.float32)
     for start in range(0, q.shape[0], block):
         stop = min(start + block, q.shape[0])
-        scores[:, start:stop] = (d_t @ q[start:stop].astype(np.float32).T) * scale[start:stop]
+        scores[:, start:stop] = scores_of(q[start:stop].astype(np.float32), d_t) * scale[start:stop]
     idx = order_top_k(scores, k)
     return idx, np.take_along_axis(scores, idx, axis=-1)

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import threading
 from collections.abc import Callable
 
 import onnxruntime as ort
 
-from toloc_edge.bundle_graphs import open_session
+from toloc_edge.errors import BundleError
 
 # Measured on the 2-core build machines (docs/RUNTIME.md): at batch 1, one intra-op thread was faster and
 # steadier than two for both graphs; batched evaluation may ask for more with --threads.
@@ -24,8 +26,22 @@ def available_cores() -> int:
 
 
 def make_session(model_bytes: bytes, threads: int, name: str) -> ort.InferenceSession:
-    """One CPU session (onnxruntime's default ORT_ENABLE_ALL optimization) with `threads` intra-op threads."""
-    return open_session(model_bytes, name, threads=threads)
+    """One CPU session (ORT_ENABLE_ALL) with `threads` intra-op threads that sleep, not spin, between runs.
+
+    Spinning pool threads would take a core from the Python stages between the two graphs on 2-core machines.
+    """
+    opts = ort.SessionOptions()
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    opts.log_severity_level = 3
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            return ort.InferenceSession(model_bytes, sess_options=opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:
+        first = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
+        raise BundleError(f"bundle graph {name!r} does not load in onnxruntime: {first}") from None
 
 
 class LazySession:
