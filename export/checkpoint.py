@@ -1,0 +1,54 @@
+"""Checkpoints: state dicts + config dict + tokenizer JSON in one torch.save file, read back with weights_only=True."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from export.configs import ModelConfig
+from export.model import TOLocModel
+from export.tokenizer import HintTokenizer, special_ids
+
+CHECKPOINT_FORMAT = "toloc-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+def build_model(cfg: ModelConfig, tokenizer_json: str) -> TOLocModel:
+    """A fresh model whose vocabulary and special ids come from the tokenizer."""
+    vocab_size, pad_id, eos_id = special_ids(tokenizer_json)
+    return TOLocModel(cfg, cfg.vocab_size or vocab_size, pad_id, eos_id)
+
+
+def save_checkpoint(path: Path, model: TOLocModel, tokenizer_json: str, state: dict[str, Any]) -> None:
+    """Write atomically (tmp + rename) so an interrupted run leaves the previous checkpoint intact."""
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "config": model.cfg.to_dict(),
+        "tokenizer_json": tokenizer_json,
+        "model": model.state_dict(),
+        **state,
+    }
+    tmp = path.with_suffix(".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+
+
+def read_checkpoint(path: Path) -> dict[str, Any]:
+    """The raw checkpoint dict (tensors and plain Python values only)."""
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    if payload.get("format") != CHECKPOINT_FORMAT or payload.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"{path} is not a toloc checkpoint v{CHECKPOINT_VERSION}")
+    return payload
+
+
+def load_model(path: Path) -> tuple[TOLocModel, HintTokenizer, dict[str, Any]]:
+    """Model (eval mode), its tokenizer and the checkpoint dict."""
+    payload = read_checkpoint(path)
+    cfg = ModelConfig.from_dict(payload["config"])
+    model = build_model(cfg, payload["tokenizer_json"])
+    model.load_state_dict(payload["model"])
+    model.eval()
+    return model, HintTokenizer(payload["tokenizer_json"], paragraph=cfg.text_fusion == "paragraph"), payload

@@ -1,0 +1,103 @@
+"""`toloc-edge train` and `toloc-edge evaluate`: the build side, imported lazily (needs the [train] extra)."""
+
+from __future__ import annotations
+
+import json
+import resource
+import time
+from pathlib import Path
+
+import typer
+
+from toloc_edge.commands.lazy import import_build_module
+from toloc_edge.errors import UsageError
+
+
+def _emit(record: dict) -> None:
+    typer.echo(json.dumps(record, sort_keys=True))
+
+
+def _peak_rss_mib() -> float:
+    """Peak resident memory of this process (Linux reports ru_maxrss in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def train(
+    data: Path = typer.Option(..., "--data", help="Dataset folder (toloc-edge maps build)."),
+    out: Path = typer.Option(..., "--out", help="Run folder: last.pt is written after every epoch."),
+    config: str = typer.Option("tiny", help="Backbone config: tiny, clip-b32, clip-b16, siglip-b16-224."),
+    epochs_pr: int = typer.Option(20, "--epochs-pr", help="Stage 1 epochs (place recognition only)."),
+    epochs_joint: int = typer.Option(20, "--epochs-joint", help="Stage 2 epochs (PR + PE jointly)."),
+    pe_head: str = typer.Option(None, "--pe-head", help="toa | mlp | none [config's: toa]."),
+    pe_readout: str = typer.Option(None, "--pe-readout", help="TOA readout: heatmap | flatten [heatmap]."),
+    pooling: str = typer.Option(None, "--pooling", help="direction | global [direction]."),
+    text_fusion: str = typer.Option(None, "--text-fusion", help="hints | paragraph [hints]."),
+    batch_size: int = typer.Option(64, "--batch-size", help="Queries per batch."),
+    lr: float = typer.Option(5e-4, "--lr", help="Peak Adam learning rate (1e-5 for pretrained backbones)."),
+    epsilon_m: float = typer.Option(25.0, "--epsilon-m", help="Validity threshold on the top-1 tile (L1, m)."),
+    pretrained: Path = typer.Option(None, "--pretrained", help="Local open_clip checkpoint for the towers."),
+    steps_per_epoch: int = typer.Option(0, "--steps-per-epoch", help="Cap on steps an epoch (0: full split)."),
+    val_queries: int = typer.Option(1000, "--val-queries", help="Val queries scored after every epoch."),
+    init_from: Path = typer.Option(None, "--init-from", help="Start from a checkpoint's weights and config."),
+    seed: int = typer.Option(0, "--seed", help="Seed of initialization and batch order."),
+    threads: int = typer.Option(2, "--threads", help="torch intra-op threads."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last.pt."),
+) -> None:
+    """Train TOLoc in two stages; one JSON line per epoch on stdout, progress on stderr."""
+    choices = {
+        "pe_head": (pe_head, ("toa", "mlp", "none")),
+        "pe_readout": (pe_readout, ("heatmap", "flatten")),
+        "pooling": (pooling, ("direction", "global")),
+        "text_fusion": (text_fusion, ("hints", "paragraph")),
+    }
+    for name, (value, allowed) in choices.items():
+        if value is not None and value not in allowed:
+            raise UsageError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}")
+    train_mod = import_build_module("export.train", "train")
+    configs = import_build_module("export.configs", "train")
+    if config not in configs.REGISTRY:
+        raise UsageError(f"unknown --config {config!r}; known: {', '.join(configs.REGISTRY)}")
+    options = train_mod.TrainOptions(
+        data_dir=data,
+        out_dir=out,
+        config=config,
+        epochs_pr=epochs_pr,
+        epochs_joint=epochs_joint,
+        overrides={name: value for name, (value, _) in choices.items()},
+        batch_size=batch_size,
+        lr=lr,
+        epsilon_m=epsilon_m,
+        steps_per_epoch=steps_per_epoch,
+        val_queries=val_queries,
+        pretrained=pretrained,
+        init_from=init_from,
+        seed=seed,
+        threads=threads,
+        resume=resume,
+    )
+    started = time.perf_counter()
+    checkpoint = train_mod.train(options, _emit)
+    seconds = time.perf_counter() - started
+    typer.echo(f"trained in {seconds:.1f} s, peak memory {_peak_rss_mib():.0f} MiB -> {checkpoint}", err=True)
+    _emit({"checkpoint": str(checkpoint), "wall_seconds": seconds, "peak_rss_mib": _peak_rss_mib()})
+
+
+def evaluate(
+    checkpoint: Path = typer.Argument(..., help="Checkpoint written by toloc-edge train."),
+    data: Path = typer.Option(..., "--data", help="Dataset folder."),
+    split: str = typer.Option("val", "--split", help="Split to evaluate: all its tiles are the database."),
+    pe_as_center: bool = typer.Option(False, "--pe-as-center", help="PR only: predict the top-1 tile centre."),
+    with_pr_only: bool = typer.Option(False, "--with-pr-only", help="Add the PR-only row (same database)."),
+    max_queries: int = typer.Option(0, "--max-queries", help="Seeded subsample of the queries (0: all)."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object on stdout."),
+    out: Path = typer.Option(None, "--out", help="Also write the JSON report to this file."),
+    threads: int = typer.Option(1, "--threads", help="torch intra-op threads."),
+) -> None:
+    """Recall@{1,5,10} at eta 10/25 m, SR@{5,10,25} m, LE percentiles, Z and query count."""
+    eval_mod = import_build_module("export.evaluate_split", "train")
+    report = eval_mod.evaluate_checkpoint(checkpoint, data, split, pe_as_center, threads, max_queries, with_pr_only)
+    text = json.dumps(report, sort_keys=True, indent=None if as_json else 2)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, sort_keys=True, indent=2) + "\n")
+    typer.echo(text)
