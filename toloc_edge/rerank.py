@@ -1,0 +1,103 @@
+"""Description-verified re-ranking: inside the learned top-K tiles, find the positions whose precomputed hints
+agree best with the query's, using the bundle's description grid (no torch, no shapely, no ray casting here).
+
+The best agreement (toloc_edge.hint_match.score) over every grid cell of every top-K tile wins; among cells tied
+at the best score, those of the highest-ranked tile are kept and their centroid is the answer.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from toloc_edge.errors import BundleError
+from toloc_edge.hint_match import encode, score
+
+DESCRIPTION_BLOB = "description_grid.zlib"
+MAX_GRID_BYTES = 512 * 1024 * 1024
+
+
+@dataclass(frozen=True)
+class Verified:
+    """The re-ranked answer: position, its agreement score, the tile rank it came from, cells tied there."""
+
+    position_xy: tuple[float, float]
+    score: float
+    tile_rank: int
+    tied_cells: int
+
+
+@dataclass(frozen=True)
+class DescriptionLookup:
+    """The bundle's description grid: codes uint8 [rows, cols, 5, S] with cell (i, j) centred at
+    x = x_min_m + (j + 0.5) grid_m, y = y_max_m - (i + 0.5) grid_m."""
+
+    codes: np.ndarray
+    x_min_m: float
+    y_max_m: float
+    grid_m: float
+
+    @classmethod
+    def from_blob(cls, blob: bytes, spec: Mapping[str, Any]) -> DescriptionLookup:
+        """Decompress the grid, refusing a header that lies about its size (bounded before allocating)."""
+        try:
+            rows, cols, dirs, slots = (int(spec[k]) for k in ("rows", "cols", "directions", "slots"))
+            x_min_m, y_max_m, grid_m = float(spec["x_min_m"]), float(spec["y_max_m"]), float(spec["grid_m"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise BundleError(f"description grid: bad manifest entry ({exc})") from exc
+        expected = rows * cols * dirs * slots
+        if min(rows, cols, dirs, slots) <= 0 or expected > MAX_GRID_BYTES or not grid_m > 0:
+            raise BundleError(f"description grid: implausible shape {rows}x{cols}x{dirs}x{slots} or grid {grid_m}")
+        inflater = zlib.decompressobj()
+        try:
+            raw = inflater.decompress(blob, expected + 1)
+        except zlib.error as exc:
+            raise BundleError(f"description grid: corrupt zlib stream ({exc})") from exc
+        if len(raw) != expected or inflater.unconsumed_tail or not inflater.eof:
+            raise BundleError(f"description grid: {len(raw)} bytes inflated, manifest says {expected}")
+        codes = np.frombuffer(raw, dtype=np.uint8).reshape(rows, cols, dirs, slots)
+        return cls(codes, x_min_m, y_max_m, grid_m)
+
+    def cells_in_window(self, centre_xy: Sequence[float], half_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Codes [m, 5, S] and centres [m, 2] of the cells whose centres lie in the square window."""
+        rows, cols = self.codes.shape[:2]
+        j0 = max(int(np.ceil((centre_xy[0] - half_m - self.x_min_m) / self.grid_m - 0.5)), 0)
+        j1 = min(int(np.floor((centre_xy[0] + half_m - self.x_min_m) / self.grid_m - 0.5)) + 1, cols)
+        i0 = max(int(np.ceil((self.y_max_m - centre_xy[1] - half_m) / self.grid_m - 0.5)), 0)
+        i1 = min(int(np.floor((self.y_max_m - centre_xy[1] + half_m) / self.grid_m - 0.5)) + 1, rows)
+        if i1 <= i0 or j1 <= j0:
+            return np.zeros((0, *self.codes.shape[2:]), dtype=np.uint8), np.zeros((0, 2))
+        ii, jj = np.mgrid[i0:i1, j0:j1]
+        xy = np.stack([self.x_min_m + (jj + 0.5) * self.grid_m, self.y_max_m - (ii + 0.5) * self.grid_m], axis=-1)
+        return self.codes[i0:i1, j0:j1].reshape(-1, *self.codes.shape[2:]), xy.reshape(-1, 2)
+
+
+def query_codes(classes: Sequence[Sequence[str]], class_names: Sequence[str], slots: int) -> np.ndarray:
+    """Codes [5, S] of a parsed query (class names per direction, in T, N, S, W, E order)."""
+    index = {name: i for i, name in enumerate(class_names)}
+    return encode([[index[c] for c in per_dir if c in index] for per_dir in classes], slots)
+
+
+def rerank(
+    lookup: DescriptionLookup, query: np.ndarray, tile_centres_xy: np.ndarray, tile_half_m: float
+) -> Verified | None:
+    """Best-agreeing grid position inside the ranked tiles (best first), or None when they hold no cell."""
+    best: Verified | None = None
+    best_cells = np.zeros((0, 2))
+    for rank, centre in enumerate(tile_centres_xy):
+        codes, xy = lookup.cells_in_window(centre, tile_half_m)
+        if len(codes) == 0:
+            continue
+        s = score(query, codes)
+        top = float(s.max())
+        if best is None or top > best.score + 1e-6:
+            tied = xy[s >= top - 1e-6]
+            best, best_cells = Verified((0.0, 0.0), top, rank, len(tied)), tied
+    if best is None:
+        return None
+    centroid = best_cells.mean(axis=0)
+    return Verified((float(centroid[0]), float(centroid[1])), best.score, best.tile_rank, best.tied_cells)
