@@ -41,21 +41,9 @@ def _root(
 
 
 def main() -> None:
-    """Entry point: run the app, turning user errors into one line on stderr and their exit code."""
+    """Entry point: click reports usage errors (exit 2); user errors become one line on stderr and their code."""
     try:
-        app(standalone_mode=False)
+        app()
     except UserError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(exc.exit_code)
-    except typer.Exit as exc:
-        sys.exit(exc.exit_code)
-    except typer.Abort:
-        typer.echo("error: aborted", err=True)
-        sys.exit(1)
-    except Exception as exc:
-        import click
-
-        if isinstance(exc, click.exceptions.ClickException):
-            exc.show()
-            sys.exit(exc.exit_code)
-        raise
