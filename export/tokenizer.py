@@ -34,9 +34,12 @@ def train_wordlevel(corpus: Iterable[str], length: int, extra_words: Sequence[st
 
 
 def special_ids(tokenizer_json: str) -> tuple[int, int, int]:
-    """(vocab_size, pad_id, eos_id) of a tokenizer JSON."""
+    """(vocab_size, pad_id, eos_id) of a tokenizer JSON: ours ([EOS]) or the CLIP BPE one (<end_of_text>)."""
     tokenizer = Tokenizer.from_str(tokenizer_json)
-    return tokenizer.get_vocab_size(), tokenizer.token_to_id(PAD), tokenizer.token_to_id(EOS)
+    eos_id = tokenizer.token_to_id(EOS)
+    if eos_id is None:
+        eos_id = tokenizer.token_to_id("<end_of_text>")
+    return tokenizer.get_vocab_size(), tokenizer.padding["pad_id"], eos_id
 
 
 class HintTokenizer:
@@ -57,11 +60,3 @@ class HintTokenizer:
             parts = len(queries[0]) if queries else 5
         ids = np.array([e.ids for e in self._tokenizer.encode_batch(texts)], dtype=np.int64)
         return ids.reshape(len(queries), parts, -1)
-
-    def unknown_rate(self, sentences: Sequence[str]) -> float:
-        """Share of non-padding tokens that are [UNK] (a check that the vocabulary covers a corpus)."""
-        unk = self._tokenizer.token_to_id(UNK)
-        pad = self._tokenizer.token_to_id(PAD)
-        ids = np.array([e.ids for e in self._tokenizer.encode_batch(list(sentences))])
-        real = ids != pad
-        return float((ids[real] == unk).mean()) if real.any() else 0.0

@@ -25,6 +25,7 @@ from export.evaluate import encode_database, evaluate
 from export.model import TOLocModel
 from export.model.pretrained import load_open_clip_weights
 from export.tokenizer import HintTokenizer, train_wordlevel
+from export.tokenizer_clip import clip_bpe_tokenizer_json
 from export.train_data import QuerySet, TileInputs, load_queries
 from maps.dataset import load_dataset
 from maps.taxonomy import ALL_CLASSES
@@ -101,10 +102,10 @@ def stage_steps_per_epoch(n_queries: int, options: TrainOptions) -> int:
 
 
 def _tokenizer_for(cfg: ModelConfig, dataset: object) -> str:
-    if cfg.tokenizer != "wordlevel":
-        raise NotImplementedError(f"tokenizer {cfg.tokenizer!r} is not built yet; only 'wordlevel' (tiny) is")
-    corpus = (sentence for record in dataset.queries("train") for sentence in record.hints)
     length = cfg.paragraph_context_length if cfg.text_fusion == "paragraph" else cfg.context_length
+    if cfg.tokenizer == "clip_bpe":
+        return clip_bpe_tokenizer_json(length)
+    corpus = (sentence for record in dataset.queries("train") for sentence in record.hints)
     return train_wordlevel(corpus, length, extra_words=ALL_CLASSES)
 
 
