@@ -26,7 +26,8 @@ def clean_like_open_clip(text: str) -> str:
 
 def clip_bpe_tokenizer_json(context_length: int = 77, bpe_path: str | Path | None = None) -> str:
     """The CLIP BPE tokenizer as JSON: [SOT] ids [EOT], padded with 0 (as open_clip) to context_length."""
-    lines = gzip.open(bpe_path or default_bpe()).read().decode("utf-8").split("\n")
+    with gzip.open(bpe_path or default_bpe()) as fh:
+        lines = fh.read().decode("utf-8").split("\n")
     merges = [tuple(line.split()) for line in lines[1 : 49152 - 256 - 2 + 1]]
     byte_chars = list(bytes_to_unicode().values())
     tokens = byte_chars + [c + "</w>" for c in byte_chars] + ["".join(m) for m in merges] + [SOT, EOT]
