@@ -104,6 +104,7 @@ def bench_threads(bundle: Path, texts: list[str], threads: int) -> dict[str, Any
         "warm_ms": {stage: percentiles_ms(v) for stage, v in stage_ms.items()},
         "queries_per_s": round(len(texts) / wall_s, 1),
         "queries_timed": len(texts),
+        "load_average_1m_after": round(os.getloadavg()[0], 2),
     }
 
 

@@ -7,6 +7,7 @@ Each side is measured at every requested thread count; the ratio is taken betwee
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -65,6 +66,7 @@ def torch_threads(checkpoint: Path, bundle: Path, texts: list[str], threads: int
         "warm_ms": {s: percentiles_ms(v) for s, v in stage_ms.items()},
         "queries_per_s": round(len(texts) / wall_s, 1),
         "torch": torch.__version__,
+        "load_average_1m_after": round(os.getloadavg()[0], 2),
     }
 
 

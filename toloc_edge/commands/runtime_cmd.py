@@ -140,7 +140,6 @@ def bench(
 
 
 EVAL_BUNDLE_OPT = typer.Option(None, "--bundle", help="Evaluate this bundle through the runtime instead.")
-EVAL_OUT_OPT = typer.Option(None, "--out", help="With --bundle: also save the JSON report here.")
 EVAL_BATCH = 64
 
 

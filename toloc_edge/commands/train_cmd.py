@@ -9,6 +9,7 @@ from pathlib import Path
 
 import typer
 
+from toloc_edge.commands import runtime_cmd
 from toloc_edge.commands.lazy import import_build_module
 from toloc_edge.errors import UsageError
 
@@ -83,7 +84,7 @@ def train(
 
 
 def evaluate(
-    checkpoint: Path = typer.Argument(..., help="Checkpoint written by toloc-edge train."),
+    checkpoint: Path = typer.Argument(None, help="Checkpoint written by toloc-edge train (or give --bundle)."),
     data: Path = typer.Option(..., "--data", help="Dataset folder."),
     split: str = typer.Option("val", "--split", help="Split to evaluate: all its tiles are the database."),
     pe_as_center: bool = typer.Option(False, "--pe-as-center", help="PR only: predict the top-1 tile centre."),
@@ -92,8 +93,11 @@ def evaluate(
     as_json: bool = typer.Option(False, "--json", help="One JSON object on stdout."),
     out: Path = typer.Option(None, "--out", help="Also write the JSON report to this file."),
     threads: int = typer.Option(1, "--threads", help="torch intra-op threads."),
+    bundle: Path = runtime_cmd.EVAL_BUNDLE_OPT,
 ) -> None:
     """Recall@{1,5,10} at eta 10/25 m, SR@{5,10,25} m, LE percentiles, Z and query count."""
+    if bundle is not None or checkpoint is None:
+        return runtime_cmd.evaluate_bundle(bundle, data, split, threads, as_json, out)
     eval_mod = import_build_module("export.evaluate_split", "train")
     report = eval_mod.evaluate_checkpoint(checkpoint, data, split, pe_as_center, threads, max_queries, with_pr_only)
     text = json.dumps(report, sort_keys=True, indent=None if as_json else 2)
