@@ -119,9 +119,16 @@ def test_train_writes_a_weights_only_checkpoint_and_resume_continues(tmp_path: P
     ds = SyntheticDataset(n_side=4)
     records: list[dict] = []
     options = TrainOptions(
-        data_dir=tmp_path, out_dir=tmp_path / "run", epochs_pr=1, epochs_joint=1, batch_size=4,
-        steps_per_epoch=2, val_queries=8, threads=1, warmup_steps=1,
-    )  # fmt: skip
+        data_dir=tmp_path,
+        out_dir=tmp_path / "run",
+        epochs_pr=1,
+        epochs_joint=1,
+        batch_size=4,
+        steps_per_epoch=2,
+        val_queries=8,
+        threads=1,
+        warmup_steps=1,
+    )
     path = train(options, records.append, dataset=ds)
     payload = read_checkpoint(path)
     assert payload["epoch_done"] == 2 and [r["stage"] for r in records] == ["pr", "joint"]

@@ -25,17 +25,49 @@ def crop_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_train_then_evaluate_reports_every_metric_with_the_split_database(crop_dir: Path, tmp_path: Path) -> None:
     runner = CliRunner()
     run = tmp_path / "run"
-    trained = runner.invoke(app, ["train", "--data", str(crop_dir), "--out", str(run), "--epochs-pr", "1",
-                                  "--epochs-joint", "1", "--steps-per-epoch", "2", "--batch-size", "8",
-                                  "--val-queries", "16", "--threads", "1"])  # fmt: skip
+    trained = runner.invoke(
+        app,
+        [
+            "train",
+            "--data",
+            str(crop_dir),
+            "--out",
+            str(run),
+            "--epochs-pr",
+            "1",
+            "--epochs-joint",
+            "1",
+            "--steps-per-epoch",
+            "2",
+            "--batch-size",
+            "8",
+            "--val-queries",
+            "16",
+            "--threads",
+            "1",
+        ],
+    )
     assert trained.exit_code == 0, trained.output
     epochs = [json.loads(line) for line in trained.stdout.splitlines() if line.startswith('{"')]
     assert [e.get("stage") for e in epochs[:2]] == ["pr", "joint"]
     assert "peak_rss_mib" in epochs[-1] and (run / "last.pt").is_file()
 
     result_file = tmp_path / "eval.json"
-    evaluated = runner.invoke(app, ["evaluate", str(run / "last.pt"), "--data", str(crop_dir), "--split", "val",
-                                    "--json", "--with-pr-only", "--out", str(result_file)])  # fmt: skip
+    evaluated = runner.invoke(
+        app,
+        [
+            "evaluate",
+            str(run / "last.pt"),
+            "--data",
+            str(crop_dir),
+            "--split",
+            "val",
+            "--json",
+            "--with-pr-only",
+            "--out",
+            str(result_file),
+        ],
+    )
     assert evaluated.exit_code == 0, evaluated.output
     report = json.loads(evaluated.stdout)
     assert report == json.loads(result_file.read_text())
