@@ -7,10 +7,12 @@ import io
 import os
 import threading
 from collections.abc import Callable
-
-import onnxruntime as ort
+from typing import TYPE_CHECKING
 
 from toloc_edge.errors import BundleError
+
+if TYPE_CHECKING:
+    import onnxruntime as ort
 
 # Measured on the 2-core build machines (docs/RUNTIME.md): at batch 1, one intra-op thread was faster and
 # steadier than two for both graphs; batched evaluation may ask for more with --threads.
@@ -29,7 +31,10 @@ def make_session(model_bytes: bytes, threads: int, name: str) -> ort.InferenceSe
     """One CPU session (ORT_ENABLE_ALL) with `threads` intra-op threads that sleep, not spin, between runs.
 
     Spinning pool threads would take a core from the Python stages between the two graphs on 2-core machines.
+    onnxruntime is imported here, not at module level, so `--help` and `--version` answer without it.
     """
+    import onnxruntime as ort
+
     opts = ort.SessionOptions()
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     opts.intra_op_num_threads = threads

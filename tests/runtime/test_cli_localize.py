@@ -97,9 +97,5 @@ def test_absent_default_bundle_names_the_fix(monkeypatch: pytest.MonkeyPatch, tm
         runtime_cmd.resolve_bundle(None)
 
 
-@pytest.mark.xfail(
-    reason="cli.main catches click's ClickException; typer 0.29 raises its vendored typer._click one",
-    strict=False,
-)
 def test_bad_option_exits_2(bundle_path: Path) -> None:
     assert run_cli("localize", QUERY, "--bundle", str(bundle_path), "--top-k", "0").returncode == 2
