@@ -56,9 +56,7 @@ def synthetic_texts(templates: dict[str, Any], count: int, seed: int = 0) -> lis
     for _ in range(count):
         parts = []
         for direction in templates["directions"]:
-            picked = [
-                classes[i] for i in rng.choice(len(classes), size=int(rng.integers(0, 4)), replace=False)
-            ]
+            picked = [classes[i] for i in rng.choice(len(classes), size=int(rng.integers(0, 4)), replace=False)]
             semantic = " and ".join(picked) if picked else templates["none_word"]
             if direction == templates["directions"][0]:
                 parts.append(templates["top_template"].format(semantic=semantic))
@@ -131,9 +129,7 @@ def _texts(bundle: Path, count: int, data: Path | None, split: str) -> tuple[lis
         texts = [" ".join(h) for h in hints]
         return (texts * (count // len(texts) + 1))[:count], f"dataset {data} split {split}"
     localizer = Localizer.open(bundle)
-    return synthetic_texts(
-        localizer.bundle.manifest["templates"], count
-    ), "synthetic template sentences (seed 0)"
+    return synthetic_texts(localizer.bundle.manifest["templates"], count), "synthetic template sentences (seed 0)"
 
 
 def bench_report(

@@ -21,9 +21,7 @@ from toloc_edge.runtime import Localizer
 TORCH_STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
 
 
-def _torch_one(
-    torch: Any, model: Any, tokenizer: Any, loc: Localizer, d_o: Any, text: str
-) -> dict[str, float]:
+def _torch_one(torch: Any, model: Any, tokenizer: Any, loc: Localizer, d_o: Any, text: str) -> dict[str, float]:
     """One query through torch eager; wall ms per stage."""
     t0 = time.perf_counter_ns()
     hints = loc.reader.read(text)
@@ -97,8 +95,7 @@ def torch_comparison(bundle: Path, checkpoint: Path, texts: list[str], threads: 
     torch_runs = [torch_threads(checkpoint, bundle, texts, t) for t in threads]
     best_ort, best_torch = _best(ort_runs), _best(torch_runs)
     ratios = {
-        s: round(best_torch["warm_ms"][s]["p50"] / max(best_ort["warm_ms"][s]["p50"], 1e-6), 2)
-        for s in TORCH_STAGES
+        s: round(best_torch["warm_ms"][s]["p50"] / max(best_ort["warm_ms"][s]["p50"], 1e-6), 2) for s in TORCH_STAGES
     }
     return {
         "checkpoint": str(checkpoint),

@@ -59,9 +59,7 @@ def split_tile_mask(data_dir: Path, split: str, centres_xy_m: np.ndarray) -> np.
     return mask if mask.any() else np.ones(len(centres_xy_m), dtype=bool)
 
 
-def evaluate_bundle(
-    bundle_path: Path, data_dir: Path, split: str, batch: int = 64, threads: int = 2
-) -> dict[str, Any]:
+def evaluate_bundle(bundle_path: Path, data_dir: Path, split: str, batch: int = 64, threads: int = 2) -> dict[str, Any]:
     """Recall@K, SR@d and LE percentiles of a bundle on a dataset split, with counts and timing."""
     hint_lists, positions = read_queries(data_dir, split)
     localizer = Localizer.open(bundle_path, threads=threads)
@@ -78,9 +76,7 @@ def evaluate_bundle(
         predicted.append(xy)
     seconds = time.perf_counter() - start
     idx_all = np.concatenate(top_idx)
-    report = metrics.localization_report(
-        localizer.centres_xy_m[idx_all], np.concatenate(predicted), positions
-    )
+    report = metrics.localization_report(localizer.centres_xy_m[idx_all], np.concatenate(predicted), positions)
     return {
         "bundle": str(bundle_path),
         "data": str(data_dir),
@@ -99,8 +95,6 @@ def evaluate_bundle(
 
 def format_metrics(report: dict[str, Any]) -> str:
     """Human-readable metrics."""
-    lines = [
-        f"{report['split']}: {report['queries']} queries over Z = {report['Z']} tiles ({report['seconds']} s)"
-    ]
+    lines = [f"{report['split']}: {report['queries']} queries over Z = {report['Z']} tiles ({report['seconds']} s)"]
     lines += [f"  {key:>16s}  {value:8.2f}" for key, value in report["metrics"].items()]
     return "\n".join(lines)

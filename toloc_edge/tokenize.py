@@ -38,10 +38,8 @@ class HintTokenizer:
         if self._lowercase:
             flat = [s.lower() for s in flat]
         # One query's five sentences encode faster one by one than through the parallel batch path.
-        if len(flat) > _SEQUENTIAL_MAX:
-            encodings = self._tok.encode_batch(flat)
-        else:
-            encodings = [self._tok.encode(s) for s in flat]
+        sequential = len(flat) <= _SEQUENTIAL_MAX
+        encodings = [self._tok.encode(s) for s in flat] if sequential else self._tok.encode_batch(flat)
         ids = np.array([e.ids for e in encodings], dtype=np.int64)
         per_set = len(hint_sets[0]) if hint_sets else 5
         return ids.reshape(len(hint_sets), per_set, self.context_length)

@@ -31,6 +31,4 @@ def localizer(bundle_path: Path) -> Localizer:
 def run_cli(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
     """Run `toloc-edge ARGS` in a fresh interpreter, as a user would."""
     cmd = [sys.executable, "-c", "from toloc_edge.cli import main; main()", *args]
-    return subprocess.run(
-        cmd, input=stdin, capture_output=True, text=True, cwd=REPO, check=False, timeout=120
-    )
+    return subprocess.run(cmd, input=stdin, capture_output=True, text=True, cwd=REPO, check=False, timeout=120)

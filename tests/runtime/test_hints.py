@@ -44,9 +44,7 @@ def test_canonical_sentences_match_the_map_side_templates() -> None:
 
 
 def test_repeated_hints_for_one_direction_are_merged_in_order() -> None:
-    got = READER.read(
-        "The pose is north of building. The pose is north of None. The pose is north of tree, building."
-    )
+    got = READER.read("The pose is north of building. The pose is north of None. The pose is north of tree, building.")
     assert got.classes[1] == ("building", "tree")
     assert got.merged == ("north",)
 

@@ -16,9 +16,7 @@ TEMPLATES = template_manifest()
 READER = HintReader(TEMPLATES)
 CLASSES = st.sampled_from(list(TEMPLATES["classes"]))  # type: ignore[arg-type]
 DIRECTION = st.sampled_from(list(TEMPLATES["directions"]))  # type: ignore[arg-type]
-SETTINGS = settings(
-    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
+SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 @st.composite
@@ -51,9 +49,7 @@ def test_arbitrary_unicode_is_refused_or_answered(localizer: Localizer, text: st
 
 
 @SETTINGS
-@given(
-    st.text(alphabet=st.characters(codec="utf-8", categories=["Cc", "Cf", "Zs", "Zl", "Zp"]), max_size=200)
-)
+@given(st.text(alphabet=st.characters(codec="utf-8", categories=["Cc", "Cf", "Zs", "Zl", "Zp"]), max_size=200))
 def test_control_and_space_characters_alone_are_refused(localizer: Localizer, text: str) -> None:
     _check(localizer, text)
 

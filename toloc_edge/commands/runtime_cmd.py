@@ -25,8 +25,7 @@ def resolve_bundle(bundle: Path | None) -> Path:
         return bundle
     if not DEFAULT_BUNDLE.is_file():
         raise BundleError(
-            f"no --bundle given and the default bundle is not installed ({DEFAULT_BUNDLE}); "
-            "pass --bundle PATH"
+            f"no --bundle given and the default bundle is not installed ({DEFAULT_BUNDLE}); pass --bundle PATH"
         )
     return DEFAULT_BUNDLE
 
@@ -52,9 +51,7 @@ def _format_text(record: dict[str, Any]) -> str:
     ]
     for rank, cand in enumerate(record["candidates"], start=1):
         x_m, y_m = cand["centre_xy_m"]
-        lines.append(
-            f"  {rank:2d}. tile {cand['tile']:6d}  score {cand['score']:.6f}  centre ({x_m:.3f}, {y_m:.3f})"
-        )
+        lines.append(f"  {rank:2d}. tile {cand['tile']:6d}  score {cand['score']:.6f}  centre ({x_m:.3f}, {y_m:.3f})")
     if "timings_ms" in record:
         stages = ", ".join(f"{k} {v:.3f}" for k, v in record["timings_ms"].items())
         lines.append(f"time (ms): {stages}")
@@ -75,9 +72,7 @@ def _warn(record: dict[str, Any]) -> None:
 
 
 def localize(
-    text: str = typer.Argument(
-        ..., help="Query text (hint sentences), or '-' to read one query per stdin line."
-    ),
+    text: str = typer.Argument(..., help="Query text (hint sentences), or '-' to read one query per stdin line."),
     bundle: Path | None = BUNDLE_OPT,
     top_k: int = typer.Option(5, "--top-k", min=1, help="Candidate tiles to report."),
     as_json: bool = typer.Option(False, "--json", help="One JSON object per query on stdout, nothing else."),
@@ -143,9 +138,7 @@ EVAL_BUNDLE_OPT = typer.Option(None, "--bundle", help="Evaluate this bundle thro
 EVAL_BATCH = 64
 
 
-def evaluate_bundle(
-    bundle: Path | None, data: Path, split: str, threads: int, as_json: bool, out: Path | None
-) -> None:
+def evaluate_bundle(bundle: Path | None, data: Path, split: str, threads: int, as_json: bool, out: Path | None) -> None:
     """`evaluate --bundle`: the paper's metrics through the runtime on exactly what ships."""
     from toloc_edge.evaluate import evaluate_bundle as run_eval
     from toloc_edge.evaluate import format_metrics
