@@ -85,7 +85,7 @@ def localize(
     localizer = Localizer.open(resolve_bundle(bundle), threads=threads)
     if text == "-":
         localizer.warm_up()
-    failed = 0
+    failed = line_no = 0
     for line_no, query in enumerate(_queries(text), start=1):
         try:
             record = answer_record(_run(localizer, query, top_k), profile)
@@ -101,9 +101,9 @@ def localize(
             typer.echo(json.dumps(record, sort_keys=True))
         else:
             _warn(record)
-            typer.echo(_format_text(record))
+            typer.echo(_format_text(record) + ("\n" if text == "-" else ""))
     if failed:
-        raise UsageError(f"{failed} of the queries were refused")
+        raise UsageError(f"{failed} of {line_no} queries refused")
 
 
 def _run(localizer: Any, query: str, top_k: int) -> Any:
