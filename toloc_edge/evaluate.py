@@ -59,8 +59,12 @@ def split_tile_mask(data_dir: Path, split: str, centres_xy_m: np.ndarray) -> np.
     return mask if mask.any() else np.ones(len(centres_xy_m), dtype=bool)
 
 
-def evaluate_bundle(bundle_path: Path, data_dir: Path, split: str, batch: int = 64, threads: int = 2) -> dict[str, Any]:
-    """Recall@K, SR@d and LE percentiles of a bundle on a dataset split, with counts and timing."""
+def evaluate_bundle(
+    bundle_path: Path, data_dir: Path, split: str, batch: int = 64, threads: int = 2, rerank_tiles: int = 0
+) -> dict[str, Any]:
+    """Recall@K, SR@d and LE percentiles of a bundle on a dataset split, with counts and timing.
+
+    rerank_tiles > 0: positions come from description-verified re-ranking inside that many top tiles."""
     hint_lists, positions = read_queries(data_dir, split)
     localizer = Localizer.open(bundle_path, threads=threads)
     mask = split_tile_mask(data_dir, split, localizer.centres_xy_m)
@@ -71,7 +75,7 @@ def evaluate_bundle(bundle_path: Path, data_dir: Path, split: str, batch: int = 
     start = time.perf_counter()
     top_idx, predicted = [], []
     for lo in range(0, len(sentences), batch):
-        idx, _, xy = localizer.predict_batch(sentences[lo : lo + batch], k)
+        idx, _, xy = localizer.predict_batch(sentences[lo : lo + batch], k, rerank_tiles)
         top_idx.append(idx)
         predicted.append(xy)
     seconds = time.perf_counter() - start
@@ -90,6 +94,8 @@ def evaluate_bundle(bundle_path: Path, data_dir: Path, split: str, batch: int = 
         "threads": threads,
         "batch": batch,
         "pipeline": "onnxruntime (toloc_edge.runtime)",
+        "rerank_tiles": rerank_tiles,
+        "method": "TOA + re-rank" if rerank_tiles > 0 else "TOA",
     }
 
 

@@ -6,6 +6,7 @@ except the lazily created sessions, which are guarded by a lock, and onnxruntime
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,12 +19,14 @@ from toloc_edge import bundle_schema as schema
 from toloc_edge.bundle import Bundle, open_bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.hints import HintReader, Hints
+from toloc_edge.rerank import DESCRIPTION_BLOB, DescriptionLookup, Verified, query_codes, rerank
 from toloc_edge.retrieval import top_k, widen_descriptors
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession
 from toloc_edge.tile_geo import TileGeo
 from toloc_edge.tokenize import HintTokenizer
 
 STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
+RERANK_TILES = 10
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,8 @@ class Answer:
     candidates: tuple[Candidate, ...]
     hints: Hints
     timings_ms: dict[str, float]
+    answered_by: str = "toa"
+    verified: Verified | None = None
 
     @property
     def top(self) -> Candidate:
@@ -73,6 +78,8 @@ class Localizer:
         self.geo = TileGeo(self.frame, self.centres_xy_m)
         self._tile_ids = np.arange(self.d_o.shape[0])
         self._trim_padding = _padding_is_inert(manifest.get("model_config", {}))
+        self._lookup: DescriptionLookup | None = None
+        self._lookup_lock = threading.Lock()
         self.text_session = LazySession(lambda: bundle.blob(schema.TEXT_GRAPH), threads, schema.TEXT_GRAPH)
         self.toa_session = LazySession(lambda: bundle.blob(schema.TOA_GRAPH), threads, schema.TOA_GRAPH)
 
@@ -93,6 +100,29 @@ class Localizer:
         self.toa_session.get()
         self.geo.precompute()
 
+    @property
+    def can_rerank(self) -> bool:
+        """Whether the bundle carries the description grid that re-ranking needs."""
+        return DESCRIPTION_BLOB in self.bundle.names() and "description_grid" in self.bundle.manifest
+
+    def lookup(self) -> DescriptionLookup:
+        """The bundle's description grid, inflated once on first use (thread-safe)."""
+        with self._lookup_lock:
+            if self._lookup is None:
+                if not self.can_rerank:
+                    raise BundleError("this bundle carries no description grid; export it with --rerank-grid-m")
+                self._lookup = DescriptionLookup.from_blob(
+                    self.bundle.blob(DESCRIPTION_BLOB), self.bundle.manifest["description_grid"]
+                )
+            return self._lookup
+
+    def verify(self, hints: Hints, tiles: np.ndarray) -> Verified | None:
+        """Re-rank positions inside the database rows `tiles` (best first) against the parsed hints."""
+        templates = self.bundle.manifest["templates"]
+        codes = query_codes(hints.classes, templates["classes"], int(templates["max_classes_per_hint"]))
+        half_m = float(self.bundle.manifest["tile_size_m"]) / 2.0
+        return rerank(self.lookup(), codes, self.centres_xy_m[tiles], half_m)
+
     def encode(self, token_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Text graph on token ids [B, 5, L] -> (d_T [B, D], hint_tokens [B, 5, H]), float32."""
         session = self.text_session.get()
@@ -109,8 +139,12 @@ class Localizer:
         (offset,) = self.toa_session.get().run(["offset_m"], feeds)
         return np.asarray(offset, dtype=np.float64)
 
-    def localize(self, text: str, top_k_tiles: int = 5) -> Answer:
-        """Localize one query text; refuses text without a hint (UsageError)."""
+    def localize(self, text: str, top_k_tiles: int = 5, rerank_tiles: int = 0) -> Answer:
+        """Localize one query text; refuses text without a hint (UsageError).
+
+        With rerank_tiles > 0 the position is the best description-verified one inside that many top tiles
+        (toloc_edge.rerank), falling back to TOA when none of them holds a grid cell.
+        """
         clock = _Clock()
         hints = self.reader.read(text)
         clock.lap("hints")
@@ -118,12 +152,18 @@ class Localizer:
         clock.lap("tokenize")
         d_t, hint_tokens = self.encode(token_ids)
         clock.lap("text_graph")
-        idx, scores = top_k(self.d_o, d_t, max(1, top_k_tiles))
+        idx, scores = top_k(self.d_o, d_t, max(1, top_k_tiles, rerank_tiles))
         clock.lap("retrieval")
         offset = self.offsets(d_t, hint_tokens, idx[:, 0])[0]
         clock.lap("toa")
-        xy = self.centres_xy_m[idx[0, 0]] + offset
-        lat, lon = self.geo.latlon(int(self._tile_ids[idx[0, 0]]), offset)
+        verified = self.verify(hints, idx[0, :rerank_tiles]) if rerank_tiles > 0 else None
+        if rerank_tiles > 0:
+            clock.lap("rerank")
+        row = int(idx[0, verified.tile_rank]) if verified else int(idx[0, 0])
+        if verified is not None:
+            offset = np.asarray(verified.position_xy) - self.centres_xy_m[row]
+        xy = self.centres_xy_m[row] + offset
+        lat, lon = self.geo.latlon(int(self._tile_ids[row]), offset)
         clock.lap(None)
         candidates = tuple(
             Candidate(
@@ -131,7 +171,7 @@ class Localizer:
                 float(s),
                 (float(self.centres_xy_m[t, 0]), float(self.centres_xy_m[t, 1])),
             )
-            for t, s in zip(idx[0], scores[0], strict=True)
+            for t, s in zip(idx[0, :top_k_tiles], scores[0, :top_k_tiles], strict=True)
         )
         return Answer(
             lat_deg=float(lat),
@@ -142,16 +182,23 @@ class Localizer:
             candidates=candidates,
             hints=hints,
             timings_ms=clock.done(),
+            answered_by="rerank" if verified is not None else "toa",
+            verified=verified,
         )
 
     def predict_batch(
-        self, sentence_sets: Sequence[Sequence[str]], k: int
+        self, sentence_sets: Sequence[Sequence[str]], k: int, rerank_tiles: int = 0
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched pipeline for evaluation: (top-k indices [B, k], scores [B, k], predicted xy [B, 2])."""
         d_t, hint_tokens = self.encode(self.tokenizer.encode(sentence_sets))
-        idx, scores = top_k(self.d_o, d_t, k)
+        idx, scores = top_k(self.d_o, d_t, max(k, rerank_tiles))
         xy = self.centres_xy_m[idx[:, 0]] + self.offsets(d_t, hint_tokens, idx[:, 0])
-        return idx, scores, xy
+        if rerank_tiles > 0:
+            for q, sentences in enumerate(sentence_sets):
+                verified = self.verify(self.reader.read(" ".join(sentences)), idx[q, :rerank_tiles])
+                if verified is not None:
+                    xy[q] = verified.position_xy
+        return idx[:, :k], scores[:, :k], xy
 
 
 def _padding_is_inert(model_config: dict[str, Any]) -> bool:
@@ -196,12 +243,19 @@ def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
             {"tile": c.tile, "score": round(c.score, 6), "centre_xy_m": [round(v, 3) for v in c.centre_xy_m]}
             for c in answer.candidates
         ],
+        "answered_by": answer.answered_by,
         "hints": list(hints.sentences),
         "missing_hints": list(hints.missing),
         "merged_hints": list(hints.merged),
         "unknown_words": list(hints.unknown_words),
         "dropped_classes": list(hints.dropped_classes),
     }
+    if answer.verified is not None:
+        record["verified"] = {
+            "score": round(answer.verified.score, 4),
+            "tile_rank": answer.verified.tile_rank,
+            "tied_cells": answer.verified.tied_cells,
+        }
     if profile:
         record["timings_ms"] = {k: round(v, 4) for k, v in answer.timings_ms.items()}
     return record

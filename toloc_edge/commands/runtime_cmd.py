@@ -78,17 +78,21 @@ def localize(
     as_json: bool = typer.Option(False, "--json", help="One JSON object per query on stdout, nothing else."),
     profile: bool = typer.Option(False, "--profile", help="Add per-stage times (ms)."),
     threads: int = THREADS_OPT,
+    rerank: bool = typer.Option(
+        True, "--rerank/--no-rerank", help="Verify positions against the bundle's description grid, if it has one."
+    ),
 ) -> None:
     """Localize hint text on the bundle's map: latitude/longitude, local x/y, top-1 tile, top-K tiles."""
-    from toloc_edge.runtime import Localizer, answer_record
+    from toloc_edge.runtime import RERANK_TILES, Localizer, answer_record
 
     localizer = Localizer.open(resolve_bundle(bundle), threads=threads)
+    rerank_tiles = RERANK_TILES if rerank and localizer.can_rerank else 0
     if text == "-":
         localizer.warm_up()
     failed = line_no = 0
     for line_no, query in enumerate(_queries(text), start=1):
         try:
-            record = answer_record(_run(localizer, query, top_k), profile)
+            record = answer_record(_run(localizer, query, top_k, rerank_tiles), profile)
         except UsageError as exc:
             if text != "-":
                 raise
@@ -106,10 +110,10 @@ def localize(
         raise UsageError(f"{failed} of {line_no} queries refused")
 
 
-def _run(localizer: Any, query: str, top_k: int) -> Any:
+def _run(localizer: Any, query: str, top_k: int, rerank_tiles: int) -> Any:
     """One localization; onnxruntime failures become one-line runtime errors (exit 1)."""
     try:
-        return localizer.localize(query, top_k_tiles=top_k)
+        return localizer.localize(query, top_k_tiles=top_k, rerank_tiles=rerank_tiles)
     except UserError:
         raise
     except Exception as exc:
@@ -136,16 +140,21 @@ def bench(
 
 EVAL_BUNDLE_OPT = typer.Option(None, "--bundle", help="Evaluate this bundle through the runtime instead.")
 EVAL_BATCH = 64
+EVAL_RERANK_OPT = typer.Option(
+    0, "--rerank-tiles", min=0, help="With --bundle: re-rank positions inside this many top tiles (0: TOA only)."
+)
 
 
-def evaluate_bundle(bundle: Path | None, data: Path, split: str, threads: int, as_json: bool, out: Path | None) -> None:
+def evaluate_bundle(
+    bundle: Path | None, data: Path, split: str, threads: int, as_json: bool, out: Path | None, rerank_tiles: int = 0
+) -> None:
     """`evaluate --bundle`: the paper's metrics through the runtime on exactly what ships."""
     from toloc_edge.evaluate import evaluate_bundle as run_eval
     from toloc_edge.evaluate import format_metrics
 
     if bundle is None:
         raise UsageError("evaluate needs a CHECKPOINT (torch) or --bundle PATH (runtime)")
-    report = run_eval(bundle, data, split, batch=EVAL_BATCH, threads=threads)
+    report = run_eval(bundle, data, split, batch=EVAL_BATCH, threads=threads, rerank_tiles=rerank_tiles)
     _emit(report, as_json, out, format_metrics)
 
 

@@ -94,10 +94,11 @@ def evaluate(
     out: Path = typer.Option(None, "--out", help="Also write the JSON report to this file."),
     threads: int = typer.Option(1, "--threads", help="torch intra-op threads."),
     bundle: Path = runtime_cmd.EVAL_BUNDLE_OPT,
+    rerank_tiles: int = runtime_cmd.EVAL_RERANK_OPT,
 ) -> None:
     """Recall@{1,5,10} at eta 10/25 m, SR@{5,10,25} m, LE percentiles, Z and query count."""
     if bundle is not None or checkpoint is None:
-        return runtime_cmd.evaluate_bundle(bundle, data, split, threads, as_json, out)
+        return runtime_cmd.evaluate_bundle(bundle, data, split, threads, as_json, out, rerank_tiles)
     eval_mod = import_build_module("export.evaluate_split", "train")
     report = eval_mod.evaluate_checkpoint(checkpoint, data, split, pe_as_center, threads, max_queries, with_pr_only)
     text = json.dumps(report, sort_keys=True, indent=None if as_json else 2)
