@@ -6,6 +6,7 @@ so the bundle and the torch pipeline score the same d_O and F_O.
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,11 +22,13 @@ from export.onnx_quantize import quantize_graph
 from export.tokenizer import special_ids
 from export.train_data import TileInputs
 from maps.dataset import load_dataset
+from maps.description_grid import build_description_grid
 from maps.taxonomy import TAXONOMY_VERSION
 from maps.templates import TEMPLATES_VERSION, template_manifest
 from toloc_edge import bundle_schema as s
 from toloc_edge.bundle import open_bundle
 from toloc_edge.bundle_summary import summarize
+from toloc_edge.rerank import DESCRIPTION_BLOB
 
 FEATURE_STORAGE = ("none", "fp16", "int8")
 
@@ -96,8 +99,28 @@ def encode(checkpoint: Path, data_dir: Path, split: str = "all", threads: int = 
     return Encoded(model, tokenizer, dataset, tile_ids, database, _metrics(payload))
 
 
-def write(encoded: Encoded, out: Path, quantize: str = "none", quantize_graphs: bool = False) -> dict[str, Any]:
-    """Export and check both graphs (int8-quantize them if asked), write the bundle; parity and a summary."""
+def description_grid_payload(dataset: Any, grid_m: float) -> tuple[bytes, dict[str, Any]]:
+    """The zlib-compressed city description grid for runtime re-ranking, and its manifest entry."""
+    grid = build_description_grid(dataset, grid_m)
+    rows, cols, directions, slots = grid.codes.shape
+    spec = {
+        "rows": rows,
+        "cols": cols,
+        "directions": directions,
+        "slots": slots,
+        "grid_m": grid_m,
+        "x_min_m": grid.x_min_m,
+        "y_max_m": grid.y_max_m,
+    }
+    return zlib.compress(np.ascontiguousarray(grid.codes).tobytes(), 9), spec
+
+
+def write(
+    encoded: Encoded, out: Path, quantize: str = "none", quantize_graphs: bool = False, rerank_grid_m: float = 0.0
+) -> dict[str, Any]:
+    """Export and check both graphs (int8-quantize them if asked), write the bundle; parity and a summary.
+
+    rerank_grid_m > 0 adds the description grid at that spacing, for description-verified re-ranking."""
     vocab, pad_id, eos_id = special_ids(encoded.tokenizer.json)
     graphs, parity = export_graphs(encoded.model, vocab, pad_id, eos_id)
     if quantize_graphs:
@@ -110,6 +133,8 @@ def write(encoded: Encoded, out: Path, quantize: str = "none", quantize_graphs: 
     }
     blobs = {s.TOKENIZER: encoded.tokenizer.json.encode("utf-8"), **graphs}
     fields = manifest_fields(encoded.model, encoded.tokenizer.json, encoded.dataset, encoded.metrics)
+    if rerank_grid_m > 0:
+        blobs[DESCRIPTION_BLOB], fields["description_grid"] = description_grid_payload(encoded.dataset, rerank_grid_m)
     fields["export"] = {
         "features": quantize,
         "graphs": "int8-dynamic-matmul" if quantize_graphs else "fp32",
@@ -129,7 +154,8 @@ def build_bundle(
     split: str = "all",
     threads: int = 1,
     quantize_graphs: bool = False,
+    rerank_grid_m: float = 0.0,
 ) -> dict[str, Any]:
     """Encode the database, export and check both graphs, write the bundle; returns parity and a summary."""
-    report = write(encode(checkpoint, data_dir, split, threads), out, quantize, quantize_graphs)
+    report = write(encode(checkpoint, data_dir, split, threads), out, quantize, quantize_graphs, rerank_grid_m)
     return {**report, "split": split}

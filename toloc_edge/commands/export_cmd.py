@@ -23,6 +23,9 @@ def export(
         False, "--quantize-graphs", help="Also int8-quantize the graphs' MatMul weights (dynamic)."
     ),
     threads: int = typer.Option(1, "--threads", help="torch intra-op threads for encoding the map."),
+    rerank_grid_m: float = typer.Option(
+        2.0, "--rerank-grid-m", min=0.0, help="Description grid spacing for runtime re-ranking (0: none)."
+    ),
 ) -> None:
     """Encode the database tiles with the torch map encoder, export and check both graphs, write a bundle."""
     if quantize not in QUANTIZE_CHOICES:
@@ -42,5 +45,6 @@ def export(
         split=split,
         threads=threads,
         quantize_graphs=quantize_graphs,
+        rerank_grid_m=rerank_grid_m,
     )
     typer.echo(json.dumps(report, indent=2, sort_keys=True))

@@ -1,0 +1,91 @@
+"""A bundle exported with a description grid: the grid is the generator's output, and re-ranking uses it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from export.checkpoint import build_model, save_checkpoint
+from export.configs import TINY
+from export.export_bundle import build_bundle
+from export.tokenizer import train_wordlevel
+from maps.build import BuildOptions, build_dataset
+from maps.dataset import load_dataset
+from maps.oracle import describe_positions
+from maps.taxonomy import ALL_CLASSES
+from toloc_edge.bundle import open_bundle
+from toloc_edge.runtime import Localizer
+
+CROP = Path(__file__).resolve().parents[1] / "data" / "helsinki_crop.osm.pbf"
+SMALL = TINY.with_overrides(
+    text_width=32,
+    text_layers=1,
+    hint_dim=32,
+    vision_width=32,
+    vision_layers=1,
+    embed_dim=32,
+    toa_width=16,
+    map_token_dim=16,
+)
+GRID_M = 4.0
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("rerank")
+    build_dataset(CROP, root / "ds", BuildOptions(stride_m=25.0, seed=0))
+    dataset = load_dataset(root / "ds")
+    tokenizer_json = train_wordlevel(
+        [h for q in dataset.queries("train") for h in q.hints], SMALL.context_length, list(ALL_CLASSES)
+    )
+    torch.manual_seed(0)
+    save_checkpoint(
+        root / "tiny.pt",
+        build_model(SMALL, tokenizer_json),
+        tokenizer_json,
+        {"epoch_done": 0, "history": [], "train_seconds": 0.0},
+    )
+    build_bundle(root / "tiny.pt", root / "ds", root / "tiny.tolb", split="all", rerank_grid_m=GRID_M)
+    return {"dataset": dataset, "bundle": root / "tiny.tolb"}
+
+
+def test_bundle_grid_holds_the_generators_descriptions(exported: dict) -> None:
+    with open_bundle(exported["bundle"]) as bundle:
+        lookup = Localizer(bundle, threads=1).lookup()
+        rng = np.random.default_rng(0)
+        rows = rng.integers(0, lookup.codes.shape[0], 40)
+        cols = rng.integers(0, lookup.codes.shape[1], 40)
+        xy = np.stack([lookup.x_min_m + (cols + 0.5) * GRID_M, lookup.y_max_m - (rows + 0.5) * GRID_M], axis=1)
+        expected = describe_positions(exported["dataset"], xy)
+        assert np.array_equal(lookup.codes[rows, cols], expected)
+
+
+def test_reranking_over_every_tile_finds_most_queries_within_ten_metres(exported: dict) -> None:
+    queries = exported["dataset"].queries("val")
+    with open_bundle(exported["bundle"]) as bundle:
+        localizer = Localizer(bundle, threads=1)
+        every_tile = np.arange(bundle.num_tiles)
+        errors = []
+        for q in queries:
+            verified = localizer.verify(localizer.reader.read(" ".join(q.hints)), every_tile)
+            assert verified is not None
+            errors.append(np.hypot(*np.subtract(verified.position_xy, q.position_xy)))
+    assert np.mean(np.asarray(errors) <= 10.0) >= 0.5
+
+
+def test_cli_says_which_answered_and_the_flag_turns_reranking_off(exported: dict) -> None:
+    text = " ".join(exported["dataset"].queries("val")[0].hints)
+    base = [sys.executable, "-m", "toloc_edge", "localize", text, "--bundle", str(exported["bundle"]), "--json"]
+    on = json.loads(subprocess.run(base, capture_output=True, text=True, check=True, timeout=60).stdout)
+    off = json.loads(
+        subprocess.run([*base, "--no-rerank"], capture_output=True, text=True, check=True, timeout=60).stdout
+    )
+    assert on["answered_by"] == "rerank" and "verified" in on
+    assert off["answered_by"] == "toa" and "verified" not in off
