@@ -7,7 +7,7 @@ import os
 from toloc_edge import bundle_schema as s
 from toloc_edge.bundle import Bundle
 
-_TILE_ARRAYS = (s.D_O, s.F_O, s.F_O_SCALE, s.TILE_CENTRES)
+_TILE_ARRAYS = (s.D_O, s.F_O, s.F_O_SCALE, s.TILE_CENTRES, s.TILE_IDS)
 
 
 def summarize(bundle: Bundle) -> dict:
