@@ -99,9 +99,10 @@ def encode(checkpoint: Path, data_dir: Path, split: str = "all", threads: int = 
     return Encoded(model, tokenizer, dataset, tile_ids, database, _metrics(payload))
 
 
-def description_grid_payload(dataset: Any, grid_m: float) -> tuple[bytes, dict[str, Any]]:
-    """The zlib-compressed city description grid for runtime re-ranking, and its manifest entry."""
-    grid = build_description_grid(dataset, grid_m)
+def description_grid_payload(dataset: Any, grid_m: float, centres_xy: np.ndarray) -> tuple[bytes, dict[str, Any]]:
+    """The zlib-compressed description grid for runtime re-ranking (cells inside the bundle's tiles), and its
+    manifest entry."""
+    grid = build_description_grid(dataset, grid_m, centres_xy)
     rows, cols, directions, slots = grid.codes.shape
     spec = {
         "rows": rows,
@@ -134,7 +135,9 @@ def write(
     blobs = {s.TOKENIZER: encoded.tokenizer.json.encode("utf-8"), **graphs}
     fields = manifest_fields(encoded.model, encoded.tokenizer.json, encoded.dataset, encoded.metrics)
     if rerank_grid_m > 0:
-        blobs[DESCRIPTION_BLOB], fields["description_grid"] = description_grid_payload(encoded.dataset, rerank_grid_m)
+        blobs[DESCRIPTION_BLOB], fields["description_grid"] = description_grid_payload(
+            encoded.dataset, rerank_grid_m, encoded.database.centres_xy
+        )
     fields["export"] = {
         "features": quantize,
         "graphs": "int8-dynamic-matmul" if quantize_graphs else "fp32",

@@ -15,6 +15,7 @@ import numpy as np
 
 from maps.dataset import Dataset
 from maps.oracle import describe_positions
+from maps.tiles import TILE_SIZE_M
 
 
 @dataclass(frozen=True)
@@ -36,14 +37,41 @@ class DescriptionGrid:
 
 
 def build_description_grid(
-    ds: Dataset, grid_m: float, progress: Callable[[int, int], None] | None = None
+    ds: Dataset,
+    grid_m: float,
+    tile_centres_xy: np.ndarray | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> DescriptionGrid:
-    """Describe the centre of every grid_m cell over the dataset's raster extent."""
+    """Describe the centre of every grid_m cell over the dataset's raster extent.
+
+    With tile_centres_xy, only cells inside some tile's window are described (re-ranking never looks
+    elsewhere); the others stay empty (all zeros), which costs nothing once compressed.
+    """
     width_m = ds.grid.cols / ds.grid.px_per_m
     height_m = ds.grid.rows / ds.grid.px_per_m
     cols = int(np.ceil(width_m / grid_m))
     rows = int(np.ceil(height_m / grid_m))
-    empty = DescriptionGrid(np.zeros((rows, cols, 5, 0), dtype=np.uint8), ds.grid.x_min_m, ds.grid.y_max_m, grid_m)
-    centres = empty.cell_centres_xy().reshape(-1, 2)
-    codes = describe_positions(ds, centres, progress)
+    shape = DescriptionGrid(np.zeros((rows, cols, 5, 0), dtype=np.uint8), ds.grid.x_min_m, ds.grid.y_max_m, grid_m)
+    centres = shape.cell_centres_xy().reshape(-1, 2)
+    wanted = np.ones(len(centres), dtype=bool)
+    if tile_centres_xy is not None:
+        wanted = _inside_some_window(centres, shape, np.asarray(tile_centres_xy), TILE_SIZE_M / 2.0)
+    described = describe_positions(ds, centres[wanted], progress)
+    codes = np.zeros((len(centres), *described.shape[1:]), dtype=np.uint8)
+    codes[wanted] = described
     return DescriptionGrid(codes.reshape(rows, cols, *codes.shape[1:]), ds.grid.x_min_m, ds.grid.y_max_m, grid_m)
+
+
+def _inside_some_window(
+    cells_xy: np.ndarray, grid: DescriptionGrid, centres_xy: np.ndarray, half_m: float
+) -> np.ndarray:
+    """[n] bool: cells whose centre lies in the square window of at least one tile."""
+    rows, cols = grid.codes.shape[:2]
+    covered = np.zeros((rows, cols), dtype=bool)
+    for cx, cy in centres_xy:
+        j0 = max(int(np.ceil((cx - half_m - grid.x_min_m) / grid.grid_m - 0.5)), 0)
+        j1 = min(int(np.floor((cx + half_m - grid.x_min_m) / grid.grid_m - 0.5)) + 1, cols)
+        i0 = max(int(np.ceil((grid.y_max_m - cy - half_m) / grid.grid_m - 0.5)), 0)
+        i1 = min(int(np.floor((grid.y_max_m - cy + half_m) / grid.grid_m - 0.5)) + 1, rows)
+        covered[i0:i1, j0:j1] = True
+    return covered.reshape(-1)

@@ -56,15 +56,19 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> dict:
     return {"dataset": dataset, "bundle": root / "tiny.tolb"}
 
 
-def test_bundle_grid_holds_the_generators_descriptions(exported: dict) -> None:
+def test_bundle_grid_holds_the_generators_descriptions_inside_its_tiles(exported: dict) -> None:
     with open_bundle(exported["bundle"]) as bundle:
         lookup = Localizer(bundle, threads=1).lookup()
-        rng = np.random.default_rng(0)
-        rows = rng.integers(0, lookup.codes.shape[0], 40)
-        cols = rng.integers(0, lookup.codes.shape[1], 40)
-        xy = np.stack([lookup.x_min_m + (cols + 0.5) * GRID_M, lookup.y_max_m - (rows + 0.5) * GRID_M], axis=1)
-        expected = describe_positions(exported["dataset"], xy)
-        assert np.array_equal(lookup.codes[rows, cols], expected)
+        centres = bundle.array("tile_centres_xy")
+    rng = np.random.default_rng(0)
+    rows = rng.integers(0, lookup.codes.shape[0], 200)
+    cols = rng.integers(0, lookup.codes.shape[1], 200)
+    xy = np.stack([lookup.x_min_m + (cols + 0.5) * GRID_M, lookup.y_max_m - (rows + 0.5) * GRID_M], axis=1)
+    inside = (np.abs(xy[:, None, :] - centres[None, :, :]).max(axis=-1) <= 25.0).any(axis=1)
+    assert 10 < inside.sum() < len(xy)
+    expected = describe_positions(exported["dataset"], xy[inside])
+    assert np.array_equal(lookup.codes[rows[inside], cols[inside]], expected)
+    assert not lookup.codes[rows[~inside], cols[~inside]].any()
 
 
 def test_reranking_over_every_tile_finds_most_queries_within_ten_metres(exported: dict) -> None:
