@@ -159,6 +159,7 @@ def run_oracle(
         "grid_m": grid_m,
         "candidates": len(cand_xy),
         "metrics": report,
+        "errors_m": [round(float(e), 2) for e in np.hypot(*(result.predicted_xy - positions).T)],
         "exact_match_count": _distribution(result.exact_counts),
         "tie_count": _distribution(result.tie_counts),
         "seconds_describe": round(t_describe, 2),

@@ -80,7 +80,9 @@ def evaluate_bundle(
         predicted.append(xy)
     seconds = time.perf_counter() - start
     idx_all = np.concatenate(top_idx)
-    report = metrics.localization_report(localizer.centres_xy_m[idx_all], np.concatenate(predicted), positions)
+    predicted_xy = np.concatenate(predicted)
+    report = metrics.localization_report(localizer.centres_xy_m[idx_all], predicted_xy, positions)
+    errors_m = metrics.localization_errors_m(predicted_xy, positions)
     return {
         "bundle": str(bundle_path),
         "data": str(data_dir),
@@ -95,6 +97,7 @@ def evaluate_bundle(
         "batch": batch,
         "pipeline": "onnxruntime (toloc_edge.runtime)",
         "rerank_tiles": rerank_tiles,
+        "errors_m": [round(float(e), 2) for e in errors_m],
         "method": "TOA + re-rank" if rerank_tiles > 0 else "TOA",
     }
 

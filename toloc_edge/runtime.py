@@ -52,6 +52,7 @@ class Answer:
     timings_ms: dict[str, float]
     answered_by: str = "toa"
     verified: Verified | None = None
+    answer_tile: int = -1  # the tile whose centre offset_m is measured from (top-1, or re-ranking's pick)
 
     @property
     def top(self) -> Candidate:
@@ -184,6 +185,7 @@ class Localizer:
             timings_ms=clock.done(),
             answered_by="rerank" if verified is not None else "toa",
             verified=verified,
+            answer_tile=int(self._tile_ids[row]),
         )
 
     def predict_batch(
@@ -244,6 +246,7 @@ def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
             for c in answer.candidates
         ],
         "answered_by": answer.answered_by,
+        "answer_tile": answer.answer_tile,
         "hints": list(hints.sentences),
         "missing_hints": list(hints.missing),
         "merged_hints": list(hints.merged),

@@ -44,9 +44,9 @@ def _format_text(record: dict[str, Any]) -> str:
     lines = [
         f"lat, lon: {record['lat_deg']:.7f}, {record['lon_deg']:.7f}",
         f"x, y: {record['x_m']:.3f} m, {record['y_m']:.3f} m (local frame, east/north)",
-        f"top-1 tile: {record['tile']} (score {record['score']:.6f}), "
-        f"offset {record['offset_m'][0]:.3f} m east, "
-        f"{record['offset_m'][1]:.3f} m north of its centre",
+        f"top-1 tile: {record['tile']} (score {record['score']:.6f})",
+        f"answered by {record['answered_by']} in tile {record['answer_tile']}: "
+        f"{record['offset_m'][0]:.3f} m east, {record['offset_m'][1]:.3f} m north of its centre",
         f"top-{len(record['candidates'])} tiles:",
     ]
     for rank, cand in enumerate(record["candidates"], start=1):
