@@ -20,7 +20,7 @@ import numpy as np
 import onnxruntime
 import tokenizers
 
-from toloc_edge.runtime import STAGES, Localizer
+from toloc_edge.runtime import RERANK_TILES, STAGES, Localizer
 from toloc_edge.sessions import available_cores
 
 WARMUP_QUERIES = 30
@@ -77,26 +77,28 @@ def percentiles_ms(values: list[float]) -> dict[str, float]:
     }
 
 
-def bench_threads(bundle: Path, texts: list[str], threads: int) -> dict[str, Any]:
-    """Load, first query and warm latency per stage at one intra-op thread count."""
+def bench_threads(bundle: Path, texts: list[str], threads: int, rerank_tiles: int = 0) -> dict[str, Any]:
+    """Load, first query and warm latency per stage at one intra-op thread count (re-ranking when asked)."""
     t0 = time.perf_counter()
     localizer = Localizer.open(bundle, threads=threads)
     load_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    localizer.localize(texts[0])
+    localizer.localize(texts[0], rerank_tiles=rerank_tiles)
     first_ms = (time.perf_counter() - t0) * 1e3
     localizer.warm_up()
     for text in texts[:WARMUP_QUERIES]:
-        localizer.localize(text)
-    stage_ms: dict[str, list[float]] = {s: [] for s in STAGES}
+        localizer.localize(text, rerank_tiles=rerank_tiles)
+    stages = (*STAGES, "rerank") if rerank_tiles else STAGES
+    stage_ms: dict[str, list[float]] = {s: [] for s in stages}
     t0 = time.perf_counter()
     for text in texts:
-        timings = localizer.localize(text).timings_ms
-        for stage in STAGES:
+        timings = localizer.localize(text, rerank_tiles=rerank_tiles).timings_ms
+        for stage in stages:
             stage_ms[stage].append(timings[stage])
     wall_s = time.perf_counter() - t0
     return {
         "threads": threads,
+        "rerank_tiles": rerank_tiles,
         "bundle_load_s": round(load_s, 4),
         "first_query_ms_incl_session_creation": round(first_ms, 3),
         "warm_ms": {stage: percentiles_ms(v) for stage, v in stage_ms.items()},
@@ -149,6 +151,9 @@ def bench_report(
         "queries_source": source,
         "machine": machine_info(),
         "runs": [bench_threads(bundle, texts, t) for t in threads],
+        "rerank_runs": [bench_threads(bundle, texts, t, RERANK_TILES) for t in threads]
+        if Localizer.open(bundle).can_rerank
+        else [],
         "cold_cli_first_answer": cold_cli_seconds(bundle, texts[0]),
         "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
     }
@@ -167,9 +172,10 @@ def format_report(report: dict[str, Any]) -> str:
     """Human-readable summary of a bench report."""
     m = report["machine"]
     lines = [f"{m['cpu']} ({m['cores_available']} cores), onnxruntime {m['onnxruntime']}, numpy {m['numpy']}"]
-    for run in report["runs"]:
+    for run in report["runs"] + report.get("rerank_runs", []):
         lines.append(
-            f"threads {run['threads']}: load {run['bundle_load_s'] * 1e3:.1f} ms, first query "
+            f"threads {run['threads']}, re-rank tiles {run.get('rerank_tiles', 0)}: "
+            f"load {run['bundle_load_s'] * 1e3:.1f} ms, first query "
             f"{run['first_query_ms_incl_session_creation']:.1f} ms, {run['queries_per_s']} q/s"
         )
         for stage, p in run["warm_ms"].items():
