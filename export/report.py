@@ -18,23 +18,57 @@ from export import paper_reference as paper
 
 PR_KEYS = ("R@1_eta25m", "R@5_eta25m", "R@10_eta25m", "R@1_eta10m", "R@5_eta10m", "R@10_eta10m")
 LOC_KEYS = ("SR@5m", "SR@10m", "SR@25m", "LE@5%", "LE@10%", "LE@25%")
-METHOD_ORDER = ("oracle", "CT2Loc-like", "PR-only", "MLP", "TOA", "TOA + re-rank")
+
+HELSINKI = "Helsinki val, val tiles (Z 4,973)"
+HELSINKI_CITY = "Helsinki val, default bundle (city grid, Z 1,392)"
+MONACO = "Monaco, unseen (Z 14,360)"
+
+# (file in docs/results, key inside it or None, row label, data label): the rows of our tables, in order.
+ROWS = (
+    ("helsinki_val_tiny_ct2loc_like.json", None, "CT2Loc-like tiny (PR only)", HELSINKI),
+    ("helsinki_val_tiny_toa.json", "pr_only", "TOLoc tiny, PR only (tile centre)", HELSINKI),
+    ("helsinki_val_tiny_mlp.json", None, "TOLoc tiny + MLP PE", HELSINKI),
+    ("helsinki_val_tiny_toa.json", None, "TOLoc tiny + TOA PE (torch)", HELSINKI),
+    ("eval_runtime_helsinki_val_toa.json", None, "TOLoc tiny + TOA, bundle (onnxruntime)", HELSINKI),
+    ("eval_runtime_helsinki_val_rerank.json", None, "TOLoc tiny + TOA + re-rank, bundle", HELSINKI),
+    ("oracle_helsinki_val.json", None, "oracle: hint matching, 2 m grid", HELSINKI),
+    ("eval_runtime_default_helsinki_val_toa.json", None, "default bundle, TOA", HELSINKI_CITY),
+    ("eval_runtime_default_helsinki_val_rerank.json", None, "default bundle, TOA + re-rank", HELSINKI_CITY),
+    ("monaco_tiny_ct2loc_like.json", None, "CT2Loc-like tiny (PR only)", MONACO),
+    ("monaco_tiny_toa.json", "pr_only", "TOLoc tiny, PR only (tile centre)", MONACO),
+    ("monaco_tiny_mlp.json", None, "TOLoc tiny + MLP PE", MONACO),
+    ("monaco_tiny_toa.json", None, "TOLoc tiny + TOA PE (torch)", MONACO),
+    ("eval_runtime_monaco_test_toa.json", None, "TOLoc tiny + TOA, bundle (onnxruntime)", MONACO),
+    ("eval_runtime_monaco_test_rerank.json", None, "TOLoc tiny + TOA + re-rank, bundle", MONACO),
+    ("oracle_monaco_test.json", None, "oracle: hint matching, 2 m grid (2,000 queries)", MONACO),
+)
 
 
 def load_results(results_dir: Path) -> list[dict[str, Any]]:
-    """Every eval_*.json and oracle_*.json, each labelled with its method and dataset."""
+    """Our table rows from the evaluation JSON: metrics flattened, labelled; files not (yet) there are skipped."""
     rows = []
-    for path in sorted(results_dir.glob("eval_*.json")) + sorted(results_dir.glob("oracle_*.json")):
+    for name, key, label, data in ROWS:
+        path = results_dir / name
+        if not path.is_file():
+            continue
         record = json.loads(path.read_text())
-        record.setdefault("source_file", path.name)
-        if record.get("method") == "oracle":
-            record.update(record["metrics"])
-            record.setdefault("label", "oracle (hint matching on a 2 m grid)")
-            record.setdefault("dataset", "Helsinki val" if "helsinki" in path.name else "Monaco (unseen)")
-        rows.append(record)
-    return sorted(
-        rows, key=lambda r: (r["dataset"], METHOD_ORDER.index(r["method"]) if r["method"] in METHOD_ORDER else 99)
-    )
+        if key is not None:
+            record = record[key]
+        metrics = record.get("metrics", record)
+        rows.append(
+            {
+                "label": label,
+                "dataset": data,
+                "source_file": name,
+                "Z": record["Z"],
+                "queries": record["queries"],
+                "errors_m": record.get("errors_m"),
+                "examples": record.get("examples", []),
+                "data": record.get("data"),
+                **{k: float(metrics[k]) for k in (*PR_KEYS, *LOC_KEYS)},
+            }
+        )
+    return rows
 
 
 def _fmt(value: float) -> str:
@@ -127,14 +161,20 @@ def runtime_table(bench: dict[str, Any]) -> str:
 
 
 def render_examples(rows: list[dict[str, Any]], figures_dir: Path, per_row: int = 2) -> list[Path]:
-    """Rendered tiles with the true (black) and predicted (red) position, for rows that carry examples."""
+    """Rendered tiles with the true (black) and the predicted (red) position of a few queries of each row."""
     from maps.render import render_tile
 
     written = []
     for r in rows:
-        for example in r.get("examples", [])[:per_row]:
-            out = figures_dir / f"example_{r['method'].lower().replace(' ', '_')}_{example['tile_id']}.png"
-            render_tile(Path(r["data"]), int(example["tile_id"]), out, tuple(example["predicted_xy"]))
+        if not r["examples"] or not r["data"]:
+            continue
+        data_dir = Path(r["data"])
+        split = "val" if "Helsinki" in r["dataset"] else "test"
+        lines = (data_dir / f"queries_{split}.jsonl").read_text().splitlines()
+        for example in r["examples"][:per_row]:
+            tile_id = json.loads(lines[example["query_index"]])["tile_id"]
+            out = figures_dir / f"example_{Path(r['source_file']).stem}_{tile_id}.png"
+            render_tile(data_dir, tile_id, out, tuple(example["predicted_xy"]))
             written.append(out)
     return written
 
@@ -144,7 +184,10 @@ def write_results(results_dir: Path, out_md: Path) -> str:
     rows = load_results(results_dir)
     figures = out_md.parent / "figures"
     cdf_figure(rows, figures / "le_cdf.png")
-    examples = render_examples([r for r in rows if r["method"] == "TOA"], figures)
+    examples = render_examples(
+        [r for r in rows if r["label"].endswith("bundle (onnxruntime)") or r["label"].endswith("re-rank, bundle")],
+        figures,
+    )
     parts = [
         "# Results",
         "",

@@ -19,6 +19,7 @@ from toloc_edge import metrics
 from toloc_edge.errors import InputFileError
 from toloc_edge.runtime import Localizer
 
+EXAMPLES = 4
 MAX_K = max(metrics.RECALL_KS)
 
 
@@ -98,6 +99,10 @@ def evaluate_bundle(
         "pipeline": "onnxruntime (toloc_edge.runtime)",
         "rerank_tiles": rerank_tiles,
         "errors_m": [round(float(e), 2) for e in errors_m],
+        "examples": [
+            {"query_index": i, "predicted_xy": [round(float(v), 3) for v in predicted_xy[i]]}
+            for i in range(0, len(predicted_xy), max(1, len(predicted_xy) // EXAMPLES))
+        ][:EXAMPLES],
         "method": "TOA + re-rank" if rerank_tiles > 0 else "TOA",
     }
 
