@@ -2,20 +2,21 @@
 agree best with the query's, using the bundle's description grid (no torch, no shapely, no ray casting here).
 
 The best agreement (toloc_edge.hint_match.score) over every grid cell of every top-K tile wins; among cells tied
-at the best score, those of the highest-ranked tile are kept and their centroid is the answer.
+at the best score, those of the highest-ranked tile are kept and their centroid is the answer. Class masks of
+every cell are computed once at load, so a query costs one vectorized score over the K windows.
 """
 
 from __future__ import annotations
 
 import zlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from toloc_edge.errors import BundleError
-from toloc_edge.hint_match import encode, score
+from toloc_edge.hint_match import class_masks, encode, score
 
 DESCRIPTION_BLOB = "description_grid.zlib"
 MAX_GRID_BYTES = 512 * 1024 * 1024
@@ -34,12 +35,16 @@ class Verified:
 @dataclass(frozen=True)
 class DescriptionLookup:
     """The bundle's description grid: codes uint8 [rows, cols, 5, S] with cell (i, j) centred at
-    x = x_min_m + (j + 0.5) grid_m, y = y_max_m - (i + 0.5) grid_m."""
+    x = x_min_m + (j + 0.5) grid_m, y = y_max_m - (i + 0.5) grid_m; class masks precomputed per cell."""
 
     codes: np.ndarray
     x_min_m: float
     y_max_m: float
     grid_m: float
+    masks: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "masks", class_masks(self.codes))
 
     @classmethod
     def from_blob(cls, blob: bytes, spec: Mapping[str, Any]) -> DescriptionLookup:
@@ -62,18 +67,26 @@ class DescriptionLookup:
         codes = np.frombuffer(raw, dtype=np.uint8).reshape(rows, cols, dirs, slots)
         return cls(codes, x_min_m, y_max_m, grid_m)
 
-    def cells_in_window(self, centre_xy: Sequence[float], half_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """Codes [m, 5, S] and centres [m, 2] of the cells whose centres lie in the square window."""
+    def window_cells(self, centre_xy: Sequence[float], half_m: float) -> np.ndarray:
+        """Flat indices (row * cols + col) of the cells whose centres lie in the square window."""
         rows, cols = self.codes.shape[:2]
         j0 = max(int(np.ceil((centre_xy[0] - half_m - self.x_min_m) / self.grid_m - 0.5)), 0)
         j1 = min(int(np.floor((centre_xy[0] + half_m - self.x_min_m) / self.grid_m - 0.5)) + 1, cols)
         i0 = max(int(np.ceil((self.y_max_m - centre_xy[1] - half_m) / self.grid_m - 0.5)), 0)
         i1 = min(int(np.floor((self.y_max_m - centre_xy[1] + half_m) / self.grid_m - 0.5)) + 1, rows)
         if i1 <= i0 or j1 <= j0:
-            return np.zeros((0, *self.codes.shape[2:]), dtype=np.uint8), np.zeros((0, 2))
-        ii, jj = np.mgrid[i0:i1, j0:j1]
-        xy = np.stack([self.x_min_m + (jj + 0.5) * self.grid_m, self.y_max_m - (ii + 0.5) * self.grid_m], axis=-1)
-        return self.codes[i0:i1, j0:j1].reshape(-1, *self.codes.shape[2:]), xy.reshape(-1, 2)
+            return np.zeros(0, dtype=np.int64)
+        return (np.arange(i0, i1)[:, None] * cols + np.arange(j0, j1)[None, :]).ravel()
+
+    def cell_xy(self, flat: np.ndarray) -> np.ndarray:
+        """[n, 2] local metres of the centres of cells given by flat index."""
+        i, j = np.divmod(flat, self.codes.shape[1])
+        return np.stack([self.x_min_m + (j + 0.5) * self.grid_m, self.y_max_m - (i + 0.5) * self.grid_m], axis=-1)
+
+    def cells_in_window(self, centre_xy: Sequence[float], half_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Codes [m, 5, S] and centres [m, 2] of the cells whose centres lie in the square window."""
+        flat = self.window_cells(centre_xy, half_m)
+        return self.codes.reshape(-1, *self.codes.shape[2:])[flat], self.cell_xy(flat)
 
 
 def query_codes(classes: Sequence[Sequence[str]], class_names: Sequence[str], slots: int) -> np.ndarray:
@@ -85,19 +98,20 @@ def query_codes(classes: Sequence[Sequence[str]], class_names: Sequence[str], sl
 def rerank(
     lookup: DescriptionLookup, query: np.ndarray, tile_centres_xy: np.ndarray, tile_half_m: float
 ) -> Verified | None:
-    """Best-agreeing grid position inside the ranked tiles (best first), or None when they hold no cell."""
-    best: Verified | None = None
-    best_cells = np.zeros((0, 2))
-    for rank, centre in enumerate(tile_centres_xy):
-        codes, xy = lookup.cells_in_window(centre, tile_half_m)
-        if len(codes) == 0:
-            continue
-        s = score(query, codes)
-        top = float(s.max())
-        if best is None or top > best.score + 1e-6:
-            tied = xy[s >= top - 1e-6]
-            best, best_cells = Verified((0.0, 0.0), top, rank, len(tied)), tied
-    if best is None:
+    """Best-agreeing grid position inside the ranked tiles (best first), or None when they hold no cell.
+
+    All windows are scored in one pass; the best score's lowest tile rank wins, and its tied cells' centroid.
+    """
+    windows = [lookup.window_cells(centre, tile_half_m) for centre in tile_centres_xy]
+    flat = np.concatenate(windows) if windows else np.zeros(0, dtype=np.int64)
+    if len(flat) == 0:
         return None
-    centroid = best_cells.mean(axis=0)
-    return Verified((float(centroid[0]), float(centroid[1])), best.score, best.tile_rank, best.tied_cells)
+    ranks = np.repeat(np.arange(len(windows)), [len(w) for w in windows])
+    codes = lookup.codes.reshape(-1, *lookup.codes.shape[2:])[flat]
+    s = score(query, codes, lookup.masks.reshape(-1, lookup.masks.shape[-1])[flat])
+    best = float(s.max())
+    tied = s >= best - 1e-6
+    rank = int(ranks[tied].min())
+    chosen = flat[tied & (ranks == rank)]
+    centroid = lookup.cell_xy(chosen).mean(axis=0)
+    return Verified((float(centroid[0]), float(centroid[1])), best, rank, len(chosen))

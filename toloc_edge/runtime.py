@@ -96,10 +96,12 @@ class Localizer:
         self.centres_xy_m = self.centres_xy_m[self._tile_ids]
 
     def warm_up(self) -> None:
-        """Create both sessions and the per-tile geo terms now (otherwise the first query pays for them)."""
+        """Create both sessions, the per-tile geo terms and the description grid now (else the first query pays)."""
         self.text_session.get()
         self.toa_session.get()
         self.geo.precompute()
+        if self.can_rerank:
+            self.lookup()
 
     @property
     def can_rerank(self) -> bool:
