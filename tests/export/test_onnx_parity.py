@@ -2,33 +2,24 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
 
-from export.checkpoint import build_model, load_model, save_checkpoint
-from export.configs import TINY
+from export.checkpoint import build_model, load_model
 from export.evaluate import encode_database
 from export.export_bundle import build_bundle
 from export.metrics import top_k_indices
 from export.onnx_export import PARITY_TOLERANCE, ExportError, export_graphs, text_parity, toa_parity
 from export.tokenizer import special_ids, train_wordlevel
 from export.train_data import TileInputs
-from maps.build import BuildOptions, build_dataset
-from maps.dataset import load_dataset
 from maps.taxonomy import ALL_CLASSES
+from tests.export.crop_model import SMALL, crop_dataset_and_checkpoint
 from toloc_edge.bundle import open_bundle
 from toloc_edge.bundle_graphs import check_graphs
 from toloc_edge.runtime import Localizer
 from toloc_edge.tokenize import HintTokenizer as RuntimeTokenizer
 
-CROP = Path(__file__).resolve().parents[1] / "data" / "helsinki_crop.osm.pbf"
-SMALL = TINY.with_overrides(
-    text_width=32, text_layers=1, hint_dim=32, vision_width=32, vision_layers=1, embed_dim=32,
-    toa_width=16, map_token_dim=16,
-)  # fmt: skip
 POSITION_TOLERANCE_M = 0.01
 # Rankings closer than this are float noise (ORT and torch sum in different orders); they are not compared.
 SCORE_GAP = 1e-5
@@ -36,18 +27,10 @@ SCORE_GAP = 1e-5
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    torch.set_num_threads(1)
     root = tmp_path_factory.mktemp("parity")
-    build_dataset(CROP, root / "ds", BuildOptions(stride_m=25.0, seed=0))
-    dataset = load_dataset(root / "ds")
-    corpus = [h for q in dataset.queries("train") for h in q.hints]
-    tokenizer_json = train_wordlevel(corpus, SMALL.context_length, list(ALL_CLASSES))
-    torch.manual_seed(0)
-    model = build_model(SMALL, tokenizer_json)
-    state = {"epoch_done": 0, "history": [], "train_seconds": 0.0}
-    save_checkpoint(root / "tiny.pt", model, tokenizer_json, state)
-    report = build_bundle(root / "tiny.pt", root / "ds", root / "tiny.tolb", quantize="none", split="val")
-    model, tokenizer, _ = load_model(root / "tiny.pt")
+    dataset, checkpoint = crop_dataset_and_checkpoint(root)
+    report = build_bundle(checkpoint, root / "ds", root / "tiny.tolb", quantize="none", split="val")
+    model, tokenizer, _ = load_model(checkpoint)
     queries = dataset.queries("val")
     return {"dataset": dataset, "model": model, "tokenizer": tokenizer, "bundle_path": root / "tiny.tolb",
             "report": report, "hints": [q.hints for q in queries]}  # fmt: skip

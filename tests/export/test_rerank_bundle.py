@@ -5,54 +5,24 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
-from export.checkpoint import build_model, save_checkpoint
-from export.configs import TINY
 from export.export_bundle import build_bundle
-from export.tokenizer import train_wordlevel
-from maps.build import BuildOptions, build_dataset
-from maps.dataset import load_dataset
 from maps.oracle import describe_positions
-from maps.taxonomy import ALL_CLASSES
+from tests.export.crop_model import crop_dataset_and_checkpoint
 from toloc_edge.bundle import open_bundle
 from toloc_edge.runtime import Localizer
 
-CROP = Path(__file__).resolve().parents[1] / "data" / "helsinki_crop.osm.pbf"
-SMALL = TINY.with_overrides(
-    text_width=32,
-    text_layers=1,
-    hint_dim=32,
-    vision_width=32,
-    vision_layers=1,
-    embed_dim=32,
-    toa_width=16,
-    map_token_dim=16,
-)
 GRID_M = 4.0
 
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory: pytest.TempPathFactory) -> dict:
-    torch.set_num_threads(1)
     root = tmp_path_factory.mktemp("rerank")
-    build_dataset(CROP, root / "ds", BuildOptions(stride_m=25.0, seed=0))
-    dataset = load_dataset(root / "ds")
-    tokenizer_json = train_wordlevel(
-        [h for q in dataset.queries("train") for h in q.hints], SMALL.context_length, list(ALL_CLASSES)
-    )
-    torch.manual_seed(0)
-    save_checkpoint(
-        root / "tiny.pt",
-        build_model(SMALL, tokenizer_json),
-        tokenizer_json,
-        {"epoch_done": 0, "history": [], "train_seconds": 0.0},
-    )
-    build_bundle(root / "tiny.pt", root / "ds", root / "tiny.tolb", split="all", rerank_grid_m=GRID_M)
+    dataset, checkpoint = crop_dataset_and_checkpoint(root)
+    build_bundle(checkpoint, root / "ds", root / "tiny.tolb", split="all", rerank_grid_m=GRID_M)
     return {"dataset": dataset, "bundle": root / "tiny.tolb"}
 
 
