@@ -155,6 +155,14 @@ def runtime_table(bench: dict[str, Any]) -> str:
     for stage, figures in best["warm_ms"].items():
         ref = paper_of.get(stage, "-")
         lines.append(f"| {stage} | {figures['p50']:.3f} | {figures['p95']:.3f} | {ref} |")
+    reranked = [run for run in bench.get("rerank_runs", []) if run["threads"] == best["threads"]]
+    for run in reranked:
+        figures = run["warm_ms"]
+        lines.append(
+            f"| re-rank (top-{run['rerank_tiles']} tiles) | {figures['rerank']['p50']:.3f} | "
+            f"{figures['rerank']['p95']:.3f} | - |"
+        )
+        lines.append(f"| total with re-rank | {figures['total']['p50']:.3f} | {figures['total']['p95']:.3f} | - |")
     lines.append(f"| map encoder | precomputed in the bundle | - | {paper.RUNTIME_MS['map encoder']} |")
     lines.append(f"| parameters | {bench.get('parameters', 'see bundle info')} | - | {paper.RUNTIME_PARAMETERS} |")
     return "\n".join(lines)
