@@ -16,6 +16,7 @@ import numpy as np
 from maps.dataset import Dataset
 from maps.oracle import describe_positions
 from maps.tiles import TILE_SIZE_M
+from toloc_edge.rerank import grid_window_cells
 
 
 @dataclass(frozen=True)
@@ -55,23 +56,17 @@ def build_description_grid(
     centres = shape.cell_centres_xy().reshape(-1, 2)
     wanted = np.ones(len(centres), dtype=bool)
     if tile_centres_xy is not None:
-        wanted = _inside_some_window(centres, shape, np.asarray(tile_centres_xy), TILE_SIZE_M / 2.0)
+        wanted = _inside_some_window(shape, np.asarray(tile_centres_xy), TILE_SIZE_M / 2.0)
     described = describe_positions(ds, centres[wanted], progress)
     codes = np.zeros((len(centres), *described.shape[1:]), dtype=np.uint8)
     codes[wanted] = described
     return DescriptionGrid(codes.reshape(rows, cols, *codes.shape[1:]), ds.grid.x_min_m, ds.grid.y_max_m, grid_m)
 
 
-def _inside_some_window(
-    cells_xy: np.ndarray, grid: DescriptionGrid, centres_xy: np.ndarray, half_m: float
-) -> np.ndarray:
-    """[n] bool: cells whose centre lies in the square window of at least one tile."""
+def _inside_some_window(grid: DescriptionGrid, centres_xy: np.ndarray, half_m: float) -> np.ndarray:
+    """[rows * cols] bool: cells whose centre lies in the square window of at least one tile."""
     rows, cols = grid.codes.shape[:2]
-    covered = np.zeros((rows, cols), dtype=bool)
-    for cx, cy in centres_xy:
-        j0 = max(int(np.ceil((cx - half_m - grid.x_min_m) / grid.grid_m - 0.5)), 0)
-        j1 = min(int(np.floor((cx + half_m - grid.x_min_m) / grid.grid_m - 0.5)) + 1, cols)
-        i0 = max(int(np.ceil((grid.y_max_m - cy - half_m) / grid.grid_m - 0.5)), 0)
-        i1 = min(int(np.floor((grid.y_max_m - cy + half_m) / grid.grid_m - 0.5)) + 1, rows)
-        covered[i0:i1, j0:j1] = True
-    return covered.reshape(-1)
+    covered = np.zeros(rows * cols, dtype=bool)
+    for centre in centres_xy:
+        covered[grid_window_cells(rows, cols, grid.x_min_m, grid.y_max_m, grid.grid_m, centre, half_m)] = True
+    return covered

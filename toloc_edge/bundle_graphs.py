@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
-
 import onnxruntime as ort
 
 from toloc_edge import bundle_schema as s
 from toloc_edge.bundle import Bundle
 from toloc_edge.errors import BundleError
+from toloc_edge.sessions import make_session
 
 # Expected I/O per graph: name -> (onnxruntime type, dims); an int dim is fixed, a str names a manifest dim,
 # "B" is the batch axis, which must be dynamic.
@@ -35,18 +33,8 @@ def expected_signatures(bundle: Bundle) -> dict[str, tuple[Signature, Signature]
 
 
 def open_session(model: bytes, name: str, threads: int = 1) -> ort.InferenceSession:
-    """An onnxruntime CPU session for a graph blob; BundleError when onnxruntime cannot load it."""
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads
-    options.inter_op_num_threads = 1
-    options.log_severity_level = 3
-    try:
-        # onnxruntime prints its provider-fallback notice on stdout, which must stay clean for --json output.
-        with contextlib.redirect_stdout(io.StringIO()):
-            return ort.InferenceSession(model, sess_options=options, providers=["CPUExecutionProvider"])
-    except Exception as exc:
-        first = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
-        raise BundleError(f"bundle graph {name!r} does not load in onnxruntime: {first}") from None
+    """An onnxruntime CPU session for a graph blob, as the runtime opens it; BundleError if it cannot load."""
+    return make_session(model, threads, name)
 
 
 def _read_args(session: ort.InferenceSession, name: str) -> tuple[list[Arg], list[Arg]]:

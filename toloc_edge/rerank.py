@@ -32,6 +32,20 @@ class Verified:
     tied_cells: int
 
 
+def grid_window_cells(
+    rows: int, cols: int, x_min_m: float, y_max_m: float, grid_m: float, centre_xy: Sequence[float], half_m: float
+) -> np.ndarray:
+    """Flat indices of the cells of a north-up grid (cell (i, j) centred at x_min + (j + 0.5) g,
+    y_max - (i + 0.5) g) whose centres lie in the square window of half side half_m around centre_xy."""
+    j0 = max(int(np.ceil((centre_xy[0] - half_m - x_min_m) / grid_m - 0.5)), 0)
+    j1 = min(int(np.floor((centre_xy[0] + half_m - x_min_m) / grid_m - 0.5)) + 1, cols)
+    i0 = max(int(np.ceil((y_max_m - centre_xy[1] - half_m) / grid_m - 0.5)), 0)
+    i1 = min(int(np.floor((y_max_m - centre_xy[1] + half_m) / grid_m - 0.5)) + 1, rows)
+    if i1 <= i0 or j1 <= j0:
+        return np.zeros(0, dtype=np.int64)
+    return (np.arange(i0, i1)[:, None] * cols + np.arange(j0, j1)[None, :]).ravel()
+
+
 @dataclass(frozen=True)
 class DescriptionLookup:
     """The bundle's description grid: codes uint8 [rows, cols, 5, S] with cell (i, j) centred at
@@ -70,23 +84,12 @@ class DescriptionLookup:
     def window_cells(self, centre_xy: Sequence[float], half_m: float) -> np.ndarray:
         """Flat indices (row * cols + col) of the cells whose centres lie in the square window."""
         rows, cols = self.codes.shape[:2]
-        j0 = max(int(np.ceil((centre_xy[0] - half_m - self.x_min_m) / self.grid_m - 0.5)), 0)
-        j1 = min(int(np.floor((centre_xy[0] + half_m - self.x_min_m) / self.grid_m - 0.5)) + 1, cols)
-        i0 = max(int(np.ceil((self.y_max_m - centre_xy[1] - half_m) / self.grid_m - 0.5)), 0)
-        i1 = min(int(np.floor((self.y_max_m - centre_xy[1] + half_m) / self.grid_m - 0.5)) + 1, rows)
-        if i1 <= i0 or j1 <= j0:
-            return np.zeros(0, dtype=np.int64)
-        return (np.arange(i0, i1)[:, None] * cols + np.arange(j0, j1)[None, :]).ravel()
+        return grid_window_cells(rows, cols, self.x_min_m, self.y_max_m, self.grid_m, centre_xy, half_m)
 
     def cell_xy(self, flat: np.ndarray) -> np.ndarray:
         """[n, 2] local metres of the centres of cells given by flat index."""
         i, j = np.divmod(flat, self.codes.shape[1])
         return np.stack([self.x_min_m + (j + 0.5) * self.grid_m, self.y_max_m - (i + 0.5) * self.grid_m], axis=-1)
-
-    def cells_in_window(self, centre_xy: Sequence[float], half_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """Codes [m, 5, S] and centres [m, 2] of the cells whose centres lie in the square window."""
-        flat = self.window_cells(centre_xy, half_m)
-        return self.codes.reshape(-1, *self.codes.shape[2:])[flat], self.cell_xy(flat)
 
 
 def query_codes(classes: Sequence[Sequence[str]], class_names: Sequence[str], slots: int) -> np.ndarray:

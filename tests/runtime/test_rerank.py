@@ -47,8 +47,10 @@ def test_tiles_outside_the_grid_give_no_answer() -> None:
 
 
 def test_window_holds_the_cells_whose_centres_lie_inside() -> None:
-    codes, xy = _lookup().cells_in_window((50.0, 50.0), 5.0)
-    assert len(codes) == 36
+    lookup = _lookup()
+    flat = lookup.window_cells((50.0, 50.0), 5.0)
+    xy = lookup.cell_xy(flat)
+    assert len(flat) == 36
     assert (xy[:, 0].min(), xy[:, 0].max(), xy[:, 1].min(), xy[:, 1].max()) == (45.0, 55.0, 45.0, 55.0)
 
 
