@@ -65,7 +65,7 @@ def text_graph(vocab: int, context: int, dim: int, hidden: int, seed: int = 0) -
 
 
 def toa_graph(dim: int, hidden: int, patches: int, channels: int, seed: int = 1) -> bytes:
-    """d_T [B, D], hint_tokens [B, 5, H], F_O [B, Q*Q, C] -> offset_m [B, 2] in (-25, 25) metres."""
+    """d_T [B, D], hint_tokens [B, 5, H], memory [B, Q*Q, C] -> offset_m [B, 2] in (-25, 25) metres."""
     rng = np.random.default_rng(seed)
     weight = rng.standard_normal((dim + hidden + channels, 2)).astype(np.float32) * 0.5
     inits = [
@@ -74,7 +74,7 @@ def toa_graph(dim: int, hidden: int, patches: int, channels: int, seed: int = 1)
     ]
     nodes = [
         helper.make_node("ReduceMean", ["hint_tokens"], ["h"], axes=[1], keepdims=0),
-        helper.make_node("ReduceMean", ["F_O"], ["f"], axes=[1], keepdims=0),
+        helper.make_node("ReduceMean", ["memory"], ["f"], axes=[1], keepdims=0),
         helper.make_node("Concat", ["d_T", "h", "f"], ["x"], axis=1),
         helper.make_node("MatMul", ["x", "w"], ["y"]),
         helper.make_node("Tanh", ["y"], ["t"]),
@@ -83,7 +83,7 @@ def toa_graph(dim: int, hidden: int, patches: int, channels: int, seed: int = 1)
     inputs = [
         helper.make_tensor_value_info("d_T", TensorProto.FLOAT, ["batch", dim]),
         helper.make_tensor_value_info("hint_tokens", TensorProto.FLOAT, ["batch", 5, hidden]),
-        helper.make_tensor_value_info("F_O", TensorProto.FLOAT, ["batch", patches, channels]),
+        helper.make_tensor_value_info("memory", TensorProto.FLOAT, ["batch", patches, channels]),
     ]
     outputs = [helper.make_tensor_value_info("offset_m", TensorProto.FLOAT, ["batch", 2])]
     return _model(nodes, inputs, outputs, inits)
@@ -104,13 +104,13 @@ def fixture_payloads(
     tok = tiny_tokenizer()
     d_o = rng.standard_normal((num_tiles, dim)).astype(np.float32)
     d_o /= np.linalg.norm(d_o, axis=1, keepdims=True)
-    f_o = rng.standard_normal((num_tiles, q * q, channels)).astype(np.float32)
+    memory = rng.standard_normal((num_tiles, q * q, channels)).astype(np.float32)
     centres = np.stack([np.arange(num_tiles) * 50.0 + 25.0, np.full(num_tiles, 25.0)], axis=1)
     arrays: dict[str, np.ndarray] = {"d_O": d_o, "tile_centres_xy": centres}
     if features == "int8":
-        arrays["F_O"], arrays["F_O_scale"] = quantize_features(f_o)
+        arrays["pe_memory"], arrays["pe_memory_scale"] = quantize_features(memory)
     else:
-        arrays["F_O"] = f_o.astype(np.float16 if features == "float16" else np.float32)
+        arrays["pe_memory"] = memory.astype(np.float16 if features == "float16" else np.float32)
     blobs = {
         "tokenizer.json": tok.to_str().encode(),
         "text.onnx": text_graph(tok.get_vocab_size(), context, dim, hidden, seed),

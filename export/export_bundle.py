@@ -1,7 +1,8 @@
 """`toloc-edge export`: checkpoint + dataset -> one .tolb bundle (database encoded by torch, graphs checked).
 
 The database is encoded exactly as the torch evaluation does (export.evaluate.encode_database on TileInputs),
-so the bundle and the torch pipeline score the same d_O and F_O.
+so the bundle and the torch pipeline score the same d_O; each tile's F_O is then run through the PE head's
+text-independent part (TOLocModel.pe_memory) once, here, and the bundle stores that memory instead of F_O.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from toloc_edge.bundle_summary import summarize
 from toloc_edge.rerank import DESCRIPTION_BLOB
 
 FEATURE_STORAGE = ("none", "fp16", "int8")
+MEMORY_BATCH = 256
 
 
 def database_tile_ids(dataset: Any, split: str) -> np.ndarray:
@@ -40,12 +42,19 @@ def database_tile_ids(dataset: Any, split: str) -> np.ndarray:
     return np.asarray(dataset.tile_ids(split), dtype=np.int64)
 
 
-def feature_arrays(f_o: np.ndarray, quantize: str) -> dict[str, np.ndarray]:
-    """F_O as stored: float32 ("none"), float16, or per-tile symmetric int8 with its float32 scales."""
+def pe_memory(model: Any, f_o: torch.Tensor) -> np.ndarray:
+    """float32 [Z, M, C]: the PE head's per-tile memory of every database tile, in batches of MEMORY_BATCH."""
+    with torch.no_grad():
+        parts = [model.pe_memory(f_o[i : i + MEMORY_BATCH]) for i in range(0, f_o.shape[0], MEMORY_BATCH)]
+    return torch.cat(parts).numpy().astype(np.float32)
+
+
+def feature_arrays(memory: np.ndarray, quantize: str) -> dict[str, np.ndarray]:
+    """The memory as stored: float32 ("none"), float16, or per-tile symmetric int8 with its float32 scales."""
     if quantize == "int8":
-        q, scale = quantize_features(f_o)
-        return {s.F_O: q, s.F_O_SCALE: scale}
-    return {s.F_O: f_o.astype(np.float16 if quantize == "fp16" else np.float32)}
+        q, scale = quantize_features(memory)
+        return {s.PE_MEMORY: q, s.PE_MEMORY_SCALE: scale}
+    return {s.PE_MEMORY: memory.astype(np.float16 if quantize == "fp16" else np.float32)}
 
 
 def _metrics(payload: dict[str, Any]) -> dict[str, float]:
@@ -130,7 +139,7 @@ def write(
         s.D_O: encoded.database.d_o.numpy().astype(np.float32),
         s.TILE_CENTRES: encoded.database.centres_xy,
         s.TILE_IDS: encoded.tile_ids,
-        **feature_arrays(encoded.database.f_o.numpy(), quantize),
+        **feature_arrays(pe_memory(encoded.model, encoded.database.f_o), quantize),
     }
     blobs = {s.TOKENIZER: encoded.tokenizer.json.encode("utf-8"), **graphs}
     fields = manifest_fields(encoded.model, encoded.tokenizer.json, encoded.dataset, encoded.metrics)

@@ -1,7 +1,10 @@
 """Export the text and TOA graphs to ONNX (fp32, dynamic batch) and check each against torch before use.
 
 TorchScript exporter (dynamo=False) with the fused MHA fast path off, an example batch of 2 (a batch of 1 can
-freeze the batch axis), and every graph compared with torch at batch 1, 3 and 8 (max abs diff < 1e-4).
+freeze the batch axis), and every graph compared with the training-form torch model at batch 1, 3 and 8 (max
+abs diff < 1e-4). What is exported is the inference form: the text tower runs its last block on the pooled row
+only (export.model.text_inference), and the TOA graph is the per-query part of the head (`pe_decode`) over the
+per-tile `pe_memory` that the bundle stores; the parity check runs the whole chain against `model.toa` on F_O.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from torch import nn
 
 from export.model import TOLocModel
 from export.model.text import N_HINTS
+from export.model.text_inference import InferenceTextEncoder
 
 OPSET = 17
 EXAMPLE_BATCH = 2
@@ -28,22 +32,13 @@ class ExportError(RuntimeError):
     """A graph failed to export or disagrees with torch beyond the tolerance."""
 
 
-class _TextGraph(nn.Module):
-    def __init__(self, model: TOLocModel) -> None:
-        super().__init__()
-        self.model = model
-
-    def forward(self, token_ids: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.model.encode_text(token_ids)
-
-
 class _ToaGraph(nn.Module):
     def __init__(self, model: TOLocModel) -> None:
         super().__init__()
         self.model = model
 
-    def forward(self, d_t: torch.Tensor, hint_tokens: torch.Tensor, f_o: torch.Tensor) -> torch.Tensor:
-        return self.model.toa(d_t, hint_tokens, f_o)
+    def forward(self, d_t: torch.Tensor, hint_tokens: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+        return self.model.pe_decode(d_t, hint_tokens, memory)
 
 
 def example_token_ids(
@@ -122,10 +117,13 @@ def text_parity(model: TOLocModel, graph: bytes, token_ids: torch.Tensor) -> flo
 
 
 def toa_parity(model: TOLocModel, graph: bytes, inputs: tuple[torch.Tensor, ...]) -> float:
-    """Max abs diff of offset_m between the TOA graph and torch on these inputs."""
+    """Max abs diff of offset_m between the TOA graph on torch's pe_memory(F_O) and torch's model.toa(F_O)."""
     with torch.no_grad():
         want = model.toa(*inputs)
-    feeds = dict(zip(("d_T", "hint_tokens", "F_O"), (t.numpy() for t in inputs), strict=True))
+    d_t, hint_tokens, f_o = inputs
+    with torch.no_grad():
+        memory = model.pe_memory(f_o)
+    feeds = {"d_T": d_t.numpy(), "hint_tokens": hint_tokens.numpy(), "memory": memory.numpy()}
     got = session(graph).run(["offset_m"], feeds)
     return _max_diff(got, [want])
 
@@ -142,9 +140,12 @@ def export_graphs(
     ids = example_token_ids(rng, EXAMPLE_BATCH, length, vocab, pad_id, eos_id)
     # L is dynamic too: a causal tower pooled at EOS ignores trailing padding, so the runtime may cut the ids to
     # the longest hint of its batch (text graph 1.71 -> 1.42 ms p50 on the trained tiny model here).
-    text = _export(_TextGraph(model), (ids,), ["token_ids"], ["d_T", "hint_tokens"], {"token_ids": {2: "L"}})
-    toa_args = example_toa_inputs(model, rng, ids)
-    toa = _export(_ToaGraph(model), toa_args, ["d_T", "hint_tokens", "F_O"], ["offset_m"])
+    text_graph = InferenceTextEncoder(model.text).eval()
+    text = _export(text_graph, (ids,), ["token_ids"], ["d_T", "hint_tokens"], {"token_ids": {2: "L"}})
+    d_t, hint_tokens, f_o = example_toa_inputs(model, rng, ids)
+    with torch.no_grad():
+        toa_args = (d_t, hint_tokens, model.pe_memory(f_o))
+    toa = _export(_ToaGraph(model), toa_args, ["d_T", "hint_tokens", "memory"], ["offset_m"])
     diffs: dict[str, dict[int, float]] = {"text.onnx": {}, "toa.onnx": {}}
     for batch in PARITY_BATCHES:
         ids = example_token_ids(rng, batch, length, vocab, pad_id, eos_id)

@@ -1,7 +1,9 @@
 """`bench --vs-torch CKPT`: the same queries through torch eager, stage by stage, in this process.
 
 Needs the [train] extra; imported only by that flag. Both sides read the same hints (the runtime's reader),
-retrieve over the same bundle d_O and run TOA on the same F_O, so the per-stage ratio is graph against graph.
+retrieve over the same bundle d_O and run the same algorithm: the exported inference form of the text encoder
+(last block on the pooled row) and the PE head's per-query part on the bundle's per-tile memory, so the
+per-stage ratio is onnxruntime against torch eager on equal work, not against the training-form model.
 Each side is measured at every requested thread count; the ratio is taken between each side's best setting.
 """
 
@@ -21,19 +23,20 @@ from toloc_edge.runtime import Localizer
 TORCH_STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
 
 
-def _torch_one(torch: Any, model: Any, tokenizer: Any, loc: Localizer, d_o: Any, text: str) -> dict[str, float]:
+def _torch_one(torch: Any, model: Any, text_encoder: Any, tokenizer: Any, loc: Localizer, d_o: Any, text: str
+               ) -> dict[str, float]:  # fmt: skip
     """One query through torch eager; wall ms per stage."""
     t0 = time.perf_counter_ns()
     hints = loc.reader.read(text)
     t1 = time.perf_counter_ns()
     ids = torch.from_numpy(tokenizer.encode([hints.sentences]))
     t2 = time.perf_counter_ns()
-    d_t, hint_tokens = model.encode_text(ids)
+    d_t, hint_tokens = text_encoder(ids)
     t3 = time.perf_counter_ns()
     top = torch.topk(d_t @ d_o.T, k=min(5, d_o.shape[0]), dim=1).indices
     t4 = time.perf_counter_ns()
-    f_o = torch.from_numpy(loc.bundle.features_f32(top[:, 0].numpy()))
-    model.toa(d_t, hint_tokens, f_o)
+    memory = torch.from_numpy(loc.bundle.memory_f32(top[:, 0].numpy()))
+    model.pe_decode(d_t, hint_tokens, memory)
     t5 = time.perf_counter_ns()
     stamps = (t0, t1, t2, t3, t4, t5)
     laps = {s: (stamps[i + 1] - stamps[i]) / 1e6 for i, s in enumerate(TORCH_STAGES[:-1])}
@@ -48,15 +51,16 @@ def torch_threads(checkpoint: Path, bundle: Path, texts: list[str], threads: int
     torch.set_num_threads(threads)
     model, tokenizer, _ = load_model(checkpoint)
     model.eval()
+    text_encoder = import_build_module("export.model.text_inference", "train").InferenceTextEncoder(model.text)
     loc = Localizer.open(bundle)
     d_o = torch.from_numpy(np.array(loc.d_o, dtype=np.float32))
     stage_ms: dict[str, list[float]] = {s: [] for s in TORCH_STAGES}
     with torch.inference_mode():
         for text in texts[:WARMUP_QUERIES]:
-            _torch_one(torch, model, tokenizer, loc, d_o, text)
+            _torch_one(torch, model, text_encoder, tokenizer, loc, d_o, text)
         t0 = time.perf_counter()
         for text in texts:
-            for stage, ms in _torch_one(torch, model, tokenizer, loc, d_o, text).items():
+            for stage, ms in _torch_one(torch, model, text_encoder, tokenizer, loc, d_o, text).items():
                 stage_ms[stage].append(ms)
         wall_s = time.perf_counter() - t0
     return {

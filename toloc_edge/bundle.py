@@ -111,14 +111,14 @@ class Bundle:
         """Z, the number of database tiles."""
         return self._specs[s.D_O].shape[0]
 
-    def features_f32(self, tile_indices: np.ndarray | list[int]) -> np.ndarray:
-        """Patch features F_O of the given tiles as float32 [k, Q*Q, C], dequantized when stored int8."""
+    def memory_f32(self, tile_indices: np.ndarray | list[int]) -> np.ndarray:
+        """The PE head's memory of the given tiles as float32 [k, M, C], dequantized when stored int8."""
         idx = np.asarray(tile_indices, dtype=np.int64).reshape(-1)
         if idx.size and (idx.min() < 0 or idx.max() >= self.num_tiles):
             raise IndexError(f"tile index out of range [0, {self.num_tiles})")
-        features = self.array(s.F_O)[idx].astype(np.float32)
-        if s.F_O_SCALE in self._specs:
-            features *= self.array(s.F_O_SCALE)[idx][:, None, None]
+        features = self.array(s.PE_MEMORY)[idx].astype(np.float32)
+        if s.PE_MEMORY_SCALE in self._specs:
+            features *= self.array(s.PE_MEMORY_SCALE)[idx][:, None, None]
         return features
 
     def close(self) -> None:
@@ -166,15 +166,15 @@ def _verify_payloads(mm: mmap.mmap, specs: dict[str, PayloadSpec]) -> None:
 
 
 def _check_finite(bundle: Bundle) -> None:
-    for name in (s.D_O, s.F_O_SCALE, s.TILE_CENTRES, s.F_O):
+    for name in (s.D_O, s.PE_MEMORY_SCALE, s.TILE_CENTRES, s.PE_MEMORY):
         if name not in bundle._specs or bundle._specs[name].dtype == "|i1":
             continue
         values = bundle.array(name)
         for start in range(0, values.shape[0], _FINITE_CHUNK):
             if not np.isfinite(values[start : start + _FINITE_CHUNK]).all():
                 raise BundleError(f"bundle array {name!r} holds NaN or infinity")
-    if s.F_O_SCALE in bundle._specs and not (bundle.array(s.F_O_SCALE) > 0).all():
-        raise BundleError(f"bundle array {s.F_O_SCALE!r} must be positive")
+    if s.PE_MEMORY_SCALE in bundle._specs and not (bundle.array(s.PE_MEMORY_SCALE) > 0).all():
+        raise BundleError(f"bundle array {s.PE_MEMORY_SCALE!r} must be positive")
 
 
 def open_bundle(path: str | os.PathLike[str]) -> Bundle:

@@ -20,13 +20,13 @@ def expected_signatures(bundle: Bundle) -> dict[str, tuple[Signature, Signature]
     f32, i64 = "tensor(float)", "tensor(int64)"
     context = bundle.manifest["tokenizer"]["context_length"]
     dim = bundle.payload(s.D_O).shape[1]
-    patches, channels = bundle.payload(s.F_O).shape[1:]
+    patches, channels = bundle.payload(s.PE_MEMORY).shape[1:]
     text_in: Signature = {"token_ids": (i64, ("B", 5, context))}
     text_out: Signature = {"d_T": (f32, ("B", dim)), "hint_tokens": (f32, ("B", 5, "H"))}
     toa_in: Signature = {
         "d_T": (f32, ("B", dim)),
         "hint_tokens": (f32, ("B", 5, "H")),
-        "F_O": (f32, ("B", patches, channels)),
+        "memory": (f32, ("B", patches, channels)),
     }
     toa_out: Signature = {"offset_m": (f32, ("B", 2))}
     return {s.TEXT_GRAPH: (text_in, text_out), s.TOA_GRAPH: (toa_in, toa_out)}

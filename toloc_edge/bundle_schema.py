@@ -10,7 +10,7 @@ C order), so the reader maps it without copying. Payloads stay outside msgpack b
 from __future__ import annotations
 
 FORMAT_NAME = "toloc-bundle"
-SCHEMA_MAJOR = 1
+SCHEMA_MAJOR = 2  # 2: the PE head's per-tile memory replaces F_O (TOA self-attention done at export)
 SCHEMA_MINOR = 0
 
 MAGIC = b"TOLB\r\n\x1a\n"
@@ -47,22 +47,22 @@ TOKENIZER = "tokenizer.json"
 TEXT_GRAPH = "text.onnx"
 TOA_GRAPH = "toa.onnx"
 D_O = "d_O"
-F_O = "F_O"
-F_O_SCALE = "F_O_scale"
+PE_MEMORY = "pe_memory"  # [Z, M, C]: TOLocModel.pe_memory(F_O) of every tile
+PE_MEMORY_SCALE = "pe_memory_scale"
 TILE_CENTRES = "tile_centres_xy"
 TILE_IDS = "tile_ids"  # optional: each bundle tile's id in the dataset it was exported from
 
 REQUIRED_BLOBS = (TOKENIZER, TEXT_GRAPH, TOA_GRAPH)
-REQUIRED_ARRAYS = (D_O, F_O, TILE_CENTRES)
-# Allowed dtypes per known array; F_O_scale is present exactly when F_O is int8.
+REQUIRED_ARRAYS = (D_O, PE_MEMORY, TILE_CENTRES)
+# Allowed dtypes per known array; pe_memory_scale is present exactly when pe_memory is int8.
 ARRAY_DTYPES = {
     D_O: frozenset({"<f2", "<f4"}),
-    F_O: frozenset({"|i1", "<f2", "<f4"}),
-    F_O_SCALE: frozenset({"<f4"}),
+    PE_MEMORY: frozenset({"|i1", "<f2", "<f4"}),
+    PE_MEMORY_SCALE: frozenset({"<f4"}),
     TILE_CENTRES: frozenset({"<f8"}),
     TILE_IDS: frozenset({"<i8"}),
 }
-ARRAY_NDIM = {D_O: 2, F_O: 3, F_O_SCALE: 1, TILE_CENTRES: 2, TILE_IDS: 1}
+ARRAY_NDIM = {D_O: 2, PE_MEMORY: 3, PE_MEMORY_SCALE: 1, TILE_CENTRES: 2, TILE_IDS: 1}
 
 # Manifest keys the writer fills itself; callers pass everything else in `manifest_fields`.
 WRITER_KEYS = ("format", "schema_version", "writer_version", "payloads")

@@ -7,7 +7,7 @@ import os
 from toloc_edge import bundle_schema as s
 from toloc_edge.bundle import Bundle
 
-_TILE_ARRAYS = (s.D_O, s.F_O, s.F_O_SCALE, s.TILE_CENTRES, s.TILE_IDS)
+_TILE_ARRAYS = (s.D_O, s.PE_MEMORY, s.PE_MEMORY_SCALE, s.TILE_CENTRES, s.TILE_IDS)
 
 
 def summarize(bundle: Bundle) -> dict:
@@ -15,7 +15,7 @@ def summarize(bundle: Bundle) -> dict:
     manifest = bundle.manifest
     payloads = [bundle.payload(n) for n in bundle.names()]
     tile_bytes = sum(p.length for p in payloads if p.name in _TILE_ARRAYS)
-    patches, channels = bundle.payload(s.F_O).shape[1:]
+    patches, channels = bundle.payload(s.PE_MEMORY).shape[1:]
     return {
         "path": str(bundle.path),
         "file_bytes": os.path.getsize(bundle.path),
@@ -28,7 +28,7 @@ def summarize(bundle: Bundle) -> dict:
         "patches": patches,
         "channels": channels,
         "descriptor_dtype": bundle.payload(s.D_O).dtype,
-        "feature_dtype": bundle.payload(s.F_O).dtype,
+        "feature_dtype": bundle.payload(s.PE_MEMORY).dtype,
         "bytes_per_tile": tile_bytes / bundle.num_tiles,
         "tile_size_m": manifest["tile_size_m"],
         "px_per_m": manifest["px_per_m"],
@@ -54,7 +54,7 @@ def describe(summary: dict) -> list[str]:
         f"written by toloc-edge {summary['writer_version']}",
         f"model: {summary['backbone']}; "
         f"descriptors D={summary['descriptor_dim']} ({summary['descriptor_dtype']}), "
-        f"patch features {summary['patches']} x {summary['channels']} ({summary['feature_dtype']})",
+        f"PE memory {summary['patches']} x {summary['channels']} ({summary['feature_dtype']})",
         f"map: {summary['num_tiles']} tiles of {summary['tile_size_m']} m at {summary['px_per_m']} px/m, "
         f"{summary['bytes_per_tile']:.0f} bytes per tile; origin {geo['origin_lat_deg']:.6f}, "
         f"{geo['origin_lon_deg']:.6f} ({geo['projection']})",

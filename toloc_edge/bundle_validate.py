@@ -126,8 +126,8 @@ def check_contents(specs: dict[str, PayloadSpec]) -> None:
     for name in s.REQUIRED_ARRAYS:
         if name not in specs or specs[name].kind != s.KIND_ARRAY:
             raise BundleError(f"bundle lacks the {name!r} array")
-    if (specs[s.F_O].dtype == "|i1") != (s.F_O_SCALE in specs):
-        raise BundleError(f"bundle must carry {s.F_O_SCALE!r} exactly when F_O is int8")
+    if (specs[s.PE_MEMORY].dtype == "|i1") != (s.PE_MEMORY_SCALE in specs):
+        raise BundleError(f"bundle must carry {s.PE_MEMORY_SCALE!r} exactly when the memory is int8")
     for name, dtypes in s.ARRAY_DTYPES.items():
         spec = specs.get(name)
         if spec is None:
@@ -138,12 +138,12 @@ def check_contents(specs: dict[str, PayloadSpec]) -> None:
                 f"expected one of {sorted(dtypes)} with {s.ARRAY_NDIM[name]} dims"
             )
     num_tiles = specs[s.D_O].shape[0]
-    for name in (s.F_O, s.F_O_SCALE, s.TILE_CENTRES, s.TILE_IDS):
+    for name in (s.PE_MEMORY, s.PE_MEMORY_SCALE, s.TILE_CENTRES, s.TILE_IDS):
         if name in specs and specs[name].shape[0] != num_tiles:
             raise BundleError(f"bundle array {name!r} has {specs[name].shape[0]} tiles but d_O has {num_tiles}")
     if specs[s.TILE_CENTRES].shape[1] != 2:
         raise BundleError("bundle array 'tile_centres_xy' must be [Z, 2]")
-    if num_tiles == 0 or min(specs[s.D_O].shape[1], *specs[s.F_O].shape[1:]) == 0:
+    if num_tiles == 0 or min(specs[s.D_O].shape[1], *specs[s.PE_MEMORY].shape[1:]) == 0:
         raise BundleError("bundle holds no tiles or empty descriptors")
 
 

@@ -137,8 +137,8 @@ class Localizer:
 
     def offsets(self, d_t: np.ndarray, hint_tokens: np.ndarray, tiles: np.ndarray) -> np.ndarray:
         """TOA graph on each query's tile (database rows `tiles` [B]) -> offset_m float64 [B, 2] (E, N)."""
-        f_o = self.bundle.features_f32(self._tile_ids[tiles])
-        feeds = {"d_T": d_t, "hint_tokens": hint_tokens, "F_O": f_o}
+        memory = self.bundle.memory_f32(self._tile_ids[tiles])
+        feeds = {"d_T": d_t, "hint_tokens": hint_tokens, "memory": memory}
         (offset,) = self.toa_session.get().run(["offset_m"], feeds)
         return np.asarray(offset, dtype=np.float64)
 

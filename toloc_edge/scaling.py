@@ -2,7 +2,7 @@
 
 Options measured per Z: d_O held as float32 (fp16 in the bundle widens to this at load), int8 with per-row
 scale widened block by block per query, and a float32 batch of 64 queries (per-query cost when batching).
-Bundle bytes per tile are computed for fp32, fp16 and int8 F_O from the bundle's real Q*Q, C and D.
+Bundle bytes per tile are computed for fp32, fp16 and int8 PE memory from the bundle's real M, C and D.
 """
 
 from __future__ import annotations
@@ -66,13 +66,13 @@ def scale_one(z: int, dim: int, rng: np.random.Generator) -> dict[str, Any]:
 
 
 def bytes_per_tile(localizer: Localizer) -> dict[str, Any]:
-    """Bundle bytes per tile (d_O fp16 + F_O + centre) for fp32, fp16 and int8 F_O."""
-    spec = localizer.bundle.payload(schema.F_O)
+    """Bundle bytes per tile (d_O fp16 + PE memory + centre) for fp32, fp16 and int8 memory."""
+    spec = localizer.bundle.payload(schema.PE_MEMORY)
     cells, channels = spec.shape[1], spec.shape[2]
     dim = localizer.d_o.shape[1]
     fixed = dim * 2 + 2 * 8
     return {
-        "F_O_shape_per_tile": [cells, channels],
+        "pe_memory_shape_per_tile": [cells, channels],
         "D": dim,
         "fp32": fixed + cells * channels * 4,
         "fp16": fixed + cells * channels * 2,

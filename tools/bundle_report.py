@@ -41,14 +41,16 @@ def _torch_text(encoded: Encoded, token_ids: torch.Tensor) -> tuple[np.ndarray, 
 
 
 def _graph_diffs(localizer: Localizer, encoded: Encoded, token_ids: torch.Tensor, top1: np.ndarray) -> dict:
-    """Max abs diff vs torch over all queries: text graph d_T, and TOA offset on the torch top-1 tile's F_O."""
+    """Max abs diff vs torch over all queries: text graph d_T, and the TOA offset from the bundle's stored memory
+    of the torch top-1 tile against torch's model.toa on that tile's F_O (so memory storage error is included)."""
     d_t, hints = _torch_text(encoded, token_ids)
     got_d_t, got_hints = localizer.encode(token_ids.numpy())
     f_o = encoded.database.f_o[torch.from_numpy(top1)]
     with torch.no_grad():
         want = encoded.model.toa(torch.from_numpy(d_t), torch.from_numpy(hints), f_o).numpy()
+    memory = localizer.bundle.memory_f32(top1)
     session = localizer.toa_session.get()
-    (got,) = session.run(["offset_m"], {"d_T": d_t, "hint_tokens": hints, "F_O": f_o.numpy()})
+    (got,) = session.run(["offset_m"], {"d_T": d_t, "hint_tokens": hints, "memory": memory})
     return {
         "text_d_T": float(np.abs(got_d_t - d_t).max()),
         "text_hint_tokens": float(np.abs(got_hints - hints).max()),

@@ -66,10 +66,19 @@ class TOAHead(nn.Module):
 
     def forward(self, d_t: torch.Tensor, hint_tokens: torch.Tensor, f_o: torch.Tensor) -> torch.Tensor:
         """(d_T [B, D], hint_tokens [B, 5, H], F_O [B, Q*Q, C]) -> offset_m [B, 2] (dx east, dy north)."""
-        x = self.map_proj(f_o) + self.map_pos
+        return self.decode(d_t, hint_tokens, self.memory(f_o))
+
+    def memory(self, f_o: torch.Tensor) -> torch.Tensor:
+        """The text-independent part, F_O [B, Q*Q, C] -> map tokens after self-attention [B, Q*Q, W].
+
+        It depends on the tile only, so the bundle stores it per tile and the runtime graph runs `decode` alone.
+        """
+        return self.self_attn(self.map_proj(f_o) + self.map_pos)
+
+    def decode(self, d_t: torch.Tensor, hint_tokens: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+        """(d_T, hint_tokens, memory of the tile) -> offset_m [B, 2]: cross-attention to the text, readout."""
         text = torch.cat([self.hint_proj(hint_tokens), self.desc_proj(d_t).unsqueeze(1)], dim=1) + self.text_slot
-        x = self.cross_attn(self.self_attn(x), text)
-        x = self.norm_out(x)
+        x = self.norm_out(self.cross_attn(memory, text))
         if self.readout == "heatmap":
             weights = torch.softmax(self.score(x).squeeze(-1), dim=-1)
             centre = weights @ self.patch_centres_m

@@ -40,10 +40,21 @@ class TOLocModel(nn.Module):
 
     def toa(self, d_t: torch.Tensor, hint_tokens: torch.Tensor, f_o: torch.Tensor) -> torch.Tensor:
         """(d_T, hint_tokens, F_O of the retrieved tile) -> offset_m [B, 2] (dx east, dy north) from its centre."""
+        return self.pe_decode(d_t, hint_tokens, self.pe_memory(f_o))
+
+    def pe_memory(self, f_o: torch.Tensor) -> torch.Tensor:
+        """The PE head's per-tile input [B, M, C], computed once per tile at export: the TOA map tokens after
+        self-attention, or d_O as one token for the MLP and PR-only heads."""
         if self.toa_head is not None:
-            return self.toa_head(d_t, hint_tokens, f_o)
+            return self.toa_head.memory(f_o)
+        return self.pooling(f_o).unsqueeze(1)
+
+    def pe_decode(self, d_t: torch.Tensor, hint_tokens: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+        """(d_T, hint_tokens, pe_memory of the retrieved tile) -> offset_m [B, 2]: the per-query part of the head."""
+        if self.toa_head is not None:
+            return self.toa_head.decode(d_t, hint_tokens, memory)
         if self.mlp_head is not None:
-            return self.mlp_head(d_t, self.pooling(f_o))
+            return self.mlp_head(d_t, memory[:, 0])
         return zero_offset(d_t)
 
     def similarity_logits(self, d_t: torch.Tensor, d_o: torch.Tensor) -> torch.Tensor:

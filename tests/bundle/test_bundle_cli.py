@@ -20,7 +20,7 @@ def test_info_says_what_the_bundle_holds(bundle_path: Path) -> None:
     result = _cli("bundle", "info", str(bundle_path))
     assert result.returncode == 0, result.stderr
     assert "6 tiles of 50 m at 4 px/m" in result.stdout
-    assert "patch features 4 x 4 (|i1)" in result.stdout
+    assert "PE memory 4 x 4 (|i1)" in result.stdout
 
 
 def test_info_json_is_clean_json_with_bytes_per_tile(bundle_path: Path) -> None:

@@ -48,8 +48,8 @@ def test_writer_refuses_a_dtype_off_the_whitelist(tmp_path: Path, payloads: Payl
 
 
 def test_writer_refuses_int8_features_without_scales(tmp_path: Path, payloads: Payloads) -> None:
-    del payloads[1]["F_O_scale"]
-    _write_refused(tmp_path, payloads, "F_O_scale")
+    del payloads[1]["pe_memory_scale"]
+    _write_refused(tmp_path, payloads, "pe_memory_scale")
 
 
 def test_writer_refuses_to_be_told_the_schema_version(tmp_path: Path, payloads: Payloads) -> None:

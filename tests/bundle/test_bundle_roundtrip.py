@@ -53,13 +53,13 @@ def test_payloads_start_on_the_alignment_boundary(bundle_path: Path) -> None:
 
 def test_int8_features_dequantize_within_half_a_step(tmp_path: Path) -> None:
     fields, arrays, blobs = fixture_payloads(features="float32", seed=3)
-    exact = arrays["F_O"]
-    arrays["F_O"], arrays["F_O_scale"] = quantize_features(exact)
+    exact = arrays["pe_memory"]
+    arrays["pe_memory"], arrays["pe_memory_scale"] = quantize_features(exact)
     write_bundle(tmp_path / "q.tolb", fields, arrays, blobs)
     with open_bundle(tmp_path / "q.tolb") as bundle:
-        got = bundle.features_f32([4, 0, 4])
+        got = bundle.memory_f32([4, 0, 4])
     assert got.dtype == np.float32 and got.shape == (3, *exact.shape[1:])
-    step = arrays["F_O_scale"][[4, 0, 4], None, None]
+    step = arrays["pe_memory_scale"][[4, 0, 4], None, None]
     assert np.all(np.abs(got - exact[[4, 0, 4]]) <= step / 2 + 1e-7)
 
 
@@ -71,7 +71,7 @@ def test_frame_and_tile_count_come_from_the_manifest(bundle_path: Path) -> None:
 
 def test_out_of_range_tile_index_is_an_index_error(bundle_path: Path) -> None:
     with open_bundle(bundle_path) as bundle, pytest.raises(IndexError):
-        bundle.features_f32([6])
+        bundle.memory_f32([6])
 
 
 def test_closed_bundle_refuses_reads_but_views_stay_valid(bundle_path: Path) -> None:

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from export.checkpoint import build_model, load_model
-from export.evaluate import encode_database
+from export.evaluate import Database, encode_database
 from export.export_bundle import build_bundle
 from export.metrics import top_k_indices
 from export.onnx_export import PARITY_TOLERANCE, ExportError, export_graphs, text_parity, toa_parity
@@ -50,15 +50,30 @@ def test_text_graph_matches_torch_on_real_hints(setup: dict, batch: int) -> None
     assert text_parity(setup["model"], graph, ids) <= PARITY_TOLERANCE
 
 
+@pytest.fixture(scope="module")
+def database(setup: dict) -> Database:
+    model, dataset = setup["model"], setup["dataset"]
+    tile_ids = dataset.tile_ids("val")
+    return encode_database(model, TileInputs(dataset, tile_ids, model.cfg), dataset.tile_centres_xy[tile_ids])
+
+
 @pytest.mark.parametrize("batch", [1, 3, 8])
-def test_toa_graph_matches_torch_on_real_map_features(setup: dict, batch: int) -> None:
+def test_toa_graph_matches_torch_on_real_map_features(setup: dict, database: Database, batch: int) -> None:
     model = setup["model"]
     with open_bundle(setup["bundle_path"]) as bundle:
         graph = bundle.blob("toa.onnx")
-        f_o = torch.from_numpy(bundle.features_f32(np.arange(batch) * 7))
+    f_o = database.f_o[torch.from_numpy(np.arange(batch) * 7)]
     with torch.no_grad():
         d_t, hints = model.encode_text(torch.from_numpy(setup["tokenizer"].encode(setup["hints"][-batch:])))
     assert toa_parity(model, graph, (d_t, hints, f_o)) <= PARITY_TOLERANCE
+
+
+def test_bundle_stores_the_pe_memory_of_each_tile(setup: dict, database: Database) -> None:
+    with torch.no_grad():
+        want = setup["model"].pe_memory(database.f_o).numpy()
+    with open_bundle(setup["bundle_path"]) as bundle:
+        got = bundle.memory_f32(np.arange(want.shape[0]))
+    np.testing.assert_allclose(got, want, atol=1e-5)
 
 
 def test_bundle_graphs_have_the_interface_signatures(setup: dict) -> None:
@@ -75,11 +90,9 @@ def test_bundle_tokenizer_gives_the_training_ids(setup: dict) -> None:
     np.testing.assert_array_equal(runtime.encode(sets), setup["tokenizer"].encode(sets))
 
 
-def _torch_pipeline(setup: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _torch_pipeline(setup: dict, database: Database) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     model, dataset = setup["model"], setup["dataset"]
-    tile_ids = dataset.tile_ids("val")
-    centres = dataset.tile_centres_xy[tile_ids]
-    database = encode_database(model, TileInputs(dataset, tile_ids, model.cfg), centres)
+    centres = dataset.tile_centres_xy[dataset.tile_ids("val")]
     with torch.no_grad():
         d_t, hints = model.encode_text(torch.from_numpy(setup["tokenizer"].encode(setup["hints"])))
         scores = (d_t @ database.d_o.T).numpy()
@@ -88,8 +101,8 @@ def _torch_pipeline(setup: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return top, centres[top[:, 0]] + offset, scores
 
 
-def test_runtime_pipeline_gives_torch_top5_and_positions(setup: dict) -> None:
-    top, xy, scores = _torch_pipeline(setup)
+def test_runtime_pipeline_gives_torch_top5_and_positions(setup: dict, database: Database) -> None:
+    top, xy, scores = _torch_pipeline(setup, database)
     with open_bundle(setup["bundle_path"]) as bundle:
         localizer = Localizer(bundle, threads=1)
         got_top, _, got_xy = localizer.predict_batch(setup["hints"], 5)

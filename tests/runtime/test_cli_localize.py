@@ -99,3 +99,13 @@ def test_absent_default_bundle_names_the_fix(monkeypatch: pytest.MonkeyPatch, tm
 
 def test_bad_option_exits_2(bundle_path: Path) -> None:
     assert run_cli("localize", QUERY, "--bundle", str(bundle_path), "--top-k", "0").returncode == 2
+
+
+def test_shipped_default_bundle_is_read_by_this_runtime() -> None:
+    from toloc_edge.commands.runtime_cmd import DEFAULT_BUNDLE
+
+    assert DEFAULT_BUNDLE.exists(), "the committed default bundle is missing"
+    done = run_cli("localize", QUERY, "--json")
+    assert done.returncode == 0, done.stderr
+    record = json.loads(done.stdout)
+    assert -90.0 <= record["lat_deg"] <= 90.0 and len(record["candidates"]) == 5

@@ -17,7 +17,7 @@ def export(
     checkpoint: Path = typer.Argument(..., help="Trained checkpoint (last.pt of `toloc-edge train`)."),
     data: Path = typer.Option(..., "--data", help="Dataset folder (toloc-edge maps build)."),
     out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
-    quantize: str = typer.Option("none", "--quantize", help="F_O storage: none (fp32) | fp16 | int8."),
+    quantize: str = typer.Option("none", "--quantize", help="Per-tile PE memory storage: none (fp32) | fp16 | int8."),
     split: str = typer.Option("all", "--split", help="Database tiles: all, or one split (train, val, test)."),
     quantize_graphs: bool = typer.Option(
         False, "--quantize-graphs", help="Also int8-quantize the graphs' MatMul weights (dynamic)."

@@ -1,0 +1,68 @@
+"""The exported inference forms compute what the training-form model computes (random tiny models, 1 thread)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from export.checkpoint import build_model
+from export.configs import TINY
+from export.model.text_inference import InferenceTextEncoder, PooledRowTower, pools_one_causal_row
+from export.onnx_export import example_token_ids
+from export.tokenizer import special_ids, train_wordlevel
+from maps.taxonomy import ALL_CLASSES
+
+torch.set_num_threads(1)
+TOLERANCE = 1e-5
+HINTS = ("The pose is on top of road.", "The pose is north of building, road and tree.")
+
+
+@pytest.fixture(scope="module")
+def tokenizer_json() -> str:
+    return train_wordlevel(HINTS, TINY.context_length, extra_words=ALL_CLASSES)
+
+
+def _ids(tokenizer_json: str, batch: int, length: int, seed: int) -> torch.Tensor:
+    vocab, pad_id, eos_id = special_ids(tokenizer_json)
+    return example_token_ids(np.random.default_rng(seed), batch, length, vocab, pad_id, eos_id)
+
+
+@pytest.mark.parametrize("length", [16, 9, 2])
+def test_pooled_row_text_encoder_matches_the_open_clip_tower(tokenizer_json: str, length: int) -> None:
+    torch.manual_seed(0)
+    model = build_model(TINY.with_overrides(text_layers=3), tokenizer_json).eval()
+    inference = InferenceTextEncoder(model.text).eval()
+    assert isinstance(inference.tower, PooledRowTower)
+    ids = _ids(tokenizer_json, 6, TINY.context_length, seed=length)[..., :length]
+    with torch.no_grad():
+        want, got = model.encode_text(ids), inference(ids)
+    for w, g in zip(want, got, strict=True):
+        assert w.shape == g.shape and float((w - g).abs().max()) < TOLERANCE
+
+
+def test_towers_that_do_not_pool_one_causal_row_run_unchanged(tokenizer_json: str) -> None:
+    cfg = TINY.with_overrides(text_causal=False, text_pool="last")
+    model = build_model(cfg, tokenizer_json).eval()
+    assert not pools_one_causal_row(model.text.tower)
+    inference = InferenceTextEncoder(model.text)
+    assert inference.tower is model.text.tower
+    with pytest.raises(ValueError, match="causal"):
+        PooledRowTower(model.text.tower)
+
+
+@pytest.mark.parametrize("head", ["toa", "mlp", "none"])
+def test_pe_decode_of_pe_memory_is_toa(tokenizer_json: str, head: str) -> None:
+    torch.manual_seed(1)
+    model = build_model(TINY.with_overrides(pe_head=head), tokenizer_json).eval()
+    g = torch.Generator().manual_seed(2)
+    d_t = torch.nn.functional.normalize(torch.randn(3, TINY.embed_dim, generator=g), dim=-1)
+    hints = torch.randn(3, 5, TINY.hint_dim, generator=g)
+    f_o = torch.randn(3, TINY.f_o_grid**2, TINY.map_token_dim, generator=g)
+    with torch.no_grad():
+        memory = model.pe_memory(f_o)
+        split, whole = model.pe_decode(d_t, hints, memory), model.toa(d_t, hints, f_o)
+    assert memory.shape[0] == 3 and memory.ndim == 3
+    assert torch.equal(split, whole)
+    if head == "toa":
+        assert memory.shape[1:] == (TINY.f_o_grid**2, TINY.toa_width)
