@@ -1,12 +1,26 @@
-"""Cosine top-K of text descriptors over tile descriptors d_O: one matrix product, then np.argpartition."""
+"""Cosine top-K of text descriptors over tile descriptors d_O: one matrix product, then np.argpartition.
+
+Large databases are scanned in contiguous row blocks on several threads (numpy releases the GIL in einsum and
+argpartition); each block keeps its own top-K and the blocks are merged, which gives exactly the one-thread
+answer. Below PARALLEL_MIN_ELEMENTS the hand-off to threads costs more than it saves.
+"""
 
 from __future__ import annotations
+
+import itertools
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 # Rows are re-normalized at load only when a stored row is off unit length by more than this (fp16 rounding of
 # a unit vector stays well inside it).
 _UNIT_TOLERANCE = 1e-2
+# Z * D below which one thread scans alone: measured here, 2 threads pay off from about 30K tiles of D = 128.
+PARALLEL_MIN_ELEMENTS = 1 << 22
+
+_pools: dict[int, ThreadPoolExecutor] = {}
+_pools_lock = threading.Lock()
 
 
 def widen_descriptors(d_o: np.ndarray) -> np.ndarray:
@@ -46,11 +60,37 @@ def scores_of(d_o: np.ndarray, d_t: np.ndarray) -> np.ndarray:
     return np.einsum("zd,bd->bz", d_o, d_t.astype(np.float32, copy=False))
 
 
-def top_k(d_o: np.ndarray, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """(indices [B, k], cosine scores [B, k]) of the best tiles for unit text descriptors d_t [B, D]."""
+def _block_top_k(d_o: np.ndarray, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     scores = scores_of(d_o, d_t)
     idx = order_top_k(scores, k)
     return idx, np.take_along_axis(scores, idx, axis=-1)
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    with _pools_lock:
+        if workers not in _pools:
+            _pools[workers] = ThreadPoolExecutor(workers, thread_name_prefix="toloc-scan")
+        return _pools[workers]
+
+
+def top_k(
+    d_o: np.ndarray, d_t: np.ndarray, k: int, workers: int = 1, min_elements: int = PARALLEL_MIN_ELEMENTS
+) -> tuple[np.ndarray, np.ndarray]:
+    """(indices [B, k], cosine scores [B, k]) of the best tiles for unit text descriptors d_t [B, D].
+
+    With workers > 1 and d_O of at least min_elements values, row blocks are scanned on `workers` threads.
+    """
+    rows = d_o.shape[0]
+    if workers <= 1 or d_o.size < min_elements or rows < 2 * workers:
+        return _block_top_k(d_o, d_t, k)
+    bounds = np.linspace(0, rows, workers + 1).astype(np.int64)
+    futures = [_pool(workers).submit(_block_top_k, d_o[a:b], d_t, k) for a, b in itertools.pairwise(bounds)]
+    parts = [f.result() for f in futures]
+    cand = np.concatenate([idx + start for (idx, _), start in zip(parts, bounds, strict=False)], axis=1)
+    cand_scores = np.concatenate([sc for _, sc in parts], axis=1)
+    order = np.lexsort((cand, -cand_scores), axis=-1)[:, : min(k, rows)]
+    idx = np.take_along_axis(cand, order, axis=-1)
+    return idx, np.take_along_axis(cand_scores, order, axis=-1)
 
 
 def quantize_rows_int8(d_o: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

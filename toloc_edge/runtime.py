@@ -155,7 +155,7 @@ class Localizer:
         clock.lap("tokenize")
         d_t, hint_tokens = self.encode(token_ids)
         clock.lap("text_graph")
-        idx, scores = top_k(self.d_o, d_t, max(1, top_k_tiles, rerank_tiles))
+        idx, scores = top_k(self.d_o, d_t, max(1, top_k_tiles, rerank_tiles), workers=self.threads)
         clock.lap("retrieval")
         offset = self.offsets(d_t, hint_tokens, idx[:, 0])[0]
         clock.lap("toa")
@@ -195,7 +195,7 @@ class Localizer:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched pipeline for evaluation: (top-k indices [B, k], scores [B, k], predicted xy [B, 2])."""
         d_t, hint_tokens = self.encode(self.tokenizer.encode(sentence_sets))
-        idx, scores = top_k(self.d_o, d_t, max(k, rerank_tiles))
+        idx, scores = top_k(self.d_o, d_t, max(k, rerank_tiles), workers=self.threads)
         xy = self.centres_xy_m[idx[:, 0]] + self.offsets(d_t, hint_tokens, idx[:, 0])
         if rerank_tiles > 0:
             for q, sentences in enumerate(sentence_sets):

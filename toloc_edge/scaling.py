@@ -1,7 +1,8 @@
 """Retrieval scaling on SYNTHETIC descriptor sets (random unit vectors): time and memory against Z.
 
-Options measured per Z: d_O held as float32 (fp16 in the bundle widens to this at load), int8 with per-row
-scale widened block by block per query, and a float32 batch of 64 queries (per-query cost when batching).
+Options measured per Z: d_O held as float32 (fp16 in the bundle widens to this at load) scanned by 1 and by 2
+threads (the runtime's --threads), int8 with per-row scale widened block by block per query, and a float32
+batch of 64 queries (per-query cost when batching).
 Bundle bytes per tile are computed for fp32, fp16 and int8 PE memory from the bundle's real M, C and D.
 """
 
@@ -21,6 +22,7 @@ SIZES = (10_000, 100_000, 1_000_000)
 REPEATS = 15
 K = 10
 BATCH = 64
+SCAN_THREADS = (1, 2)
 
 
 def _time_ms(fn: Callable[[], object], repeats: int = REPEATS) -> dict[str, float]:
@@ -56,7 +58,7 @@ def scale_one(z: int, dim: int, rng: np.random.Generator) -> dict[str, Any]:
     batch_ms = _time_ms(lambda: top_k(d_o, queries, K), repeats=5)
     return {
         "Z": z,
-        "fp32_ms": _time_ms(lambda: top_k(d_o, one, K)),
+        "fp32_ms_by_threads": {str(w): _time_ms(lambda w=w: top_k(d_o, one, K, workers=w)) for w in SCAN_THREADS},
         "fp32_bytes": int(d_o.nbytes),
         "int8_blockwise_ms": _time_ms(lambda: top_k_int8(q8, scale, one, K)),
         "int8_bytes": int(q8.nbytes + scale.nbytes),
@@ -89,7 +91,7 @@ def scaling_report(localizer: Localizer, sizes: tuple[int, ...] = SIZES, seed: i
         "data": "synthetic: random unit vectors, not a real map",
         "D": dim,
         "k": K,
-        "threads_numpy_blas": "numpy default (all available cores)",
+        "scan": "numpy einsum + argpartition per row block, one block per thread (toloc_edge.retrieval.top_k)",
         "rows": [scale_one(z, dim, rng) for z in sizes],
         "bundle_bytes_per_tile": bytes_per_tile(localizer),
     }

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -35,3 +36,17 @@ def test_int8_rows_with_scales_keep_the_top_10_nearly_unchanged() -> None:
     approx, _ = top_k_int8(q, scale, queries, 10)
     overlap = np.mean([len(set(a) & set(b)) for a, b in zip(exact, approx, strict=True)]) / 10
     assert overlap >= 0.9
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+@pytest.mark.parametrize("z", [7, 1000, 4099])
+def test_threaded_scan_gives_the_one_thread_answer_with_ties(workers: int, z: int) -> None:
+    rng = np.random.default_rng(z)
+    d_o = rng.standard_normal((z, 16)).astype(np.float32)
+    d_o[::5] = d_o[2]  # many exact ties, spread over every row block
+    d_t = rng.standard_normal((4, 16)).astype(np.float32)
+    d_t[1] = d_o[2]
+    want = top_k(d_o, d_t, 10)
+    got = top_k(d_o, d_t, 10, workers=workers, min_elements=0)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
