@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -58,7 +59,7 @@ def scale_one(z: int, dim: int, rng: np.random.Generator) -> dict[str, Any]:
     batch_ms = _time_ms(lambda: top_k(d_o, queries, K), repeats=5)
     return {
         "Z": z,
-        "fp32_ms_by_threads": {str(w): _time_ms(lambda w=w: top_k(d_o, one, K, workers=w)) for w in SCAN_THREADS},
+        "fp32_ms_by_threads": {str(w): _time_ms(partial(top_k, d_o, one, K, workers=w)) for w in SCAN_THREADS},
         "fp32_bytes": int(d_o.nbytes),
         "int8_blockwise_ms": _time_ms(lambda: top_k_int8(q8, scale, one, K)),
         "int8_bytes": int(q8.nbytes + scale.nbytes),
