@@ -2,8 +2,9 @@
 agree best with the query's, using the bundle's description grid (no torch, no shapely, no ray casting here).
 
 The best agreement (toloc_edge.hint_match.score) over every grid cell of every top-K tile wins; among cells tied
-at the best score, those of the highest-ranked tile are kept and their centroid is the answer. Class masks of
-every cell are computed once at load, so a query costs one vectorized score over the K windows.
+at the best score, those of the highest-ranked tile are kept and their centroid is the answer. At load every
+cell's five class lists become ids into the grid's few thousand distinct lists (hint_match.ListTable); a query
+scores those lists once, finds the K windows' cells in one vectorized step and gathers their scores.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from toloc_edge.errors import BundleError
-from toloc_edge.hint_match import class_masks, encode, score
+from toloc_edge.hint_match import ListTable, encode, score_ids
 
 DESCRIPTION_BLOB = "description_grid.zlib"
 MAX_GRID_BYTES = 512 * 1024 * 1024
@@ -46,6 +47,25 @@ def grid_window_cells(
     return (np.arange(i0, i1)[:, None] * cols + np.arange(j0, j1)[None, :]).ravel()
 
 
+def grid_windows_cells(
+    rows: int, cols: int, x_min_m: float, y_max_m: float, grid_m: float, centres_xy: np.ndarray, half_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """grid_window_cells for K centres at once: (flat cell indices, window index of each), window by window
+    in the order of `centres_xy`, each window's cells row-major."""
+    centres = np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2)
+    j0 = np.maximum(np.ceil((centres[:, 0] - half_m - x_min_m) / grid_m - 0.5), 0).astype(np.int64)
+    j1 = np.minimum(np.floor((centres[:, 0] + half_m - x_min_m) / grid_m - 0.5) + 1, cols).astype(np.int64)
+    i0 = np.maximum(np.ceil((y_max_m - centres[:, 1] - half_m) / grid_m - 0.5), 0).astype(np.int64)
+    i1 = np.minimum(np.floor((y_max_m - centres[:, 1] + half_m) / grid_m - 0.5) + 1, rows).astype(np.int64)
+    height, width = int(max((i1 - i0).max(initial=0), 0)), int(max((j1 - j0).max(initial=0), 0))
+    ii = i0[:, None] + np.arange(height)[None, :]
+    jj = j0[:, None] + np.arange(width)[None, :]
+    inside = (ii < i1[:, None])[:, :, None] & (jj < j1[:, None])[:, None, :]
+    flat = ii[:, :, None] * cols + jj[:, None, :]
+    windows = np.broadcast_to(np.arange(len(centres))[:, None, None], flat.shape)
+    return flat[inside], windows[inside]
+
+
 @dataclass(frozen=True)
 class DescriptionLookup:
     """The bundle's description grid: codes uint8 [rows, cols, 5, S] with cell (i, j) centred at
@@ -55,10 +75,10 @@ class DescriptionLookup:
     x_min_m: float
     y_max_m: float
     grid_m: float
-    masks: np.ndarray = field(init=False, repr=False)
+    lists: ListTable = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "masks", class_masks(self.codes))
+        object.__setattr__(self, "lists", ListTable.of(self.codes))
 
     @classmethod
     def from_blob(cls, blob: bytes, spec: Mapping[str, Any]) -> DescriptionLookup:
@@ -86,6 +106,11 @@ class DescriptionLookup:
         rows, cols = self.codes.shape[:2]
         return grid_window_cells(rows, cols, self.x_min_m, self.y_max_m, self.grid_m, centre_xy, half_m)
 
+    def windows_cells(self, centres_xy: np.ndarray, half_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """(flat indices, window index) of the cells in each of the square windows around centres_xy [K, 2]."""
+        rows, cols = self.codes.shape[:2]
+        return grid_windows_cells(rows, cols, self.x_min_m, self.y_max_m, self.grid_m, centres_xy, half_m)
+
     def cell_xy(self, flat: np.ndarray) -> np.ndarray:
         """[n, 2] local metres of the centres of cells given by flat index."""
         i, j = np.divmod(flat, self.codes.shape[1])
@@ -105,13 +130,10 @@ def rerank(
 
     All windows are scored in one pass; the best score's lowest tile rank wins, and its tied cells' centroid.
     """
-    windows = [lookup.window_cells(centre, tile_half_m) for centre in tile_centres_xy]
-    flat = np.concatenate(windows) if windows else np.zeros(0, dtype=np.int64)
+    flat, ranks = lookup.windows_cells(tile_centres_xy, tile_half_m)
     if len(flat) == 0:
         return None
-    ranks = np.repeat(np.arange(len(windows)), [len(w) for w in windows])
-    codes = lookup.codes.reshape(-1, *lookup.codes.shape[2:])[flat]
-    s = score(query, codes, lookup.masks.reshape(-1, lookup.masks.shape[-1])[flat])
+    s = score_ids(query, lookup.lists, lookup.lists.take(flat))
     best = float(s.max())
     tied = s >= best - 1e-6
     rank = int(ranks[tied].min())

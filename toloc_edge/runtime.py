@@ -73,6 +73,9 @@ class Localizer:
             self.tokenizer = HintTokenizer(tok_json, manifest["tokenizer"])
         except (KeyError, TypeError, ValueError) as exc:
             raise BundleError(f"bundle manifest lacks a usable templates/tokenizer entry: {exc}") from exc
+        empty = [self.reader.sentence(direction, ()) for direction in self.reader.directions]
+        if not self.tokenizer.starts_with_prefix(self.tokenizer.encode([empty])):
+            raise BundleError("bundle text graph was exported for hint prefixes its own tokenizer does not produce")
         self.d_o = widen_descriptors(bundle.array(schema.D_O))
         self.centres_xy_m = np.asarray(bundle.array(schema.TILE_CENTRES), dtype=np.float64)
         self.frame = bundle.frame
@@ -127,7 +130,13 @@ class Localizer:
         return rerank(self.lookup(), codes, self.centres_xy_m[tiles], half_m)
 
     def encode(self, token_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Text graph on token ids [B, 5, L] -> (d_T [B, D], hint_tokens [B, 5, H]), float32."""
+        """Text graph on token ids [B, 5, L] -> (d_T [B, D], hint_tokens [B, 5, H]), float32.
+
+        A graph exported with the template's fixed prefix (see the bundle's tokenizer.fixed_prefix_ids) is only
+        valid for ids that start with it; canonical hint sentences always do, anything else is refused.
+        """
+        if not self.tokenizer.starts_with_prefix(token_ids):
+            raise ValueError("token ids do not start with the bundle's fixed hint prefix: pass canonical sentences")
         session = self.text_session.get()
         if self._trim_padding and isinstance(session.get_inputs()[0].shape[2], str):
             used = int(np.max(np.count_nonzero(token_ids != self.tokenizer.pad_id, axis=-1)))
@@ -146,7 +155,8 @@ class Localizer:
         """Localize one query text; refuses text without a hint (UsageError).
 
         With rerank_tiles > 0 the position is the best description-verified one inside that many top tiles
-        (toloc_edge.rerank), falling back to TOA when none of them holds a grid cell.
+        (toloc_edge.rerank); TOA then runs only as the fallback when none of them holds a grid cell (its offset
+        would be discarded otherwise), and the "toa" lap is ~0.
         """
         clock = _Clock()
         hints = self.reader.read(text)
@@ -157,14 +167,16 @@ class Localizer:
         clock.lap("text_graph")
         idx, scores = top_k(self.d_o, d_t, max(1, top_k_tiles, rerank_tiles), workers=self.threads)
         clock.lap("retrieval")
-        offset = self.offsets(d_t, hint_tokens, idx[:, 0])[0]
-        clock.lap("toa")
         verified = self.verify(hints, idx[0, :rerank_tiles]) if rerank_tiles > 0 else None
         if rerank_tiles > 0:
             clock.lap("rerank")
-        row = int(idx[0, verified.tile_rank]) if verified else int(idx[0, 0])
-        if verified is not None:
+        if verified is None:
+            row = int(idx[0, 0])
+            offset = self.offsets(d_t, hint_tokens, idx[:, 0])[0]
+        else:
+            row = int(idx[0, verified.tile_rank])
             offset = np.asarray(verified.position_xy) - self.centres_xy_m[row]
+        clock.lap("toa")
         xy = self.centres_xy_m[row] + offset
         lat, lon = self.geo.latlon(int(self._tile_ids[row]), offset)
         clock.lap(None)

@@ -6,10 +6,12 @@ import zlib
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from toloc_edge.errors import BundleError
-from toloc_edge.hint_match import encode
-from toloc_edge.rerank import DescriptionLookup, query_codes, rerank
+from toloc_edge.hint_match import ListTable, encode, score, score_ids
+from toloc_edge.rerank import DescriptionLookup, grid_window_cells, grid_windows_cells, query_codes, rerank
 
 GRID_M = 2.0
 
@@ -73,3 +75,32 @@ def test_blob_round_trip_and_refusals() -> None:
         DescriptionLookup.from_blob(blob, {**spec, "rows": 10**9})
     with pytest.raises(BundleError, match="bad manifest"):
         DescriptionLookup.from_blob(blob, {"rows": 50})
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([50, 250]))
+def test_list_table_scores_equal_the_oracle_score_bit_for_bit(seed: int, classes: int) -> None:
+    rng = np.random.default_rng(seed)
+    codes = rng.integers(1, classes, size=(40, 30, 5, 3)).astype(np.uint8)
+    codes[rng.random((40, 30, 5, 3)) < 0.4] = 0
+    codes = np.sort(codes, axis=-1)[..., ::-1].copy()  # named classes first, as encode() writes them
+    codes[::3, ::4] = codes[1, 1]  # repeated descriptions, so lists are shared between cells
+    query = codes[rng.integers(40), rng.integers(30)].copy()
+    query[rng.integers(5)] = 0
+    table = ListTable.of(codes)
+    flat = rng.permutation(40 * 30)[:700]
+    want = score(query, codes.reshape(-1, 5, 3)[flat])
+    np.testing.assert_array_equal(score_ids(query, table, table.take(flat)), want)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 10_000))
+def test_all_windows_at_once_equal_one_window_at_a_time(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    rows, cols = (int(v) for v in rng.integers(1, 60, 2))
+    grid_m, half_m = float(rng.uniform(0.5, 4.0)), float(rng.uniform(0.5, 30.0))
+    centres = rng.uniform(-30.0, 150.0, size=(int(rng.integers(1, 12)), 2))
+    one_by_one = [grid_window_cells(rows, cols, 0.0, 100.0, grid_m, c, half_m) for c in centres]
+    flat, window = grid_windows_cells(rows, cols, 0.0, 100.0, grid_m, centres, half_m)
+    np.testing.assert_array_equal(flat, np.concatenate(one_by_one))
+    np.testing.assert_array_equal(window, np.repeat(np.arange(len(centres)), [len(w) for w in one_by_one]))
