@@ -18,8 +18,10 @@ import torch
 from export.bundle_writer import quantize_features, write_bundle
 from export.checkpoint import load_model
 from export.evaluate import Database, encode_database
+from export.model.text_inference import pools_one_causal_row
 from export.onnx_export import export_graphs
 from export.onnx_quantize import quantize_graph
+from export.text_prefix import fixed_prefix_ids
 from export.tokenizer import special_ids
 from export.train_data import TileInputs
 from maps.dataset import load_dataset
@@ -132,7 +134,8 @@ def write(
 
     rerank_grid_m > 0 adds the description grid at that spacing, for description-verified re-ranking."""
     vocab, pad_id, eos_id = special_ids(encoded.tokenizer.json)
-    graphs, parity = export_graphs(encoded.model, vocab, pad_id, eos_id)
+    prefix = fixed_prefix_ids(encoded.tokenizer) if pools_one_causal_row(encoded.model.text.tower) else None
+    graphs, parity = export_graphs(encoded.model, vocab, pad_id, eos_id, prefix_ids=prefix)
     if quantize_graphs:
         graphs = {name: quantize_graph(graph) for name, graph in graphs.items()}
     arrays = {
@@ -143,6 +146,8 @@ def write(
     }
     blobs = {s.TOKENIZER: encoded.tokenizer.json.encode("utf-8"), **graphs}
     fields = manifest_fields(encoded.model, encoded.tokenizer.json, encoded.dataset, encoded.metrics)
+    if prefix is not None:
+        fields["tokenizer"]["fixed_prefix_ids"] = prefix.tolist()
     if rerank_grid_m > 0:
         blobs[DESCRIPTION_BLOB], fields["description_grid"] = description_grid_payload(
             encoded.dataset, rerank_grid_m, encoded.database.centres_xy

@@ -2,9 +2,10 @@
 
 TorchScript exporter (dynamo=False) with the fused MHA fast path off, an example batch of 2 (a batch of 1 can
 freeze the batch axis), and every graph compared with the training-form torch model at batch 1, 3 and 8 (max
-abs diff < 1e-4). What is exported is the inference form: the text tower runs its last block on the pooled row
-only (export.model.text_inference), and the TOA graph is the per-query part of the head (`pe_decode`) over the
-per-tile `pe_memory` that the bundle stores; the parity check runs the whole chain against `model.toa` on F_O.
+abs diff < 1e-4). What is exported is the inference form (export.model.text_inference): the text tower runs
+its last block on the pooled row only and, given the template's fixed prefix ids, skips the prefix rows; the
+TOA graph is the per-query part of the head (`pe_decode`) over the per-tile `pe_memory` that the bundle
+stores. The parity check runs the whole TOA chain against `model.toa` on F_O.
 """
 
 from __future__ import annotations
@@ -42,16 +43,27 @@ class _ToaGraph(nn.Module):
 
 
 def example_token_ids(
-    rng: np.random.Generator, batch: int, length: int, vocab: int, pad_id: int, eos_id: int
+    rng: np.random.Generator,
+    batch: int,
+    length: int,
+    vocab: int,
+    pad_id: int,
+    eos_id: int,
+    prefix_ids: np.ndarray | None = None,
 ) -> torch.Tensor:
-    """Hint-shaped ids [B, 5, L]: 1..L-1 ordinary tokens, then [EOS], then padding."""
+    """Hint-shaped ids [B, 5, L]: slot p's prefix_ids[p] (if given), ordinary tokens up to position 1..L-1,
+    then [EOS], then padding."""
     ids = np.full((batch, N_HINTS, length), pad_id, dtype=np.int64)
     specials = {pad_id, eos_id}
     ordinary = np.array([t for t in range(vocab) if t not in specials])
-    for row in ids.reshape(-1, length):
-        n = int(rng.integers(1, length))
-        row[:n] = rng.choice(ordinary, size=n)
-        row[n] = eos_id
+    prefix = 0 if prefix_ids is None else prefix_ids.shape[1]
+    for slot in range(N_HINTS):
+        for row in ids[:, slot]:
+            n = int(rng.integers(prefix + 1, length))
+            row[:n] = rng.choice(ordinary, size=n)
+            if prefix_ids is not None:
+                row[:prefix] = prefix_ids[slot]
+            row[n] = eos_id
     return torch.from_numpy(ids)
 
 
@@ -129,18 +141,24 @@ def toa_parity(model: TOLocModel, graph: bytes, inputs: tuple[torch.Tensor, ...]
 
 
 def export_graphs(
-    model: TOLocModel, vocab: int, pad_id: int, eos_id: int, seed: int = 0
+    model: TOLocModel, vocab: int, pad_id: int, eos_id: int, seed: int = 0, prefix_ids: np.ndarray | None = None
 ) -> tuple[dict[str, bytes], dict[str, dict[int, float]]]:
-    """Both graphs as ONNX bytes and their max abs diff vs torch per batch; ExportError past tolerance."""
+    """Both graphs as ONNX bytes and their max abs diff vs torch per batch; ExportError past tolerance.
+
+    prefix_ids [5, P] (export.text_prefix) makes the text graph skip the rows every hint of a slot shares; the
+    graph is then valid only for ids that start with them, and parity is checked on such ids.
+    """
     if model.cfg.text_fusion != "hints":
         raise ExportError("only text_fusion='hints' models export: the text graph takes [B, 5, L]")
     model.eval()
     rng = np.random.default_rng(seed)
     length = model.cfg.context_length
-    ids = example_token_ids(rng, EXAMPLE_BATCH, length, vocab, pad_id, eos_id)
+    short = max(2 + (0 if prefix_ids is None else prefix_ids.shape[1]), length // 2)
+    ids = example_token_ids(rng, EXAMPLE_BATCH, length, vocab, pad_id, eos_id, prefix_ids)
     # L is dynamic too: a causal tower pooled at EOS ignores trailing padding, so the runtime may cut the ids to
     # the longest hint of its batch (text graph 1.71 -> 1.42 ms p50 on the trained tiny model here).
-    text_graph = InferenceTextEncoder(model.text).eval()
+    prefix = None if prefix_ids is None else torch.from_numpy(prefix_ids)
+    text_graph = InferenceTextEncoder(model.text, prefix).eval()
     text = _export(text_graph, (ids,), ["token_ids"], ["d_T", "hint_tokens"], {"token_ids": {2: "L"}})
     d_t, hint_tokens, f_o = example_toa_inputs(model, rng, ids)
     with torch.no_grad():
@@ -148,10 +166,9 @@ def export_graphs(
     toa = _export(_ToaGraph(model), toa_args, ["d_T", "hint_tokens", "memory"], ["offset_m"])
     diffs: dict[str, dict[int, float]] = {"text.onnx": {}, "toa.onnx": {}}
     for batch in PARITY_BATCHES:
-        ids = example_token_ids(rng, batch, length, vocab, pad_id, eos_id)
-        diffs["text.onnx"][batch] = max(
-            text_parity(model, text, ids), text_parity(model, text, ids[..., : max(2, length // 2)])
-        )
+        ids = example_token_ids(rng, batch, length, vocab, pad_id, eos_id, prefix_ids)
+        shorter = example_token_ids(rng, batch, short, vocab, pad_id, eos_id, prefix_ids)
+        diffs["text.onnx"][batch] = max(text_parity(model, text, ids), text_parity(model, text, shorter))
         diffs["toa.onnx"][batch] = toa_parity(model, toa, example_toa_inputs(model, rng, ids))
     for name, per_batch in diffs.items():
         worst = max(per_batch.values())

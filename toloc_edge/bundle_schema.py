@@ -11,7 +11,7 @@ from __future__ import annotations
 
 FORMAT_NAME = "toloc-bundle"
 SCHEMA_MAJOR = 2  # 2: the PE head's per-tile memory replaces F_O (TOA self-attention done at export)
-SCHEMA_MINOR = 0
+SCHEMA_MINOR = 1  # 2.1: optional tokenizer.fixed_prefix_ids (the text graph skips those rows)
 
 MAGIC = b"TOLB\r\n\x1a\n"
 LENGTH_BYTES = 8

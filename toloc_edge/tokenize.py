@@ -31,6 +31,14 @@ class HintTokenizer:
             raise BundleError(f"bundle tokenizer has no token for pad_id {self.pad_id}")
         self._tok.enable_truncation(self.context_length)
         self._tok.enable_padding(length=self.context_length, pad_id=self.pad_id, pad_token=pad_token)
+        self.fixed_prefix = _fixed_prefix(settings.get("fixed_prefix_ids"), self.context_length)
+
+    def starts_with_prefix(self, token_ids: np.ndarray) -> bool:
+        """Whether ids [B, 5, L] start, slot by slot, with the prefix the text graph was exported for."""
+        if self.fixed_prefix is None:
+            return True
+        width = self.fixed_prefix.shape[1]
+        return bool((token_ids[..., :width] == self.fixed_prefix).all())
 
     def encode(self, hint_sets: Sequence[Sequence[str]]) -> np.ndarray:
         """B sets of 5 sentences -> int64 [B, 5, L], each row truncated to L and padded with pad_id."""
@@ -43,3 +51,16 @@ class HintTokenizer:
         ids = np.array([e.ids for e in encodings], dtype=np.int64)
         per_set = len(hint_sets[0]) if hint_sets else 5
         return ids.reshape(len(hint_sets), per_set, self.context_length)
+
+
+def _fixed_prefix(value: Any, context_length: int) -> np.ndarray | None:
+    """The manifest's fixed_prefix_ids as int64 [5, P] (0 < P < L), or None when the bundle has none."""
+    if value is None:
+        return None
+    try:
+        prefix = np.asarray(value, dtype=np.int64)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise BundleError(f"bundle tokenizer fixed_prefix_ids is not an integer table: {exc}") from None
+    if prefix.ndim != 2 or prefix.shape[0] != 5 or not 0 < prefix.shape[1] < context_length:
+        raise BundleError(f"bundle tokenizer fixed_prefix_ids has shape {prefix.shape}, not [5, P] with P < L")
+    return prefix

@@ -5,22 +5,37 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from tokenizers import Tokenizer
 
 from export.checkpoint import build_model
 from export.configs import TINY
-from export.model.text_inference import InferenceTextEncoder, PooledRowTower, pools_one_causal_row
+from export.model.text_inference import (
+    InferenceTextEncoder,
+    PooledRowTower,
+    PrefixCachedTower,
+    pools_one_causal_row,
+)
 from export.onnx_export import example_token_ids
-from export.tokenizer import special_ids, train_wordlevel
+from export.text_prefix import fixed_prefix_ids
+from export.tokenizer import HintTokenizer, special_ids, train_wordlevel
+from maps.directions import DIRECTIONS
 from maps.taxonomy import ALL_CLASSES
+from maps.templates import sentence
 
 torch.set_num_threads(1)
 TOLERANCE = 1e-5
-HINTS = ("The pose is on top of road.", "The pose is north of building, road and tree.")
+HINTS_FIVE = (
+    "The pose is on top of road.",
+    "The pose is north of building, road and tree.",
+    "The pose is south of None.",
+    "The pose is west of street lamp and water fountain.",
+    "The pose is east of grass.",
+)
 
 
 @pytest.fixture(scope="module")
 def tokenizer_json() -> str:
-    return train_wordlevel(HINTS, TINY.context_length, extra_words=ALL_CLASSES)
+    return train_wordlevel(HINTS_FIVE, TINY.context_length, extra_words=ALL_CLASSES)
 
 
 def _ids(tokenizer_json: str, batch: int, length: int, seed: int) -> torch.Tensor:
@@ -66,3 +81,39 @@ def test_pe_decode_of_pe_memory_is_toa(tokenizer_json: str, head: str) -> None:
     assert torch.equal(split, whole)
     if head == "toa":
         assert memory.shape[1:] == (TINY.f_o_grid**2, TINY.toa_width)
+
+
+def test_fixed_prefix_is_the_template_words_before_the_classes(tokenizer_json: str) -> None:
+    tokenizer = HintTokenizer(tokenizer_json)
+    prefix = fixed_prefix_ids(tokenizer)
+    words = Tokenizer.from_str(tokenizer_json)
+    decoded = [words.decode(row.tolist()) for row in prefix]
+    assert decoded == [
+        "the pose is on top",
+        "the pose is north of",
+        "the pose is south of",
+        "the pose is west of",
+        "the pose is east of",
+    ]
+
+
+@pytest.mark.parametrize("layers", [1, 3])
+def test_prefix_cached_text_encoder_matches_the_open_clip_tower(tokenizer_json: str, layers: int) -> None:
+    torch.manual_seed(layers)
+    model = build_model(TINY.with_overrides(text_layers=layers), tokenizer_json).eval()
+    tokenizer = HintTokenizer(tokenizer_json)
+    prefix = fixed_prefix_ids(tokenizer)
+    inference = InferenceTextEncoder(model.text, torch.from_numpy(prefix)).eval()
+    assert isinstance(inference.prefix, PrefixCachedTower)
+    hint_sets = [
+        HINTS_FIVE,
+        tuple(sentence(d, ()) for d in DIRECTIONS),
+        tuple(sentence(d, ALL_CLASSES[i : i + 3]) for i, d in enumerate(DIRECTIONS)),
+    ]
+    ids = torch.from_numpy(tokenizer.encode(hint_sets))
+    used = int((ids != special_ids(tokenizer_json)[1]).sum(-1).max())
+    for length in (TINY.context_length, used):
+        with torch.no_grad():
+            want, got = model.encode_text(ids[..., :length]), inference(ids[..., :length])
+        for w, g in zip(want, got, strict=True):
+            assert float((w - g).abs().max()) < TOLERANCE

@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import pytest
+
+from export.bundle_fixture import fixture_payloads, write_fixture_bundle
+from export.bundle_writer import write_bundle
+from tests.runtime.conftest import QUERY
+from toloc_edge.bundle import open_bundle
+from toloc_edge.errors import BundleError
+from toloc_edge.runtime import Localizer
 
 
 def test_tile_expansion_of_lat_lon_stays_within_a_millimetre_of_the_exact_projection() -> None:
@@ -28,3 +38,27 @@ def test_padding_is_trimmed_only_for_causal_towers_pooled_before_it() -> None:
     assert not _padding_is_inert({"text_causal": False, "text_pool": "last"})
     assert not _padding_is_inert({"text_causal": True, "text_pool": "last"})
     assert not _padding_is_inert({})
+
+
+def test_ids_without_the_exported_fixed_prefix_are_refused(localizer: Localizer) -> None:
+    ids = localizer.tokenizer.encode([localizer.reader.read(QUERY).sentences])
+    assert localizer.tokenizer.fixed_prefix is not None
+    localizer.encode(ids)
+    wrong = ids.copy()
+    wrong[0, 2, 0] = wrong[0, 2, 1]
+    with pytest.raises(ValueError, match="prefix"):
+        localizer.encode(wrong)
+
+
+def test_a_bundle_whose_tokenizer_misses_its_fixed_prefix_is_refused(tmp_path: Path) -> None:
+    fields, arrays, blobs = fixture_payloads()
+    loaded = Localizer(open_bundle(write_fixture_bundle(tmp_path / "plain.tolb")))
+    empty = [loaded.reader.sentence(d, ()) for d in loaded.reader.directions]
+    prefix = loaded.tokenizer.encode([empty])[0, :, :3]
+    fields["tokenizer"] = {**fields["tokenizer"], "fixed_prefix_ids": (prefix[:, ::-1]).tolist()}
+    write_bundle(tmp_path / "mismatch.tolb", fields, arrays, blobs)
+    with pytest.raises(BundleError, match="prefix"):
+        Localizer.open(tmp_path / "mismatch.tolb")
+    fields["tokenizer"]["fixed_prefix_ids"] = prefix.tolist()
+    write_bundle(tmp_path / "match.tolb", fields, arrays, blobs)
+    assert Localizer.open(tmp_path / "match.tolb").tokenizer.fixed_prefix is not None
