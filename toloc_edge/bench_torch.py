@@ -2,8 +2,9 @@
 
 Needs the [train] extra; imported only by that flag. Both sides read the same hints (the runtime's reader),
 retrieve over the same bundle d_O and run the same algorithm: the exported inference form of the text encoder
-(last block on the pooled row) and the PE head's per-query part on the bundle's per-tile memory, so the
-per-stage ratio is onnxruntime against torch eager on equal work, not against the training-form model.
+(last block on the pooled row, the bundle's fixed prefix skipped, ids cut to the longest hint) and the PE
+head's per-query part on the bundle's per-tile memory, so the per-stage ratio is onnxruntime against torch
+eager on equal work, not against the training-form model.
 Each side is measured at every requested thread count; the ratio is taken between each side's best setting.
 """
 
@@ -29,7 +30,7 @@ def _torch_one(torch: Any, model: Any, text_encoder: Any, tokenizer: Any, loc: L
     t0 = time.perf_counter_ns()
     hints = loc.reader.read(text)
     t1 = time.perf_counter_ns()
-    ids = torch.from_numpy(tokenizer.encode([hints.sentences]))
+    ids = torch.from_numpy(loc.trim_padding(tokenizer.encode([hints.sentences])))
     t2 = time.perf_counter_ns()
     d_t, hint_tokens = text_encoder(ids)
     t3 = time.perf_counter_ns()
@@ -51,8 +52,10 @@ def torch_threads(checkpoint: Path, bundle: Path, texts: list[str], threads: int
     torch.set_num_threads(threads)
     model, tokenizer, _ = load_model(checkpoint)
     model.eval()
-    text_encoder = import_build_module("export.model.text_inference", "train").InferenceTextEncoder(model.text)
     loc = Localizer.open(bundle)
+    prefix = loc.tokenizer.fixed_prefix
+    inference = import_build_module("export.model.text_inference", "train").InferenceTextEncoder
+    text_encoder = inference(model.text, None if prefix is None else torch.from_numpy(prefix))
     d_o = torch.from_numpy(np.array(loc.d_o, dtype=np.float32))
     stage_ms: dict[str, list[float]] = {s: [] for s in TORCH_STAGES}
     with torch.inference_mode():

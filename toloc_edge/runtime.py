@@ -138,11 +138,17 @@ class Localizer:
         if not self.tokenizer.starts_with_prefix(token_ids):
             raise ValueError("token ids do not start with the bundle's fixed hint prefix: pass canonical sentences")
         session = self.text_session.get()
-        if self._trim_padding and isinstance(session.get_inputs()[0].shape[2], str):
-            used = int(np.max(np.count_nonzero(token_ids != self.tokenizer.pad_id, axis=-1)))
-            token_ids = np.ascontiguousarray(token_ids[..., : max(used, 1)])
+        if isinstance(session.get_inputs()[0].shape[2], str):
+            token_ids = self.trim_padding(token_ids)
         d_t, hint_tokens = session.run(["d_T", "hint_tokens"], {"token_ids": token_ids})
         return d_t, hint_tokens
+
+    def trim_padding(self, token_ids: np.ndarray) -> np.ndarray:
+        """Ids cut to the batch's longest hint when padding cannot change the features, else unchanged."""
+        if not self._trim_padding:
+            return token_ids
+        used = int(np.max(np.count_nonzero(token_ids != self.tokenizer.pad_id, axis=-1)))
+        return np.ascontiguousarray(token_ids[..., : max(used, 1)])
 
     def offsets(self, d_t: np.ndarray, hint_tokens: np.ndarray, tiles: np.ndarray) -> np.ndarray:
         """TOA graph on each query's tile (database rows `tiles` [B]) -> offset_m float64 [B, 2] (E, N)."""
