@@ -152,9 +152,10 @@ def runtime_table(bench: dict[str, Any]) -> str:
         "|---|---|---|---|",
     ]
     paper_of = {"text_graph": paper.RUNTIME_MS["text encoder"], "toa": paper.RUNTIME_MS["PE (TOA)"]}
+    label_of = {"toa": "toa (per query: cross-attention + readout; the tile's self-attention is in the bundle)"}
     for stage, figures in best["warm_ms"].items():
         ref = paper_of.get(stage, "-")
-        lines.append(f"| {stage} | {figures['p50']:.3f} | {figures['p95']:.3f} | {ref} |")
+        lines.append(f"| {label_of.get(stage, stage)} | {figures['p50']:.3f} | {figures['p95']:.3f} | {ref} |")
     reranked = [run for run in bench.get("rerank_runs", []) if run["threads"] == best["threads"]]
     for run in reranked:
         figures = run["warm_ms"]
@@ -165,6 +166,16 @@ def runtime_table(bench: dict[str, Any]) -> str:
         lines.append(f"| total with re-rank | {figures['total']['p50']:.3f} | {figures['total']['p95']:.3f} | - |")
     lines.append(f"| map encoder | precomputed in the bundle | - | {paper.RUNTIME_MS['map encoder']} |")
     lines.append(f"| parameters | {bench.get('parameters', 'see bundle info')} | - | {paper.RUNTIME_PARAMETERS} |")
+    versus = bench.get("vs_torch")
+    if versus:
+        torch_best = min(versus["torch_runs"], key=lambda run: run["warm_ms"]["total"]["p50"])
+        ratios = versus["torch_over_runtime_p50"]
+        lines += [
+            "",
+            f"Torch eager on the same queries and the same algorithm (`--vs-torch`), at its best setting "
+            f"({torch_best['threads']} thread(s)): total p50 {torch_best['warm_ms']['total']['p50']:.3f} ms; "
+            f"torch / runtime p50: total {ratios['total']}x, text {ratios['text_graph']}x, PE {ratios['toa']}x.",
+        ]
     return "\n".join(lines)
 
 
