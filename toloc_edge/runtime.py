@@ -21,7 +21,7 @@ from toloc_edge.errors import BundleError
 from toloc_edge.hints import HintReader, Hints
 from toloc_edge.rerank import DESCRIPTION_BLOB, DescriptionLookup, Verified, query_codes, rerank
 from toloc_edge.retrieval import top_k, widen_descriptors
-from toloc_edge.sessions import DEFAULT_THREADS, LazySession
+from toloc_edge.sessions import DEFAULT_THREADS, LazySession, available_cores
 from toloc_edge.tile_geo import TileGeo
 from toloc_edge.tokenize import HintTokenizer
 
@@ -66,6 +66,9 @@ class Localizer:
     def __init__(self, bundle: Bundle, threads: int = DEFAULT_THREADS) -> None:
         self.bundle = bundle
         self.threads = threads
+        # The scan of a large d_O runs between the two graphs, when onnxruntime's threads are idle: it may use
+        # every core whatever the graphs' intra-op setting (1M tiles: 42.6 ms on one core, 23.5 on two).
+        self.scan_workers = available_cores()
         manifest = bundle.manifest
         try:
             self.reader = HintReader(manifest["templates"])
@@ -171,7 +174,7 @@ class Localizer:
         clock.lap("tokenize")
         d_t, hint_tokens = self.encode(token_ids)
         clock.lap("text_graph")
-        idx, scores = top_k(self.d_o, d_t, max(1, top_k_tiles, rerank_tiles), workers=self.threads)
+        idx, scores = top_k(self.d_o, d_t, max(1, top_k_tiles, rerank_tiles), workers=self.scan_workers)
         clock.lap("retrieval")
         verified = self.verify(hints, idx[0, :rerank_tiles]) if rerank_tiles > 0 else None
         if rerank_tiles > 0:
@@ -213,7 +216,7 @@ class Localizer:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched pipeline for evaluation: (top-k indices [B, k], scores [B, k], predicted xy [B, 2])."""
         d_t, hint_tokens = self.encode(self.tokenizer.encode(sentence_sets))
-        idx, scores = top_k(self.d_o, d_t, max(k, rerank_tiles), workers=self.threads)
+        idx, scores = top_k(self.d_o, d_t, max(k, rerank_tiles), workers=self.scan_workers)
         xy = self.centres_xy_m[idx[:, 0]] + self.offsets(d_t, hint_tokens, idx[:, 0])
         if rerank_tiles > 0:
             for q, sentences in enumerate(sentence_sets):

@@ -1,8 +1,8 @@
 """Retrieval scaling on SYNTHETIC descriptor sets (random unit vectors): time and memory against Z.
 
 Options measured per Z: d_O held as float32 (fp16 in the bundle widens to this at load) scanned by 1 and by 2
-threads (the runtime's --threads), int8 with per-row scale widened block by block per query, and a float32
-batch of 64 queries (per-query cost when batching).
+threads (the runtime scans on every available core), int8 with per-row scale widened block by block per query,
+and a float32 batch of 64 queries (per-query cost when batching).
 Bundle bytes per tile are computed for fp32, fp16 and int8 PE memory from the bundle's real M, C and D.
 """
 
