@@ -38,13 +38,8 @@ def grid_window_cells(
 ) -> np.ndarray:
     """Flat indices of the cells of a north-up grid (cell (i, j) centred at x_min + (j + 0.5) g,
     y_max - (i + 0.5) g) whose centres lie in the square window of half side half_m around centre_xy."""
-    j0 = max(int(np.ceil((centre_xy[0] - half_m - x_min_m) / grid_m - 0.5)), 0)
-    j1 = min(int(np.floor((centre_xy[0] + half_m - x_min_m) / grid_m - 0.5)) + 1, cols)
-    i0 = max(int(np.ceil((y_max_m - centre_xy[1] - half_m) / grid_m - 0.5)), 0)
-    i1 = min(int(np.floor((y_max_m - centre_xy[1] + half_m) / grid_m - 0.5)) + 1, rows)
-    if i1 <= i0 or j1 <= j0:
-        return np.zeros(0, dtype=np.int64)
-    return (np.arange(i0, i1)[:, None] * cols + np.arange(j0, j1)[None, :]).ravel()
+    centre = np.asarray(centre_xy, dtype=np.float64).reshape(1, 2)
+    return grid_windows_cells(rows, cols, x_min_m, y_max_m, grid_m, centre, half_m)[0]
 
 
 def grid_windows_cells(
@@ -57,9 +52,9 @@ def grid_windows_cells(
     j1 = np.minimum(np.floor((centres[:, 0] + half_m - x_min_m) / grid_m - 0.5) + 1, cols).astype(np.int64)
     i0 = np.maximum(np.ceil((y_max_m - centres[:, 1] - half_m) / grid_m - 0.5), 0).astype(np.int64)
     i1 = np.minimum(np.floor((y_max_m - centres[:, 1] + half_m) / grid_m - 0.5) + 1, rows).astype(np.int64)
-    height, width = int(max((i1 - i0).max(initial=0), 0)), int(max((j1 - j0).max(initial=0), 0))
-    ii = i0[:, None] + np.arange(height)[None, :]
-    jj = j0[:, None] + np.arange(width)[None, :]
+    height, width = int((i1 - i0).max(initial=0)), int((j1 - j0).max(initial=0))
+    ii = i0[:, None] + np.arange(max(height, 0))[None, :]
+    jj = j0[:, None] + np.arange(max(width, 0))[None, :]
     inside = (ii < i1[:, None])[:, :, None] & (jj < j1[:, None])[:, None, :]
     flat = ii[:, :, None] * cols + jj[:, None, :]
     windows = np.broadcast_to(np.arange(len(centres))[:, None, None], flat.shape)

@@ -42,33 +42,42 @@ class PooledRowTower(nn.Module):
             raise ValueError("PooledRowTower needs a causal tower pooled at one token, without pad mask or cls")
         self.tower = tower
 
-    def pooled_index(self, text: torch.Tensor) -> torch.Tensor:
-        """[N] position of the pooled token of each sequence, as open_clip's text_global_pool picks it."""
-        if self.tower.pool_type == "eos":
-            return (text == self.tower.eos_id).int().argmax(dim=-1)
-        return text.argmax(dim=-1)
-
     def forward(self, text: torch.Tensor) -> torch.Tensor:
         """token ids [N, L] -> pooled, projected features [N, H]."""
         tower = self.tower
         length = text.shape[1]
         mask = tower.attn_mask[:length, :length]
         x = tower.token_embedding(text) + tower.positional_embedding[:length]
-        blocks = list(tower.transformer.resblocks)
-        for block in blocks[:-1]:
+        for block in list(tower.transformer.resblocks)[:-1]:
             x = block(x, attn_mask=mask)
-        last = blocks[-1]
-        index = self.pooled_index(text)
-        row = x[torch.arange(x.shape[0]), index].unsqueeze(1)
-        keys = last.ln_1(x)
-        # The pooled query sees the keys up to its own position: row `index` of the causal mask, [N, 1, 1, L].
-        row_mask = mask[index].unsqueeze(1).unsqueeze(1)
-        row = row + last.ls_1(last.attention(q_x=last.ln_1(row), k_x=keys, v_x=keys, attn_mask=row_mask))
-        row = row + last.ls_2(last.mlp(last.ln_2(row)))
-        pooled = tower.ln_final(row[:, 0])
-        if isinstance(tower.text_projection, nn.Linear):
-            return tower.text_projection(pooled)
-        return pooled @ tower.text_projection
+        keys = tower.transformer.resblocks[-1].ln_1(x)
+        return _last_block_on_pooled_row(tower, x, pooled_index(tower, text), keys, mask)
+
+
+def pooled_index(tower: TextTransformer, text: torch.Tensor) -> torch.Tensor:
+    """[N] position of the pooled token of each sequence, as open_clip's text_global_pool picks it."""
+    if tower.pool_type == "eos":
+        return (text == tower.eos_id).int().argmax(dim=-1)
+    return text.argmax(dim=-1)
+
+
+def _last_block_on_pooled_row(
+    tower: TextTransformer, x: torch.Tensor, index: torch.Tensor, context: torch.Tensor, mask: torch.Tensor
+) -> torch.Tensor:
+    """The last block on row `index` of x [N, S, W] only, then ln_final and the projection -> [N, H].
+
+    `context` [N, K, W] is the block's key/value input (ln_1 of every row the pooled row may see) and `mask`
+    [S, K] the causal mask of x's rows over it; the pooled row uses its own row of that mask.
+    """
+    last = tower.transformer.resblocks[-1]
+    row = x[torch.arange(x.shape[0]), index].unsqueeze(1)
+    row_mask = mask[index].unsqueeze(1).unsqueeze(1)  # [N, 1, 1, K]
+    row = row + last.ls_1(last.attention(q_x=last.ln_1(row), k_x=context, v_x=context, attn_mask=row_mask))
+    row = row + last.ls_2(last.mlp(last.ln_2(row)))
+    pooled = tower.ln_final(row[:, 0])
+    if isinstance(tower.text_projection, nn.Linear):
+        return tower.text_projection(pooled)
+    return pooled @ tower.text_projection
 
 
 class PrefixCachedTower(nn.Module):
@@ -83,7 +92,6 @@ class PrefixCachedTower(nn.Module):
         if not pools_one_causal_row(tower):
             raise ValueError("PrefixCachedTower needs a causal tower pooled at one token, without pad mask or cls")
         self.tower = tower
-        self.rows = PooledRowTower(tower)
         self.prefix_length = int(prefix_ids.shape[1])
         with torch.no_grad():
             x = tower.token_embedding(prefix_ids) + tower.positional_embedding[: self.prefix_length]
@@ -109,17 +117,8 @@ class PrefixCachedTower(nn.Module):
             context = torch.cat([keys[level], own], dim=1)
             x = x + block.ls_1(block.attention(q_x=own, k_x=context, v_x=context, attn_mask=causal))
             x = x + block.ls_2(block.mlp(block.ln_2(x)))
-        last = blocks[-1]
-        index = self.rows.pooled_index(suffix)
-        row = x[torch.arange(x.shape[0]), index].unsqueeze(1)
-        context = torch.cat([keys[-1], last.ln_1(x)], dim=1)
-        row_mask = causal[index].unsqueeze(1).unsqueeze(1)
-        row = row + last.ls_1(last.attention(q_x=last.ln_1(row), k_x=context, v_x=context, attn_mask=row_mask))
-        row = row + last.ls_2(last.mlp(last.ln_2(row)))
-        pooled = tower.ln_final(row[:, 0])
-        if isinstance(tower.text_projection, nn.Linear):
-            return tower.text_projection(pooled)
-        return pooled @ tower.text_projection
+        context = torch.cat([keys[-1], blocks[-1].ln_1(x)], dim=1)
+        return _last_block_on_pooled_row(tower, x, pooled_index(tower, suffix), context, causal)
 
 
 class InferenceTextEncoder(nn.Module):

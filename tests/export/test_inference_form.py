@@ -21,21 +21,15 @@ from export.tokenizer import HintTokenizer, special_ids, train_wordlevel
 from maps.directions import DIRECTIONS
 from maps.taxonomy import ALL_CLASSES
 from maps.templates import sentence
+from tests.export.test_model import HINTS
 
 torch.set_num_threads(1)
 TOLERANCE = 1e-5
-HINTS_FIVE = (
-    "The pose is on top of road.",
-    "The pose is north of building, road and tree.",
-    "The pose is south of None.",
-    "The pose is west of street lamp and water fountain.",
-    "The pose is east of grass.",
-)
 
 
 @pytest.fixture(scope="module")
 def tokenizer_json() -> str:
-    return train_wordlevel(HINTS_FIVE, TINY.context_length, extra_words=ALL_CLASSES)
+    return train_wordlevel(HINTS, TINY.context_length, extra_words=ALL_CLASSES)
 
 
 def _ids(tokenizer_json: str, batch: int, length: int, seed: int) -> torch.Tensor:
@@ -106,7 +100,7 @@ def test_prefix_cached_text_encoder_matches_the_open_clip_tower(tokenizer_json: 
     inference = InferenceTextEncoder(model.text, torch.from_numpy(prefix)).eval()
     assert isinstance(inference.prefix, PrefixCachedTower)
     hint_sets = [
-        HINTS_FIVE,
+        HINTS,
         tuple(sentence(d, ()) for d in DIRECTIONS),
         tuple(sentence(d, ALL_CLASSES[i : i + 3]) for i, d in enumerate(DIRECTIONS)),
     ]
