@@ -149,6 +149,10 @@ def build_dataset(
         "trajectory_km": round(km, 3),
         "elements": len(osm.elements),
         "untyped_elements": osm.untyped_count,
+        "hidden_from_ground": {
+            "elements_by_rule": dict(sorted(osm.hidden_by_rule.items())),
+            "way_km_by_class": {c: round(m / 1000.0, 3) for c, m in sorted(osm.hidden_way_m_by_class.items())},
+        },
         "element_class_counts": dict(sorted(osm.class_counts.items())),
         "sentence_class_counts": class_counts,
         "classes_in_sentences": len(class_counts),

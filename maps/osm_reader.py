@@ -5,10 +5,11 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from maps.surface import hidden_by
 from maps.taxonomy import classify, raster_value, way_width_m
 from toloc_edge.errors import InputFileError
 from toloc_edge.geo import LocalFrame
@@ -47,6 +48,8 @@ class OsmMap:
     elements: list[Element]
     untyped_count: int
     class_counts: Counter[str] = field(default_factory=Counter)
+    hidden_by_rule: Counter[str] = field(default_factory=Counter)  # typed elements not visible from the ground
+    hidden_way_m_by_class: Counter[str] = field(default_factory=Counter)  # their linear ways' length, metres
 
     def trajectory_lines(self) -> list[np.ndarray]:
         """Centrelines of the ways a vehicle or pedestrian travels along (roads, busways, cycleways, paths)."""
@@ -115,14 +118,20 @@ def read_osm(path: Path) -> OsmMap:
 
     elements: list[Element] = []
     counts: Counter[str] = Counter()
+    hidden_by_rule: Counter[str] = Counter()
+    hidden_way_m: Counter[str] = Counter()
     untyped = 0
     area_typed_way_ids: set[int] = set()
     untyped_closed_way_ids: set[int] = set()
     try:
         processor = osmium.FileProcessor(str(path)).with_areas().with_locations()
         for obj in processor:
-            element, was_typed = _element_of(obj, frame)
-            if element is not None:
+            element, was_typed, hidden = _element_of(obj, frame)
+            if element is not None and hidden is not None:
+                hidden_by_rule[hidden] += 1
+                if element.line_xy is not None:
+                    hidden_way_m[element.cls] += _length_m(element.line_xy)
+            elif element is not None:
                 elements.append(element)
                 counts[element.cls] += 1
             if obj.is_area() and obj.from_way():
@@ -138,38 +147,52 @@ def read_osm(path: Path) -> OsmMap:
     except RuntimeError as exc:
         raise InputFileError(f"not a readable OSM file: {path} ({exc})") from exc
     untyped += len(untyped_closed_way_ids - area_typed_way_ids)
-    return OsmMap(frame, bounds_xy, elements, untyped, counts)
+    return OsmMap(frame, bounds_xy, elements, untyped, counts, hidden_by_rule, hidden_way_m)
 
 
-def _element_of(obj: Any, frame: LocalFrame) -> tuple[Element | None, bool]:
-    """The typed element for one pyosmium object (None if untyped or geometry-less), and whether it typed."""
+def _length_m(line_xy: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(line_xy, axis=0), axis=1).sum())
+
+
+class _Reading(NamedTuple):
+    """One pyosmium object read: its element (None if untyped or geometry-less), whether it typed, and the
+    surface rule that hides it (None when visible from the ground)."""
+
+    element: Element | None
+    typed: bool
+    hidden: str | None = None
+
+
+def _element_of(obj: Any, frame: LocalFrame) -> _Reading:
+    """Type one pyosmium object; ways and areas also get the surface rule that hides them, if any."""
     tags = {t.k: t.v for t in obj.tags}
     if not tags:
-        return None, False
+        return _Reading(None, False)
     if obj.is_node():
         cls = classify(tags, "node")
         if cls is None or not obj.location.valid():
-            return None, cls is not None
+            return _Reading(None, cls is not None)
         channel, value = raster_value(cls)
         xy = frame.to_xy(obj.location.lat, obj.location.lon)
-        return Element(f"n{obj.id}", cls, channel, value, point_xy=(float(xy[0]), float(xy[1]))), True
+        return _Reading(Element(f"n{obj.id}", cls, channel, value, point_xy=(float(xy[0]), float(xy[1]))), True)
     if obj.is_area():
         cls = classify(tags, "area")
         if cls is None:
-            return None, False
+            return _Reading(None, False)
         polygons = []
         for outer in obj.outer_rings():
             holes = tuple(_ring_xy(inner, frame) for inner in obj.inner_rings(outer))
             polygons.append(Polygon(_ring_xy(outer, frame), holes))
         channel, value = raster_value(cls)
-        return Element(f"a{obj.id}", cls, channel, value, polygons=tuple(polygons)), True
+        return _Reading(Element(f"a{obj.id}", cls, channel, value, polygons=tuple(polygons)), True, hidden_by(tags))
     if obj.is_way():
         cls = classify(tags, "way")
         if cls is None:
-            return None, False
+            return _Reading(None, False)
         line = _ring_xy(obj.nodes, frame)
         if len(line) < 2:
-            return None, True
+            return _Reading(None, True)
         channel, value = raster_value(cls)
-        return Element(f"w{obj.id}", cls, channel, value, line_xy=line, width_m=way_width_m(cls, tags)), True
-    return None, False
+        element = Element(f"w{obj.id}", cls, channel, value, line_xy=line, width_m=way_width_m(cls, tags))
+        return _Reading(element, True, hidden_by(tags))
+    return _Reading(None, False)
