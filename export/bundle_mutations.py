@@ -18,9 +18,9 @@ import numpy as np
 
 from export.bundle_fixture import fixture_payloads, text_graph, toa_graph
 from export.bundle_writer import write_bundle
-from toloc_edge import bundle_schema as s
-from toloc_edge.bundle import Bundle, data_start, open_bundle
-from toloc_edge.bundle_graphs import check_graphs
+from toloc_edge.bundle import schema as s
+from toloc_edge.bundle.graphs import check_graphs
+from toloc_edge.bundle.reader import Bundle, data_start, open_bundle
 from toloc_edge.errors import BundleError
 
 REFUSED, LOADED, WARNED = "refused", "loaded", "loaded_with_warning"

@@ -11,9 +11,9 @@ import msgpack
 import numpy as np
 
 from toloc_edge import __version__
-from toloc_edge import bundle_schema as s
-from toloc_edge.bundle import data_start, decode_manifest, open_bundle
-from toloc_edge.bundle_validate import PayloadSpec, check_contents, check_fields, check_manifest
+from toloc_edge.bundle import schema as s
+from toloc_edge.bundle.contract import PayloadSpec, check_contents, check_fields, check_manifest
+from toloc_edge.bundle.reader import data_start, decode_manifest, open_bundle
 from toloc_edge.errors import BundleError
 
 

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from export.metrics import localization_report, top_k_indices
 from export.model import TOLocModel
 from export.train_data import QuerySet, TileInputs
+from toloc_edge.metrics import localization_report, top_k_indices
 
 TOP_K = 10
 

@@ -28,9 +28,9 @@ from maps.dataset import load_dataset
 from maps.description_grid import build_description_grid
 from maps.taxonomy import TAXONOMY_VERSION
 from maps.templates import TEMPLATES_VERSION, template_manifest
-from toloc_edge import bundle_schema as s
-from toloc_edge.bundle import open_bundle
-from toloc_edge.bundle_summary import summarize
+from toloc_edge.bundle import schema as s
+from toloc_edge.bundle.reader import open_bundle
+from toloc_edge.bundle.summary import summarize
 from toloc_edge.rerank import DESCRIPTION_BLOB
 
 FEATURE_STORAGE = ("none", "fp16", "int8")

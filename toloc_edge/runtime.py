@@ -15,15 +15,15 @@ from typing import Any
 
 import numpy as np
 
-from toloc_edge import bundle_schema as schema
-from toloc_edge.bundle import Bundle, open_bundle
+from toloc_edge.bundle import schema
+from toloc_edge.bundle.reader import Bundle, open_bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.hints import HintReader, Hints
 from toloc_edge.rerank import DESCRIPTION_BLOB, DescriptionLookup, Verified, query_codes, rerank
 from toloc_edge.retrieval import top_k, widen_descriptors
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession, available_cores
 from toloc_edge.tile_geo import TileGeo
-from toloc_edge.tokenize import HintTokenizer
+from toloc_edge.token_ids import BundleTokenizer
 
 STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
 RERANK_TILES = 10
@@ -73,7 +73,7 @@ class Localizer:
         try:
             self.reader = HintReader(manifest["templates"])
             tok_json = bundle.blob(schema.TOKENIZER).decode("utf-8")
-            self.tokenizer = HintTokenizer(tok_json, manifest["tokenizer"])
+            self.tokenizer = BundleTokenizer(tok_json, manifest["tokenizer"])
         except (KeyError, TypeError, ValueError) as exc:
             raise BundleError(f"bundle manifest lacks a usable templates/tokenizer entry: {exc}") from exc
         empty = [self.reader.sentence(direction, ()) for direction in self.reader.directions]

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from toloc_edge import bundle_schema as schema
+from toloc_edge.bundle import schema
 from toloc_edge.retrieval import quantize_rows_int8, top_k, top_k_int8
 from toloc_edge.runtime import Localizer
 

@@ -24,9 +24,9 @@ import torch
 
 from export.evaluate import localize
 from export.export_bundle import Encoded, encode, write
-from export.metrics import localization_report
 from export.train_data import load_queries
-from toloc_edge.bundle import open_bundle
+from toloc_edge.bundle.reader import open_bundle
+from toloc_edge.metrics import localization_report
 from toloc_edge.runtime import Localizer
 
 VARIANTS = {"fp32": ("none", False), "int8_features": ("int8", False), "int8_features_and_graphs": ("int8", True)}

@@ -19,7 +19,7 @@ from export.bundle_mutations import (
     payload_bytes,
     truncations,
 )
-from toloc_edge.bundle import open_bundle
+from toloc_edge.bundle.reader import open_bundle
 
 SEED = 20261214
 BUDGET_S = 4.0

@@ -9,8 +9,8 @@ import pytest
 
 from export.bundle_fixture import fixture_payloads, text_graph
 from export.bundle_writer import write_bundle
-from toloc_edge.bundle import open_bundle
-from toloc_edge.bundle_graphs import check_graphs
+from toloc_edge.bundle.graphs import check_graphs
+from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import BundleError
 
 

@@ -12,8 +12,8 @@ import pytest
 
 from export.bundle_mutations import rewrite_manifest, split_manifest
 from export.bundle_writer import write_bundle
-from toloc_edge import bundle_schema as s
-from toloc_edge.bundle import open_bundle
+from toloc_edge.bundle import schema as s
+from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import BundleError
 
 Payloads = tuple[dict, dict, dict]

@@ -12,8 +12,8 @@ import pytest
 from export.bundle_fixture import fixture_payloads, write_fixture_bundle
 from export.bundle_writer import quantize_features, write_bundle
 from toloc_edge import __version__
-from toloc_edge import bundle_schema as s
-from toloc_edge.bundle import open_bundle
+from toloc_edge.bundle import schema as s
+from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.geo import LocalFrame
 

@@ -9,16 +9,16 @@ import torch
 from export.checkpoint import build_model, load_model
 from export.evaluate import Database, encode_database
 from export.export_bundle import build_bundle
-from export.metrics import top_k_indices
 from export.onnx_export import PARITY_TOLERANCE, ExportError, export_graphs, text_parity, toa_parity
 from export.tokenizer import special_ids, train_wordlevel
 from export.train_data import TileInputs
 from maps.taxonomy import ALL_CLASSES
 from tests.export.crop_model import SMALL, crop_dataset_and_checkpoint
-from toloc_edge.bundle import open_bundle
-from toloc_edge.bundle_graphs import check_graphs
+from toloc_edge.bundle.graphs import check_graphs
+from toloc_edge.bundle.reader import open_bundle
+from toloc_edge.metrics import top_k_indices
 from toloc_edge.runtime import Localizer
-from toloc_edge.tokenize import HintTokenizer as RuntimeTokenizer
+from toloc_edge.token_ids import BundleTokenizer
 
 POSITION_TOLERANCE_M = 0.01
 # Rankings closer than this are float noise (ORT and torch sum in different orders); they are not compared.
@@ -86,7 +86,7 @@ def test_bundle_tokenizer_gives_the_training_ids(setup: dict) -> None:
     sets = [*setup["hints"], [*odd, "The pose is south of zeppelin.", "", "The pose is east of None."]]
     with open_bundle(setup["bundle_path"]) as bundle:
         tokenizer_json = bundle.blob("tokenizer.json").decode("utf-8")
-        runtime = RuntimeTokenizer(tokenizer_json, bundle.manifest["tokenizer"])
+        runtime = BundleTokenizer(tokenizer_json, bundle.manifest["tokenizer"])
     np.testing.assert_array_equal(runtime.encode(sets), setup["tokenizer"].encode(sets))
 
 

@@ -12,7 +12,7 @@ import pytest
 from export.export_bundle import build_bundle
 from maps.oracle import describe_positions
 from tests.export.crop_model import crop_dataset_and_checkpoint
-from toloc_edge.bundle import open_bundle
+from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.runtime import Localizer
 
 GRID_M = 4.0

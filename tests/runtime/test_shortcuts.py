@@ -10,7 +10,7 @@ import pytest
 from export.bundle_fixture import fixture_payloads, write_fixture_bundle
 from export.bundle_writer import write_bundle
 from tests.runtime.conftest import QUERY
-from toloc_edge.bundle import open_bundle
+from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.runtime import Localizer
 

@@ -16,8 +16,8 @@ def info(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON object instead of words."),
 ) -> None:
     """Say what a bundle holds: model, tiles, storage, geo-reference, versions, payloads."""
-    from toloc_edge.bundle import open_bundle
-    from toloc_edge.bundle_summary import describe, summarize
+    from toloc_edge.bundle.reader import open_bundle
+    from toloc_edge.bundle.summary import describe, summarize
 
     with open_bundle(path) as bundle:
         summary = summarize(bundle)
@@ -30,8 +30,8 @@ def info(
 @app.command("verify")
 def verify(path: Path = typer.Argument(..., help="Bundle file (.tolb).")) -> None:
     """Check every checksum and shape, and both ONNX graphs' signatures in onnxruntime; exit 0 or 3."""
-    from toloc_edge.bundle import open_bundle
-    from toloc_edge.bundle_graphs import check_graphs
+    from toloc_edge.bundle.graphs import check_graphs
+    from toloc_edge.bundle.reader import open_bundle
 
     with open_bundle(path) as bundle:
         check_graphs(bundle)

@@ -13,7 +13,7 @@ from toloc_edge.errors import BundleError
 _SEQUENTIAL_MAX = 16
 
 
-class HintTokenizer:
+class BundleTokenizer:
     """Encodes canonical hint sentences exactly as training did: fixed length L, the bundle's pad id."""
 
     def __init__(self, tokenizer_json: str, settings: Mapping[str, Any]) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from export.metrics import (
+from toloc_edge.metrics import (
     localization_error_percentiles,
     localization_report,
     recall_at_k,

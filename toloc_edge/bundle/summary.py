@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import os
 
-from toloc_edge import bundle_schema as s
-from toloc_edge.bundle import Bundle
+from toloc_edge.bundle import schema as s
+from toloc_edge.bundle.reader import Bundle
 
 _TILE_ARRAYS = (s.D_O, s.PE_MEMORY, s.PE_MEMORY_SCALE, s.TILE_CENTRES, s.TILE_IDS)
 

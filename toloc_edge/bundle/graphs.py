@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import onnxruntime as ort
 
-from toloc_edge import bundle_schema as s
-from toloc_edge.bundle import Bundle
+from toloc_edge.bundle import schema as s
+from toloc_edge.bundle.reader import Bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.sessions import make_session
 

@@ -13,8 +13,8 @@ from types import TracebackType
 import msgpack
 import numpy as np
 
-from toloc_edge import bundle_schema as s
-from toloc_edge.bundle_validate import PayloadSpec, check_manifest, payload_specs
+from toloc_edge.bundle import schema as s
+from toloc_edge.bundle.contract import PayloadSpec, check_manifest, payload_specs
 from toloc_edge.errors import BundleError
 from toloc_edge.geo import LocalFrame
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from toloc_edge import bundle_schema as s
+from toloc_edge.bundle import schema as s
 from toloc_edge.errors import BundleError
 
 _PLAIN_SCALARS = (str, int, float, bool, type(None))
