@@ -13,10 +13,10 @@ import numpy as np
 
 from maps.dataset import DATASET_FORMAT, DATASET_VERSION, SPLIT_NAMES, QueryRecord, split_by_region, write_dataset
 from maps.osm_reader import read_osm
-from maps.queries import iter_hint_batches, sample_position, semantic_mask
+from maps.queries import iter_hint_batches, sample_position, semantic_mask, standable_mask
 from maps.raster import PX_PER_M, rasterize_map
-from maps.taxonomy import ALL_CLASSES, TAXONOMY_VERSION
-from maps.templates import NONE_WORD, TEMPLATES_VERSION
+from maps.taxonomy import TAXONOMY_VERSION
+from maps.templates import DEFAULT_LISTING, TEMPLATES_VERSION, Listing, template_manifest
 from maps.tiles import (
     DEFAULT_GRID_STRIDE_M,
     DEFAULT_TRAJECTORY_STRIDE_M,
@@ -36,6 +36,7 @@ class BuildOptions:
     seed: int = 0
     split: str = "regions"  # "regions": train / val bands; "whole": every tile in "test"
     val_share: float = 0.15
+    listing: Listing = DEFAULT_LISTING
 
     @property
     def effective_stride_m(self) -> float:
@@ -48,24 +49,43 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _class_counts(hints: list[list[str]]) -> tuple[dict[str, int], float]:
-    """How many sentences name each class, and the share of sentences that say None."""
+def _sentence_stats(hints: list[list[str]], listing: Listing) -> dict:
+    """How many sentences name each class, the share that say None, and tokens per hint (p50/p99/max).
+
+    Sentences are read back by the runtime's hint reader (one parser); tokens are counted as the word-level
+    tokenizer splits them (whitespace, then punctuation) plus its [EOS]."""
+    from tokenizers import pre_tokenizers
+
+    from toloc_edge.hints import HintReader
+
+    reader = HintReader(template_manifest(listing))
+    splitter = pre_tokenizers.Sequence([pre_tokenizers.WhitespaceSplit(), pre_tokenizers.Punctuation()])
     counts: Counter[str] = Counter()
-    none = 0
-    total = 0
-    by_length = sorted(ALL_CLASSES, key=len, reverse=True)
+    classes_per_hint: list[int] = []
+    tokens: list[int] = []
     for five in hints:
-        for s in five:
-            total += 1
-            semantic = s.rstrip(".").split(" of ", 1)[1]
-            if semantic == NONE_WORD:
-                none += 1
-                continue
-            for cls in by_length:
-                if cls in semantic:
-                    counts[cls] += 1
-                    semantic = semantic.replace(cls, "")
-    return dict(sorted(counts.items())), (none / total if total else 0.0)
+        for per_dir in reader.read(" ".join(five)).classes:
+            counts.update(per_dir)
+            classes_per_hint.append(len(per_dir))
+        tokens.extend(len(splitter.pre_tokenize_str(sentence)) + 1 for sentence in five)
+    per_hint = np.array(classes_per_hint or [0])
+    token_counts = np.array(tokens or [0])
+    return {
+        "sentence_class_counts": dict(sorted(counts.items())),
+        "classes_in_sentences": len(counts),
+        "none_sentence_share": round(float((per_hint == 0).mean()), 4),
+        "classes_per_hint": {
+            "p50": float(np.percentile(per_hint, 50)),
+            "p99": float(np.percentile(per_hint, 99)),
+            "max": int(per_hint.max()),
+            "over_3_share": round(float((per_hint > 3).mean()), 4),
+        },
+        "tokens_per_hint": {
+            "p50": float(np.percentile(token_counts, 50)),
+            "p99": float(np.percentile(token_counts, 99)),
+            "max": int(token_counts.max()),
+        },
+    }
 
 
 def build_dataset(
@@ -97,8 +117,14 @@ def build_dataset(
         raise InputFileError(f"{osm_path} gives no tiles for layout {options.layout!r}")
 
     rng = np.random.default_rng(options.seed)
-    mask = semantic_mask(raster)
-    positions = np.stack([sample_position(mask, grid, c, rng) for c in centres])
+    preferred, standable = semantic_mask(raster), standable_mask(raster)
+    sampled = [sample_position(preferred, standable, grid, c, rng) for c in centres]
+    has_position = np.array([p is not None for p in sampled], dtype=bool)
+    dropped_no_position = {s: int(((splits == SPLIT_NAMES.index(s)) & ~has_position).sum()) for s in SPLIT_NAMES}
+    centres, splits = centres[has_position], splits[has_position]
+    if len(centres) == 0:
+        raise InputFileError(f"{osm_path}: no tile offers a position outside a building")
+    positions = np.stack([p for p in sampled if p is not None])
     done = 0
 
     def _tick(n: int) -> None:
@@ -107,7 +133,7 @@ def build_dataset(
         if progress is not None:
             progress(done, len(positions))
 
-    hints = list(iter_hint_batches(raster, grid, positions, _tick))
+    hints = list(iter_hint_batches(raster, grid, positions, _tick, options.listing))
     queries: dict[str, list[QueryRecord]] = {}
     for tile_id, (centre, pos, five) in enumerate(zip(centres, positions, hints, strict=True)):
         split = SPLIT_NAMES[splits[tile_id]]
@@ -116,7 +142,6 @@ def build_dataset(
         )  # type: ignore[arg-type]
         queries.setdefault(split, []).append(record)
 
-    class_counts, none_share = _class_counts(hints)
     meta = {
         "format": DATASET_FORMAT,
         "version": DATASET_VERSION,
@@ -135,6 +160,7 @@ def build_dataset(
         "channels": ["area", "way", "node"],
         "taxonomy_version": TAXONOMY_VERSION,
         "templates_version": TEMPLATES_VERSION,
+        "listing": options.listing.name,
         "split_codes": list(SPLIT_NAMES),
         "layout": options.layout,
         "stride_m": stride_m,
@@ -154,9 +180,8 @@ def build_dataset(
             "way_km_by_class": {c: round(m / 1000.0, 3) for c, m in sorted(osm.hidden_way_m_by_class.items())},
         },
         "element_class_counts": dict(sorted(osm.class_counts.items())),
-        "sentence_class_counts": class_counts,
-        "classes_in_sentences": len(class_counts),
-        "none_sentence_share": round(none_share, 4),
+        "tiles_dropped_no_position": {k: v for k, v in dropped_no_position.items() if v},
+        **_sentence_stats(hints, options.listing),
         "raster_shape": list(raster.shape),
         "seconds_rasterize": round(t_raster - t0, 2),
         "seconds_total": round(time.perf_counter() - t0, 2),

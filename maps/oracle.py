@@ -1,11 +1,10 @@
 """The information limit: match each query's five hints against the hints generated at every candidate position.
 
-Candidates lie on a regular grid (grid_m) over the split's region, the union of its 50 m tile windows. Each
-candidate is described by the very generator that wrote the queries (maps.visibility), so nothing is written
-twice. The score of a candidate for a query is toloc_edge.hint_match.score (mean per-direction Jaccard of the
-named classes, plus a small bonus per identical ordered list), shared with the runtime's re-ranking.
-A candidate matches exactly when all five sentences are identical. The prediction is the best-scoring
-candidate; several tied at the best score predict their centroid, and the tie count is reported.
+Candidates lie on a regular grid (grid_m) over the split's region, the union of its 50 m tile windows, never
+inside a building (no query stands there). Each candidate is described by the very generator that wrote the
+queries (maps.visibility) under the dataset's listing protocol, so nothing is written twice. Matching is the
+runtime's search without a learned prior (toloc_edge.place_search: score of toloc_edge.hint_match, places of tied
+cells, the largest place wins), so the limit and `localize` share one scoring and one tie rule.
 """
 
 from __future__ import annotations
@@ -18,47 +17,65 @@ import numpy as np
 
 from maps.dataset import Dataset, QueryRecord
 from maps.directions import DIRECTIONS
+from maps.queries import standable_mask
 from maps.taxonomy import ALL_CLASSES
-from maps.templates import LIST_LAST_SEPARATOR, LIST_SEPARATOR, MAX_CLASSES_PER_HINT, NONE_WORD
+from maps.templates import Listing, template_manifest
 from maps.tiles import TILE_SIZE_M
-from maps.visibility import PackedRaster, ordered_classes, polar_grid, seen_classes
-from toloc_edge.hint_match import class_masks, encode, exact_matches, score
+from maps.visibility import PackedRaster, ordered_codes, polar_grid, seen_classes
+from toloc_edge.hint_match import encode, exact_matches
+from toloc_edge.hints import HintReader
 from toloc_edge.metrics import localization_report
+from toloc_edge.place_search import DescriptionIndex, search
 
-CLASS_INDEX = {name: i for i, name in enumerate(ALL_CLASSES)}
 DESCRIBE_BATCH = 16
 
 
-def parse_sentence_classes(sentence: str) -> list[int]:
-    """Class indices named by one generated sentence, in order (the inverse of templates.join_classes)."""
-    semantic = sentence.rstrip(".").split(" of ", 1)[1]
-    if semantic == NONE_WORD:
-        return []
-    head, _, last = semantic.rpartition(LIST_LAST_SEPARATOR)
-    names = [*head.split(LIST_SEPARATOR), last] if head else [last]
-    return [CLASS_INDEX[n] for n in names]
+def dataset_listing(ds: Dataset) -> Listing:
+    """The listing protocol a dataset's queries were written with (first-build datasets: nearest-3)."""
+    return Listing.parse(str(ds.meta.get("listing", "nearest-3")))
 
 
-def describe_queries(queries: list[QueryRecord]) -> np.ndarray:
-    """Codes [n, 5, S] of the queries' own sentences."""
-    return np.stack([encode([parse_sentence_classes(s) for s in q.hints], MAX_CLASSES_PER_HINT) for q in queries])
+def slots_for(listing: Listing) -> int:
+    """Class slots a description needs under a listing: its cap, or every class."""
+    return listing.cap if listing.cap is not None else len(ALL_CLASSES)
+
+
+def describe_queries(queries: list[QueryRecord], listing: Listing) -> np.ndarray:
+    """Codes [n, 5, S] of the queries' own sentences, read by the runtime's hint reader (one parser)."""
+    reader = HintReader(template_manifest(listing))
+    index = {name: i for i, name in enumerate(ALL_CLASSES)}
+    slots = slots_for(listing)
+    out = np.zeros((len(queries), len(DIRECTIONS), slots), dtype=np.uint8)
+    for q, record in enumerate(queries):
+        classes = reader.read(" ".join(record.hints)).classes
+        out[q] = encode([[index[c] for c in per_dir] for per_dir in classes], slots)
+    return out
 
 
 def describe_positions(
-    ds: Dataset, positions_xy: np.ndarray, progress: Callable[[int, int], None] | None = None
+    ds: Dataset, positions_xy: np.ndarray, listing: Listing, progress: Callable[[int, int], None] | None = None
 ) -> np.ndarray:
     """Codes [n, 5, S] of the hints the generator writes at each position (vectorized polar sampling)."""
     polar = polar_grid(ds.grid.px_per_m)
     packed = PackedRaster.from_raster(ds.raster, ds.grid, polar)
-    codes = np.zeros((len(positions_xy), len(DIRECTIONS), MAX_CLASSES_PER_HINT), dtype=np.uint8)
+    slots = slots_for(listing)
+    codes = np.zeros((len(positions_xy), len(DIRECTIONS), slots), dtype=np.uint8)
     for start in range(0, len(positions_xy), DESCRIBE_BATCH):
         batch = positions_xy[start : start + DESCRIBE_BATCH]
         seen, nearest = seen_classes(packed, batch, polar)
-        for i, per_dir in enumerate(ordered_classes(seen, nearest, MAX_CLASSES_PER_HINT)):
-            codes[start + i] = encode([[CLASS_INDEX[n] for n in names] for names in per_dir], MAX_CLASSES_PER_HINT)
+        codes[start : start + len(batch)] = ordered_codes(seen, nearest, slots)
         if progress is not None:
             progress(start + len(batch), len(positions_xy))
     return codes
+
+
+def standable_positions(ds: Dataset, positions_xy: np.ndarray) -> np.ndarray:
+    """[n] bool: positions a query may stand on (inside the raster and not inside a building)."""
+    rc = ds.grid.xy_to_pixel(positions_xy)
+    inside = (rc[:, 0] >= 0) & (rc[:, 0] < ds.grid.rows) & (rc[:, 1] >= 0) & (rc[:, 1] < ds.grid.cols)
+    out = np.zeros(len(positions_xy), dtype=bool)
+    out[inside] = standable_mask(ds.raster)[rc[inside, 0], rc[inside, 1]]
+    return out
 
 
 def candidate_grid(ds: Dataset, split: str, grid_m: float) -> np.ndarray:
@@ -75,7 +92,8 @@ def candidate_grid(ds: Dataset, split: str, grid_m: float) -> np.ndarray:
         iy = slice(int(np.searchsorted(ys, cy - half)), int(np.searchsorted(ys, cy + half, side="right")))
         covered[iy, ix] = True
     gy, gx = np.nonzero(covered)
-    return np.stack([xs[gx], ys[gy]], axis=1)
+    xy = np.stack([xs[gx], ys[gy]], axis=1)
+    return xy[standable_positions(ds, xy)]
 
 
 @dataclass(frozen=True)
@@ -86,27 +104,32 @@ class OracleResult:
     top_k_xy: np.ndarray  # [N, K, 2] best candidates, best first
     tie_counts: np.ndarray  # [N] candidates tied at the best score
     exact_counts: np.ndarray  # [N] candidates whose five sentences equal the query's
+    place_counts: np.ndarray  # [N] places (clusters of tied candidates)
 
 
 def match(query: np.ndarray, candidates: np.ndarray, candidate_xy: np.ndarray, k: int = 10) -> OracleResult:
-    """Best position, top-k positions, tie and exact-match counts for every query ([n, 5, S] codes each)."""
+    """Best position, top-k positions, tie, exact-match and place counts for every query ([n, 5, S] codes)."""
     n = len(query)
-    masks = class_masks(candidates)
+    index = DescriptionIndex.of_codes(candidates, candidate_xy)
     predicted = np.zeros((n, 2))
     top_k = np.zeros((n, k, 2))
     ties = np.zeros(n, dtype=np.int64)
     exact = np.zeros(n, dtype=np.int64)
+    places = np.zeros(n, dtype=np.int64)
+    desc_sizes = np.diff(index.starts)
+    described = index.table.lists[index.table.ids.astype(np.int64) - np.arange(5) * len(index.table.lists)]
     for q in range(n):
-        s = score(query[q], candidates, masks)
-        best = s.max()
-        tied = np.flatnonzero(s >= best - 1e-6)
-        ties[q] = len(tied)
-        predicted[q] = candidate_xy[tied].mean(axis=0)
-        part = np.argpartition(-s, k)[:k]
-        order = part[np.lexsort((part, -s[part]))]
-        top_k[q] = candidate_xy[order]
-        exact[q] = int(exact_matches(query[q], candidates).sum())
-    return OracleResult(predicted, top_k, ties, exact)
+        result = search(index, query[q], max_places=k)
+        assert result is not None
+        predicted[q] = result.position_xy
+        ties[q], places[q] = result.tied_cells, result.place_count
+        s = index.scores(query[q])
+        first = np.argsort(-s, kind="stable")[:k]
+        top = [(p.x_m, p.y_m) for p in result.places]
+        top += [tuple(xy) for xy in index.cells_of(first)[: k - len(top)]]
+        top_k[q] = np.array((top + [top[-1]] * k)[:k])
+        exact[q] = int(desc_sizes[exact_matches(query[q], described)].sum())
+    return OracleResult(predicted, top_k, ties, exact, places)
 
 
 def _nearest_tile_centres(ds: Dataset, split: str, xy: np.ndarray) -> np.ndarray:
@@ -145,14 +168,16 @@ def run_oracle(
     """The oracle's metrics on a split, in the layout of `evaluate`, plus ambiguity distributions."""
     t0 = time.perf_counter()
     queries = ds.queries(split)[:limit] if limit else ds.queries(split)
+    listing = dataset_listing(ds)
     cand_xy = candidate_grid(ds, split, grid_m)
-    cands = describe_positions(ds, cand_xy, progress)
+    cands = describe_positions(ds, cand_xy, listing, progress)
     t_describe = time.perf_counter() - t0
-    result = match(describe_queries(queries), cands, cand_xy)
+    result = match(describe_queries(queries, listing), cands, cand_xy)
     positions = np.array([q.position_xy for q in queries])
     report = localization_report(_nearest_tile_centres(ds, split, result.top_k_xy), result.predicted_xy, positions)
     return {
         "method": "oracle",
+        "listing": listing.name,
         "split": split,
         "queries": len(queries),
         "Z": len(ds.tile_ids(split)),
@@ -162,6 +187,7 @@ def run_oracle(
         "errors_m": [round(float(e), 2) for e in np.hypot(*(result.predicted_xy - positions).T)],
         "exact_match_count": _distribution(result.exact_counts),
         "tie_count": _distribution(result.tie_counts),
+        "place_count": _distribution(result.place_counts),
         "seconds_describe": round(t_describe, 2),
         "seconds_total": round(time.perf_counter() - t0, 2),
     }

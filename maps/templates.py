@@ -1,24 +1,52 @@
-"""The hint templates of the paper (sec. 3.3) and how several classes in one region are listed.
+"""The hint templates of the paper (sec. 3.3) and the listing protocol: how several classes in one region are listed.
 
 Listing rule (the paper leaves it open): the classes seen in a region are named nearest first (distance of
-their nearest visible sample; ties in taxonomy order), at most MAX_CLASSES_PER_HINT of them, joined as
-"a", "a and b", "a, b and c". No class seen: the word None.
+their nearest visible sample; ties in taxonomy order), joined as "a", "a and b", "a, b and c". No class seen:
+the word None. The protocol `all` (the default, as the authors' generator) names every class seen;
+`nearest-N` names at most the N nearest (the human-like variant, `nearest-3` being the first build's rule).
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from maps.directions import DIRECTIONS
 from maps.taxonomy import ALL_CLASSES, TAXONOMY_VERSION
 
-TEMPLATES_VERSION = 1
+TEMPLATES_VERSION = 2
 TOP_TEMPLATE = "The pose is on top of {semantic}."
 DIRECTION_TEMPLATE = "The pose is {direction} of {semantic}."
 NONE_WORD = "None"
 LIST_SEPARATOR = ", "
 LIST_LAST_SEPARATOR = " and "
-MAX_CLASSES_PER_HINT = 3
+_NEAREST = re.compile(r"nearest-([1-9][0-9]?)")
+
+
+@dataclass(frozen=True)
+class Listing:
+    """A listing protocol: `all` (cap None) or `nearest-N` (cap N classes per hint, nearest first)."""
+
+    name: str
+    cap: int | None
+
+    @classmethod
+    def parse(cls, text: str) -> Listing:
+        """`all` or `nearest-N` (1 <= N <= 99); ValueError otherwise."""
+        if text == "all":
+            return cls("all", None)
+        m = _NEAREST.fullmatch(text)
+        if m is None:
+            raise ValueError(f"unknown listing {text!r} (all or nearest-N, e.g. nearest-3)")
+        return cls(text, int(m.group(1)))
+
+    def apply(self, classes: Sequence[str]) -> list[str]:
+        """The classes a hint names under this protocol, from the nearest-first list of all seen."""
+        return list(classes if self.cap is None else classes[: self.cap])
+
+
+DEFAULT_LISTING = Listing.parse("all")
 
 
 def join_classes(classes: Sequence[str]) -> str:
@@ -31,7 +59,7 @@ def join_classes(classes: Sequence[str]) -> str:
 
 
 def sentence(direction: str, classes: Sequence[str]) -> str:
-    """One hint sentence for a direction of DIRECTIONS and the (already ordered, capped) classes seen there."""
+    """One hint sentence for a direction of DIRECTIONS and the (already ordered, listed) classes seen there."""
     semantic = join_classes(classes)
     if direction == "top":
         return TOP_TEMPLATE.format(semantic=semantic)
@@ -40,8 +68,11 @@ def sentence(direction: str, classes: Sequence[str]) -> str:
     return DIRECTION_TEMPLATE.format(direction=direction, semantic=semantic)
 
 
-def template_manifest() -> dict[str, object]:
-    """Everything a runtime needs to read and rewrite hints, without importing maps/."""
+def template_manifest(listing: Listing = DEFAULT_LISTING) -> dict[str, object]:
+    """Everything a runtime needs to read and rewrite hints, without importing maps/.
+
+    `max_classes_per_hint` is the listing's cap, or None when every class seen is named.
+    """
     return {
         "version": TEMPLATES_VERSION,
         "taxonomy_version": TAXONOMY_VERSION,
@@ -51,6 +82,7 @@ def template_manifest() -> dict[str, object]:
         "none_word": NONE_WORD,
         "list_separator": LIST_SEPARATOR,
         "list_last_separator": LIST_LAST_SEPARATOR,
-        "max_classes_per_hint": MAX_CLASSES_PER_HINT,
+        "listing": listing.name,
+        "max_classes_per_hint": listing.cap,
         "classes": list(ALL_CLASSES),
     }

@@ -134,14 +134,17 @@ def seen_classes(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGri
     return hit.any(axis=3), np.argmax(hit, axis=3)
 
 
-def ordered_classes(seen: np.ndarray, nearest: np.ndarray, cap: int) -> list[list[list[str]]]:
-    """Per position and direction, the seen class names nearest first (ties in taxonomy order), capped."""
-    out: list[list[list[str]]] = []
-    for q in range(seen.shape[0]):
-        per_direction = []
-        for d in range(seen.shape[1]):
-            idx = np.flatnonzero(seen[q, d])
-            order = idx[np.lexsort((idx, nearest[q, d, idx]))]
-            per_direction.append([ALL_CLASSES[i] for i in order[:cap]])
-        out.append(per_direction)
-    return out
+def ordered_codes(seen: np.ndarray, nearest: np.ndarray, slots: int) -> np.ndarray:
+    """uint8 [n, 5, slots] codes (class index + 1, 0 empty) of the seen classes, nearest first (ties in
+    taxonomy order), the first `slots` of them: the one ordering rule of the listing."""
+    keys = np.where(seen, nearest * NUM_CLASSES + np.arange(seen.shape[-1]), np.iinfo(np.int64).max)
+    order = np.argsort(keys, axis=-1, kind="stable")[..., :slots]
+    named = np.take_along_axis(seen, order, axis=-1)
+    return np.where(named, order + 1, 0).astype(np.uint8)
+
+
+def ordered_classes(seen: np.ndarray, nearest: np.ndarray, cap: int | None = None) -> list[list[list[str]]]:
+    """Per position and direction, the seen class names nearest first (ties in taxonomy order), at most `cap`
+    of them (None: all)."""
+    codes = ordered_codes(seen, nearest, NUM_CLASSES if cap is None else cap)
+    return [[[ALL_CLASSES[c - 1] for c in row if c] for row in per_position] for per_position in codes.tolist()]

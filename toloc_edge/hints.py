@@ -4,15 +4,18 @@ Everything about the wording (class names, templates, direction order, the None 
 the bundle manifest's "templates" dict, so the runtime needs no code of the build side.
 
 Decisions (see docs/RUNTIME.md):
-- Sentences end at '.', '!', '?', ';' or a line break. A hint is recognised in any letter case, in the paper's
-  form (`The pose is north of building and tree.`) or the authors' (`The pose is north of: building tree`).
+- Sentences end at '.', '!', '?', ';', a line break, or where the next one starts with the templates' opening
+  words ("The pose is"), so the authors' form on one line without full stops reads as five hints. A hint is
+  recognised in any letter case, in the paper's form (`The pose is north of building and tree.`) or the
+  authors' (`The pose is north of: building tree`).
 - A missing hint becomes its None sentence and is reported in `missing`.
 - Repeated hints for one direction are merged: the union of their classes (None adds nothing), reported in
   `merged`.
-- Unknown words in a class list are ignored and reported in `unknown_words`; a hint left with no known class
-  is None.
+- Unknown words in a class list are ignored and reported in `unknown_words`. A hint made only of unknown words
+  says nothing about that direction: it is treated as missing (reported in `missing`), not as None.
 - Classes keep the order the text gives them (training lists them nearest first), without repeats, capped at
-  the manifest's `max_classes_per_hint`; classes beyond the cap are dropped and reported in `dropped_classes`.
+  the manifest's `max_classes_per_hint` when the bundle's listing has a cap (None: any number); classes beyond
+  the cap are dropped and reported in `dropped_classes`.
 - Text over MAX_TEXT_BYTES, or with no recognisable hint, is refused with one line (UsageError, exit 2).
 """
 
@@ -72,6 +75,8 @@ class HintReader:
         self._by_words = {tuple(n.casefold().split()): n for n in self.class_names}
         self._longest = max(len(k) for k in self._by_words)
         self._joiners = {w.casefold() for w in (self._sep + " " + self._last_sep).replace(",", " ").split()}
+        opening = self._top_template.split("{semantic}")[0].split()[:3]
+        self._opening_re = re.compile(r"(?=\b" + r"\s+".join(re.escape(w.casefold()) for w in opening) + r"\b)")
         self._top_re = re.compile(r"^(?:.*?\s)?" + _phrase_regex(self._top_template) + r"\s*:?(?P<rest>.*)$")
         self._dir_re = re.compile(r"^(?:.*?\s)?" + _phrase_regex(self._dir_template) + r"\s*:?(?P<rest>.*)$")
 
@@ -123,13 +128,19 @@ class HintReader:
         found: dict[str, list[str]] = {}
         seen_count: dict[str, int] = {}
         unknown: list[str] = []
-        for sentence in _SENTENCE_END.split(_normalize(text)):
+        for sentence in self._sentences(text):
             hit = self._match(sentence.strip())
             if hit is None:
                 continue
             direction, rest = hit
+            unknown_before = len(unknown)
+            classes = self._words_to_classes(rest, unknown)
+            if not classes and len(unknown) > unknown_before and not self._says_none(rest):
+                continue
             seen_count[direction] = seen_count.get(direction, 0) + 1
-            found.setdefault(direction, []).extend(self._words_to_classes(rest, unknown))
+            found.setdefault(direction, []).extend(classes)
+        if not seen_count and unknown:
+            raise UsageError(f"no hint with a known class in the query text (unknown: {', '.join(unknown[:5])})")
         if not seen_count:
             raise UsageError(f"no hint found in the query text; {_HINT_SHAPE}")
         dropped: list[str] = []
@@ -142,6 +153,14 @@ class HintReader:
             unknown_words=tuple(dict.fromkeys(unknown)),
             dropped_classes=tuple(dropped),
         )
+
+    def _sentences(self, text: str) -> list[str]:
+        """The text's sentences: split at end marks and before every templates' opening ("the pose is")."""
+        return [part for chunk in _SENTENCE_END.split(_normalize(text)) for part in self._opening_re.split(chunk)]
+
+    def _says_none(self, rest: str) -> bool:
+        """Whether a class list says None explicitly."""
+        return self._none_word.casefold() in rest.replace(",", " ").split()
 
     def _canonical_classes(self, names: list[str], dropped: list[str]) -> tuple[str, ...]:
         """Unique classes in the text's order, capped at max_classes_per_hint; the rest go to `dropped`."""

@@ -10,6 +10,7 @@ import numpy as np
 from maps.build import BuildOptions, build_dataset
 from maps.dataset import load_dataset
 from maps.directions import DIRECTIONS
+from maps.taxonomy import BUILDING_VALUE
 from tests.maps.conftest import CROP
 
 STATS_TIMING_KEYS = ("seconds_rasterize", "seconds_total")
@@ -90,3 +91,19 @@ def test_grid_layout_covers_the_map_at_its_stride(tmp_path: Path) -> None:
     assert len(ds.queries("test")) == len(centres)
     steps = np.diff(np.unique(np.round(centres[:, 0], 2)))
     assert np.allclose(steps, 50.0, atol=0.25)
+
+
+def test_no_query_of_any_split_stands_inside_a_building(crop_dataset_dir: Path) -> None:
+    ds = load_dataset(crop_dataset_dir)
+    for split in ds.splits():
+        xy = np.array([q.position_xy for q in ds.queries(split)])
+        rc = ds.grid.xy_to_pixel(xy)
+        assert (ds.raster[0, rc[:, 0], rc[:, 1]] != BUILDING_VALUE).all(), split
+
+
+def test_the_full_listing_is_the_default_and_recorded_with_its_sentence_lengths(crop_dataset_dir: Path) -> None:
+    ds = load_dataset(crop_dataset_dir)
+    stats = json.loads((crop_dataset_dir / "stats.json").read_text())
+    assert ds.meta["listing"] == "all"
+    assert stats["classes_per_hint"]["max"] > 3
+    assert stats["tokens_per_hint"]["max"] >= stats["tokens_per_hint"]["p99"] >= stats["tokens_per_hint"]["p50"] > 0

@@ -6,24 +6,28 @@ from pathlib import Path
 
 import numpy as np
 
-from maps.dataset import load_dataset
+from maps.dataset import QueryRecord, load_dataset
 from maps.oracle import (
     candidate_grid,
+    dataset_listing,
     describe_positions,
     describe_queries,
     match,
-    parse_sentence_classes,
     run_oracle,
+    standable_positions,
 )
 from maps.taxonomy import ALL_CLASSES
-from maps.templates import sentence
+from maps.templates import Listing, sentence
 from toloc_edge.hint_match import encode, exact_matches, score
 
 
-def test_parsing_a_sentence_gives_back_its_classes_in_order() -> None:
-    for classes in ([], ["road"], ["tree row", "bench"], ["building", "street lamp", "give way sign"]):
-        assert parse_sentence_classes(sentence("north", classes)) == [ALL_CLASSES.index(c) for c in classes]
-    assert parse_sentence_classes(sentence("top", ["ATM"])) == [ALL_CLASSES.index("ATM")]
+def test_reading_generated_sentences_gives_back_their_classes_in_order() -> None:
+    lists = [[], ["road"], ["tree row", "bench"], ["building", "street lamp", "give way sign", "tree", "grass"]]
+    five = [sentence(d, c) for d, c in zip(("top", "north", "south", "west", "east"), [["ATM"], *lists], strict=True)]
+    record = QueryRecord(0, 0, (0.0, 0.0), (0.0, 0.0), tuple(five))  # type: ignore[arg-type]
+    codes = describe_queries([record], Listing.parse("all"))[0]
+    expected = [[ALL_CLASSES.index(c) for c in names] for names in [["ATM"], *lists]]
+    assert codes.tolist() == encode(expected, len(ALL_CLASSES)).tolist()
 
 
 def _codes(*lists: list[list[int]]) -> np.ndarray:
@@ -48,21 +52,27 @@ def test_order_of_classes_only_breaks_ties() -> None:
     assert s[1] > s[0] and np.isclose(s[1] - s[0], 0.01)
 
 
-def test_ties_predict_their_centroid_and_are_counted() -> None:
+def test_ties_form_places_and_the_largest_place_predicts_its_centroid() -> None:
     five = [[0], [1], [2], [3], [4]]
     query = _codes(five)
-    cands = _codes(five, five, five)
-    xy = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 30.0]])
+    cands = _codes(five, five, five, [[5], [1], [2], [3], [4]])
+    xy = np.array([[0.0, 0.0], [2.0, 0.0], [200.0, 300.0], [1.0, 1.0]])
     result = match(query, cands, xy, k=2)
-    assert result.tie_counts[0] == 3 and result.exact_counts[0] == 3
-    assert np.allclose(result.predicted_xy[0], [10.0, 10.0])
+    assert result.tie_counts[0] == 3 and result.exact_counts[0] == 3 and result.place_counts[0] == 2
+    assert np.allclose(result.predicted_xy[0], [1.0, 0.0])
 
 
 def test_a_querys_own_position_matches_it_exactly(crop_dataset_dir: Path) -> None:
     ds = load_dataset(crop_dataset_dir)
     queries = ds.queries("val")[:20]
-    own = describe_positions(ds, np.array([q.position_xy for q in queries]))
-    assert np.array_equal(own, describe_queries(queries))
+    listing = dataset_listing(ds)
+    own = describe_positions(ds, np.array([q.position_xy for q in queries]), listing)
+    assert listing.name == "all" and np.array_equal(own, describe_queries(queries, listing))
+
+
+def test_no_candidate_stands_inside_a_building(crop_dataset_dir: Path) -> None:
+    ds = load_dataset(crop_dataset_dir)
+    assert standable_positions(ds, candidate_grid(ds, "val", 2.0)).all()
 
 
 def test_candidate_grid_covers_the_split_tiles_only(crop_dataset_dir: Path) -> None:

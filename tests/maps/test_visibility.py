@@ -6,6 +6,7 @@ import numpy as np
 
 from maps.queries import hints_for_positions
 from maps.taxonomy import AREA_CLASSES, NODE_CLASSES, WAY_CLASSES
+from maps.templates import Listing
 from maps.visibility import PackedRaster, polar_grid
 from toloc_edge.geo import RasterGrid
 
@@ -26,9 +27,10 @@ def _node(raster: np.ndarray, name: str, x: float, y: float) -> None:
     _fill(raster, 2, NODE_CLASSES.index(name) + 1, x - 0.5, y - 0.5, x + 0.5, y + 0.5)
 
 
-def _hints(raster: np.ndarray, position: np.ndarray = QUERY) -> list[str]:
+def _hints(raster: np.ndarray, position: np.ndarray = QUERY, listing: str = "all") -> list[str]:
     polar = polar_grid(GRID.px_per_m)
-    return hints_for_positions(PackedRaster.from_raster(raster, GRID, polar), position, polar)[0]
+    packed = PackedRaster.from_raster(raster, GRID, polar)
+    return hints_for_positions(packed, position, polar, Listing.parse(listing))[0]
 
 
 def test_nothing_seen_says_none_five_times_in_tnswe_order() -> None:
@@ -69,12 +71,13 @@ def test_objects_either_side_of_the_45_degree_line_go_to_east_and_north() -> Non
     assert hints[4] == "The pose is east of tree."
 
 
-def test_classes_are_listed_nearest_first_and_capped_at_three() -> None:
+def test_classes_are_listed_nearest_first_all_of_them_or_the_nearest_n() -> None:
     raster = _empty()
     _fill(raster, 1, WAY_CLASSES.index("road") + 1, -1.0, 20.0, 1.0, 22.0)
     for name, y in (("tree", 6.0), ("bench", 9.0), ("bollard", 12.0), ("pole", 15.0)):
         _node(raster, name, 0.125, y)
-    assert _hints(raster)[1] == "The pose is north of tree, bench and bollard."
+    assert _hints(raster)[1] == "The pose is north of tree, bench, bollard, pole and road."
+    assert _hints(raster, listing="nearest-3")[1] == "The pose is north of tree, bench and bollard."
 
 
 def test_objects_beyond_the_radius_are_not_seen() -> None:

@@ -43,6 +43,9 @@ def build(
     seed: int = typer.Option(0, help="Seed for query positions."),
     split: str = typer.Option("regions", help="regions (train/val bands) or whole (all tiles in 'test')."),
     val_share: float = typer.Option(0.15, help="Share of tiles in the val band (split=regions)."),
+    listing: str = typer.Option(
+        "all", help="Classes a hint names: all (every class seen, nearest first) or nearest-N (e.g. nearest-3)."
+    ),
 ) -> None:
     """Build a dataset folder: city raster, tiles, text queries, splits and stats.json."""
     build_mod = import_build_module("maps.build", "maps")
@@ -52,7 +55,14 @@ def build(
         raise UsageError("--stride-m must be positive")
     if not 0.0 < val_share < 1.0:
         raise UsageError("--val-share must lie in (0, 1)")
-    options = build_mod.BuildOptions(layout=layout, stride_m=stride_m, seed=seed, split=split, val_share=val_share)
+    templates = import_build_module("maps.templates", "maps")
+    try:
+        chosen = templates.Listing.parse(listing)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from exc
+    options = build_mod.BuildOptions(
+        layout=layout, stride_m=stride_m, seed=seed, split=split, val_share=val_share, listing=chosen
+    )
     bar = _LazyBar("queries")
     try:
         stats = build_mod.build_dataset(osm_file, out, options, bar.update)
