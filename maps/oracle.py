@@ -27,7 +27,7 @@ from toloc_edge.hints import HintReader
 from toloc_edge.metrics import localization_report
 from toloc_edge.place_search import DescriptionIndex, search
 
-DESCRIBE_BATCH = 16
+DESCRIBE_BATCH = 4096
 
 
 def dataset_listing(ds: Dataset) -> Listing:

@@ -13,7 +13,7 @@ from maps.tiles import TILE_SIZE_M
 from maps.visibility import PackedRaster, PolarGrid, ordered_classes, polar_grid, seen_classes
 from toloc_edge.geo import RasterGrid
 
-QUERY_BATCH = 16
+QUERY_BATCH = 1024
 
 
 def standable_mask(raster: np.ndarray) -> np.ndarray:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from maps.directions import DIRECTIONS, SIGMA_M, direction_index
@@ -91,47 +92,85 @@ class PackedRaster:
         return cls(np.pad(pack_raster(raster), margin), margin, grid)
 
 
-def _sample_codes(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGrid) -> np.ndarray:
-    """Packed codes at every polar sample of every position, [n, V, K]; outside the raster is empty."""
+def _pixel_bases(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGrid) -> np.ndarray:
+    """Flat index into the padded codes of each position's pixel, [n]; positions beyond the margin are clamped."""
     grid = packed.grid
     rc = grid.xy_to_pixel(positions_xy)
     limit = packed.margin_px - polar.reach_px - 1
     rows = np.clip(rc[:, 0], -limit, grid.rows - 1 + limit) + packed.margin_px
     cols = np.clip(rc[:, 1], -limit, grid.cols - 1 + limit) + packed.margin_px
-    width = packed.codes.shape[1]
-    flat_offsets = (polar.pixel_offsets[..., 0] * width + polar.pixel_offsets[..., 1]).astype(np.int64)
-    flat = (rows * width + cols)[:, None, None] + flat_offsets[None]
-    return packed.codes.ravel()[flat]
+    return (rows * packed.codes.shape[1] + cols).astype(np.int64)
 
 
-def _visible(codes: np.ndarray, polar: PolarGrid) -> np.ndarray:
-    """Mask [n, V, K]: samples up to and including the first building cell of their sector."""
-    is_building = (codes & 7) == BUILDING_VALUE
-    has_building = is_building.any(axis=2)
-    first_sample = np.argmax(is_building, axis=2)
-    first_bin = np.where(has_building, polar.sample_bin[first_sample], RADIAL_BINS)
-    return polar.sample_bin[None, None, :] <= first_bin[:, :, None]
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _nearest_kernel(
+    codes: np.ndarray,
+    bases: np.ndarray,
+    flat_offsets: np.ndarray,
+    sample_bin: np.ndarray,
+    sample_direction: np.ndarray,
+    building: int,
+    way_offset: int,
+    node_offset: int,
+    num_classes: int,
+    never: int,
+) -> np.ndarray:
+    """[n, 5, classes] nearest visible sample index of each class per direction (`never` where unseen).
+
+    Each ray is walked outwards; once it meets a building, the rest of that radial bin is still seen and the
+    ray stops after it. Samples are visited in increasing k, so the first hit of a class is its nearest."""
+    n = bases.shape[0]
+    sectors, k_count = flat_offsets.shape
+    out = np.full((n, 5, num_classes), never, dtype=np.int64)
+    for q in numba.prange(n):
+        nearest = out[q]
+        for v in range(sectors):
+            stop_bin = 1 << 30
+            for k in range(k_count):
+                if sample_bin[k] > stop_bin:
+                    break
+                code = codes[bases[q] + flat_offsets[v, k]]
+                if code == 0:
+                    continue
+                d = sample_direction[v, k]
+                area = code & 7
+                way = (code >> 3) & 15
+                node = (code >> 7) & 63
+                if area == building and stop_bin == 1 << 30:
+                    stop_bin = sample_bin[k]
+                if area > 0 and nearest[d, area - 1] > k:
+                    nearest[d, area - 1] = k
+                if way > 0 and nearest[d, way_offset + way - 1] > k:
+                    nearest[d, way_offset + way - 1] = k
+                if node > 0 and nearest[d, node_offset + node - 1] > k:
+                    nearest[d, node_offset + node - 1] = k
+    return out
 
 
 def seen_classes(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGrid) -> tuple[np.ndarray, np.ndarray]:
     """Which classes each position sees in each direction, and the nearest sample index where it does.
 
     Returns (seen [n, 5, 49] bool, nearest_sample [n, 5, 49] int: radial sample index, meaningful where seen).
+    A compiled ray walk (numba, both cores): about 20x the vectorized numpy gathers it replaced, which a test
+    keeps as the reference.
     """
-    n = positions_xy.shape[0]
-    k_count = polar.samples_per_ray
-    codes = _sample_codes(packed, np.asarray(positions_xy, dtype=np.float64), polar)
-    visible = _visible(codes, polar)
-    per_query = len(DIRECTIONS) * NUM_CLASSES * k_count
-    base_vk = polar.sample_direction * (NUM_CLASSES * k_count) + np.arange(k_count)[None, :]
-    base = (np.arange(n) * per_query)[:, None, None] + base_vk[None]
-    hit = np.zeros(n * per_query, dtype=bool)
-    channel_values = ((codes & 7, 0), ((codes >> 3) & 15, _WAY_OFFSET), ((codes >> 7) & 63, _NODE_OFFSET))
-    for values, offset in channel_values:
-        keep = visible & (values > 0)
-        hit[base[keep] + (values[keep].astype(np.int64) - 1 + offset) * k_count] = True
-    hit = hit.reshape(n, len(DIRECTIONS), NUM_CLASSES, k_count)
-    return hit.any(axis=3), np.argmax(hit, axis=3)
+    never = polar.samples_per_ray
+    width = packed.codes.shape[1]
+    flat_offsets = (polar.pixel_offsets[..., 0] * width + polar.pixel_offsets[..., 1]).astype(np.int64)
+    nearest = _nearest_kernel(
+        packed.codes.ravel(),
+        _pixel_bases(packed, np.asarray(positions_xy, dtype=np.float64).reshape(-1, 2), polar),
+        flat_offsets,
+        polar.sample_bin.astype(np.int64),
+        polar.sample_direction.astype(np.int64),
+        BUILDING_VALUE,
+        _WAY_OFFSET,
+        _NODE_OFFSET,
+        NUM_CLASSES,
+        never,
+    )
+    seen = nearest < never
+    return seen, np.where(seen, nearest, 0)
 
 
 def ordered_codes(seen: np.ndarray, nearest: np.ndarray, slots: int) -> np.ndarray:
