@@ -112,16 +112,17 @@ def _nearest_kernel(
     building: int,
     way_offset: int,
     node_offset: int,
+    num_directions: int,
     num_classes: int,
     never: int,
 ) -> np.ndarray:
-    """[n, 5, classes] nearest visible sample index of each class per direction (`never` where unseen).
+    """[n, directions, classes] nearest visible sample index of each class per direction (`never` where unseen).
 
     Each ray is walked outwards; once it meets a building, the rest of that radial bin is still seen and the
     ray stops after it. Samples are visited in increasing k, so the first hit of a class is its nearest."""
     n = bases.shape[0]
     sectors, k_count = flat_offsets.shape
-    out = np.full((n, 5, num_classes), never, dtype=np.int64)
+    out = np.full((n, num_directions, num_classes), never, dtype=np.int64)
     for q in numba.prange(n):
         nearest = out[q]
         for v in range(sectors):
@@ -166,6 +167,7 @@ def seen_classes(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGri
         BUILDING_VALUE,
         _WAY_OFFSET,
         _NODE_OFFSET,
+        len(DIRECTIONS),
         NUM_CLASSES,
         never,
     )
