@@ -20,7 +20,7 @@ from toloc_edge.bundle.reader import Bundle, open_bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.hints import HintReader, Hints
 from toloc_edge.rerank import DESCRIPTION_BLOB, DescriptionLookup, Verified, query_codes, rerank
-from toloc_edge.retrieval import top_k, widen_descriptors
+from toloc_edge.retrieval import DescriptorScan, widen_descriptors
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession, available_cores
 from toloc_edge.tile_geo import TileGeo
 from toloc_edge.token_ids import BundleTokenizer
@@ -84,6 +84,7 @@ class Localizer:
         self.frame = bundle.frame
         self.geo = TileGeo(self.frame, self.centres_xy_m)
         self._tile_ids = np.arange(self.d_o.shape[0])
+        self.scan = DescriptorScan(self.d_o, self.scan_workers)
         self._trim_padding = _padding_is_inert(manifest.get("model_config", {}))
         self._lookup: DescriptionLookup | None = None
         self._lookup_lock = threading.Lock()
@@ -99,6 +100,7 @@ class Localizer:
         """Retrieve only among tiles where `mask` [Z] is true (one split, for evaluation); not thread-safe."""
         self._tile_ids = np.flatnonzero(mask)
         self.d_o = np.ascontiguousarray(self.d_o[self._tile_ids])
+        self.scan = DescriptorScan(self.d_o, self.scan_workers)
         self.centres_xy_m = self.centres_xy_m[self._tile_ids]
 
     def warm_up(self) -> None:
@@ -174,7 +176,7 @@ class Localizer:
         clock.lap("tokenize")
         d_t, hint_tokens = self.encode(token_ids)
         clock.lap("text_graph")
-        idx, scores = top_k(self.d_o, d_t, max(1, top_k_tiles, rerank_tiles), workers=self.scan_workers)
+        idx, scores = self.scan.top_k(d_t, max(1, top_k_tiles, rerank_tiles))
         clock.lap("retrieval")
         verified = self.verify(hints, idx[0, :rerank_tiles]) if rerank_tiles > 0 else None
         if rerank_tiles > 0:
@@ -216,7 +218,7 @@ class Localizer:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Batched pipeline for evaluation: (top-k indices [B, k], scores [B, k], predicted xy [B, 2])."""
         d_t, hint_tokens = self.encode(self.tokenizer.encode(sentence_sets))
-        idx, scores = top_k(self.d_o, d_t, max(k, rerank_tiles), workers=self.scan_workers)
+        idx, scores = self.scan.top_k(d_t, max(k, rerank_tiles))
         xy = self.centres_xy_m[idx[:, 0]] + self.offsets(d_t, hint_tokens, idx[:, 0])
         if rerank_tiles > 0:
             for q, sentences in enumerate(sentence_sets):

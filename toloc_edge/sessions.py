@@ -27,8 +27,8 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def make_session(model_bytes: bytes, threads: int, name: str) -> ort.InferenceSession:
-    """One CPU session (ORT_ENABLE_ALL) with `threads` intra-op threads that sleep, not spin, between runs.
+def make_options(threads: int) -> ort.SessionOptions:
+    """CPU session options (ORT_ENABLE_ALL) with `threads` intra-op threads that sleep, not spin, between runs.
 
     Spinning pool threads would take a core from the Python stages between the two graphs on 2-core machines.
     onnxruntime is imported here, not at module level, so `--help` and `--version` answer without it.
@@ -41,6 +41,14 @@ def make_session(model_bytes: bytes, threads: int, name: str) -> ort.InferenceSe
     opts.inter_op_num_threads = 1
     opts.log_severity_level = 3
     opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    return opts
+
+
+def make_session(model_bytes: bytes, threads: int, name: str) -> ort.InferenceSession:
+    """One CPU session of make_options(threads) over `model_bytes`; a graph that does not load is a BundleError."""
+    import onnxruntime as ort
+
+    opts = make_options(threads)
     try:
         with contextlib.redirect_stdout(io.StringIO()):
             return ort.InferenceSession(model_bytes, sess_options=opts, providers=["CPUExecutionProvider"])

@@ -7,7 +7,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from toloc_edge.retrieval import order_top_k, quantize_rows_int8, top_k, top_k_int8, widen_descriptors
+from toloc_edge.retrieval import (
+    DescriptorScan,
+    Int8Scan,
+    order_top_k,
+    quantize_db_int8,
+    quantize_query_u8,
+    quantize_rows_int8,
+    top_k,
+    top_k_int8,
+    widen_descriptors,
+)
 
 
 @settings(max_examples=60, deadline=None)
@@ -50,3 +60,33 @@ def test_threaded_scan_gives_the_one_thread_answer_with_ties(workers: int, z: in
     got = top_k(d_o, d_t, 10, workers=workers, min_elements=0)
     np.testing.assert_array_equal(got[0], want[0])
     np.testing.assert_array_equal(got[1], want[1])
+
+
+def test_int8_scan_gives_the_fp32_top_10_and_its_exact_scores() -> None:
+    rng = np.random.default_rng(1)
+    d_o = widen_descriptors(rng.standard_normal((3000, 32)).astype(np.float32))
+    d_t = widen_descriptors(rng.standard_normal((40, 32)).astype(np.float32))
+    scan = DescriptorScan(d_o, workers=1, int8_min_rows=0)
+    got_idx, got_scores = scan.top_k(d_t, 10)
+    want_idx, want_scores = top_k(d_o, d_t, 10)
+    assert scan.uses_int8
+    np.testing.assert_array_equal(got_idx, want_idx)
+    np.testing.assert_array_equal(got_scores, want_scores)
+
+
+def test_int8_scan_graph_accumulates_exact_int32_dot_products() -> None:
+    rng = np.random.default_rng(2)
+    d_o = widen_descriptors(rng.standard_normal((500, 16)).astype(np.float32))
+    d_t = widen_descriptors(rng.standard_normal((3, 16)).astype(np.float32))
+    scan = Int8Scan(d_o, threads=1)
+    q, _ = quantize_db_int8(d_o)
+    query = quantize_query_u8(d_t).astype(np.int32) - 128
+    (scores,) = scan._session.run(["scores"], {"query_u8": quantize_query_u8(d_t)})
+    np.testing.assert_array_equal(scores, query @ q.astype(np.int32).T)
+
+
+def test_small_databases_keep_the_fp32_scan() -> None:
+    d_o = widen_descriptors(np.eye(8, dtype=np.float32))
+    scan = DescriptorScan(d_o, workers=1)
+    idx, _ = scan.top_k(d_o[3:4], 2)
+    assert not scan.uses_int8 and idx[0, 0] == 3
