@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import tempfile
 from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from maps.osm_sort import is_sorted, write_sorted
 from maps.surface import hidden_by
 from maps.taxonomy import classify, raster_value, way_width_m
 from toloc_edge.errors import InputFileError
@@ -107,8 +111,20 @@ def _open_checked(path: Path) -> tuple[float, float, float, float]:
     return bounds
 
 
+@contextmanager
+def _in_order(path: Path) -> Iterator[Path]:
+    """`path` itself when its elements are sorted, else a sorted temporary copy of it (maps/osm_sort.py)."""
+    if is_sorted(path):
+        yield path
+        return
+    with tempfile.TemporaryDirectory(prefix="toloc-osm-") as tmp:
+        sorted_path = Path(tmp) / "sorted.osm.pbf"
+        write_sorted(path, sorted_path)
+        yield sorted_path
+
+
 def read_osm(path: Path) -> OsmMap:
-    """Read and type every element of an extract; the frame's origin is the extract's centre."""
+    """Read and type every element of an extract, in any element order; the frame's origin is its centre."""
     import osmium
 
     lat_min, lon_min, lat_max, lon_max = _open_checked(path)
@@ -116,38 +132,50 @@ def read_osm(path: Path) -> OsmMap:
     corners = frame.to_xy(np.array([lat_min, lat_max]), np.array([lon_min, lon_max]))
     bounds_xy = (float(corners[0, 0]), float(corners[0, 1]), float(corners[1, 0]), float(corners[1, 1]))
 
-    elements: list[Element] = []
-    counts: Counter[str] = Counter()
-    hidden_by_rule: Counter[str] = Counter()
-    hidden_way_m: Counter[str] = Counter()
-    untyped = 0
-    area_typed_way_ids: set[int] = set()
-    untyped_closed_way_ids: set[int] = set()
+    tally = _Tally()
     try:
-        processor = osmium.FileProcessor(str(path)).with_areas().with_locations()
-        for obj in processor:
-            element, was_typed, hidden = _element_of(obj, frame)
-            if element is not None and hidden is not None:
-                hidden_by_rule[hidden] += 1
-                if element.line_xy is not None:
-                    hidden_way_m[element.cls] += _length_m(element.line_xy)
-            elif element is not None:
-                elements.append(element)
-                counts[element.cls] += 1
-            if obj.is_area() and obj.from_way():
-                if was_typed:
-                    area_typed_way_ids.add(obj.orig_id())
-            elif obj.is_way() and not was_typed and len(obj.tags) > 0:
-                if obj.is_closed():
-                    untyped_closed_way_ids.add(obj.id)
-                else:
-                    untyped += 1
-            elif not was_typed and len(obj.tags) > 0 and not obj.is_relation() and not obj.is_area():
-                untyped += 1
+        with _in_order(path) as readable:
+            for obj in osmium.FileProcessor(str(readable)).with_areas().with_locations():
+                tally.add(obj, frame)
     except RuntimeError as exc:
         raise InputFileError(f"not a readable OSM file: {path} ({exc})") from exc
-    untyped += len(untyped_closed_way_ids - area_typed_way_ids)
-    return OsmMap(frame, bounds_xy, elements, untyped, counts, hidden_by_rule, hidden_way_m)
+    untyped = tally.untyped + len(tally.untyped_closed_way_ids - tally.area_typed_way_ids)
+    return OsmMap(frame, bounds_xy, tally.elements, untyped, tally.counts, tally.hidden_by_rule, tally.hidden_way_m)
+
+
+@dataclass
+class _Tally:
+    """What one pass over an extract finds: visible elements by class, what the surface rules hid, and the
+    untyped tagged objects (closed ways count as untyped only if no area typed them)."""
+
+    elements: list[Element] = field(default_factory=list)
+    counts: Counter[str] = field(default_factory=Counter)
+    hidden_by_rule: Counter[str] = field(default_factory=Counter)
+    hidden_way_m: Counter[str] = field(default_factory=Counter)
+    untyped: int = 0
+    area_typed_way_ids: set[int] = field(default_factory=set)
+    untyped_closed_way_ids: set[int] = field(default_factory=set)
+
+    def add(self, obj: Any, frame: LocalFrame) -> None:
+        """Type one pyosmium object and count it."""
+        element, was_typed, hidden = _element_of(obj, frame)
+        if element is not None and hidden is not None:
+            self.hidden_by_rule[hidden] += 1
+            if element.line_xy is not None:
+                self.hidden_way_m[element.cls] += _length_m(element.line_xy)
+        elif element is not None:
+            self.elements.append(element)
+            self.counts[element.cls] += 1
+        if obj.is_area() and obj.from_way():
+            if was_typed:
+                self.area_typed_way_ids.add(obj.orig_id())
+        elif obj.is_way() and not was_typed and len(obj.tags) > 0:
+            if obj.is_closed():
+                self.untyped_closed_way_ids.add(obj.id)
+            else:
+                self.untyped += 1
+        elif not was_typed and len(obj.tags) > 0 and not obj.is_relation() and not obj.is_area():
+            self.untyped += 1
 
 
 def _length_m(line_xy: np.ndarray) -> float:
