@@ -5,7 +5,9 @@ freeze the batch axis), and every graph compared with the training-form torch mo
 abs diff < 1e-4). What is exported is the inference form (export.model.text_inference): the text tower runs
 its last block on the pooled row only and, given the template's fixed prefix ids, skips the prefix rows; the
 TOA graph is the per-query part of the head (`pe_decode`) over the per-tile `pe_memory` that the bundle
-stores. The parity check runs the whole TOA chain against `model.toa` on F_O.
+stores. The parity check runs the whole TOA chain against `model.toa` on F_O. The map tower graph
+(`export_map_tower`, shipped with the model for the torch-free `bundle build`) maps the histogram tower input
+(export.tower_input, numpy) to d_O and the per-tile PE memory, checked against torch from the uint8 tiles.
 """
 
 from __future__ import annotations
@@ -19,9 +21,11 @@ import onnxruntime as ort
 import torch
 from torch import nn
 
+from export.configs import CHANNEL_CLASS_COUNTS
 from export.model import TOLocModel
 from export.model.text import N_HINTS
 from export.model.text_inference import InferenceTextEncoder
+from export.tower_input import histogram_batch
 
 OPSET = 17
 EXAMPLE_BATCH = 2
@@ -40,6 +44,50 @@ class _ToaGraph(nn.Module):
 
     def forward(self, d_t: torch.Tensor, hint_tokens: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
         return self.model.pe_decode(d_t, hint_tokens, memory)
+
+
+class _MapTowerGraph(nn.Module):
+    def __init__(self, model: TOLocModel) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, tower_input: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        f_o = self.model.map.encode_input(tower_input)
+        return self.model.pooling(f_o), self.model.pe_memory(f_o)
+
+
+def example_tiles(rng: np.random.Generator, batch: int, side_px: int = 200, block_px: int = 10) -> np.ndarray:
+    """uint8 class-raster tiles [B, 3, S, S] made of random blocks, each channel within its class range."""
+    blocks = side_px // block_px
+    channels = [rng.integers(0, n, size=(batch, blocks, blocks)) for n in CHANNEL_CLASS_COUNTS]
+    coarse = np.stack(channels, axis=1).astype(np.uint8)
+    return coarse.repeat(block_px, axis=2).repeat(block_px, axis=3)
+
+
+def map_tower_parity(model: TOLocModel, graph: bytes, tiles_uint8: np.ndarray) -> float:
+    """Max abs diff of (d_O, pe_memory) between the map tower graph on the numpy tower input and torch on the
+    uint8 tiles."""
+    with torch.no_grad():
+        d_o, f_o = model.encode_map(torch.from_numpy(tiles_uint8))
+        want = (d_o, model.pe_memory(f_o))
+    feeds = {"tower_input": histogram_batch(tiles_uint8, model.cfg.histogram_pool_px)}
+    return _max_diff(session(graph).run(["d_O", "pe_memory"], feeds), want)
+
+
+def export_map_tower(model: TOLocModel, seed: int = 0) -> tuple[bytes, dict[int, float]]:
+    """The map tower graph (tower_input -> d_O, pe_memory) as ONNX bytes and its max abs diff vs torch per
+    batch; ExportError past tolerance. Histogram-input models only: the rgb input has no numpy twin here."""
+    if model.cfg.map_input != "histogram":
+        raise ExportError("only map_input='histogram' models export a map tower graph")
+    model.eval()
+    rng = np.random.default_rng(seed)
+    example = torch.from_numpy(histogram_batch(example_tiles(rng, EXAMPLE_BATCH), model.cfg.histogram_pool_px))
+    graph = _export(_MapTowerGraph(model), (example,), ["tower_input"], ["d_O", "pe_memory"])
+    diffs = {batch: map_tower_parity(model, graph, example_tiles(rng, batch)) for batch in PARITY_BATCHES}
+    worst = max(diffs.values())
+    if not worst < PARITY_TOLERANCE:
+        raise ExportError(f"map_tower.onnx differs from torch by {worst:.2e} (tolerance {PARITY_TOLERANCE:.0e})")
+    return graph, diffs
 
 
 def example_token_ids(

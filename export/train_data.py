@@ -2,8 +2,7 @@
 
 Tiles are crops of the dataset's city raster (ds.crop_tile), cut when a batch needs them (45K Helsinki tiles
 would take 6 GB as cached histograms). For the histogram input the per-cell class counts are a numpy bincount
-(about 1 ms a tile), which spares training the comparison-heavy one-hot of MapInput;
-`class_counts(t) / pool_px**2` equals MapInput's histogram exactly.
+(about 1 ms a tile, export.tower_input), which spares training the comparison-heavy one-hot of MapInput.
 """
 
 from __future__ import annotations
@@ -13,22 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from export.configs import CHANNEL_CLASS_COUNTS, ModelConfig
+from export.configs import ModelConfig
 from export.tokenizer import HintTokenizer
-
-_CLASS_OFFSETS = np.cumsum((0, *CHANNEL_CLASS_COUNTS[:-1]))
-
-
-def class_counts(tile_uint8: np.ndarray, pool_px: int) -> np.ndarray:
-    """[3, S, S] class raster -> uint8 [sum(classes), S/pool_px, S/pool_px]: pixels of each value per cell."""
-    _, side, _ = tile_uint8.shape
-    cells = side // pool_px
-    values = tile_uint8.astype(np.int64) + _CLASS_OFFSETS[:, None, None]
-    cell_ids = (np.arange(side) // pool_px)[:, None] * cells + (np.arange(side) // pool_px)[None, :]
-    flat = values * (cells * cells) + cell_ids[None]
-    n_classes = sum(CHANNEL_CLASS_COUNTS)
-    counts = np.bincount(flat.ravel(), minlength=n_classes * cells * cells)
-    return counts.reshape(n_classes, cells, cells).astype(np.uint8)
+from export.tower_input import class_counts
 
 
 class TileInputs:

@@ -7,7 +7,17 @@ import sys
 import typer
 
 from toloc_edge import __version__
-from toloc_edge.commands import bundle_cmd, export_cmd, maps_cmd, oracle_cmd, report_cmd, runtime_cmd, train_cmd
+from toloc_edge.commands import (
+    bundle_build_cmd,
+    bundle_cmd,
+    export_cmd,
+    maps_cmd,
+    model_cmd,
+    oracle_cmd,
+    report_cmd,
+    runtime_cmd,
+    train_cmd,
+)
 from toloc_edge.errors import UserError
 
 app = typer.Typer(
@@ -20,8 +30,10 @@ app = typer.Typer(
 app.add_typer(maps_cmd.app, name="maps")
 app.command("oracle")(oracle_cmd.oracle)
 app.command("report")(report_cmd.report)
+bundle_cmd.app.command("build")(bundle_build_cmd.build)
 app.add_typer(bundle_cmd.app, name="bundle")
 app.command("export")(export_cmd.export)
+app.add_typer(model_cmd.app, name="model")
 runtime_cmd.register(app)
 app.command("train")(train_cmd.train)
 app.command("evaluate")(train_cmd.evaluate)

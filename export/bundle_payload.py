@@ -1,0 +1,115 @@
+"""What goes into a bundle besides the model's arithmetic, shared by `export` (torch) and `bundle build` (no torch).
+
+Both encode tiles their own way and hand the results here: per-tile PE memory storage (fp32, fp16 or int8),
+the manifest fields, the description grid, and the write itself. numpy, msgpack and maps/ only.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from export.bundle_writer import quantize_features, write_bundle
+from export.configs import ModelConfig
+from export.tokenizer import special_ids
+from maps.description_grid import build_description_grid
+from maps.taxonomy import TAXONOMY_VERSION
+from maps.templates import TEMPLATES_VERSION, template_manifest
+from toloc_edge.bundle import schema as s
+from toloc_edge.rerank import DESCRIPTION_BLOB
+
+FEATURE_STORAGE = ("none", "fp16", "int8")
+
+
+def feature_arrays(memory: np.ndarray, quantize: str) -> dict[str, np.ndarray]:
+    """The memory as stored: float32 ("none"), float16, or per-tile symmetric int8 with its float32 scales."""
+    if quantize == "int8":
+        q, scale = quantize_features(memory)
+        return {s.PE_MEMORY: q, s.PE_MEMORY_SCALE: scale}
+    return {s.PE_MEMORY: memory.astype(np.float16 if quantize == "fp16" else np.float32)}
+
+
+def manifest_fields(cfg: ModelConfig, tokenizer_json: str, dataset: Any, metrics: dict[str, float]) -> dict[str, Any]:
+    """Everything the writer does not fill: model, templates, geometry, geo-reference, metrics, tokenizer.
+
+    `dataset` is a maps.dataset.Dataset or anything with the same `meta` (tile_size_m, px_per_m) and `frame`.
+    """
+    _, pad_id, _ = special_ids(tokenizer_json)
+    frame = dataset.frame
+    return {
+        "backbone": cfg.name,
+        "model_config": cfg.to_dict(),
+        "taxonomy_version": TAXONOMY_VERSION,
+        "template_version": TEMPLATES_VERSION,
+        "templates": template_manifest(),
+        "tile_size_m": float(dataset.meta["tile_size_m"]),
+        "px_per_m": float(dataset.meta["px_per_m"]),
+        "geo": {
+            "origin_lat_deg": float(frame.origin_lat_deg),
+            "origin_lon_deg": float(frame.origin_lon_deg),
+            "projection": s.PROJECTION,
+        },
+        "metrics": metrics,
+        "tokenizer": {"context_length": cfg.context_length, "pad_id": pad_id},
+    }
+
+
+def description_grid_payload(
+    dataset: Any, grid_m: float, centres_xy: np.ndarray, progress: Callable[[int, int], None] | None = None
+) -> tuple[bytes, dict[str, Any]]:
+    """The zlib-compressed description grid for runtime re-ranking (cells inside the bundle's tiles), and its
+    manifest entry. `dataset` needs `grid` and `raster` (maps.description_grid.build_description_grid)."""
+    grid = build_description_grid(dataset, grid_m, centres_xy, progress)
+    rows, cols, directions, slots = grid.codes.shape
+    spec = {
+        "rows": rows,
+        "cols": cols,
+        "directions": directions,
+        "slots": slots,
+        "grid_m": grid_m,
+        "x_min_m": grid.x_min_m,
+        "y_max_m": grid.y_max_m,
+    }
+    return zlib.compress(np.ascontiguousarray(grid.codes).tobytes(), 9), spec
+
+
+@dataclass
+class EncodedTiles:
+    """A database encoded by some map tower: d_O [Z, D], the PE memory [Z, M, C], centres [Z, 2] and tile ids."""
+
+    d_o: np.ndarray
+    memory: np.ndarray
+    centres_xy: np.ndarray
+    tile_ids: np.ndarray
+
+
+def write_tile_bundle(
+    out: Any,
+    fields: dict[str, Any],
+    tiles: EncodedTiles,
+    graphs: dict[str, bytes],
+    tokenizer_json: str,
+    quantize: str,
+    prefix_ids: np.ndarray | None,
+    description: tuple[bytes, dict[str, Any]] | None,
+) -> dict[str, Any]:
+    """Store the encoded tiles (memory as `quantize` says), graphs, tokenizer and description grid; the manifest."""
+    if quantize not in FEATURE_STORAGE:
+        raise ValueError(f"quantize must be one of {FEATURE_STORAGE}, not {quantize!r}")
+    arrays = {
+        s.D_O: np.asarray(tiles.d_o, dtype=np.float32),
+        s.TILE_CENTRES: np.asarray(tiles.centres_xy, dtype=np.float64),
+        s.TILE_IDS: np.asarray(tiles.tile_ids, dtype=np.int64),
+        **feature_arrays(np.asarray(tiles.memory, dtype=np.float32), quantize),
+    }
+    blobs = {s.TOKENIZER: tokenizer_json.encode("utf-8"), **graphs}
+    fields = {**fields, "tokenizer": dict(fields["tokenizer"])}
+    if prefix_ids is not None:
+        fields["tokenizer"]["fixed_prefix_ids"] = np.asarray(prefix_ids).tolist()
+    if description is not None:
+        blobs[DESCRIPTION_BLOB], fields["description_grid"] = description
+    return write_bundle(out, fields, arrays, blobs)

@@ -1,0 +1,66 @@
+"""MODEL_CARD.md of a model package, written from its config.json and the checkpoint's training history."""
+
+from __future__ import annotations
+
+from typing import Any
+
+_SIZE_KEYS = ("text_width", "text_layers", "vision_width", "vision_layers", "f_o_grid", "embed_dim", "toa_width")
+
+
+def _metrics_table(metrics: dict[str, float]) -> list[str]:
+    if not metrics:
+        return ["No validation metrics: this model was never trained."]
+    rows = ["| metric | value |", "|---|---|"]
+    rows += [f"| {name} | {value:.4g} |" for name, value in sorted(metrics.items())]
+    return rows
+
+
+def model_card(config: dict[str, Any], history: list[dict[str, Any]]) -> str:
+    """The card: what the model is, what it was trained on and how, its last metrics and its limits."""
+    cfg = config["model_config"]
+    training = config["training"]
+    status = (
+        f"Trained: {training['epochs_done']} epochs, {training['train_seconds'] / 60:.1f} min."
+        if config["trained"]
+        else "**PLACEHOLDER: an untrained, randomly initialized model.** Its answers are meaningless; it only lets "
+        "`bundle build` and `export` run end to end until a trained checkpoint is packaged."
+    )
+    sizes = ", ".join(f"{key} {cfg[key]}" for key in _SIZE_KEYS)
+    parity = ", ".join(f"{name} {max(per.values()):.1e}" for name, per in sorted(config["parity_max_abs_diff"].items()))
+    versions = ", ".join(f"{k} {v}" for k, v in sorted(config["versions"].items()))
+    lines = [
+        f"# Model card: `{cfg['name']}` (toloc-edge default model)",
+        "",
+        status,
+        "",
+        "## What it is",
+        f"TOLoc dual encoder ({cfg['text_fusion']} text fusion, {cfg['pooling']} pooling, {cfg['pe_head']} PE head, "
+        f"{cfg['map_input']} map input): {sizes}.",
+        "It maps five hint sentences (on top of, north, south, west, east) to a 50 m tile of an OpenStreetMap "
+        "class raster and an offset inside it.",
+        "",
+        "## Data and protocol",
+        "Trained on tiles and generated queries of `toloc-edge maps build` (taxonomy "
+        f"v{config['versions']['taxonomy']}, templates v{config['versions']['templates']}); see the checkpoint's "
+        f"recipe in README.md. Source checkpoint: `{training['checkpoint']}` (sha256 {training['checkpoint_sha256']}).",
+        "",
+        "## Metrics (last validation record of the checkpoint)",
+        f"Measured on the checkpoint's float32 weights; the package stores them rounded to {config['weights_dtype']}.",
+        *_metrics_table(config["metrics"]),
+        f"History records: {len(history)}.",
+        "",
+        "## Files",
+        "model.safetensors (weights), config.json (this config, versions, sha256 of every file), tokenizer.json, "
+        "text.onnx, toa.onnx (the inference-form graphs a bundle carries), map_tower.onnx (tower input -> d_O and "
+        "per-tile PE memory, for the torch-free `toloc-edge bundle build`).",
+        f"Parity of each graph against torch at batch 1, 3 and 8 (max abs diff): {parity}.",
+        f"Versions: {versions}.",
+        "",
+        "## Limits",
+        "- Trained on a few cities; accuracy on other towns is the cross-city figure in docs/RESULTS.md, not the "
+        "in-city one.",
+        "- The text must follow the generator's templates and taxonomy; unknown words are ignored.",
+        "- Positions are only as good as the OpenStreetMap data: unmapped places cannot be found.",
+        "",
+    ]
+    return "\n".join(lines)

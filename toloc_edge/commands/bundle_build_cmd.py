@@ -1,0 +1,45 @@
+"""`toloc-edge bundle build`: a bundle for any town from its OSM extract, with the shipped model, no torch."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+
+def build(
+    osm_file: Path = typer.Argument(..., help="OSM extract (.osm.pbf or .osm, sorted or not)."),
+    out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
+    model: Path | None = typer.Option(None, "--model", help="Model package folder [the shipped default model]."),
+    quantize: str = typer.Option("int8", "--quantize", help="Per-tile PE memory storage: none (fp32) | fp16 | int8."),
+    rerank_grid_m: float = typer.Option(
+        2.0, "--rerank-grid-m", min=0.0, help="Description grid spacing for re-ranking, metres (0: none)."
+    ),
+    max_memory_gb: float | None = typer.Option(
+        None, "--max-memory-gb", min=0.1, help="Refuse builds estimated above this [the memory available now]."
+    ),
+) -> None:
+    """Build a bundle for any town from its OSM extract with the shipped model: no torch, no training."""
+    from toloc_edge.commands.lazy import import_build_module
+    from toloc_edge.commands.progress import StageProgress
+    from toloc_edge.errors import UsageError
+
+    if quantize not in ("none", "fp16", "int8"):
+        raise UsageError("--quantize must be one of none, fp16, int8")
+    builder = import_build_module("export.bundle_build", "maps")
+    progress = StageProgress()
+    try:
+        report = builder.build_town_bundle(
+            osm_file,
+            out,
+            package_dir=model or builder.DEFAULT_PACKAGE_DIR,
+            quantize=quantize,
+            rerank_grid_m=rerank_grid_m,
+            memory_limit_bytes=None if max_memory_gb is None else int(max_memory_gb * 2**30),
+            progress=progress,
+            announce=lambda line: (progress.close(), typer.echo(line, err=True)),
+        )
+    finally:
+        progress.close()
+    typer.echo(json.dumps(report, sort_keys=True))
