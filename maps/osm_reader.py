@@ -53,7 +53,7 @@ class OsmMap:
     untyped_count: int
     class_counts: Counter[str] = field(default_factory=Counter)
     hidden_by_rule: Counter[str] = field(default_factory=Counter)  # typed elements not visible from the ground
-    hidden_way_m_by_class: Counter[str] = field(default_factory=Counter)  # their linear ways' length, metres
+    hidden_way_m_by_class: dict[str, float] = field(default_factory=dict)  # their linear ways' length, metres
 
     def trajectory_lines(self) -> list[np.ndarray]:
         """Centrelines of the ways a vehicle or pedestrian travels along (roads, busways, cycleways, paths)."""
@@ -151,7 +151,7 @@ class _Tally:
     elements: list[Element] = field(default_factory=list)
     counts: Counter[str] = field(default_factory=Counter)
     hidden_by_rule: Counter[str] = field(default_factory=Counter)
-    hidden_way_m: Counter[str] = field(default_factory=Counter)
+    hidden_way_m: dict[str, float] = field(default_factory=dict)
     untyped: int = 0
     area_typed_way_ids: set[int] = field(default_factory=set)
     untyped_closed_way_ids: set[int] = field(default_factory=set)
@@ -162,7 +162,7 @@ class _Tally:
         if element is not None and hidden is not None:
             self.hidden_by_rule[hidden] += 1
             if element.line_xy is not None:
-                self.hidden_way_m[element.cls] += _length_m(element.line_xy)
+                self.hidden_way_m[element.cls] = self.hidden_way_m.get(element.cls, 0.0) + _length_m(element.line_xy)
         elif element is not None:
             self.elements.append(element)
             self.counts[element.cls] += 1

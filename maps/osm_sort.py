@@ -49,6 +49,7 @@ def _record(obj: Any) -> _Record:
         "user": obj.user,
         "tags": [(t.k, t.v) for t in obj.tags],
     }
+    body: Any
     if kind == "n":
         body = (obj.location.lon, obj.location.lat) if obj.location.valid() else None
     elif kind == "w":
