@@ -1,9 +1,11 @@
-"""A city-wide grid of precomputed descriptions, the data a bundle carries for the runtime's re-ranking.
+"""A city-wide grid of precomputed descriptions: what a bundle carries for the runtime's place search.
 
-Cell (i, j) holds the hint codes (toloc_edge.hint_match) the generator writes at the cell's centre:
-x = x_min_m + (j + 0.5) * grid_m, y = y_max_m - (i + 0.5) * grid_m (rows grow south, like the raster).
-Precomputing them once per map costs about 0.5 ms a cell here; looking them up at run time costs microseconds,
-where describing positions on the device would cost a second a query.
+Cell (i, j) is centred at x = x_min_m + (j + 0.5) * grid_m, y = y_max_m - (i + 0.5) * grid_m (rows grow south,
+like the raster) and holds the description the generator writes there, stored in list-table form (distinct
+class lists, distinct five-list descriptions, one description index per cell) so that the grid stays small
+whatever the listing. Cost follows what is mapped: cells inside a building (no query stands there) or outside
+every tile window are not candidates, and cells with nothing mapped within the visibility radius see None
+five times without casting a ray.
 """
 
 from __future__ import annotations
@@ -14,59 +16,121 @@ from dataclasses import dataclass
 import numpy as np
 
 from maps.dataset import Dataset
-from maps.oracle import describe_positions
+from maps.oracle import dataset_listing, describe_positions, slots_for, standable_positions
+from maps.templates import Listing
 from maps.tiles import TILE_SIZE_M
-from toloc_edge.rerank import grid_window_cells
+from maps.visibility import RADIUS_M
+from toloc_edge.hint_match import list_keys
+from toloc_edge.place_search import distinct_descriptions
+
+DESCRIBE_CHUNK = 65536
 
 
 @dataclass(frozen=True)
 class DescriptionGrid:
-    """Hint codes on a regular grid over the map: codes uint8 [rows, cols, 5, S]."""
+    """Descriptions on a regular grid: lists [V, S] uint8, descriptions [D, 5] list indices, cells [rows, cols]
+    description index (-1: not a candidate)."""
 
-    codes: np.ndarray
+    lists: np.ndarray
+    descriptions: np.ndarray
+    cells: np.ndarray
     x_min_m: float
     y_max_m: float
     grid_m: float
 
     def cell_centres_xy(self) -> np.ndarray:
         """[rows, cols, 2] local metres of every cell centre."""
-        rows, cols = self.codes.shape[:2]
+        rows, cols = self.cells.shape
         xs = self.x_min_m + (np.arange(cols) + 0.5) * self.grid_m
         ys = self.y_max_m - (np.arange(rows) + 0.5) * self.grid_m
         gx, gy = np.meshgrid(xs, ys)
         return np.stack([gx, gy], axis=-1)
 
 
+def _box_any(mask: np.ndarray, radius: int) -> np.ndarray:
+    """[rows, cols] bool: some True within `radius` cells (Chebyshev), by 2-D prefix sums."""
+    padded = np.pad(mask.astype(np.int64), radius)
+    table = np.pad(padded.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
+    side = 2 * radius + 1
+    rows, cols = mask.shape
+    total = table[side : side + rows, side : side + cols] - table[:rows, side : side + cols]
+    total = total - table[side : side + rows, :cols] + table[:rows, :cols]
+    return total > 0
+
+
+def _mapped_nearby(ds: Dataset, rows: int, cols: int, grid_m: float) -> np.ndarray:
+    """[rows, cols] bool: cells with a mapped raster pixel within the visibility radius of their centre."""
+    px = ds.grid.px_per_m * grid_m
+    occupied = np.zeros((rows, cols), dtype=bool)
+    r_idx, c_idx = np.nonzero(ds.raster.any(axis=0))
+    occupied[
+        np.minimum((r_idx / px).astype(np.int64), rows - 1), np.minimum((c_idx / px).astype(np.int64), cols - 1)
+    ] = True
+    return _box_any(occupied, int(np.ceil(RADIUS_M / grid_m)) + 1)
+
+
+def _inside_windows(shape: tuple[int, int], grid: DescriptionGrid, centres_xy: np.ndarray, half_m: float) -> np.ndarray:
+    """[rows, cols] bool: cells whose centre lies in the square window of at least one tile (difference array)."""
+    rows, cols = shape
+    g = grid.grid_m
+    j0 = np.clip(np.ceil((centres_xy[:, 0] - half_m - grid.x_min_m) / g - 0.5), 0, cols).astype(np.int64)
+    j1 = np.clip(np.floor((centres_xy[:, 0] + half_m - grid.x_min_m) / g - 0.5) + 1, 0, cols).astype(np.int64)
+    i0 = np.clip(np.ceil((grid.y_max_m - centres_xy[:, 1] - half_m) / g - 0.5), 0, rows).astype(np.int64)
+    i1 = np.clip(np.floor((grid.y_max_m - centres_xy[:, 1] + half_m) / g - 0.5) + 1, 0, rows).astype(np.int64)
+    ok = (j1 > j0) & (i1 > i0)
+    diff = np.zeros((rows + 1, cols + 1), dtype=np.int64)
+    np.add.at(diff, (i0[ok], j0[ok]), 1)
+    np.add.at(diff, (i0[ok], j1[ok]), -1)
+    np.add.at(diff, (i1[ok], j0[ok]), -1)
+    np.add.at(diff, (i1[ok], j1[ok]), 1)
+    return diff.cumsum(0).cumsum(1)[:rows, :cols] > 0
+
+
 def build_description_grid(
     ds: Dataset,
     grid_m: float,
     tile_centres_xy: np.ndarray | None = None,
+    listing: Listing | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> DescriptionGrid:
-    """Describe the centre of every grid_m cell over the dataset's raster extent.
+    """Describe the candidate cells of a grid_m grid over the dataset's raster (see the module docstring).
 
-    With tile_centres_xy, only cells inside some tile's window are described (re-ranking never looks
-    elsewhere); the others stay empty (all zeros), which costs nothing once compressed.
-    """
-    width_m = ds.grid.cols / ds.grid.px_per_m
-    height_m = ds.grid.rows / ds.grid.px_per_m
-    cols = int(np.ceil(width_m / grid_m))
-    rows = int(np.ceil(height_m / grid_m))
-    shape = DescriptionGrid(np.zeros((rows, cols, 5, 0), dtype=np.uint8), ds.grid.x_min_m, ds.grid.y_max_m, grid_m)
-    centres = shape.cell_centres_xy().reshape(-1, 2)
-    wanted = np.ones(len(centres), dtype=bool)
+    With tile_centres_xy only cells inside some tile's window are candidates (the runtime searches no
+    farther); `listing` defaults to the dataset's own."""
+    listing = listing or dataset_listing(ds)
+    cols = int(np.ceil(ds.grid.cols / ds.grid.px_per_m / grid_m))
+    rows = int(np.ceil(ds.grid.rows / ds.grid.px_per_m / grid_m))
+    empty = DescriptionGrid(
+        np.zeros((0, 0), np.uint8),
+        np.zeros((0, 5), np.int64),
+        np.zeros((rows, cols), np.int32),
+        ds.grid.x_min_m,
+        ds.grid.y_max_m,
+        grid_m,
+    )
+    centres = empty.cell_centres_xy().reshape(-1, 2)
+    candidate = standable_positions(ds, centres)
     if tile_centres_xy is not None:
-        wanted = _inside_some_window(shape, np.asarray(tile_centres_xy), TILE_SIZE_M / 2.0)
-    described = describe_positions(ds, centres[wanted], progress)
-    codes = np.zeros((len(centres), *described.shape[1:]), dtype=np.uint8)
-    codes[wanted] = described
-    return DescriptionGrid(codes.reshape(rows, cols, *codes.shape[1:]), ds.grid.x_min_m, ds.grid.y_max_m, grid_m)
-
-
-def _inside_some_window(grid: DescriptionGrid, centres_xy: np.ndarray, half_m: float) -> np.ndarray:
-    """[rows * cols] bool: cells whose centre lies in the square window of at least one tile."""
-    rows, cols = grid.codes.shape[:2]
-    covered = np.zeros(rows * cols, dtype=bool)
-    for centre in centres_xy:
-        covered[grid_window_cells(rows, cols, grid.x_min_m, grid.y_max_m, grid.grid_m, centre, half_m)] = True
-    return covered
+        candidate &= _inside_windows((rows, cols), empty, np.asarray(tile_centres_xy), TILE_SIZE_M / 2.0).ravel()
+    to_describe = np.flatnonzero(candidate & _mapped_nearby(ds, rows, cols, grid_m).ravel())
+    slots = slots_for(listing)
+    none_codes = np.zeros((1, 5, slots), dtype=np.uint8)
+    keys = np.zeros((len(centres), 5), dtype=np.uint64)  # the None list's key is 0
+    found_lists = [none_codes[0]]
+    for start in range(0, len(to_describe), DESCRIBE_CHUNK):
+        chunk = to_describe[start : start + DESCRIBE_CHUNK]
+        codes = describe_positions(ds, centres[chunk], listing)
+        chunk_keys = list_keys(codes)
+        keys[chunk] = chunk_keys
+        _, first = np.unique(chunk_keys.ravel(), return_index=True)
+        found_lists.append(codes.reshape(-1, slots)[first])
+        if progress is not None:
+            progress(start + len(chunk), len(to_describe))
+    all_lists = np.concatenate(found_lists)
+    unique_keys, first = np.unique(list_keys(all_lists), return_index=True)
+    lists = all_lists[first]
+    list_ids = np.searchsorted(unique_keys, keys[candidate])
+    descriptions, cell_desc = distinct_descriptions(list_ids)
+    cells = np.full(len(centres), -1, dtype=np.int32)
+    cells[candidate] = cell_desc
+    return DescriptionGrid(lists, descriptions, cells.reshape(rows, cols), ds.grid.x_min_m, ds.grid.y_max_m, grid_m)

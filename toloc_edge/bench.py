@@ -20,7 +20,7 @@ import numpy as np
 import onnxruntime
 import tokenizers
 
-from toloc_edge.runtime import RERANK_TILES, STAGES, Localizer
+from toloc_edge.runtime import STAGES, Localizer
 from toloc_edge.sessions import available_cores
 
 WARMUP_QUERIES = 30
@@ -77,28 +77,28 @@ def percentiles_ms(values: list[float]) -> dict[str, float]:
     }
 
 
-def bench_threads(bundle: Path, texts: list[str], threads: int, rerank_tiles: int = 0) -> dict[str, Any]:
-    """Load, first query and warm latency per stage at one intra-op thread count (re-ranking when asked)."""
+def bench_threads(bundle: Path, texts: list[str], threads: int, method: str = "toa") -> dict[str, Any]:
+    """Load, first query and warm latency per stage at one intra-op thread count, for one localize method."""
     t0 = time.perf_counter()
     localizer = Localizer.open(bundle, threads=threads)
     load_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    localizer.localize(texts[0], rerank_tiles=rerank_tiles)
+    localizer.localize(texts[0], method=method)
     first_ms = (time.perf_counter() - t0) * 1e3
     localizer.warm_up()
     for text in texts[:WARMUP_QUERIES]:
-        localizer.localize(text, rerank_tiles=rerank_tiles)
-    stages = (*STAGES, "rerank") if rerank_tiles else STAGES
+        localizer.localize(text, method=method)
+    stages = STAGES
     stage_ms: dict[str, list[float]] = {s: [] for s in stages}
     t0 = time.perf_counter()
     for text in texts:
-        timings = localizer.localize(text, rerank_tiles=rerank_tiles).timings_ms
+        timings = localizer.localize(text, method=method).timings_ms
         for stage in stages:
             stage_ms[stage].append(timings[stage])
     wall_s = time.perf_counter() - t0
     return {
         "threads": threads,
-        "rerank_tiles": rerank_tiles,
+        "method": method,
         "bundle_load_s": round(load_s, 4),
         "first_query_ms_incl_session_creation": round(first_ms, 3),
         "warm_ms": {stage: percentiles_ms(v) for stage, v in stage_ms.items()},
@@ -151,8 +151,8 @@ def bench_report(
         "queries_source": source,
         "machine": machine_info(),
         "runs": [bench_threads(bundle, texts, t) for t in threads],
-        "rerank_runs": [bench_threads(bundle, texts, t, RERANK_TILES) for t in threads]
-        if Localizer.open(bundle).can_rerank
+        "search_runs": [bench_threads(bundle, texts, t, "search") for t in threads]
+        if Localizer.open(bundle).can_search
         else [],
         "cold_cli_first_answer": cold_cli_seconds(bundle, texts[0]),
         "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
@@ -172,9 +172,9 @@ def format_report(report: dict[str, Any]) -> str:
     """Human-readable summary of a bench report."""
     m = report["machine"]
     lines = [f"{m['cpu']} ({m['cores_available']} cores), onnxruntime {m['onnxruntime']}, numpy {m['numpy']}"]
-    for run in report["runs"] + report.get("rerank_runs", []):
+    for run in report["runs"] + report.get("search_runs", []):
         lines.append(
-            f"threads {run['threads']}, re-rank tiles {run.get('rerank_tiles', 0)}: "
+            f"threads {run['threads']}, method {run.get('method', 'toa')}: "
             f"load {run['bundle_load_s'] * 1e3:.1f} ms, first query "
             f"{run['first_query_ms_incl_session_creation']:.1f} ms, {run['queries_per_s']} q/s"
         )

@@ -17,7 +17,7 @@ import numpy as np
 
 from toloc_edge import metrics
 from toloc_edge.errors import InputFileError
-from toloc_edge.runtime import Localizer
+from toloc_edge.runtime import Localizer, confidence_features
 
 EXAMPLES = 4
 MAX_K = max(metrics.RECALL_KS)
@@ -61,11 +61,12 @@ def split_tile_mask(data_dir: Path, split: str, centres_xy_m: np.ndarray) -> np.
 
 
 def evaluate_bundle(
-    bundle_path: Path, data_dir: Path, split: str, batch: int = 64, threads: int = 2, rerank_tiles: int = 0
+    bundle_path: Path, data_dir: Path, split: str, batch: int = 64, threads: int = 2, method: str = "search"
 ) -> dict[str, Any]:
     """Recall@K, SR@d and LE percentiles of a bundle on a dataset split, with counts and timing.
 
-    rerank_tiles > 0: positions come from description-verified re-ranking inside that many top tiles."""
+    method "search" measures exactly what `localize` does by default, "toa" the paper's path, and "hints" the
+    search without the learned prior: the information limit of the bundle's own search space."""
     hint_lists, positions = read_queries(data_dir, split)
     localizer = Localizer.open(bundle_path, threads=threads)
     mask = split_tile_mask(data_dir, split, localizer.centres_xy_m)
@@ -74,11 +75,12 @@ def evaluate_bundle(
     rewritten = sum(tuple(h) != s for h, s in zip(hint_lists, sentences, strict=True))
     k = min(MAX_K, localizer.d_o.shape[0])
     start = time.perf_counter()
-    top_idx, predicted = [], []
+    top_idx, predicted, found = [], [], []
     for lo in range(0, len(sentences), batch):
-        idx, _, xy = localizer.predict_batch(sentences[lo : lo + batch], k, rerank_tiles)
+        idx, _, xy, results = localizer.predict_batch(sentences[lo : lo + batch], k, method)
         top_idx.append(idx)
         predicted.append(xy)
+        found.extend(results)
     seconds = time.perf_counter() - start
     idx_all = np.concatenate(top_idx)
     predicted_xy = np.concatenate(predicted)
@@ -97,14 +99,39 @@ def evaluate_bundle(
         "threads": threads,
         "batch": batch,
         "pipeline": "onnxruntime (toloc_edge.runtime)",
-        "rerank_tiles": rerank_tiles,
         "errors_m": [round(float(e), 2) for e in errors_m],
+        **search_summary(localizer, found, errors_m),
         "examples": [
             {"query_index": i, "predicted_xy": [round(float(v), 3) for v in predicted_xy[i]]}
             for i in range(0, len(predicted_xy), max(1, len(predicted_xy) // EXAMPLES))
         ][:EXAMPLES],
-        "method": "TOA + re-rank" if rerank_tiles > 0 else "TOA",
+        "method": method,
     }
+
+
+def search_summary(localizer: Localizer, found: list[Any], errors_m: np.ndarray) -> dict[str, Any]:
+    """Ambiguity of the searched queries, their confidence features and, when the bundle carries a fit, the
+    reliability of its 10 m confidence (ten equal-width bins and the expected calibration error)."""
+    searched = [i for i, f in enumerate(found) if f is not None]
+    if not searched:
+        return {}
+    places = np.array([found[i].place_count for i in searched])
+    features = np.stack([confidence_features(found[i]) for i in searched])
+    out: dict[str, Any] = {
+        "searched_queries": len(searched),
+        "places_fitting_equally": {
+            "share_1": round(float((places == 1).mean()), 4),
+            "share_2_5": round(float(((places >= 2) & (places <= 5)).mean()), 4),
+            "share_over_5": round(float((places > 5).mean()), 4),
+            "p50": float(np.median(places)),
+        },
+        "confidence_features": np.round(features, 5).tolist(),
+        "within_10m": [bool(errors_m[i] <= 10.0) for i in searched],
+    }
+    confidences = [localizer.confidence(found[i]) for i in searched]
+    if all(c is not None for c in confidences):
+        out["calibration_10m"] = metrics.reliability(np.array(confidences), errors_m[searched] <= 10.0)
+    return out
 
 
 def format_metrics(report: dict[str, Any]) -> str:

@@ -134,11 +134,11 @@ class HintReader:
                 continue
             direction, rest = hit
             unknown_before = len(unknown)
-            classes = self._words_to_classes(rest, unknown)
-            if not classes and len(unknown) > unknown_before and not self._says_none(rest):
+            named = self._words_to_classes(rest, unknown)
+            if not named and len(unknown) > unknown_before and not self._says_none(rest):
                 continue
             seen_count[direction] = seen_count.get(direction, 0) + 1
-            found.setdefault(direction, []).extend(classes)
+            found.setdefault(direction, []).extend(named)
         if not seen_count and unknown:
             raise UsageError(f"no hint with a known class in the query text (unknown: {', '.join(unknown[:5])})")
         if not seen_count:

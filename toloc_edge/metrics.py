@@ -8,6 +8,7 @@ metres. LE@p: the p-th percentile of the localization error. Recall and SR are p
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -66,3 +67,28 @@ def localization_report(
         **success_rate(errors),
         **localization_error_percentiles(errors),
     }
+
+
+def reliability(confidence: np.ndarray, correct: np.ndarray, bins: int = 10) -> dict[str, Any]:
+    """Reliability table of a probability (equal-width bins: count, mean confidence, observed rate) and its
+    expected calibration error (bin-count-weighted |confidence - rate|)."""
+    confidence = np.asarray(confidence, dtype=np.float64)
+    correct = np.asarray(correct, dtype=np.float64)
+    which = np.minimum((confidence * bins).astype(np.int64), bins - 1)
+    table = []
+    ece = 0.0
+    for b in range(bins):
+        inside = which == b
+        if not inside.any():
+            continue
+        mean_conf, rate = float(confidence[inside].mean()), float(correct[inside].mean())
+        ece += inside.mean() * abs(mean_conf - rate)
+        table.append(
+            {
+                "bin": [b / bins, (b + 1) / bins],
+                "count": int(inside.sum()),
+                "confidence": round(mean_conf, 4),
+                "observed": round(rate, 4),
+            }
+        )
+    return {"bins": table, "ece": round(float(ece), 4), "queries": len(confidence)}

@@ -9,8 +9,10 @@ largest place (then the first); the answer is that place's centroid.
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -53,7 +55,9 @@ class DescriptionIndex:
     starts: np.ndarray  # [D + 1] int64
 
     @classmethod
-    def build(cls, lists: np.ndarray, descriptions: np.ndarray, cell_desc: np.ndarray, cell_xy: np.ndarray):
+    def build(
+        cls, lists: np.ndarray, descriptions: np.ndarray, cell_desc: np.ndarray, cell_xy: np.ndarray
+    ) -> DescriptionIndex:
         """From distinct lists [V, S], descriptions as list indices [D, 5], each cell's description [n] (< 0:
         not a candidate) and the cells' positions [n, 2]."""
         keep = cell_desc >= 0
@@ -173,3 +177,130 @@ def search(
     return SearchResult(
         (places[0].x_m, places[0].y_m), best, len(xy), places, len(roots), float(np.hypot(span[0], span[1]))
     )
+
+
+GRID_FORMAT = 2
+GRID_BLOB = "description_grid.zlib"
+MAX_GRID_BYTES = 512 * 1024 * 1024
+_GRID_KEYS = ("format", "rows", "cols", "lists", "slots", "descriptions", "directions", "grid_m", "x_min_m", "y_max_m")
+
+
+def pack_grid(
+    lists: np.ndarray, descriptions: np.ndarray, cells: np.ndarray, x_min_m: float, y_max_m: float, grid_m: float
+) -> tuple[bytes, dict[str, Any]]:
+    """The bundle payload of a description grid (zlib of lists uint8 [V, S], descriptions uint32 [D, 5] and
+    cells int32 [rows, cols], little-endian) and its manifest entry."""
+    rows, cols = cells.shape
+    spec = {
+        "format": GRID_FORMAT,
+        "rows": int(rows),
+        "cols": int(cols),
+        "lists": int(lists.shape[0]),
+        "slots": int(lists.shape[1]),
+        "descriptions": int(descriptions.shape[0]),
+        "directions": int(descriptions.shape[1]),
+        "grid_m": float(grid_m),
+        "x_min_m": float(x_min_m),
+        "y_max_m": float(y_max_m),
+    }
+    raw = b"".join(
+        np.ascontiguousarray(a).tobytes()
+        for a in (lists.astype(np.uint8), descriptions.astype("<u4"), cells.astype("<i4"))
+    )
+    return zlib.compress(raw, 9), spec
+
+
+def grid_spec_problem(spec: Any) -> str | None:
+    """Why a description grid manifest entry cannot be used, or None: the one check of its keys and ranges."""
+    if not isinstance(spec, dict) or any(k not in spec for k in _GRID_KEYS):
+        return f"description grid entry needs keys {', '.join(_GRID_KEYS)}"
+    ints = [spec[k] for k in _GRID_KEYS if k not in ("grid_m", "x_min_m", "y_max_m")]
+    floats = [spec[k] for k in ("grid_m", "x_min_m", "y_max_m")]
+    if not all(isinstance(v, int) and not isinstance(v, bool) for v in ints):
+        return "description grid sizes must be integers"
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in floats):
+        return "description grid geometry must be finite numbers"
+    if spec["format"] != GRID_FORMAT:
+        return f"description grid format {spec['format']} (this runtime reads {GRID_FORMAT})"
+    if spec["directions"] != 5 or not 1 <= spec["slots"] <= 64 or spec["lists"] < 1 or spec["descriptions"] < 1:
+        return "description grid: implausible lists, slots, descriptions or directions"
+    if spec["rows"] < 1 or spec["cols"] < 1 or not spec["grid_m"] > 0:
+        return "description grid: implausible shape or spacing"
+    if _grid_bytes(spec) > MAX_GRID_BYTES:
+        return f"description grid over {MAX_GRID_BYTES >> 20} MiB inflated"
+    return None
+
+
+def _grid_bytes(spec: dict[str, Any]) -> int:
+    return (
+        spec["lists"] * spec["slots"] + spec["descriptions"] * spec["directions"] * 4 + spec["rows"] * spec["cols"] * 4
+    )
+
+
+def unpack_grid(blob: bytes, spec: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lists, descriptions, cells) of a description grid payload; ValueError for anything inconsistent."""
+    problem = grid_spec_problem(spec)
+    if problem is not None:
+        raise ValueError(problem)
+    expected = _grid_bytes(spec)
+    inflater = zlib.decompressobj()
+    try:
+        raw = inflater.decompress(blob, expected + 1)
+    except zlib.error as exc:
+        raise ValueError(f"description grid: corrupt zlib stream ({exc})") from exc
+    if len(raw) != expected or inflater.unconsumed_tail or not inflater.eof:
+        raise ValueError(f"description grid: {len(raw)} bytes inflated, manifest says {expected}")
+    v, s, d, k = spec["lists"], spec["slots"], spec["descriptions"], spec["directions"]
+    lists = np.frombuffer(raw, dtype=np.uint8, count=v * s).reshape(v, s)
+    descriptions = np.frombuffer(raw, dtype="<u4", count=d * k, offset=v * s).reshape(d, k).astype(np.int64)
+    cells = np.frombuffer(raw, dtype="<i4", offset=v * s + d * k * 4).reshape(spec["rows"], spec["cols"])
+    if descriptions.max(initial=0) >= v or cells.max(initial=-1) >= d or cells.min(initial=-1) < -1:
+        raise ValueError("description grid: an index points outside its table")
+    return lists, descriptions, cells
+
+
+def index_of_grid(blob: bytes, spec: Any) -> DescriptionIndex:
+    """The search index of a bundle's description grid payload (cells of index -1 are not candidates)."""
+    lists, descriptions, cells = unpack_grid(blob, spec)
+    rows, cols = cells.shape
+    g = float(spec["grid_m"])
+    ii, jj = np.divmod(np.arange(rows * cols), cols)
+    xy = np.stack([spec["x_min_m"] + (jj + 0.5) * g, spec["y_max_m"] - (ii + 0.5) * g], axis=1)
+    return DescriptionIndex.build(lists, descriptions, cells.ravel().astype(np.int64), xy)
+
+
+class NearestTile:
+    """Nearest tile centre of many points, through square buckets of the tiles' spacing (no O(points x tiles))."""
+
+    def __init__(self, centres_xy: np.ndarray, bucket_m: float = 25.0) -> None:
+        self.centres = np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2)
+        self.bucket_m = bucket_m
+        self.origin = self.centres.min(axis=0) if len(self.centres) else np.zeros(2)
+        keys = np.floor((self.centres - self.origin) / bucket_m).astype(np.int64)
+        self.shape = keys.max(axis=0) + 1 if len(keys) else np.ones(2, dtype=np.int64)
+        flat = keys[:, 1] * self.shape[0] + keys[:, 0]
+        counts = np.bincount(flat, minlength=int(self.shape[0] * self.shape[1]))
+        # members[b] lists bucket b's tiles, padded with -1
+        self.members = np.full((len(counts), max(int(counts.max(initial=0)), 1)), -1, dtype=np.int64)
+        order = np.argsort(flat, kind="stable")
+        rank = np.arange(len(flat)) - np.concatenate([[0], np.cumsum(counts)])[flat[order]]
+        self.members[flat[order], rank] = order
+
+    def __call__(self, points_xy: np.ndarray) -> np.ndarray:
+        """[n] indices of the nearest tile centre to each of points_xy [n, 2] (exact)."""
+        points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+        key = np.floor((points - self.origin) / self.bucket_m).astype(np.int64)
+        near = np.stack(
+            [key + np.array([dx, dy]) for dx in (-1, 0, 1) for dy in (-1, 0, 1)], axis=1
+        )  # [n, 9, 2] neighbouring buckets
+        inside = np.all((near >= 0) & (near < self.shape), axis=-1)
+        bucket = np.where(inside, near[..., 1] * self.shape[0] + near[..., 0], 0)
+        cand = np.where(inside[..., None], self.members[bucket], -1).reshape(len(points), -1)
+        d2 = np.where(cand >= 0, ((self.centres[cand] - points[:, None, :]) ** 2).sum(axis=-1), np.inf)
+        best = np.argmin(d2, axis=1)
+        out = cand[np.arange(len(points)), best]
+        # a centre outside the 3 x 3 buckets lies farther than bucket_m: the local best is exact within it
+        unsure = ~(np.sqrt(d2[np.arange(len(points)), best]) <= self.bucket_m)
+        for i in np.flatnonzero(unsure):
+            out[i] = int(np.argmin(((self.centres - points[i]) ** 2).sum(axis=1)))
+        return out

@@ -16,17 +16,19 @@ from typing import Any
 import numpy as np
 
 from toloc_edge.bundle import schema
+from toloc_edge.bundle.graphs import check_graph
 from toloc_edge.bundle.reader import Bundle, open_bundle
 from toloc_edge.errors import BundleError
+from toloc_edge.hint_match import encode
 from toloc_edge.hints import HintReader, Hints
-from toloc_edge.rerank import DESCRIPTION_BLOB, DescriptionLookup, Verified, query_codes, rerank
+from toloc_edge.place_search import GRID_BLOB, DescriptionIndex, NearestTile, SearchResult, index_of_grid, search
 from toloc_edge.retrieval import DescriptorScan, widen_descriptors
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession, available_cores
 from toloc_edge.tile_geo import TileGeo
 from toloc_edge.token_ids import BundleTokenizer
 
-STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
-RERANK_TILES = 10
+STAGES = ("hints", "tokenize", "text_graph", "retrieval", "search", "toa", "total")
+METHODS = ("search", "toa")
 
 
 @dataclass(frozen=True)
@@ -51,8 +53,10 @@ class Answer:
     hints: Hints
     timings_ms: dict[str, float]
     answered_by: str = "toa"
-    verified: Verified | None = None
-    answer_tile: int = -1  # the tile whose centre offset_m is measured from (top-1, or re-ranking's pick)
+    search: SearchResult | None = None
+    answer_tile: int = -1  # the tile whose centre offset_m is measured from (top-1, or the search's place)
+    confidence_10m: float | None = None  # calibrated P(answer within 10 m), when the bundle carries a fit
+    place_latlon: tuple[tuple[float, float], ...] = ()  # (lat, lon) of each of search.places
 
     @property
     def top(self) -> Candidate:
@@ -86,10 +90,20 @@ class Localizer:
         self._tile_ids = np.arange(self.d_o.shape[0])
         self.scan = DescriptorScan(self.d_o, self.scan_workers)
         self._trim_padding = _padding_is_inert(manifest.get("model_config", {}))
-        self._lookup: DescriptionLookup | None = None
-        self._lookup_lock = threading.Lock()
-        self.text_session = LazySession(lambda: bundle.blob(schema.TEXT_GRAPH), threads, schema.TEXT_GRAPH)
-        self.toa_session = LazySession(lambda: bundle.blob(schema.TOA_GRAPH), threads, schema.TOA_GRAPH)
+        self._index: DescriptionIndex | None = None
+        self._index_lock = threading.Lock()
+        self.nearest_tile = NearestTile(self.centres_xy_m)
+        self._confidence = manifest.get("confidence")
+        self._graph_dims: dict[str, int] = {}
+        self.text_session = self._session(schema.TEXT_GRAPH)
+        self.toa_session = self._session(schema.TOA_GRAPH)
+
+    def _session(self, name: str) -> LazySession:
+        """A lazy session for one graph, its signature checked against the bundle when it is created."""
+        bound = self._graph_dims
+        return LazySession(
+            lambda: self.bundle.blob(name), self.threads, name, lambda s: check_graph(self.bundle, name, s, bound)
+        )
 
     @classmethod
     def open(cls, path: str | Path, threads: int = DEFAULT_THREADS) -> Localizer:
@@ -102,37 +116,54 @@ class Localizer:
         self.d_o = np.ascontiguousarray(self.d_o[self._tile_ids])
         self.scan = DescriptorScan(self.d_o, self.scan_workers)
         self.centres_xy_m = self.centres_xy_m[self._tile_ids]
+        self.nearest_tile = NearestTile(self.centres_xy_m)
 
     def warm_up(self) -> None:
         """Create both sessions, the per-tile geo terms and the description grid now (else the first query pays)."""
         self.text_session.get()
         self.toa_session.get()
         self.geo.precompute()
-        if self.can_rerank:
-            self.lookup()
+        if self.can_search:
+            self.index()
 
     @property
-    def can_rerank(self) -> bool:
-        """Whether the bundle carries the description grid that re-ranking needs."""
-        return DESCRIPTION_BLOB in self.bundle.names() and "description_grid" in self.bundle.manifest
+    def can_search(self) -> bool:
+        """Whether the bundle carries the description grid that the place search needs."""
+        return GRID_BLOB in self.bundle.names() and "description_grid" in self.bundle.manifest
 
-    def lookup(self) -> DescriptionLookup:
-        """The bundle's description grid, inflated once on first use (thread-safe)."""
-        with self._lookup_lock:
-            if self._lookup is None:
-                if not self.can_rerank:
-                    raise BundleError("this bundle carries no description grid; export it with --rerank-grid-m")
-                self._lookup = DescriptionLookup.from_blob(
-                    self.bundle.blob(DESCRIPTION_BLOB), self.bundle.manifest["description_grid"]
-                )
-            return self._lookup
+    def index(self) -> DescriptionIndex:
+        """The bundle's description grid as a search index, built once on first use (thread-safe)."""
+        with self._index_lock:
+            if self._index is None:
+                if not self.can_search:
+                    raise BundleError("this bundle carries no description grid; build it with a --grid-m > 0")
+                try:
+                    self._index = index_of_grid(self.bundle.blob(GRID_BLOB), self.bundle.manifest["description_grid"])
+                except ValueError as exc:
+                    raise BundleError(str(exc)) from exc
+            return self._index
 
-    def verify(self, hints: Hints, tiles: np.ndarray) -> Verified | None:
-        """Re-rank positions inside the database rows `tiles` (best first) against the parsed hints."""
-        templates = self.bundle.manifest["templates"]
-        codes = query_codes(hints.classes, templates["classes"], int(templates["max_classes_per_hint"]))
-        half_m = float(self.bundle.manifest["tile_size_m"]) / 2.0
-        return rerank(self.lookup(), codes, self.centres_xy_m[tiles], half_m)
+    def query_codes(self, hints: Hints) -> np.ndarray:
+        """Codes [5, S] of a parsed query, S wide enough for every class of the manifest."""
+        index = {name: i for i, name in enumerate(self.reader.class_names)}
+        per_dir = [[index[c] for c in classes] for classes in hints.classes]
+        return encode(per_dir, max(len(self.reader.class_names), 1))
+
+    def find(self, hints: Hints, d_t: np.ndarray | None) -> SearchResult | None:
+        """The place search over the whole grid, the learned similarity of each place's nearest tile its prior
+        (d_t None: no prior, the largest equally good place wins)."""
+
+        def prior(centroids: np.ndarray) -> np.ndarray:
+            return self.d_o[self.nearest_tile(centroids)] @ d_t
+
+        return search(self.index(), self.query_codes(hints), prior if d_t is not None else None)
+
+    def confidence(self, found: SearchResult) -> float | None:
+        """Calibrated P(within 10 m) of a search answer from the bundle's fit (None when it has none)."""
+        if not isinstance(self._confidence, dict):
+            return None
+        weights = np.asarray(self._confidence["weights"], dtype=np.float64)
+        return float(1.0 / (1.0 + np.exp(-(weights @ confidence_features(found)))))
 
     def encode(self, token_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Text graph on token ids [B, 5, L] -> (d_T [B, D], hint_tokens [B, 5, H]), float32.
@@ -162,12 +193,12 @@ class Localizer:
         (offset,) = self.toa_session.get().run(["offset_m"], feeds)
         return np.asarray(offset, dtype=np.float64)
 
-    def localize(self, text: str, top_k_tiles: int = 5, rerank_tiles: int = 0) -> Answer:
+    def localize(self, text: str, top_k_tiles: int = 5, method: str = "search") -> Answer:
         """Localize one query text; refuses text without a hint (UsageError).
 
-        With rerank_tiles > 0 the position is the best description-verified one inside that many top tiles
-        (toloc_edge.rerank); TOA then runs only as the fallback when none of them holds a grid cell (its offset
-        would be discarded otherwise), and the "toa" lap is ~0.
+        method "search" (the default, when the bundle has a description grid): the place of the whole grid whose
+        description agrees best with the query, the learned similarity deciding between equally good places
+        (toloc_edge.place_search); "toa": the paper's path, retrieval then TOA on the top-1 tile.
         """
         clock = _Clock()
         hints = self.reader.read(text)
@@ -176,20 +207,21 @@ class Localizer:
         clock.lap("tokenize")
         d_t, hint_tokens = self.encode(token_ids)
         clock.lap("text_graph")
-        idx, scores = self.scan.top_k(d_t, max(1, top_k_tiles, rerank_tiles))
+        idx, scores = self.scan.top_k(d_t, max(1, top_k_tiles))
         clock.lap("retrieval")
-        verified = self.verify(hints, idx[0, :rerank_tiles]) if rerank_tiles > 0 else None
-        if rerank_tiles > 0:
-            clock.lap("rerank")
-        if verified is None:
+        found = self.find(hints, d_t[0]) if method == "search" and self.can_search else None
+        clock.lap("search")
+        if found is None:
             row = int(idx[0, 0])
             offset = self.offsets(d_t, hint_tokens, idx[:, 0])[0]
         else:
-            row = int(idx[0, verified.tile_rank])
-            offset = np.asarray(verified.position_xy) - self.centres_xy_m[row]
+            row = int(self.nearest_tile(np.asarray([found.position_xy]))[0])
+            offset = np.asarray(found.position_xy) - self.centres_xy_m[row]
         clock.lap("toa")
         xy = self.centres_xy_m[row] + offset
         lat, lon = self.geo.latlon(int(self._tile_ids[row]), offset)
+        confidence = self.confidence(found) if found is not None else None
+        place_latlon = self.places_latlon(found) if found is not None else ()
         clock.lap(None)
         candidates = tuple(
             Candidate(
@@ -208,24 +240,46 @@ class Localizer:
             candidates=candidates,
             hints=hints,
             timings_ms=clock.done(),
-            answered_by="rerank" if verified is not None else "toa",
-            verified=verified,
+            answered_by="search" if found is not None else "toa",
+            search=found,
             answer_tile=int(self._tile_ids[row]),
+            confidence_10m=confidence,
+            place_latlon=place_latlon,
         )
 
+    def places_latlon(self, found: SearchResult) -> tuple[tuple[float, float], ...]:
+        """(lat, lon) of each place of a search result, by the expansion around its nearest tile."""
+        centroids = np.array([[p.x_m, p.y_m] for p in found.places])
+        rows = self.nearest_tile(centroids)
+        out = []
+        for row, xy in zip(rows.tolist(), centroids, strict=True):
+            lat, lon = self.geo.latlon(int(self._tile_ids[row]), xy - self.centres_xy_m[row])
+            out.append((float(lat), float(lon)))
+        return tuple(out)
+
     def predict_batch(
-        self, sentence_sets: Sequence[Sequence[str]], k: int, rerank_tiles: int = 0
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Batched pipeline for evaluation: (top-k indices [B, k], scores [B, k], predicted xy [B, 2])."""
+        self, sentence_sets: Sequence[Sequence[str]], k: int, method: str = "toa"
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[SearchResult | None]]:
+        """Batched pipeline for evaluation: (top-k indices [B, k], scores [B, k], predicted xy [B, 2], the
+        search result of each query under methods "search" and "hints" (None where TOA answered))."""
         d_t, hint_tokens = self.encode(self.tokenizer.encode(sentence_sets))
-        idx, scores = self.scan.top_k(d_t, max(k, rerank_tiles))
+        idx, scores = self.scan.top_k(d_t, k)
         xy = self.centres_xy_m[idx[:, 0]] + self.offsets(d_t, hint_tokens, idx[:, 0])
-        if rerank_tiles > 0:
+        found: list[SearchResult | None] = [None] * len(sentence_sets)
+        if method in ("search", "hints") and self.can_search:
             for q, sentences in enumerate(sentence_sets):
-                verified = self.verify(self.reader.read(" ".join(sentences)), idx[q, :rerank_tiles])
-                if verified is not None:
-                    xy[q] = verified.position_xy
-        return idx[:, :k], scores[:, :k], xy
+                result = self.find(self.reader.read(" ".join(sentences)), d_t[q] if method == "search" else None)
+                if result is not None:
+                    xy[q] = result.position_xy
+                found[q] = result
+        return idx[:, :k], scores[:, :k], xy, found
+
+
+def confidence_features(found: SearchResult) -> np.ndarray:
+    """What the 10 m confidence is fitted on: bias, log place count, log spread, the answer's share, score."""
+    return np.array(
+        [1.0, np.log(found.place_count), np.log1p(found.spread_m), found.places[0].share, found.score], dtype=np.float64
+    )
 
 
 def _padding_is_inert(model_config: dict[str, Any]) -> bool:
@@ -278,11 +332,25 @@ def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
         "unknown_words": list(hints.unknown_words),
         "dropped_classes": list(hints.dropped_classes),
     }
-    if answer.verified is not None:
-        record["verified"] = {
-            "score": round(answer.verified.score, 4),
-            "tile_rank": answer.verified.tile_rank,
-            "tied_cells": answer.verified.tied_cells,
+    found = answer.search
+    if found is not None:
+        record["search"] = {
+            "score": round(found.score, 4),
+            "places_fitting_equally": found.place_count,
+            "positions_fitting_equally": found.tied_cells,
+            "spread_m": round(found.spread_m, 1),
+            "confidence_10m": None if answer.confidence_10m is None else round(answer.confidence_10m, 4),
+            "places": [
+                {
+                    "lat_deg": round(lat, 7),
+                    "lon_deg": round(lon, 7),
+                    "x_m": round(p.x_m, 3),
+                    "y_m": round(p.y_m, 3),
+                    "positions": p.cells,
+                    "share": round(p.share, 4),
+                }
+                for p, (lat, lon) in zip(found.places, answer.place_latlon, strict=True)
+            ],
         }
     if profile:
         record["timings_ms"] = {k: round(v, 4) for k, v in answer.timings_ms.items()}

@@ -40,7 +40,7 @@ def test_text_output_of_a_fixed_query_is_pinned(bundle_path: Path) -> None:
 def test_profile_adds_every_stage_time(bundle_path: Path) -> None:
     done = run_cli("localize", QUERY, "--bundle", str(bundle_path), "--json", "--profile")
     timings = json.loads(done.stdout)["timings_ms"]
-    assert set(timings) == {"hints", "tokenize", "text_graph", "retrieval", "toa", "total"}
+    assert set(timings) == {"hints", "tokenize", "text_graph", "retrieval", "search", "toa", "total"}
 
 
 def test_stdin_queries_are_answered_in_order_one_json_line_each(bundle_path: Path) -> None:

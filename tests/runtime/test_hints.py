@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from maps.templates import sentence, template_manifest
+from maps.templates import Listing, sentence, template_manifest
 from toloc_edge.errors import UsageError
 from toloc_edge.hints import MAX_TEXT_BYTES, HintReader
 
@@ -55,18 +55,33 @@ def test_unknown_words_are_ignored_and_reported() -> None:
     assert got.unknown_words == ("the", "spaceship")
 
 
-def test_a_hint_with_only_unknown_words_reads_as_none() -> None:
-    got = READER.read("The pose is south of lava.")
-    assert got.sentences[2] == "The pose is south of None."
-    assert got.missing == ("top", "north", "west", "east")
+def test_a_hint_with_only_unknown_words_is_missing_not_none() -> None:
+    got = READER.read("The pose is south of lava. The pose is north of unicorn and tree.")
+    assert got.sentences[2] == "The pose is south of None." and "south" in got.missing
+    assert got.classes[1] == ("tree",) and got.unknown_words == ("lava", "unicorn")
+    assert got.missing == ("top", "south", "west", "east")
 
 
-def test_classes_beyond_the_manifest_cap_are_dropped_and_reported() -> None:
-    cap = int(template_manifest()["max_classes_per_hint"])  # type: ignore[call-overload]
+def test_a_text_of_only_unknown_classes_is_refused() -> None:
+    with pytest.raises(UsageError, match="unknown: lava"):
+        READER.read("The pose is south of lava.")
+
+
+def test_the_authors_form_on_one_line_reads_as_five_hints() -> None:
+    got = READER.read(
+        "The pose is on top of: road The pose is north of: building tree The pose is south of: None "
+        "The pose is west of: path The pose is east of: bench"
+    )
+    assert got.classes == (("road",), ("building", "tree"), (), ("path",), ("bench",)) and not got.missing
+
+
+def test_the_full_listing_keeps_every_class_and_a_capped_listing_drops_beyond_its_cap() -> None:
     names = ["bench", "tree", "pole", "clock", "bar"]
-    got = READER.read("The pose is east of " + ", ".join(names) + ".")
-    assert got.classes[4] == tuple(names[:cap])
-    assert got.dropped_classes == tuple(names[cap:])
+    text = "The pose is east of " + ", ".join(names) + "."
+    assert READER.read(text).classes[4] == tuple(names) and not READER.read(text).dropped_classes
+    got = HintReader(template_manifest(Listing.parse("nearest-3"))).read(text)
+    assert got.classes[4] == tuple(names[:3])
+    assert got.dropped_classes == tuple(names[3:])
 
 
 def test_other_sentences_around_hints_are_skipped() -> None:

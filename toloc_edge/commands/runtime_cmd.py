@@ -39,15 +39,31 @@ def _queries(text: str) -> Iterator[str]:
         yield line.rstrip("\r\n")
 
 
+def _ambiguity_line(found: dict[str, Any]) -> str:
+    """One line on how many places fit the description as well as the answer, and how sure it is."""
+    confidence = found.get("confidence_10m")
+    sure = "" if confidence is None else f"; P(within 10 m) = {confidence:.2f}"
+    if found["places_fitting_equally"] == 1:
+        return f"1 place fits this description best ({found['positions_fitting_equally']} grid positions){sure}"
+    return (
+        f"{found['places_fitting_equally']} places fit this description equally well, spread over "
+        f"{found['spread_m']:.0f} m; the learned prior picked this one{sure}"
+    )
+
+
 def _format_text(record: dict[str, Any]) -> str:
     """The human-readable answer."""
     lines = [
         f"lat, lon: {record['lat_deg']:.7f}, {record['lon_deg']:.7f}",
         f"x, y: {record['x_m']:.3f} m, {record['y_m']:.3f} m (local frame, east/north)",
-        f"top-1 tile: {record['tile']} (score {record['score']:.6f})",
         f"answered by {record['answered_by']} in tile {record['answer_tile']}: "
         f"{record['offset_m'][0]:.3f} m east, {record['offset_m'][1]:.3f} m north of its centre",
-        f"top-{len(record['candidates'])} tiles:",
+    ]
+    if "search" in record:
+        lines.append(_ambiguity_line(record["search"]))
+    lines += [
+        f"learned top-1 tile: {record['tile']} (score {record['score']:.6f})",
+        f"learned top-{len(record['candidates'])} tiles:",
     ]
     for rank, cand in enumerate(record["candidates"], start=1):
         x_m, y_m = cand["centre_xy_m"]
@@ -78,21 +94,25 @@ def localize(
     as_json: bool = typer.Option(False, "--json", help="One JSON object per query on stdout, nothing else."),
     profile: bool = typer.Option(False, "--profile", help="Add per-stage times (ms)."),
     threads: int = THREADS_OPT,
-    rerank: bool = typer.Option(
-        True, "--rerank/--no-rerank", help="Verify positions against the bundle's description grid, if it has one."
+    method: str = typer.Option(
+        "search",
+        "--method",
+        help="search: the best-agreeing place of the whole map, learned similarity as prior (needs the bundle's "
+        "description grid, else toa); toa: the paper's retrieval + TOA.",
     ),
 ) -> None:
     """Localize hint text on the bundle's map: latitude/longitude, local x/y, top-1 tile, top-K tiles."""
-    from toloc_edge.runtime import RERANK_TILES, Localizer, answer_record
+    from toloc_edge.runtime import METHODS, Localizer, answer_record
 
+    if method not in METHODS:
+        raise UsageError(f"--method must be one of {', '.join(METHODS)}")
     localizer = Localizer.open(resolve_bundle(bundle), threads=threads)
-    rerank_tiles = RERANK_TILES if rerank and localizer.can_rerank else 0
     if text == "-":
         localizer.warm_up()
     failed = line_no = 0
     for line_no, query in enumerate(_queries(text), start=1):
         try:
-            record = answer_record(_run(localizer, query, top_k, rerank_tiles), profile)
+            record = answer_record(_run(localizer, query, top_k, method), profile)
         except UsageError as exc:
             if text != "-":
                 raise
@@ -110,10 +130,10 @@ def localize(
         raise UsageError(f"{failed} of {line_no} queries refused")
 
 
-def _run(localizer: Any, query: str, top_k: int, rerank_tiles: int) -> Any:
+def _run(localizer: Any, query: str, top_k: int, method: str) -> Any:
     """One localization; onnxruntime failures become one-line runtime errors (exit 1)."""
     try:
-        return localizer.localize(query, top_k_tiles=top_k, rerank_tiles=rerank_tiles)
+        return localizer.localize(query, top_k_tiles=top_k, method=method)
     except UserError:
         raise
     except Exception as exc:
@@ -140,13 +160,17 @@ def bench(
 
 EVAL_BUNDLE_OPT = typer.Option(None, "--bundle", help="Evaluate this bundle through the runtime instead.")
 EVAL_BATCH = 64
-EVAL_RERANK_OPT = typer.Option(
-    0, "--rerank-tiles", min=0, help="With --bundle: re-rank positions inside this many top tiles (0: TOA only)."
+EVAL_METHOD_OPT = typer.Option(
+    "search",
+    "--method",
+    help="With --bundle: search (what localize does by default), toa (the paper's path) or hints (the search "
+    "without the learned prior: the limit of the bundle's search space).",
 )
+EVAL_METHODS = ("search", "toa", "hints")
 
 
 def evaluate_bundle(
-    bundle: Path | None, data: Path, split: str, threads: int, as_json: bool, out: Path | None, rerank_tiles: int = 0
+    bundle: Path | None, data: Path, split: str, threads: int, as_json: bool, out: Path | None, method: str = "search"
 ) -> None:
     """`evaluate --bundle`: the paper's metrics through the runtime on exactly what ships."""
     from toloc_edge.evaluate import evaluate_bundle as run_eval
@@ -154,7 +178,9 @@ def evaluate_bundle(
 
     if bundle is None:
         raise UsageError("evaluate needs a CHECKPOINT (torch) or --bundle PATH (runtime)")
-    report = run_eval(bundle, data, split, batch=EVAL_BATCH, threads=threads, rerank_tiles=rerank_tiles)
+    if method not in EVAL_METHODS:
+        raise UsageError(f"--method must be one of {', '.join(EVAL_METHODS)}")
+    report = run_eval(bundle, data, split, batch=EVAL_BATCH, threads=threads, method=method)
     _emit(report, as_json, out, format_metrics)
 
 

@@ -24,28 +24,37 @@ def _peak_rss_mib() -> float:
 
 
 def train(
-    data: Path = typer.Option(..., "--data", help="Dataset folder (toloc-edge maps build)."),
-    out: Path = typer.Option(..., "--out", help="Run folder: last.pt is written after every epoch."),
+    data: list[Path] = typer.Option(..., "--data", help="Dataset folder(s) to train on; repeat for more cities."),
+    out: Path = typer.Option(..., "--out", help="Run folder: last.pt, best.pt, curve.jsonl, run.json."),
+    minutes: float = typer.Option(0.0, "--minutes", help="Wall-clock budget; stops cleanly with best.pt (0: none)."),
+    samples: int = typer.Option(150_000, "--samples", help="Training samples in all (fresh from the generator)."),
+    pr_share: float = typer.Option(0.4, "--pr-share", help="Share of the budget in stage 1 (PR only)."),
+    val_data: Path = typer.Option(None, "--val-data", help="Dataset whose val split scores the run [first with one]."),
+    listing: str = typer.Option(None, "--listing", help="all | nearest-N for generated hints [val data's]."),
+    eval_every: int = typer.Option(12_800, "--eval-every", help="Samples between val evaluations and checkpoints."),
+    hard_negatives: bool = typer.Option(True, "--hard-negatives/--no-hard-negatives", help="Near and look-alike."),
+    symmetries: bool = typer.Option(True, "--symmetries/--no-symmetries", help="The 8 symmetries of the square."),
+    from_queries: bool = typer.Option(False, "--from-queries", help="Train on the fixed query files (epochs)."),
     config: str = typer.Option("tiny", help="Backbone config: tiny, clip-b32, clip-b16, siglip-b16-224."),
-    epochs_pr: int = typer.Option(20, "--epochs-pr", help="Stage 1 epochs (place recognition only)."),
-    epochs_joint: int = typer.Option(20, "--epochs-joint", help="Stage 2 epochs (PR + PE jointly)."),
+    epochs_pr: int = typer.Option(20, "--epochs-pr", help="--from-queries: stage 1 epochs (PR only)."),
+    epochs_joint: int = typer.Option(20, "--epochs-joint", help="--from-queries: stage 2 epochs (PR + PE)."),
+    steps_per_epoch: int = typer.Option(0, "--steps-per-epoch", help="--from-queries: step cap an epoch (0: all)."),
+    pretrained: Path = typer.Option(None, "--pretrained", help="--from-queries: local open_clip checkpoint."),
     pe_head: str = typer.Option(None, "--pe-head", help="toa | mlp | none [config's: toa]."),
     pe_readout: str = typer.Option(None, "--pe-readout", help="TOA readout: heatmap | flatten [heatmap]."),
     pooling: str = typer.Option(None, "--pooling", help="direction | global [direction]."),
     text_fusion: str = typer.Option(None, "--text-fusion", help="hints | paragraph [hints]."),
-    batch_size: int = typer.Option(64, "--batch-size", help="Queries per batch."),
+    batch_size: int = typer.Option(64, "--batch-size", help="Queries per batch (a multiple of 4)."),
     lr: float = typer.Option(5e-4, "--lr", help="Peak Adam learning rate (1e-5 for pretrained backbones)."),
     warmup_steps: int = typer.Option(100, "--warmup-steps", help="Linear warmup steps at the start of each stage."),
     epsilon_m: float = typer.Option(25.0, "--epsilon-m", help="Validity threshold on the top-1 tile (L1, m)."),
-    pretrained: Path = typer.Option(None, "--pretrained", help="Local open_clip checkpoint for the towers."),
-    steps_per_epoch: int = typer.Option(0, "--steps-per-epoch", help="Cap on steps an epoch (0: full split)."),
-    val_queries: int = typer.Option(1000, "--val-queries", help="Val queries scored after every epoch."),
+    val_queries: int = typer.Option(1000, "--val-queries", help="Fixed val subset scored at every evaluation."),
     init_from: Path = typer.Option(None, "--init-from", help="Start from a checkpoint's weights and config."),
-    seed: int = typer.Option(0, "--seed", help="Seed of initialization and batch order."),
+    seed: int = typer.Option(0, "--seed", help="Seed of initialization and sampling."),
     threads: int = typer.Option(2, "--threads", help="torch intra-op threads."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last.pt."),
 ) -> None:
-    """Train TOLoc in two stages; one JSON line per epoch on stdout, progress on stderr."""
+    """Train TOLoc in two stages on fresh generator samples; one JSON line per evaluation on stdout."""
     choices = {
         "pe_head": (pe_head, ("toa", "mlp", "none")),
         "pe_readout": (pe_readout, ("heatmap", "flatten")),
@@ -55,31 +64,40 @@ def train(
     for name, (value, allowed) in choices.items():
         if value is not None and value not in allowed:
             raise UsageError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}")
-    train_mod = import_build_module("export.train", "train")
     configs = import_build_module("export.configs", "train")
     if config not in configs.REGISTRY:
         raise UsageError(f"unknown --config {config!r}; known: {', '.join(configs.REGISTRY)}")
-    options = train_mod.TrainOptions(
-        data_dir=data,
-        out_dir=out,
-        config=config,
-        epochs_pr=epochs_pr,
-        epochs_joint=epochs_joint,
-        overrides={name: value for name, (value, _) in choices.items()},
-        batch_size=batch_size,
-        lr=lr,
-        warmup_steps=warmup_steps,
-        epsilon_m=epsilon_m,
-        steps_per_epoch=steps_per_epoch,
-        val_queries=val_queries,
-        pretrained=pretrained,
-        init_from=init_from,
-        seed=seed,
-        threads=threads,
-        resume=resume,
-    )
+    overrides = {name: value for name, (value, _) in choices.items()}
     started = time.perf_counter()
-    checkpoint = train_mod.train(options, _emit)
+    if from_queries:
+        if len(data) != 1:
+            raise UsageError("--from-queries trains on one dataset folder")
+        train_mod = import_build_module("export.train", "train")
+        options = train_mod.TrainOptions(
+            data_dir=data[0], out_dir=out, config=config, epochs_pr=epochs_pr, epochs_joint=epochs_joint,
+            overrides=overrides, batch_size=batch_size, lr=lr, warmup_steps=warmup_steps, epsilon_m=epsilon_m,
+            steps_per_epoch=steps_per_epoch, val_queries=val_queries, pretrained=pretrained, init_from=init_from,
+            seed=seed, threads=threads, resume=resume,
+        )  # fmt: skip
+        checkpoint = train_mod.train(options, _emit)
+    else:
+        if configs.REGISTRY[config].map_input != "histogram" or configs.REGISTRY[config].tokenizer != "wordlevel":
+            raise UsageError(
+                f"--config {config} trains only with --from-queries (the generator feeds tiny-style towers)"
+            )
+        if batch_size % 4 or batch_size <= 0:
+            raise UsageError("--batch-size must be a positive multiple of 4 (groups of anchor and negatives)")
+        if not 0.0 <= pr_share <= 1.0:
+            raise UsageError("--pr-share must lie in [0, 1]")
+        gen = import_build_module("export.train_generator", "train")
+        options = gen.GeneratorOptions(
+            data_dirs=list(data), out_dir=out, val_data=val_data, config=config, overrides=overrides,
+            samples=samples, minutes=minutes, pr_share=pr_share, batch_size=batch_size, lr=lr,
+            warmup_steps=warmup_steps, epsilon_m=epsilon_m, eval_every=eval_every, val_queries=val_queries,
+            listing=listing, hard_negatives=hard_negatives, symmetries=symmetries, seed=seed, threads=threads,
+            resume=resume, init_from=init_from,
+        )  # fmt: skip
+        checkpoint = gen.train_generator(options, _emit, lambda line: typer.echo(line, err=True))
     seconds = time.perf_counter() - started
     typer.echo(f"trained in {seconds:.1f} s, peak memory {_peak_rss_mib():.0f} MiB -> {checkpoint}", err=True)
     _emit({"checkpoint": str(checkpoint), "wall_seconds": seconds, "peak_rss_mib": _peak_rss_mib()})
@@ -96,11 +114,11 @@ def evaluate(
     out: Path = typer.Option(None, "--out", help="Also write the JSON report to this file."),
     threads: int = typer.Option(1, "--threads", help="torch intra-op threads."),
     bundle: Path = runtime_cmd.EVAL_BUNDLE_OPT,
-    rerank_tiles: int = runtime_cmd.EVAL_RERANK_OPT,
+    method: str = runtime_cmd.EVAL_METHOD_OPT,
 ) -> None:
     """Recall@{1,5,10} at eta 10/25 m, SR@{5,10,25} m, LE percentiles, Z and query count."""
     if bundle is not None or checkpoint is None:
-        return runtime_cmd.evaluate_bundle(bundle, data, split, threads, as_json, out, rerank_tiles)
+        return runtime_cmd.evaluate_bundle(bundle, data, split, threads, as_json, out, method)
     eval_mod = import_build_module("export.evaluate_split", "train")
     report = eval_mod.evaluate_checkpoint(checkpoint, data, split, pe_as_center, threads, max_queries, with_pr_only)
     text = json.dumps(report, sort_keys=True, indent=None if as_json else 2)

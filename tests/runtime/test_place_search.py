@@ -1,0 +1,112 @@
+"""The place search over a description grid: agreement, places of tied cells, the prior, the grid payload."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from toloc_edge.hint_match import ListTable, encode, score, score_ids
+from toloc_edge.place_search import (
+    DescriptionIndex,
+    NearestTile,
+    distinct_descriptions,
+    distinct_lists,
+    index_of_grid,
+    pack_grid,
+    search,
+    unpack_grid,
+)
+
+S = 49
+
+
+def _grid() -> tuple[np.ndarray, np.ndarray]:
+    """Codes [20, 20, 5, S] of a 40 m square at 2 m: None everywhere, two cells match the query exactly, one
+    nearly, and a block of 3 x 3 cells far away also matches exactly."""
+    codes = np.zeros((20, 20, 5, S), dtype=np.uint8)
+    exact = encode([[6], [0], [], [], [19, 24]], S)
+    codes[2, 2] = codes[2, 3] = exact
+    codes[10, 10] = encode([[6], [0], [], [], [19]], S)
+    codes[15:18, 15:18] = exact
+    ii, jj = np.mgrid[0:20, 0:20]
+    xy = np.stack([(jj + 0.5) * 2.0, 40.0 - (ii + 0.5) * 2.0], axis=-1)
+    return codes, xy
+
+
+def _index() -> DescriptionIndex:
+    codes, xy = _grid()
+    return DescriptionIndex.of_codes(codes.reshape(-1, 5, S), xy.reshape(-1, 2))
+
+
+def test_exact_cells_form_places_and_the_largest_wins_without_a_prior() -> None:
+    found = search(_index(), encode([[6], [0], [], [], [19, 24]], S))
+    assert found is not None
+    assert found.tied_cells == 11 and found.place_count == 2
+    assert (found.places[0].cells, found.places[1].cells) == (9, 2)
+    assert np.allclose(found.position_xy, (33.0, 7.0))
+    assert np.isclose(sum(p.share for p in found.places), 1.0)
+    assert found.spread_m == pytest.approx(np.hypot(30.0, 30.0))
+
+
+def test_the_prior_decides_between_equally_good_places() -> None:
+    prefer_north_west = lambda centroids: -centroids[:, 0] + centroids[:, 1]  # noqa: E731
+    found = search(_index(), encode([[6], [0], [], [], [19, 24]], S), prefer_north_west)
+    assert found is not None and np.allclose(found.position_xy, (6.0, 35.0)) and found.places[0].share > 0.99
+
+
+def test_one_place_when_the_best_agreement_is_unique() -> None:
+    found = search(_index(), encode([[6], [0], [], [], [19]], S))
+    assert found is not None and found.place_count == 1 and found.position_xy == (21.0, 19.0)
+
+
+def test_grid_payload_round_trips_and_refuses_what_does_not_add_up() -> None:
+    codes, xy = _grid()
+    lists, list_ids = distinct_lists(codes.reshape(-1, 5, S))
+    descriptions, cell_desc = distinct_descriptions(list_ids)
+    cells = cell_desc.reshape(20, 20).astype(np.int32)
+    cells[0, 0] = -1  # not a candidate (inside a building)
+    blob, spec = pack_grid(lists, descriptions, cells, 0.0, 40.0, 2.0)
+    got_lists, got_desc, got_cells = unpack_grid(blob, spec)
+    assert np.array_equal(got_lists, lists) and np.array_equal(got_desc, descriptions)
+    assert np.array_equal(got_cells, cells)
+    index = index_of_grid(blob, spec)
+    assert len(index.cell_xy) == 399
+    for bad in ({**spec, "rows": 21}, {**spec, "format": 1}, {**spec, "grid_m": 0.0}, {**spec, "slots": "3"}):
+        with pytest.raises(ValueError):
+            unpack_grid(blob, bad)
+    with pytest.raises(ValueError):
+        unpack_grid(b"not zlib at all", spec)
+    spec_missing = dict(spec)
+    del spec_missing["lists"]
+    with pytest.raises(ValueError):
+        unpack_grid(blob, spec_missing)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_nearest_tile_equals_brute_force(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(0.0, 500.0, size=(int(rng.integers(1, 300)), 2))
+    points = rng.uniform(-200.0, 700.0, size=(200, 2))
+    got = NearestTile(centres)(points)
+    d_got = np.hypot(*(centres[got] - points).T)
+    d_ref = np.sqrt(((centres[None] - points[:, None]) ** 2).sum(-1)).min(axis=1)
+    np.testing.assert_allclose(d_got, d_ref)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([3, 12, 49]))
+def test_list_table_scores_equal_the_direct_score_bit_for_bit(seed: int, slots: int) -> None:
+    rng = np.random.default_rng(seed)
+    codes = rng.integers(1, 50, size=(40, 30, 5, slots)).astype(np.uint8)
+    codes[rng.random((40, 30, 5, slots)) < 0.4] = 0
+    codes = np.sort(codes, axis=-1)[..., ::-1].copy()  # named classes first, as encode() writes them
+    codes[::3, ::4] = codes[1, 1]  # repeated descriptions, so lists are shared between cells
+    query = codes[rng.integers(40), rng.integers(30)].copy()
+    query[rng.integers(5)] = 0
+    table = ListTable.of(codes)
+    flat = rng.permutation(40 * 30)[:700]
+    want = score(query, codes.reshape(-1, 5, slots)[flat])
+    np.testing.assert_array_equal(score_ids(query, table, table.take(flat)), want)
