@@ -1,14 +1,19 @@
-"""Hint sentences -> token ids [B, 5, L]: a thin wrapper over the bundle's own `tokenizers` JSON."""
+"""Hint sentences -> token ids [B, 5, L]: the bundle's own tokenizer JSON, read by `tokenizers` or, for the
+word-level shape that toloc_edge.word_ids reproduces exactly, straight from its vocabulary (no `tokenizers`
+import, ~10x faster per query)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from tokenizers import Tokenizer
 
 from toloc_edge.errors import BundleError
+from toloc_edge.word_ids import WordLevelIds
+
+if TYPE_CHECKING:
+    from tokenizers import Tokenizer
 
 _SEQUENTIAL_MAX = 16
 
@@ -17,21 +22,36 @@ class BundleTokenizer:
     """Encodes canonical hint sentences exactly as training did: fixed length L, the bundle's pad id."""
 
     def __init__(self, tokenizer_json: str, settings: Mapping[str, Any]) -> None:
-        try:
-            self._tok = Tokenizer.from_str(tokenizer_json)
-        except Exception as exc:
-            raise BundleError(f"bundle tokenizer.json does not load: {exc}") from exc
+        self._json = tokenizer_json
         self.context_length = int(settings["context_length"])
         self.pad_id = int(settings["pad_id"])
         # Open_clip's cleaning (whitespace, lower()) is what training applied before the BPE; canonical
         # sentences are ASCII, so for them the cleaning reduces to this.
         self._lowercase = bool(settings.get("lowercase", False))
-        pad_token = self._tok.id_to_token(self.pad_id)
-        if pad_token is None:
+        self._words = WordLevelIds.from_json(tokenizer_json)
+        self._tok: Tokenizer | None = None
+        if self._words is None:
+            self._library()
+        elif not self._words.knows_id(self.pad_id):
             raise BundleError(f"bundle tokenizer has no token for pad_id {self.pad_id}")
-        self._tok.enable_truncation(self.context_length)
-        self._tok.enable_padding(length=self.context_length, pad_id=self.pad_id, pad_token=pad_token)
         self.fixed_prefix = _fixed_prefix(settings.get("fixed_prefix_ids"), self.context_length)
+
+    def _library(self) -> Tokenizer:
+        """The `tokenizers` Tokenizer, loaded on first need (BPE bundles, or a sentence the fast path declines)."""
+        if self._tok is None:
+            from tokenizers import Tokenizer
+
+            try:
+                tok = Tokenizer.from_str(self._json)
+            except Exception as exc:
+                raise BundleError(f"bundle tokenizer.json does not load: {exc}") from exc
+            pad_token = tok.id_to_token(self.pad_id)
+            if pad_token is None:
+                raise BundleError(f"bundle tokenizer has no token for pad_id {self.pad_id}")
+            tok.enable_truncation(self.context_length)
+            tok.enable_padding(length=self.context_length, pad_id=self.pad_id, pad_token=pad_token)
+            self._tok = tok
+        return self._tok
 
     def starts_with_prefix(self, token_ids: np.ndarray) -> bool:
         """Whether ids [B, 5, L] start, slot by slot, with the prefix the text graph was exported for."""
@@ -45,12 +65,31 @@ class BundleTokenizer:
         flat = [" ".join(s.split()) for hints in hint_sets for s in hints]
         if self._lowercase:
             flat = [s.lower() for s in flat]
-        # One query's five sentences encode faster one by one than through the parallel batch path.
-        sequential = len(flat) <= _SEQUENTIAL_MAX
-        encodings = [self._tok.encode(s) for s in flat] if sequential else self._tok.encode_batch(flat)
-        ids = np.array([e.ids for e in encodings], dtype=np.int64)
         per_set = len(hint_sets[0]) if hint_sets else 5
+        rows = self._word_rows(flat)
+        if rows is None:
+            tok = self._library()
+            # One query's five sentences encode faster one by one than through the parallel batch path.
+            sequential = len(flat) <= _SEQUENTIAL_MAX
+            encodings = [tok.encode(s) for s in flat] if sequential else tok.encode_batch(flat)
+            rows = [e.ids for e in encodings]
+        ids = np.array(rows, dtype=np.int64)
         return ids.reshape(len(hint_sets), per_set, self.context_length)
+
+    def _word_rows(self, flat: list[str]) -> list[list[int]] | None:
+        """Padded id rows from the word-level fast path, truncated as `tokenizers` does; None if it declines."""
+        if self._words is None:
+            return None
+        suffix = self._words.suffix_ids
+        keep = self.context_length - len(suffix)
+        rows = []
+        for sentence in flat:
+            words = self._words.ids(sentence)
+            if words is None or keep < 0:
+                return None
+            row = words[:keep] + suffix
+            rows.append(row + [self.pad_id] * (self.context_length - len(row)))
+        return rows
 
 
 def _fixed_prefix(value: Any, context_length: int) -> np.ndarray | None:
