@@ -62,7 +62,7 @@ def test_one_place_when_the_best_agreement_is_unique() -> None:
 
 
 def test_grid_payload_round_trips_and_refuses_what_does_not_add_up() -> None:
-    codes, xy = _grid()
+    codes, _ = _grid()
     lists, list_ids = distinct_lists(codes.reshape(-1, 5, S))
     descriptions, cell_desc = distinct_descriptions(list_ids)
     cells = cell_desc.reshape(20, 20).astype(np.int32)
