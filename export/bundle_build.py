@@ -25,6 +25,7 @@ from export.text_prefix import fixed_prefix_ids
 from export.tokenizer import HintTokenizer
 from export.tower_input import histogram_batch
 from maps.osm_reader import Element, OsmMap, read_osm
+from maps.queries import standable_mask
 from maps.raster import PX_PER_M, grid_for_bounds, rasterize
 from maps.taxonomy import NODE_RADIUS_M
 from maps.templates import DEFAULT_LISTING
@@ -66,6 +67,16 @@ class TownMap:
     def crop_at(self, centre_xy: tuple[float, float]) -> np.ndarray:
         """The tile window at any centre, uint8 [3, S, S], zero-padded at the edge."""
         return crop(self.raster, self.grid, centre_xy, self.tile_size_px)
+
+    def can_stand_in_centre(self, centre_xy: tuple[float, float]) -> bool:
+        """Whether a query could stand in the tile's central square (maps.queries' rule: on the map, not inside
+        a building); tiles where none can are left out, as `maps build` leaves them out."""
+        half_px = self.tile_size_px // 4
+        row = round((self.grid.y_max_m - centre_xy[1]) * self.grid.px_per_m)
+        col = round((centre_xy[0] - self.grid.x_min_m) * self.grid.px_per_m)
+        r0, r1 = max(row - half_px, 0), min(row + half_px, self.grid.rows)
+        c0, c1 = max(col - half_px, 0), min(col + half_px, self.grid.cols)
+        return bool(standable_mask(self.raster[:, r0:r1, c0:c1]).any())
 
 
 @dataclass(frozen=True)
@@ -172,7 +183,8 @@ def check_fits(plan: Plan, limit_bytes: int) -> None:
 def encode_tiles(
     town: TownMap, centres_xy: np.ndarray, candidates: np.ndarray, graph: bytes, pool_px: int, progress: Progress
 ) -> EncodedTiles:
-    """Run the map tower over every candidate tile whose window holds a mapped pixel; the others are skipped."""
+    """Run the map tower over every candidate tile whose window holds a mapped pixel and whose central square
+    a query could stand in; the others are skipped."""
     session = make_session(graph, available_cores(), MAP_TOWER_GRAPH)
     ids = np.flatnonzero(candidates)
     kept: list[int] = []
@@ -180,10 +192,8 @@ def encode_tiles(
     memories: list[np.ndarray] = []
     progress("map tower", 0, len(ids))
     for start in range(0, len(ids), ENCODE_BATCH):
-        batch = [
-            (int(t), town.crop_at((float(centres_xy[t, 0]), float(centres_xy[t, 1]))))
-            for t in ids[start:][:ENCODE_BATCH]
-        ]
+        centres = [(int(t), (float(centres_xy[t, 0]), float(centres_xy[t, 1]))) for t in ids[start:][:ENCODE_BATCH]]
+        batch = [(t, town.crop_at(c)) for t, c in centres if town.can_stand_in_centre(c)]
         batch = [(t, tile) for t, tile in batch if tile.any()]
         if batch:
             feeds = {"tower_input": histogram_batch([tile for _, tile in batch], pool_px)}
@@ -221,13 +231,11 @@ def build_town_bundle(
         raise InputFileError(f"model package {package_dir} was exported for other hint templates; package it again")
     if package.model_config.map_input != "histogram":
         raise InputFileError(f"model package {package_dir} has no numpy map input ({package.model_config.map_input})")
-    progress("read OSM", 0, 1)
     osm = read_osm(osm_path)
     if not osm.elements:
         raise InputFileError(
             f"no element of {osm_path} matches the taxonomy ({osm.untyped_count} untyped): nothing to localize on"
         )
-    progress("read OSM", 1, 1)
     plan = plan_build(osm, rerank_grid_m)
     announce(plan.describe())
     check_fits(plan, available_memory_bytes() if memory_limit_bytes is None else memory_limit_bytes)

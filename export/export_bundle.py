@@ -57,11 +57,21 @@ class Encoded:
     metrics: dict[str, float]
 
 
+def load_any_model(source: Path | None) -> tuple[Any, Any, dict[str, Any]]:
+    """(model, tokenizer, checkpoint-like dict) from a checkpoint file, a model package folder, or (None) the
+    shipped package."""
+    if source is None:
+        return load_package_model()
+    if source.is_dir():
+        return load_package_model(source)
+    return load_model(source)
+
+
 def encode(checkpoint: Path | None, data_dir: Path, split: str = "all", threads: int = 1) -> Encoded:
-    """Load the checkpoint (None: the shipped model package) and dataset, and encode the database tiles with
-    the torch map encoder."""
+    """Load the checkpoint or model package (None: the shipped one) and dataset, and encode the database tiles
+    with the torch map encoder."""
     torch.set_num_threads(threads)
-    model, tokenizer, payload = load_model(checkpoint) if checkpoint is not None else load_package_model()
+    model, tokenizer, payload = load_any_model(checkpoint)
     dataset = load_dataset(data_dir)
     tile_ids = database_tile_ids(dataset, split)
     centres = np.asarray(dataset.tile_centres_xy[tile_ids], dtype=np.float64)

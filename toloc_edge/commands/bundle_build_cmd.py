@@ -40,6 +40,8 @@ def build(
             progress=progress,
             announce=lambda line: (progress.close(), typer.echo(line, err=True)),
         )
-    finally:
-        progress.close()
+    except BaseException:
+        progress.close(finished=False)
+        raise
+    progress.close()
     typer.echo(json.dumps(report, sort_keys=True))

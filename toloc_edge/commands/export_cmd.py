@@ -15,7 +15,7 @@ QUANTIZE_CHOICES = ("none", "fp16", "int8")
 
 def export(
     checkpoint: Path | None = typer.Argument(
-        None, help="Trained checkpoint (last.pt of `toloc-edge train`) [the shipped model package]."
+        None, help="Trained checkpoint (last.pt of `toloc-edge train`) or model package folder [the shipped one]."
     ),
     data: Path = typer.Option(..., "--data", help="Dataset folder (toloc-edge maps build)."),
     out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
@@ -32,7 +32,7 @@ def export(
     """Encode the database tiles with the torch map encoder, export and check both graphs, write a bundle."""
     if quantize not in QUANTIZE_CHOICES:
         raise UsageError(f"--quantize must be one of {', '.join(QUANTIZE_CHOICES)}")
-    if checkpoint is not None and not checkpoint.is_file():
+    if checkpoint is not None and not checkpoint.exists():
         raise InputFileError(f"no checkpoint at {checkpoint}")
     if not (data / "meta.json").is_file():
         raise InputFileError(f"{data} is not a dataset folder (no meta.json)")

@@ -41,12 +41,12 @@ class StageProgress:
             self.stream.flush()
         self.done = done
 
-    def close(self) -> None:
-        """End the current stage's bar (plain mode says how long the stage took)."""
+    def close(self, finished: bool = True) -> None:
+        """End the current stage's bar; plain mode says how long the stage took if it `finished`."""
         if self.bar is not None:
             self.bar.__exit__(None, None, None)
             self.bar = None
-        elif self.stage and self.plain:
+        elif self.stage and self.plain and finished:
             self.stream.write(f"{self.stage}: done in {time.perf_counter() - self.started_s:.1f} s\n")
             self.stream.flush()
         self.stage = ""
