@@ -167,7 +167,9 @@ def run_oracle(
 ) -> dict:
     """The oracle's metrics on a split, in the layout of `evaluate`, plus ambiguity distributions."""
     t0 = time.perf_counter()
-    queries = ds.queries(split)[:limit] if limit else ds.queries(split)
+    queries = ds.queries(split)
+    if limit:  # evenly spaced over the split, so a subset spreads over its whole region
+        queries = queries[:: max(1, len(queries) // limit)][:limit]
     listing = dataset_listing(ds)
     cand_xy = candidate_grid(ds, split, grid_m)
     cands = describe_positions(ds, cand_xy, listing, progress)

@@ -10,6 +10,7 @@ from toloc_edge import __version__
 from toloc_edge.commands import (
     bundle_build_cmd,
     bundle_cmd,
+    calibrate_cmd,
     export_cmd,
     maps_cmd,
     model_cmd,
@@ -31,6 +32,7 @@ app.add_typer(maps_cmd.app, name="maps")
 app.command("oracle")(oracle_cmd.oracle)
 app.command("report")(report_cmd.report)
 bundle_cmd.app.command("build")(bundle_build_cmd.build)
+bundle_cmd.app.command("calibrate")(calibrate_cmd.calibrate)
 app.add_typer(bundle_cmd.app, name="bundle")
 app.command("export")(export_cmd.export)
 app.add_typer(model_cmd.app, name="model")

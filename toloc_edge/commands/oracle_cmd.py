@@ -15,13 +15,20 @@ def oracle(
     data_dir: Path = typer.Argument(..., help="Dataset folder written by `maps build`."),
     split: str = typer.Option("val", help="Split whose queries and region are matched."),
     grid_m: float = typer.Option(2.0, "--grid-m", help="Spacing of candidate positions, metres."),
-    limit: int = typer.Option(0, help="Only the first N queries (0: all)."),
+    limit: int = typer.Option(0, help="Only N queries, evenly spaced over the split (0: all)."),
     as_json: bool = typer.Option(False, "--json", help="Print the full JSON report."),
     out: Path = typer.Option(None, "--out", help="Also write the JSON report here."),
+    bundle: Path = typer.Option(
+        None, "--bundle", help="Candidates are this bundle's description grid (the whole map, as localize sees it)."
+    ),
 ) -> None:
     """Match every query against the hints generated on a grid over the split's region; print the metrics."""
     from toloc_edge.errors import UsageError
 
+    if bundle is not None:
+        from toloc_edge.commands.runtime_cmd import evaluate_bundle
+
+        return evaluate_bundle(bundle, data_dir, split, 1, as_json, out, "hints")
     if grid_m <= 0:
         raise UsageError("--grid-m must be positive")
     dataset_mod = import_build_module("maps.dataset", "maps")

@@ -1,0 +1,66 @@
+"""The 10 m confidence of the place search: a logistic fit of P(answer within 10 m) on the search's own
+ambiguity features (toloc_edge.runtime.confidence_features), fitted on training-region queries and written
+into the bundle's manifest, so the device only evaluates one dot product.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from export.bundle_writer import write_bundle
+from toloc_edge.bundle import schema
+from toloc_edge.bundle.reader import open_bundle
+from toloc_edge.errors import InputFileError
+from toloc_edge.evaluate import evaluate_bundle
+from toloc_edge.runtime import CONFIDENCE_FEATURES
+
+L2 = 1e-3
+NEWTON_STEPS = 50
+
+
+def fit_logistic(features: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Weights of a logistic regression (Newton's method, a small L2 on all but the bias)."""
+    x = np.asarray(features, dtype=np.float64)
+    y = np.asarray(target, dtype=np.float64)
+    w = np.zeros(x.shape[1])
+    ridge = np.full(x.shape[1], L2 * len(x))
+    ridge[0] = 0.0
+    for _ in range(NEWTON_STEPS):
+        p = 1.0 / (1.0 + np.exp(-(x @ w)))
+        grad = x.T @ (p - y) + ridge * w
+        hess = (x * (p * (1 - p))[:, None]).T @ x + np.diag(ridge + 1e-9)
+        step = np.linalg.solve(hess, grad)
+        w -= step
+        if np.abs(step).max() < 1e-10:
+            break
+    return w
+
+
+def calibrate_bundle(bundle_path: Path, data_dir: Path, split: str, out: Path, threads: int = 1) -> dict[str, Any]:
+    """Fit the confidence on a split's queries through the runtime and write the bundle again with it."""
+    report = evaluate_bundle(bundle_path, data_dir, split, threads=threads, method="search")
+    if "confidence_features" not in report:
+        raise InputFileError(f"{bundle_path} has no description grid: there is no search to calibrate")
+    features = np.asarray(report["confidence_features"])
+    within = np.asarray(report["within_10m"], dtype=bool)
+    weights = fit_logistic(features, within)
+    entry = {
+        "features": list(CONFIDENCE_FEATURES),
+        "weights": [float(v) for v in weights],
+        "target": "within_10m",
+        "fitted_on": {"data": Path(data_dir).name, "split": split, "queries": len(within)},
+    }
+    with open_bundle(bundle_path) as bundle:
+        fields = {k: v for k, v in bundle.manifest.items() if k not in schema.WRITER_KEYS}
+        fields["confidence"] = entry
+        arrays, blobs = {}, {}
+        for name in bundle.names():
+            if bundle.payload(name).kind == schema.KIND_ARRAY:
+                arrays[name] = np.array(bundle.array(name))
+            else:
+                blobs[name] = bundle.blob(name)
+    write_bundle(out, fields, arrays, blobs)
+    return {"confidence": entry, "train_share_within_10m": round(float(within.mean()), 4)}

@@ -1,0 +1,87 @@
+"""A bundle exported with a description grid: the grid is the generator's output, the search uses it, and its
+10 m confidence is fitted and stored."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from export.calibrate import calibrate_bundle, fit_logistic
+from export.export_bundle import build_bundle
+from maps.oracle import dataset_listing, describe_positions
+from tests.export.crop_model import crop_dataset_and_checkpoint
+from toloc_edge.bundle.reader import open_bundle
+from toloc_edge.hint_match import list_keys
+from toloc_edge.place_search import GRID_BLOB, unpack_grid
+from toloc_edge.runtime import Localizer
+
+GRID_M = 4.0
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    root = tmp_path_factory.mktemp("search")
+    dataset, checkpoint = crop_dataset_and_checkpoint(root)
+    build_bundle(checkpoint, root / "ds", root / "tiny.tolb", split="all", rerank_grid_m=GRID_M)
+    return {"dataset": dataset, "bundle": root / "tiny.tolb", "data_dir": root / "ds", "root": root}
+
+
+def test_bundle_grid_holds_the_generators_descriptions_at_candidate_cells(exported: dict) -> None:
+    with open_bundle(exported["bundle"]) as bundle:
+        spec = bundle.manifest["description_grid"]
+        lists, descriptions, cells = unpack_grid(bundle.blob(GRID_BLOB), spec)
+        centres = bundle.array("tile_centres_xy")
+    rng = np.random.default_rng(0)
+    rows, cols = rng.integers(0, cells.shape[0], 300), rng.integers(0, cells.shape[1], 300)
+    xy = np.stack([spec["x_min_m"] + (cols + 0.5) * GRID_M, spec["y_max_m"] - (rows + 0.5) * GRID_M], axis=1)
+    inside = (np.abs(xy[:, None, :] - centres[None, :, :]).max(axis=-1) <= 25.0).any(axis=1)
+    candidate = cells[rows, cols] >= 0
+    assert 10 < candidate.sum() and not candidate[~inside].any()
+    ds = exported["dataset"]
+    expected = describe_positions(ds, xy[candidate], dataset_listing(ds))
+    stored = lists[descriptions[cells[rows[candidate], cols[candidate]]]]  # [n, 5, S]
+    assert np.array_equal(list_keys(stored), list_keys(expected))
+
+
+def test_search_over_the_bundle_finds_most_queries_within_ten_metres(exported: dict) -> None:
+    queries = exported["dataset"].queries("val")
+    with open_bundle(exported["bundle"]) as bundle:
+        localizer = Localizer(bundle, threads=1)
+        errors = [
+            np.hypot(*np.subtract(localizer.localize(" ".join(q.hints)).search.position_xy, q.position_xy))
+            for q in queries
+        ]
+    assert np.mean(np.asarray(errors) <= 10.0) >= 0.5
+
+
+def test_cli_says_which_answered_and_how_ambiguous_and_method_toa_is_the_papers_path(exported: dict) -> None:
+    text = " ".join(exported["dataset"].queries("val")[0].hints)
+    base = [sys.executable, "-m", "toloc_edge", "localize", text, "--bundle", str(exported["bundle"]), "--json"]
+    on = json.loads(subprocess.run(base, capture_output=True, text=True, check=True, timeout=60).stdout)
+    off = json.loads(
+        subprocess.run([*base, "--method", "toa"], capture_output=True, text=True, check=True, timeout=60).stdout
+    )
+    assert on["answered_by"] == "search" and on["search"]["places_fitting_equally"] >= 1
+    assert on["search"]["places"][0]["lat_deg"] == pytest.approx(on["lat_deg"], abs=1e-6)
+    assert off["answered_by"] == "toa" and "search" not in off
+
+
+def test_logistic_fit_recovers_a_known_rule() -> None:
+    rng = np.random.default_rng(0)
+    x = np.stack([np.ones(4000), rng.normal(size=4000)], axis=1)
+    y = rng.random(4000) < 1.0 / (1.0 + np.exp(-(0.5 - 2.0 * x[:, 1])))
+    w = fit_logistic(x, y)
+    assert abs(w[0] - 0.5) < 0.2 and abs(w[1] + 2.0) < 0.3
+
+
+def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: dict) -> None:
+    out = exported["root"] / "calibrated.tolb"
+    report = calibrate_bundle(exported["bundle"], exported["data_dir"], "train", out)
+    assert len(report["confidence"]["weights"]) == 5
+    with open_bundle(out) as bundle:
+        answer = Localizer(bundle, threads=1).localize(" ".join(exported["dataset"].queries("val")[0].hints))
+    assert answer.confidence_10m is not None and 0.0 <= answer.confidence_10m <= 1.0

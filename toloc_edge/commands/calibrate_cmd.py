@@ -1,0 +1,23 @@
+"""`toloc-edge bundle calibrate`: fit the place search's 10 m confidence on training-region queries."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from toloc_edge.commands.lazy import import_build_module
+
+
+def calibrate(
+    bundle: Path = typer.Argument(..., help="Bundle (.tolb) with a description grid."),
+    data: Path = typer.Option(..., "--data", help="Dataset folder whose queries the fit uses."),
+    split: str = typer.Option("train", "--split", help="Split of --data (never the one you report on)."),
+    out: Path = typer.Option(None, "--out", help="Bundle to write [default: overwrite BUNDLE]."),
+    threads: int = typer.Option(1, "--threads", min=1, help="onnxruntime intra-op threads."),
+) -> None:
+    """Fit P(answer within 10 m) on the split's queries and store it in the bundle's manifest."""
+    calibrate_mod = import_build_module("export.calibrate", "maps")
+    report = calibrate_mod.calibrate_bundle(bundle, data, split, out or bundle, threads)
+    typer.echo(json.dumps(report, sort_keys=True))
