@@ -40,7 +40,7 @@ def test_bundle_grid_holds_the_generators_descriptions_at_candidate_cells(export
     xy = np.stack([spec["x_min_m"] + (cols + 0.5) * GRID_M, spec["y_max_m"] - (rows + 0.5) * GRID_M], axis=1)
     inside = (np.abs(xy[:, None, :] - centres[None, :, :]).max(axis=-1) <= 25.0).any(axis=1)
     candidate = cells[rows, cols] >= 0
-    assert 10 < candidate.sum() and not candidate[~inside].any()
+    assert candidate.sum() > 10 and not candidate[~inside].any()
     ds = exported["dataset"]
     expected = describe_positions(ds, xy[candidate], dataset_listing(ds))
     stored = lists[descriptions[cells[rows[candidate], cols[candidate]]]]  # [n, 5, S]
