@@ -1,4 +1,4 @@
-"""Writer of .tolb bundles (numpy + msgpack only, no torch): refuses what the reader would refuse."""
+"""Writer of .tolb bundles (numpy + msgpack only, no torch): refuses what the runtime would refuse."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from toloc_edge.bundle import schema as s
 from toloc_edge.bundle.contract import PayloadSpec, check_contents, check_fields, check_manifest
 from toloc_edge.bundle.reader import data_start, decode_manifest, open_bundle
 from toloc_edge.errors import BundleError
+from toloc_edge.verify import verify_bundle
 
 
 def quantize_features(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -91,15 +92,19 @@ def write_bundle(
     manifest_fields: dict,
     arrays: dict[str, np.ndarray],
     blobs: dict[str, bytes],
+    load_check: bool = True,
 ) -> dict:
-    """Write a bundle atomically, then reopen it with the reader; returns the manifest written."""
+    """Write a bundle atomically, then load it as `bundle verify` does; returns the manifest written.
+
+    load_check=False only reopens it with the reader (the fuzz harness writes ill-fitting graphs on purpose).
+    """
     fields = dict(manifest_fields)
     reserved = sorted(set(fields) & set(s.WRITER_KEYS))
     if reserved:
         raise BundleError(f"manifest fields {reserved} are filled by the writer, not the caller")
     check_fields(fields)
     items, specs = _layout(arrays, blobs)
-    check_contents(specs)
+    check_contents(specs, fields)
     for entry, _ in items:
         entry["relative"] = entry["offset"]
     manifest = {
@@ -119,8 +124,11 @@ def write_bundle(
             fh.write(b"\0" * (entry["offset"] - fh.tell()))
             fh.write(raw)
     try:
-        with open_bundle(tmp):
-            pass
+        if load_check:
+            verify_bundle(tmp)
+        else:
+            with open_bundle(tmp):
+                pass
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

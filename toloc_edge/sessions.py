@@ -58,11 +58,21 @@ def make_session(model_bytes: bytes, threads: int, name: str) -> ort.InferenceSe
 
 
 class LazySession:
-    """A session built on first use from a bytes factory; later callers from any thread share it."""
+    """A session built on first use from a bytes factory; later callers from any thread share it.
 
-    def __init__(self, load_bytes: Callable[[], bytes], threads: int, name: str) -> None:
+    `check`, if given, sees the new session before anyone uses it and may refuse it (BundleError).
+    """
+
+    def __init__(
+        self,
+        load_bytes: Callable[[], bytes],
+        threads: int,
+        name: str,
+        check: Callable[[ort.InferenceSession], None] | None = None,
+    ) -> None:
         self._load_bytes = load_bytes
         self._threads = threads
+        self._check = check
         self.name = name
         self._session: ort.InferenceSession | None = None
         self._lock = threading.Lock()
@@ -73,7 +83,10 @@ class LazySession:
         if session is None:
             with self._lock:
                 if self._session is None:
-                    self._session = make_session(self._load_bytes(), self._threads, self.name)
+                    created = make_session(self._load_bytes(), self._threads, self.name)
+                    if self._check is not None:
+                        self._check(created)
+                    self._session = created
                 session = self._session
         return session
 

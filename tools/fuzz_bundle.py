@@ -1,6 +1,7 @@
 """Long bundle fuzz (issue 4.2): each mutation in an isolated worker, watching for crashes, hangs and memory.
 
     python -m tools.fuzz_bundle --n 10000 [--seed 7] [--workers 2] [--out docs/results/fuzz_bundle.json]
+    python -m tools.fuzz_bundle --mode manifest [--bundle PATH] [--out docs/results/fuzz_manifest.json]
 
 A worker process generates mutation i from (seed, i), reports that it starts, then opens and verifies
 it. The parent counts a crash when the worker dies, a hang when it does not answer within --timeout seconds
@@ -8,6 +9,10 @@ it. The parent counts a crash when the worker dies, a hang when it does not answ
 the file size plus MEMORY_ALLOWANCE_BYTES (or on a MemoryError under the worker's address-space cap). Counts
 are printed and saved as JSON. `--inject-faults` makes mutation 0 abort its worker and mutation 1 sleep past
 the timeout, to show that the harness counts exactly one crash and one hang.
+
+`--mode manifest` edits every manifest field of the bundle (default: the fixture with a description grid) in
+turn, re-sealed with valid checksums (tools.manifest_edits), and counts the edits where `bundle verify` and
+`localize` disagree or either ends in a traceback or exit 1; --n caps the number of edits.
 """
 
 from __future__ import annotations
@@ -23,12 +28,14 @@ import sys
 import tempfile
 import time
 import tracemalloc
+import warnings
 from multiprocessing.connection import Connection
 from pathlib import Path
 
 import numpy as np
 
-from export.bundle_mutations import (
+from tools.bundle_fixture import write_fixture_bundle
+from tools.bundle_mutations import (
     LOADED,
     REFUSED,
     WARNED,
@@ -36,12 +43,16 @@ from export.bundle_mutations import (
     mutation,
     payload_bytes,
     payloads_of,
+    split_manifest,
     truncations,
     verify_mutated,
 )
+from tools.manifest_edits import FAULTS, OK, judge, manifest_edits, reseal
 
 # The fuzz bundle is bigger than the test fixture so that the 2x memory bound is not lost in fixed overheads.
 FUZZ_BUNDLE = {"num_tiles": 96, "dim": 32, "q": 4, "channels": 48, "features": "float16"}
+# The manifest fuzz's bundle carries a description grid, so its keys are edited too.
+MANIFEST_FUZZ_BUNDLE = {"grid_m": 5.0, "listing": "nearest-3"}
 ADDRESS_SPACE_HEADROOM = 2 << 30
 # Python objects of any refusal (manifest dict, exception, traceback) cost a few KiB whatever the file size.
 MEMORY_ALLOWANCE_BYTES = 64 << 10
@@ -188,22 +199,64 @@ def _await(slot: _Slot, timeout_s: float) -> tuple | str:
         return "crash"
 
 
+def run_manifest(bundle: Path | None, n: int) -> dict:
+    """Judge the first n manifest edits of `bundle` (None: the fixture with a description grid)."""
+    with tempfile.TemporaryDirectory() as workdir:
+        seed_path = Path(workdir) / "seed.tolb"
+        if bundle is None:
+            write_fixture_bundle(seed_path, **MANIFEST_FUZZ_BUNDLE)
+        else:
+            seed_path.write_bytes(bundle.read_bytes())
+        data = seed_path.read_bytes()
+        edits = manifest_edits(split_manifest(data)[0])[:n]
+        counts: collections.Counter[str] = collections.Counter()
+        faults: list[dict] = []
+        start = time.monotonic()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for label, edited in edits:
+                path = Path(workdir) / "edited.tolb"
+                path.write_bytes(reseal(data, edited))
+                verified, localized, fault = judge(path, edited)
+                counts[fault or ("both_pass" if verified == OK else "both_refuse")] += 1
+                if fault:
+                    faults.append({"edit": label, "fault": fault, "verify": verified, "localize": localized})
+    return {
+        "mode": "manifest",
+        "bundle": str(bundle) if bundle is not None else f"fixture {MANIFEST_FUZZ_BUNDLE}",
+        "edits": len(edits),
+        "elapsed_s": round(time.monotonic() - start, 1),
+        "counts": dict(counts),
+        "faults": faults[:50],
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, run, print and save the JSON; exit 1 when any fault was found."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--mode", choices=("mutate", "manifest"), default="mutate")
+    parser.add_argument("--bundle", type=Path, default=None, help="manifest mode: bundle to edit [fixture]")
     parser.add_argument("--n", type=int, default=10000)
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--timeout", type=float, default=1.0)
-    parser.add_argument("--out", type=Path, default=Path("docs/results/fuzz_bundle.json"))
+    parser.add_argument("--out", type=Path, default=None, help="[docs/results/fuzz_bundle.json or fuzz_manifest.json]")
     parser.add_argument("--inject-faults", action="store_true", help="Self-test: one crash, one hang.")
     args = parser.parse_args(argv)
-    report = run(args.n, args.seed, args.workers, args.timeout, args.inject_faults)
+    if args.mode == "manifest":
+        report = run_manifest(args.bundle, args.n)
+        kinds: tuple[str, ...] = FAULTS
+    else:
+        report = run(args.n, args.seed, args.workers, args.timeout, args.inject_faults)
+        kinds = ("crash", "hang", "memory", "error", "lied")
     text = json.dumps(report, indent=2, sort_keys=True)
     sys.stdout.write(text + "\n")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text + "\n")
-    faults = sum(report["counts"].get(k, 0) for k in ("crash", "hang", "memory", "error", "lied"))
+    out = args.out or Path(f"docs/results/fuzz_{'manifest' if args.mode == 'manifest' else 'bundle'}.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text + "\n")
+    faults = sum(report["counts"].get(k, 0) for k in kinds)
     return 1 if faults else 0
 
 

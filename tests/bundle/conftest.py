@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from export.bundle_fixture import fixture_payloads, write_fixture_bundle
+from tools.bundle_fixture import fixture_payloads, write_fixture_bundle
 
 
 @pytest.fixture

@@ -7,8 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from export.bundle_fixture import fixture_payloads
 from export.bundle_writer import write_bundle
+from tools.bundle_fixture import fixture_payloads
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
@@ -38,7 +38,7 @@ def test_verify_passes_a_good_bundle(bundle_path: Path) -> None:
 def test_verify_refuses_swapped_graphs_with_exit_3_and_one_line(tmp_path: Path) -> None:
     fields, arrays, blobs = fixture_payloads()
     blobs["text.onnx"], blobs["toa.onnx"] = blobs["toa.onnx"], blobs["text.onnx"]
-    write_bundle(tmp_path / "swapped.tolb", fields, arrays, blobs)
+    write_bundle(tmp_path / "swapped.tolb", fields, arrays, blobs, load_check=False)
     result = _cli("bundle", "verify", str(tmp_path / "swapped.tolb"))
     assert result.returncode == 3
     assert result.stderr.count("\n") == 1 and result.stderr.startswith("error: bundle graph 'text.onnx'")

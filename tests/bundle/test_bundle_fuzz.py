@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from export.bundle_mutations import (
+from toloc_edge.bundle.reader import open_bundle
+from tools.bundle_mutations import (
     REFUSED,
     WARNED,
     base_bundle,
@@ -19,7 +20,6 @@ from export.bundle_mutations import (
     payload_bytes,
     truncations,
 )
-from toloc_edge.bundle.reader import open_bundle
 
 SEED = 20261214
 BUDGET_S = 4.0

@@ -7,11 +7,11 @@ from pathlib import Path
 import onnx
 import pytest
 
-from export.bundle_fixture import fixture_payloads, text_graph
 from export.bundle_writer import write_bundle
 from toloc_edge.bundle.graphs import check_graphs
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import BundleError
+from tools.bundle_fixture import fixture_payloads, text_graph
 
 
 def _check(tmp_path: Path, **blobs: bytes) -> None:

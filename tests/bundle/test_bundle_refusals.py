@@ -10,11 +10,11 @@ import msgpack
 import numpy as np
 import pytest
 
-from export.bundle_mutations import rewrite_manifest, split_manifest
 from export.bundle_writer import write_bundle
 from toloc_edge.bundle import schema as s
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import BundleError
+from tools.bundle_mutations import rewrite_manifest, split_manifest
 
 Payloads = tuple[dict, dict, dict]
 

@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from export.bundle_fixture import fixture_payloads, write_fixture_bundle
 from export.bundle_writer import quantize_features, write_bundle
 from toloc_edge import __version__
 from toloc_edge.bundle import schema as s
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.geo import LocalFrame
+from tools.bundle_fixture import fixture_payloads, write_fixture_bundle
 
 
 @pytest.mark.parametrize("features", ["int8", "float16", "float32"])

@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from export.bundle_fixture import fixture_payloads, write_fixture_bundle
 from export.bundle_writer import write_bundle
 from tests.runtime.conftest import QUERY
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.runtime import Localizer
+from tools.bundle_fixture import fixture_payloads, write_fixture_bundle
 
 
 def test_tile_expansion_of_lat_lon_stays_within_a_millimetre_of_the_exact_projection() -> None:
@@ -56,7 +56,9 @@ def test_a_bundle_whose_tokenizer_misses_its_fixed_prefix_is_refused(tmp_path: P
     empty = [loaded.reader.sentence(d, ()) for d in loaded.reader.directions]
     prefix = loaded.tokenizer.encode([empty])[0, :, :3]
     fields["tokenizer"] = {**fields["tokenizer"], "fixed_prefix_ids": (prefix[:, ::-1]).tolist()}
-    write_bundle(tmp_path / "mismatch.tolb", fields, arrays, blobs)
+    with pytest.raises(BundleError, match="prefix"):
+        write_bundle(tmp_path / "refused.tolb", fields, arrays, blobs)
+    write_bundle(tmp_path / "mismatch.tolb", fields, arrays, blobs, load_check=False)
     with pytest.raises(BundleError, match="prefix"):
         Localizer.open(tmp_path / "mismatch.tolb")
     fields["tokenizer"]["fixed_prefix_ids"] = prefix.tolist()

@@ -1,20 +1,26 @@
-"""Checks of a bundle manifest and its payload table, shared by the reader and the writer.
+"""The bundle contract on the manifest: every key, type and numeric range, and the payload table against the
+payload registry (schema.PAYLOADS). The reader runs it on every open, so the writer (which reopens what it
+wrote), `bundle verify` and the runtime's loader all check the same rules.
 
 Every check raises BundleError with one line naming what is wrong, and runs on the manifest alone, before any
-payload byte is touched or any buffer allocated.
+payload byte is touched or any buffer allocated. What needs a payload decoded (tokenizer, graphs, description
+grid) is checked by the runtime's own loaders, which toloc_edge.verify runs for the writer and `bundle verify`.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+import string
 import warnings
 from dataclasses import dataclass
+from typing import TypeGuard
 
 import numpy as np
 
 from toloc_edge.bundle import schema as s
 from toloc_edge.errors import BundleError
+from toloc_edge.place_search import grid_spec_problem
 
 _PLAIN_SCALARS = (str, int, float, bool, type(None))
 
@@ -74,24 +80,100 @@ def check_manifest(manifest: object) -> dict:
 
 
 def check_fields(fields: dict) -> None:
-    """Check the caller-supplied fields: present, of the right type, geo-reference and tokenizer sane."""
+    """Check the caller-supplied fields: present, of the right type, in range (templates, tokenizer, geo, grid)."""
     for key, kind in s.REQUIRED_FIELDS.items():
         value = fields.get(key)
         if not isinstance(value, kind) or isinstance(value, bool):
             raise BundleError(f"bundle manifest field {key!r} is missing or not a {_type_words(kind)}")
-    for key in ("tile_size_m", "px_per_m"):
-        if not (math.isfinite(fields[key]) and fields[key] > 0):
-            raise BundleError(f"bundle manifest field {key!r} must be a positive number")
-    geo = fields["geo"]
+    _check_range(fields["tile_size_m"], "tile_size_m", 0.0, s.MAX_TILE_SIZE_M)
+    _check_range(fields["px_per_m"], "px_per_m", 0.0, s.MAX_PX_PER_M)
+    if not isinstance(fields.get("export", {}), dict):
+        raise BundleError("bundle manifest field 'export' is not a map")
+    _check_geo(fields["geo"])
+    _check_tokenizer(fields["tokenizer"])
+    _check_templates(fields["templates"])
+    if "description_grid" in fields:
+        problem = grid_spec_problem(fields["description_grid"])
+        if problem is not None:
+            raise BundleError(f"bundle {problem}")
+    if "confidence" in fields:
+        _check_confidence(fields["confidence"])
+
+
+def _check_range(value: object, where: str, low: float, high: float) -> None:
+    """A finite number with low < value <= high."""
+    if not (_is_number(value) and low < value <= high):
+        raise BundleError(f"bundle manifest field {where!r} must be a number in ({low:g}, {high:g}]")
+
+
+def _check_geo(geo: dict) -> None:
     lat, lon = geo.get("origin_lat_deg"), geo.get("origin_lon_deg")
-    if not (_is_number(lat) and _is_number(lon) and abs(lat) <= 90.0 and abs(lon) <= 180.0):
+    if not (_is_number(lat) and _is_number(lon) and abs(lat) < 90.0 and abs(lon) <= 180.0):
         raise BundleError("bundle geo-reference has no valid origin_lat_deg / origin_lon_deg")
     if geo.get("projection") != s.PROJECTION:
         raise BundleError(f"bundle geo-reference projection {geo.get('projection')!r} is not {s.PROJECTION!r}")
-    tok = fields["tokenizer"]
+
+
+def _check_tokenizer(tok: dict) -> None:
     length, pad = tok.get("context_length"), tok.get("pad_id")
-    if not (_is_int(length) and 1 <= length <= s.MAX_CONTEXT_LENGTH and _is_int(pad) and pad >= 0):
-        raise BundleError("bundle tokenizer needs an integer context_length (1..1024) and pad_id >= 0")
+    if not (_is_int(length) and 1 <= length <= s.MAX_CONTEXT_LENGTH):
+        raise BundleError(f"bundle tokenizer needs an integer context_length in 1..{s.MAX_CONTEXT_LENGTH}")
+    if not (_is_int(pad) and 0 <= pad <= s.MAX_TOKEN_ID):
+        raise BundleError("bundle tokenizer needs an integer pad_id >= 0")
+    if not isinstance(tok.get("lowercase", False), bool):
+        raise BundleError("bundle tokenizer field 'lowercase' is not true or false")
+    prefix = tok.get("fixed_prefix_ids")
+    if prefix is None:
+        return
+    rows = prefix if isinstance(prefix, list) and len(prefix) == s.NUM_DIRECTIONS else []
+    widths = {len(row) if isinstance(row, list) else -1 for row in rows}
+    ids = [i for row in rows if isinstance(row, list) for i in row]
+    in_range = all(_is_int(i) and 0 <= i <= s.MAX_TOKEN_ID for i in ids)
+    if not (len(widths) == 1 and 0 < min(widths) < length and in_range):
+        raise BundleError(
+            f"bundle tokenizer fixed_prefix_ids must be {s.NUM_DIRECTIONS} rows of P token ids, 0 < P < context_length"
+        )
+
+
+def _check_templates(templates: dict) -> None:
+    """The hint wording the runtime reads and writes: five directions, two templates, the class names, the cap."""
+    directions = templates.get("directions")
+    if not (_strings(directions) and len(directions) == s.NUM_DIRECTIONS):
+        raise BundleError(f"bundle templates.directions must be {s.NUM_DIRECTIONS} distinct non-empty names")
+    _check_template(templates.get("top_template"), "top_template", ("semantic",))
+    _check_template(templates.get("direction_template"), "direction_template", ("direction", "semantic"))
+    for key in ("none_word", "list_separator", "list_last_separator"):
+        value = templates.get(key)
+        if not (isinstance(value, str) and (value.strip() or key != "none_word")):
+            raise BundleError(f"bundle templates.{key} is missing or not a string")
+    classes = templates.get("classes")
+    if not _strings(classes) or len(classes) > s.MAX_CLASSES:
+        raise BundleError(f"bundle templates.classes must be 1..{s.MAX_CLASSES} distinct non-empty class names")
+    cap = templates.get("max_classes_per_hint")
+    if cap is not None and not (_is_int(cap) and 1 <= cap <= len(classes)):
+        raise BundleError("bundle templates.max_classes_per_hint must be null or 1..the number of classes")
+    if not isinstance(templates.get("listing", ""), str):
+        raise BundleError("bundle templates.listing is not a string")
+
+
+def _check_template(template: object, key: str, fields: tuple[str, ...]) -> None:
+    """A str.format template naming exactly `fields`, in that order, each once."""
+    named: list[str] = []
+    if isinstance(template, str):
+        try:
+            named = [f for _, f, _, _ in string.Formatter().parse(template) if f is not None]
+        except ValueError:
+            named = []
+    if named != list(fields):
+        slots = " then ".join("{" + f + "}" for f in fields)
+        raise BundleError(f"bundle templates.{key} must be a sentence with {slots}, each once")
+
+
+def _check_confidence(entry: object) -> None:
+    """The calibrated-confidence fit: one finite weight per feature of runtime.confidence_features."""
+    weights = entry.get("weights") if isinstance(entry, dict) else None
+    if not (isinstance(weights, list) and len(weights) == s.CONFIDENCE_WEIGHTS and all(map(_is_number, weights))):
+        raise BundleError(f"bundle confidence needs 'weights': {s.CONFIDENCE_WEIGHTS} finite numbers")
 
 
 def payload_specs(manifest: dict, data_start: int, file_size: int) -> dict[str, PayloadSpec]:
@@ -114,32 +196,35 @@ def payload_specs(manifest: dict, data_start: int, file_size: int) -> dict[str, 
     for before, after in itertools.pairwise(ordered):
         if before.offset + before.length > after.offset:
             raise BundleError(f"bundle payloads {before.name!r} and {after.name!r} overlap")
-    check_contents(specs)
+    check_contents(specs, manifest)
     return specs
 
 
-def check_contents(specs: dict[str, PayloadSpec]) -> None:
-    """Check the required payloads are present with the right kind, dtype, rank, and one tile count Z."""
-    for name in s.REQUIRED_BLOBS:
-        if name not in specs or specs[name].kind != s.KIND_BLOB:
-            raise BundleError(f"bundle lacks the {name!r} blob")
-    for name in s.REQUIRED_ARRAYS:
-        if name not in specs or specs[name].kind != s.KIND_ARRAY:
-            raise BundleError(f"bundle lacks the {name!r} array")
-    if (specs[s.PE_MEMORY].dtype == "|i1") != (s.PE_MEMORY_SCALE in specs):
-        raise BundleError(f"bundle must carry {s.PE_MEMORY_SCALE!r} exactly when the memory is int8")
-    for name, dtypes in s.ARRAY_DTYPES.items():
+def check_contents(specs: dict[str, PayloadSpec], fields: dict) -> None:
+    """Check the payloads against the registry: required ones present, kind, dtype, rank, one tile count Z, and
+    each companion manifest entry present exactly when its payload is."""
+    for name, rule in s.PAYLOADS.items():
         spec = specs.get(name)
         if spec is None:
+            if rule.required:
+                raise BundleError(f"bundle lacks the {name!r} {rule.kind}")
+            if rule.manifest_key is not None and rule.manifest_key in fields:
+                raise BundleError(f"bundle manifest has {rule.manifest_key!r} but no {name!r} payload")
             continue
-        if spec.kind != s.KIND_ARRAY or spec.dtype not in dtypes or len(spec.shape) != s.ARRAY_NDIM[name]:
+        if spec.kind != rule.kind:
+            raise BundleError(f"bundle payload {name!r} must be a {rule.kind}")
+        if rule.kind == s.KIND_ARRAY and (spec.dtype not in rule.dtypes or len(spec.shape) != rule.ndim):
             raise BundleError(
                 f"bundle array {name!r} is {spec.dtype} with {len(spec.shape)} dims; "
-                f"expected one of {sorted(dtypes)} with {s.ARRAY_NDIM[name]} dims"
+                f"expected one of {sorted(rule.dtypes)} with {rule.ndim} dims"
             )
+        if rule.manifest_key is not None and rule.manifest_key not in fields:
+            raise BundleError(f"bundle payload {name!r} needs the manifest entry {rule.manifest_key!r}")
+    if (specs[s.PE_MEMORY].dtype == "|i1") != (s.PE_MEMORY_SCALE in specs):
+        raise BundleError(f"bundle must carry {s.PE_MEMORY_SCALE!r} exactly when the memory is int8")
     num_tiles = specs[s.D_O].shape[0]
-    for name in (s.PE_MEMORY, s.PE_MEMORY_SCALE, s.TILE_CENTRES, s.TILE_IDS):
-        if name in specs and specs[name].shape[0] != num_tiles:
+    for name, rule in s.PAYLOADS.items():
+        if rule.per_tile and name in specs and specs[name].shape[0] != num_tiles:
             raise BundleError(f"bundle array {name!r} has {specs[name].shape[0]} tiles but d_O has {num_tiles}")
     if specs[s.TILE_CENTRES].shape[1] != 2:
         raise BundleError("bundle array 'tile_centres_xy' must be [Z, 2]")
@@ -176,12 +261,22 @@ def _parse_entry(entry: object) -> PayloadSpec:
     return PayloadSpec(name, kind, dtype, tuple(shape), offset, length, digest)
 
 
-def _is_int(value: object) -> bool:
+def _is_int(value: object) -> TypeGuard[int]:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _is_number(value: object) -> bool:
+def _is_number(value: object) -> TypeGuard[float]:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _strings(value: object) -> TypeGuard[list[str]]:
+    """A non-empty list of distinct strings, each with a visible character."""
+    return (
+        isinstance(value, list)
+        and len(value) > 0
+        and all(isinstance(v, str) and v.strip() for v in value)
+        and len(set(value)) == len(value)
+    )
 
 
 def _type_words(kind: type | tuple[type, ...]) -> str:

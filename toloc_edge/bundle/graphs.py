@@ -1,13 +1,19 @@
-"""Check a bundle's two ONNX graphs against the manifest: open them in onnxruntime and compare signatures."""
+"""Check a bundle's two ONNX graphs against the manifest: their onnxruntime sessions' signatures.
+
+The runtime checks each session it creates (toloc_edge.runtime), `bundle verify` and the writer both graphs.
+"""
 
 from __future__ import annotations
 
-import onnxruntime as ort
+from typing import TYPE_CHECKING
 
 from toloc_edge.bundle import schema as s
 from toloc_edge.bundle.reader import Bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.sessions import make_session
+
+if TYPE_CHECKING:
+    import onnxruntime as ort
 
 # Expected I/O per graph: name -> (onnxruntime type, dims); an int dim is fixed, a str names a manifest dim,
 # "B" is the batch axis, which must be dynamic.
@@ -71,10 +77,17 @@ def _check_args(name: str, role: str, args: list[Arg], expected: Signature, boun
                 )
 
 
+def check_graph(bundle: Bundle, name: str, session: ort.InferenceSession, bound: dict[str, int]) -> None:
+    """Check one graph's session: input/output names, ranks, dtypes and dims; `bound` carries the dims (H)
+    both graphs must share, so pass the same dict for both."""
+    inputs, outputs = expected_signatures(bundle)[name]
+    graph_inputs, graph_outputs = _read_args(session, name)
+    _check_args(name, "input", graph_inputs, inputs, bound)
+    _check_args(name, "output", graph_outputs, outputs, bound)
+
+
 def check_graphs(bundle: Bundle) -> None:
     """Open both graphs in onnxruntime and check their input/output names, ranks, dtypes and dims."""
     bound: dict[str, int] = {}
-    for name, (inputs, outputs) in expected_signatures(bundle).items():
-        graph_inputs, graph_outputs = _read_args(open_session(bundle.blob(name), name), name)
-        _check_args(name, "input", graph_inputs, inputs, bound)
-        _check_args(name, "output", graph_outputs, outputs, bound)
+    for name in (s.TEXT_GRAPH, s.TOA_GRAPH):
+        check_graph(bundle, name, open_session(bundle.blob(name), name), bound)

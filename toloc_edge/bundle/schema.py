@@ -9,6 +9,8 @@ C order), so the reader maps it without copying. Payloads stay outside msgpack b
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 FORMAT_NAME = "toloc-bundle"
 SCHEMA_MAJOR = 2  # 2: the PE head's per-tile memory replaces F_O (TOA self-attention done at export)
 SCHEMA_MINOR = 1  # 2.1: optional tokenizer.fixed_prefix_ids (the text graph skips those rows)
@@ -52,17 +54,36 @@ PE_MEMORY_SCALE = "pe_memory_scale"
 TILE_CENTRES = "tile_centres_xy"
 TILE_IDS = "tile_ids"  # optional: each bundle tile's id in the dataset it was exported from
 
-REQUIRED_BLOBS = (TOKENIZER, TEXT_GRAPH, TOA_GRAPH)
-REQUIRED_ARRAYS = (D_O, PE_MEMORY, TILE_CENTRES)
-# Allowed dtypes per known array; pe_memory_scale is present exactly when pe_memory is int8.
-ARRAY_DTYPES = {
-    D_O: frozenset({"<f2", "<f4"}),
-    PE_MEMORY: frozenset({"|i1", "<f2", "<f4"}),
-    PE_MEMORY_SCALE: frozenset({"<f4"}),
-    TILE_CENTRES: frozenset({"<f8"}),
-    TILE_IDS: frozenset({"<i8"}),
+DESCRIPTION_GRID = "description_grid.zlib"  # optional: the place search's grid, with "description_grid"
+
+
+@dataclass(frozen=True)
+class PayloadRule:
+    """What one named payload must be: blob or array, required or not, its dtypes and rank, whether its first
+    axis is the tile axis Z, and the manifest entry that must come with it (present exactly when it is)."""
+
+    kind: str
+    required: bool = False
+    dtypes: frozenset[str] = frozenset()
+    ndim: int = 0
+    per_tile: bool = False
+    manifest_key: str | None = None
+
+
+# The one registry of payload kinds: a new payload is declared here and nowhere else. Names not listed are
+# carried (a newer minor version may add them) but never read.
+PAYLOADS: dict[str, PayloadRule] = {
+    TOKENIZER: PayloadRule(KIND_BLOB, required=True),
+    TEXT_GRAPH: PayloadRule(KIND_BLOB, required=True),
+    TOA_GRAPH: PayloadRule(KIND_BLOB, required=True),
+    DESCRIPTION_GRID: PayloadRule(KIND_BLOB, manifest_key="description_grid"),
+    D_O: PayloadRule(KIND_ARRAY, True, frozenset({"<f2", "<f4"}), 2, per_tile=True),
+    PE_MEMORY: PayloadRule(KIND_ARRAY, True, frozenset({"|i1", "<f2", "<f4"}), 3, per_tile=True),
+    # present exactly when pe_memory is int8
+    PE_MEMORY_SCALE: PayloadRule(KIND_ARRAY, False, frozenset({"<f4"}), 1, per_tile=True),
+    TILE_CENTRES: PayloadRule(KIND_ARRAY, True, frozenset({"<f8"}), 2, per_tile=True),
+    TILE_IDS: PayloadRule(KIND_ARRAY, False, frozenset({"<i8"}), 1, per_tile=True),
 }
-ARRAY_NDIM = {D_O: 2, PE_MEMORY: 3, PE_MEMORY_SCALE: 1, TILE_CENTRES: 2, TILE_IDS: 1}
 
 # Manifest keys the writer fills itself; callers pass everything else in `manifest_fields`.
 WRITER_KEYS = ("format", "schema_version", "writer_version", "payloads")
@@ -79,6 +100,12 @@ REQUIRED_FIELDS: dict[str, type | tuple[type, ...]] = {
     "metrics": dict,
     "tokenizer": dict,
 }
-GEO_KEYS = ("origin_lat_deg", "origin_lon_deg", "projection")
-TOKENIZER_KEYS = ("context_length", "pad_id")
 MAX_CONTEXT_LENGTH = 1024
+MAX_TOKEN_ID = (1 << 31) - 1
+MAX_TILE_SIZE_M = 100_000.0
+MAX_PX_PER_M = 1_000.0
+# The text graph reads exactly five hints (T, N, S, W, E); class sets are uint64 bitmasks, so at most 64 classes.
+NUM_DIRECTIONS = 5
+MAX_CLASSES = 64
+# The optional "confidence" fit: one weight per feature of toloc_edge.runtime.confidence_features.
+CONFIDENCE_WEIGHTS = 5

@@ -29,11 +29,11 @@ def info(
 
 @app.command("verify")
 def verify(path: Path = typer.Argument(..., help="Bundle file (.tolb).")) -> None:
-    """Check every checksum and shape, and both ONNX graphs' signatures in onnxruntime; exit 0 or 3."""
-    from toloc_edge.bundle.graphs import check_graphs
-    from toloc_edge.bundle.reader import open_bundle
+    """Load the bundle as `localize` does (manifest contract, checksums, tokenizer, graphs, grid); exit 0 or 3."""
+    from toloc_edge.verify import verify_bundle
 
-    with open_bundle(path) as bundle:
-        check_graphs(bundle)
-        count = len(bundle.names())
-    typer.echo(f"ok: {path}: {count} payloads pass sha256, shapes and limits; both graphs match the manifest")
+    count = verify_bundle(path)
+    typer.echo(
+        f"ok: {path}: manifest and {count} payloads pass the bundle contract and sha256; "
+        "tokenizer, templates, both graphs and the description grid load as localize loads them"
+    )

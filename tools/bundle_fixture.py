@@ -17,7 +17,9 @@ from tokenizers import Tokenizer, models, normalizers, pre_tokenizers
 
 from export.bundle_writer import quantize_features, write_bundle
 from maps.taxonomy import TAXONOMY_VERSION
-from maps.templates import TEMPLATES_VERSION, template_manifest
+from maps.templates import TEMPLATES_VERSION, Listing, template_manifest
+from toloc_edge.bundle.schema import DESCRIPTION_GRID
+from toloc_edge.place_search import pack_grid
 
 _OPSET = 17
 _IR_VERSION = 8
@@ -98,8 +100,14 @@ def fixture_payloads(
     context: int = 16,
     features: str = "int8",
     seed: int = 0,
+    grid_m: float = 0.0,
+    listing: str = "all",
 ) -> tuple[dict, dict[str, np.ndarray], dict[str, bytes]]:
-    """Manifest fields, arrays and blobs of a tiny bundle: what write_bundle takes, ready to tamper with."""
+    """Manifest fields, arrays and blobs of a tiny bundle: what write_bundle takes, ready to tamper with.
+
+    `listing` is the templates' listing protocol; grid_m > 0 adds a description grid of random class lists at
+    that spacing over the tiles (for re-ranking).
+    """
     rng = np.random.default_rng(seed)
     tok = tiny_tokenizer()
     d_o = rng.standard_normal((num_tiles, dim)).astype(np.float32)
@@ -121,14 +129,26 @@ def fixture_payloads(
         "model_config": {"dim": dim, "hidden": hidden, "q": q, "channels": channels},
         "taxonomy_version": TAXONOMY_VERSION,
         "template_version": TEMPLATES_VERSION,
-        "templates": template_manifest(),
+        "templates": template_manifest(Listing.parse(listing)),
         "tile_size_m": 50,
         "px_per_m": 4,
         "geo": {"origin_lat_deg": 60.1699, "origin_lon_deg": 24.9384, "projection": "enu-wgs84"},
         "metrics": {},
         "tokenizer": {"context_length": context, "pad_id": 0},
     }
+    if grid_m > 0:
+        blobs[DESCRIPTION_GRID], fields["description_grid"] = _description_grid(rng, num_tiles, grid_m)
     return fields, arrays, blobs
+
+
+def _description_grid(rng: np.random.Generator, num_tiles: int, grid_m: float) -> tuple[bytes, dict]:
+    """A grid of random class lists over the fixture's row of 50 m tiles, as the bundle stores it."""
+    rows, cols, slots = round(50 / grid_m), round(50 * num_tiles / grid_m), 3
+    classes = len(template_manifest()["classes"])  # type: ignore[arg-type]
+    lists = rng.integers(0, classes + 1, size=(12, slots), dtype=np.uint8)
+    descriptions = rng.integers(0, len(lists), size=(20, 5))
+    cells = rng.integers(-1, len(descriptions), size=(rows, cols))
+    return pack_grid(lists, descriptions, cells, 0.0, 50.0, grid_m)
 
 
 def write_fixture_bundle(path: str | os.PathLike[str], **kwargs: object) -> Path:

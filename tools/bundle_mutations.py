@@ -16,12 +16,12 @@ from pathlib import Path
 import msgpack
 import numpy as np
 
-from export.bundle_fixture import fixture_payloads, text_graph, toa_graph
 from export.bundle_writer import write_bundle
 from toloc_edge.bundle import schema as s
 from toloc_edge.bundle.graphs import check_graphs
 from toloc_edge.bundle.reader import Bundle, data_start, open_bundle
 from toloc_edge.errors import BundleError
+from tools.bundle_fixture import fixture_payloads, text_graph, toa_graph
 
 REFUSED, LOADED, WARNED = "refused", "loaded", "loaded_with_warning"
 Mutation = tuple[str, bytes]
@@ -147,7 +147,7 @@ def _rehash(data: bytes, blobs: dict[str, bytes]) -> bytes:
     old_blobs.update(blobs)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "rehash.tolb"
-        write_bundle(path, fields, arrays, old_blobs)
+        write_bundle(path, fields, arrays, old_blobs, load_check=False)
         return path.read_bytes()
 
 

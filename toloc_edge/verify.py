@@ -1,0 +1,20 @@
+"""`bundle verify`, and the writer's last check: load a bundle exactly as `localize` does, and stop there.
+
+Opening runs the manifest contract (toloc_edge.bundle.contract) and every checksum; building the Localizer
+reads the templates and the tokenizer and checks its fixed prefix; warming it up creates both graph sessions
+(signatures checked) and inflates the description grid. So verify passes exactly when localize can load.
+"""
+
+from __future__ import annotations
+
+import os
+
+from toloc_edge.bundle.reader import open_bundle
+from toloc_edge.runtime import Localizer
+
+
+def verify_bundle(path: str | os.PathLike[str]) -> int:
+    """Load and warm up the bundle at `path` as the runtime would; returns its payload count (BundleError if not)."""
+    with open_bundle(path) as bundle:
+        Localizer(bundle).warm_up()
+        return len(bundle.names())
