@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from toloc_edge.errors import BundleError
+from toloc_edge.errors import BundleError, MissingExtraError
 from toloc_edge.word_ids import WordLevelIds
 
 if TYPE_CHECKING:
@@ -39,8 +39,13 @@ class BundleTokenizer:
     def _library(self) -> Tokenizer:
         """The `tokenizers` Tokenizer, loaded on first need (BPE bundles, or a sentence the fast path declines)."""
         if self._tok is None:
-            from tokenizers import Tokenizer
-
+            try:
+                from tokenizers import Tokenizer
+            except ModuleNotFoundError:
+                raise MissingExtraError(
+                    "this bundle's tokenizer needs the [bpe] extra (tokenizers is not installed): "
+                    "pip install 'toloc-edge[bpe]'"
+                ) from None
             try:
                 tok = Tokenizer.from_str(self._json)
             except Exception as exc:
