@@ -15,6 +15,7 @@ import numpy as np
 
 from export.bundle_writer import quantize_features, write_bundle
 from export.configs import ModelConfig
+from export.memory_pq import fit_encode
 from export.tokenizer import special_ids
 from maps.description_grid import build_description_grid
 from maps.taxonomy import TAXONOMY_VERSION
@@ -22,11 +23,18 @@ from maps.templates import TEMPLATES_VERSION, template_manifest
 from toloc_edge.bundle import schema as s
 from toloc_edge.rerank import DESCRIPTION_BLOB
 
-FEATURE_STORAGE = ("none", "fp16", "int8")
+FEATURE_STORAGE = ("none", "fp16", "int8", "pq")
+# "pq": the 2 KB-a-tile storage. Memory tokens as 16 one-byte product-quantization codes (4 values each;
+# SR@10 within 0.1 point of int8 on the Helsinki val bundle, docs/results/bench_bytes_per_tile.json) and d_O as fp16.
+PQ_SUBSPACES = 16
 
 
 def feature_arrays(memory: np.ndarray, quantize: str) -> dict[str, np.ndarray]:
-    """The memory as stored: float32 ("none"), float16, or per-tile symmetric int8 with its float32 scales."""
+    """The memory as stored: float32 ("none"), float16, per-tile symmetric int8 with its float32 scales, or
+    product-quantization codes with their codebooks ("pq", export.memory_pq)."""
+    if quantize == "pq":
+        codes, books = fit_encode(memory, PQ_SUBSPACES)
+        return {s.PE_MEMORY: codes, s.PE_MEMORY_CODEBOOK: books}
     if quantize == "int8":
         q, scale = quantize_features(memory)
         return {s.PE_MEMORY: q, s.PE_MEMORY_SCALE: scale}
@@ -101,7 +109,7 @@ def write_tile_bundle(
     if quantize not in FEATURE_STORAGE:
         raise ValueError(f"quantize must be one of {FEATURE_STORAGE}, not {quantize!r}")
     arrays = {
-        s.D_O: np.asarray(tiles.d_o, dtype=np.float32),
+        s.D_O: np.asarray(tiles.d_o, dtype=np.float16 if quantize == "pq" else np.float32),
         s.TILE_CENTRES: np.asarray(tiles.centres_xy, dtype=np.float64),
         s.TILE_IDS: np.asarray(tiles.tile_ids, dtype=np.int64),
         **feature_arrays(np.asarray(tiles.memory, dtype=np.float32), quantize),

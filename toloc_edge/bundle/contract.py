@@ -222,6 +222,12 @@ def check_contents(specs: dict[str, PayloadSpec], fields: dict) -> None:
             raise BundleError(f"bundle payload {name!r} needs the manifest entry {rule.manifest_key!r}")
     if (specs[s.PE_MEMORY].dtype == "|i1") != (s.PE_MEMORY_SCALE in specs):
         raise BundleError(f"bundle must carry {s.PE_MEMORY_SCALE!r} exactly when the memory is int8")
+    if (specs[s.PE_MEMORY].dtype == "|u1") != (s.PE_MEMORY_CODEBOOK in specs):
+        raise BundleError(f"bundle must carry {s.PE_MEMORY_CODEBOOK!r} exactly when the memory is uint8 codes")
+    if s.PE_MEMORY_CODEBOOK in specs:
+        subspaces, centroids, _ = specs[s.PE_MEMORY_CODEBOOK].shape
+        if subspaces != specs[s.PE_MEMORY].shape[2] or centroids != 256:
+            raise BundleError(f"bundle array {s.PE_MEMORY_CODEBOOK!r} must be [S, 256, C / S] for codes [Z, M, S]")
     num_tiles = specs[s.D_O].shape[0]
     for name, rule in s.PAYLOADS.items():
         if rule.per_tile and name in specs and specs[name].shape[0] != num_tiles:

@@ -26,7 +26,7 @@ def expected_signatures(bundle: Bundle) -> dict[str, tuple[Signature, Signature]
     f32, i64 = "tensor(float)", "tensor(int64)"
     context = bundle.manifest["tokenizer"]["context_length"]
     dim = bundle.payload(s.D_O).shape[1]
-    patches, channels = bundle.payload(s.PE_MEMORY).shape[1:]
+    patches, channels = bundle.memory_dims()
     text_in: Signature = {"token_ids": (i64, ("B", 5, context))}
     text_out: Signature = {"d_T": (f32, ("B", dim)), "hint_tokens": (f32, ("B", 5, "H"))}
     toa_in: Signature = {

@@ -111,11 +111,23 @@ class Bundle:
         """Z, the number of database tiles."""
         return self._specs[s.D_O].shape[0]
 
+    def memory_dims(self) -> tuple[int, int]:
+        """(M, C) of the per-tile memory the TOA graph takes, however it is stored."""
+        patches, width = self._specs[s.PE_MEMORY].shape[1:]
+        if s.PE_MEMORY_CODEBOOK in self._specs:
+            width = width * self._specs[s.PE_MEMORY_CODEBOOK].shape[2]
+        return patches, width
+
     def memory_f32(self, tile_indices: np.ndarray | list[int]) -> np.ndarray:
-        """The PE head's memory of the given tiles as float32 [k, M, C], dequantized when stored int8."""
+        """The PE head's memory of the given tiles as float32 [k, M, C]: dequantized when stored int8, decoded
+        from the codebooks when stored as product-quantization codes."""
         idx = np.asarray(tile_indices, dtype=np.int64).reshape(-1)
         if idx.size and (idx.min() < 0 or idx.max() >= self.num_tiles):
             raise IndexError(f"tile index out of range [0, {self.num_tiles})")
+        if s.PE_MEMORY_CODEBOOK in self._specs:
+            books = self.array(s.PE_MEMORY_CODEBOOK)
+            codes = self.array(s.PE_MEMORY)[idx]
+            return books[np.arange(books.shape[0]), codes].reshape(*codes.shape[:2], -1)
         features = self.array(s.PE_MEMORY)[idx].astype(np.float32)
         if s.PE_MEMORY_SCALE in self._specs:
             features *= self.array(s.PE_MEMORY_SCALE)[idx][:, None, None]
@@ -166,8 +178,8 @@ def _verify_payloads(mm: mmap.mmap, specs: dict[str, PayloadSpec]) -> None:
 
 
 def _check_finite(bundle: Bundle) -> None:
-    for name in (s.D_O, s.PE_MEMORY_SCALE, s.TILE_CENTRES, s.PE_MEMORY):
-        if name not in bundle._specs or bundle._specs[name].dtype == "|i1":
+    for name in (s.D_O, s.PE_MEMORY_SCALE, s.PE_MEMORY_CODEBOOK, s.TILE_CENTRES, s.PE_MEMORY):
+        if name not in bundle._specs or bundle._specs[name].dtype in ("|i1", "|u1"):
             continue
         values = bundle.array(name)
         for start in range(0, values.shape[0], _FINITE_CHUNK):

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 FORMAT_NAME = "toloc-bundle"
 SCHEMA_MAJOR = 2  # 2: the PE head's per-tile memory replaces F_O (TOA self-attention done at export)
-SCHEMA_MINOR = 1  # 2.1: optional tokenizer.fixed_prefix_ids (the text graph skips those rows)
+SCHEMA_MINOR = 2  # 2.1: optional tokenizer.fixed_prefix_ids (the text graph skips those rows); 2.2: PQ memory
 
 MAGIC = b"TOLB\r\n\x1a\n"
 LENGTH_BYTES = 8
@@ -51,6 +51,8 @@ TOA_GRAPH = "toa.onnx"
 D_O = "d_O"
 PE_MEMORY = "pe_memory"  # [Z, M, C]: TOLocModel.pe_memory(F_O) of every tile
 PE_MEMORY_SCALE = "pe_memory_scale"
+# [S, 256, C / S] float32: product-quantization codebooks, present exactly when pe_memory is uint8 codes [Z, M, S]
+PE_MEMORY_CODEBOOK = "pe_memory_codebook"
 TILE_CENTRES = "tile_centres_xy"
 TILE_IDS = "tile_ids"  # optional: each bundle tile's id in the dataset it was exported from
 
@@ -78,9 +80,11 @@ PAYLOADS: dict[str, PayloadRule] = {
     TOA_GRAPH: PayloadRule(KIND_BLOB, required=True),
     DESCRIPTION_GRID: PayloadRule(KIND_BLOB, manifest_key="description_grid"),
     D_O: PayloadRule(KIND_ARRAY, True, frozenset({"<f2", "<f4"}), 2, per_tile=True),
-    PE_MEMORY: PayloadRule(KIND_ARRAY, True, frozenset({"|i1", "<f2", "<f4"}), 3, per_tile=True),
+    PE_MEMORY: PayloadRule(KIND_ARRAY, True, frozenset({"|u1", "|i1", "<f2", "<f4"}), 3, per_tile=True),
     # present exactly when pe_memory is int8
     PE_MEMORY_SCALE: PayloadRule(KIND_ARRAY, False, frozenset({"<f4"}), 1, per_tile=True),
+    # present exactly when pe_memory is uint8 (product-quantization codes)
+    PE_MEMORY_CODEBOOK: PayloadRule(KIND_ARRAY, False, frozenset({"<f4"}), 3),
     TILE_CENTRES: PayloadRule(KIND_ARRAY, True, frozenset({"<f8"}), 2, per_tile=True),
     TILE_IDS: PayloadRule(KIND_ARRAY, False, frozenset({"<i8"}), 1, per_tile=True),
 }

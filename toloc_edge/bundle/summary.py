@@ -7,7 +7,8 @@ import os
 from toloc_edge.bundle import schema as s
 from toloc_edge.bundle.reader import Bundle
 
-_TILE_ARRAYS = (s.D_O, s.PE_MEMORY, s.PE_MEMORY_SCALE, s.TILE_CENTRES, s.TILE_IDS)
+# The codebooks are shared by all tiles but counted here: bytes per tile are all the tile storage over Z.
+_TILE_ARRAYS = (s.D_O, s.PE_MEMORY, s.PE_MEMORY_SCALE, s.PE_MEMORY_CODEBOOK, s.TILE_CENTRES, s.TILE_IDS)
 
 
 def summarize(bundle: Bundle) -> dict:
@@ -15,7 +16,7 @@ def summarize(bundle: Bundle) -> dict:
     manifest = bundle.manifest
     payloads = [bundle.payload(n) for n in bundle.names()]
     tile_bytes = sum(p.length for p in payloads if p.name in _TILE_ARRAYS)
-    patches, channels = bundle.payload(s.PE_MEMORY).shape[1:]
+    patches, channels = bundle.memory_dims()
     return {
         "path": str(bundle.path),
         "file_bytes": os.path.getsize(bundle.path),
@@ -28,7 +29,8 @@ def summarize(bundle: Bundle) -> dict:
         "patches": patches,
         "channels": channels,
         "descriptor_dtype": bundle.payload(s.D_O).dtype,
-        "feature_dtype": bundle.payload(s.PE_MEMORY).dtype,
+        "feature_dtype": bundle.payload(s.PE_MEMORY).dtype
+        + (" PQ codes" if s.PE_MEMORY_CODEBOOK in bundle.names() else ""),
         "bytes_per_tile": tile_bytes / bundle.num_tiles,
         "tile_size_m": manifest["tile_size_m"],
         "px_per_m": manifest["px_per_m"],

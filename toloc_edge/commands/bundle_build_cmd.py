@@ -12,7 +12,9 @@ def build(
     osm_file: Path = typer.Argument(..., help="OSM extract (.osm.pbf or .osm, sorted or not)."),
     out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
     model: Path | None = typer.Option(None, "--model", help="Model package folder [the shipped default model]."),
-    quantize: str = typer.Option("int8", "--quantize", help="Per-tile PE memory storage: none (fp32) | fp16 | int8."),
+    quantize: str = typer.Option(
+        "int8", "--quantize", help="Per-tile PE memory storage: none (fp32) | fp16 | int8 | pq (~2 KB a tile)."
+    ),
     rerank_grid_m: float = typer.Option(
         2.0, "--rerank-grid-m", min=0.0, help="Description grid spacing for re-ranking, metres (0: none)."
     ),
@@ -25,8 +27,8 @@ def build(
     from toloc_edge.commands.progress import StageProgress
     from toloc_edge.errors import UsageError
 
-    if quantize not in ("none", "fp16", "int8"):
-        raise UsageError("--quantize must be one of none, fp16, int8")
+    if quantize not in ("none", "fp16", "int8", "pq"):
+        raise UsageError("--quantize must be one of none, fp16, int8, pq")
     builder = import_build_module("export.bundle_build", "maps")
     progress = StageProgress()
     try:

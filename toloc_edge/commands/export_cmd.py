@@ -10,7 +10,7 @@ import typer
 from toloc_edge.commands.lazy import import_build_module
 from toloc_edge.errors import InputFileError, UsageError
 
-QUANTIZE_CHOICES = ("none", "fp16", "int8")
+QUANTIZE_CHOICES = ("none", "fp16", "int8", "pq")
 
 
 def export(
@@ -19,7 +19,9 @@ def export(
     ),
     data: Path = typer.Option(..., "--data", help="Dataset folder (toloc-edge maps build)."),
     out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
-    quantize: str = typer.Option("none", "--quantize", help="Per-tile PE memory storage: none (fp32) | fp16 | int8."),
+    quantize: str = typer.Option(
+        "none", "--quantize", help="Per-tile PE memory storage: none (fp32) | fp16 | int8 | pq (~2 KB a tile)."
+    ),
     split: str = typer.Option("all", "--split", help="Database tiles: all, or one split (train, val, test)."),
     quantize_graphs: bool = typer.Option(
         False, "--quantize-graphs", help="Also int8-quantize the graphs' MatMul weights (dynamic)."
