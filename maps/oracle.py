@@ -117,7 +117,7 @@ def match(query: np.ndarray, candidates: np.ndarray, candidate_xy: np.ndarray, k
     exact = np.zeros(n, dtype=np.int64)
     places = np.zeros(n, dtype=np.int64)
     desc_sizes = np.diff(index.starts)
-    described = index.table.lists[index.table.ids.astype(np.int64) - np.arange(5) * len(index.table.lists)]
+    described = index.table.lists[index.table.ids.astype(np.int64)]  # [D, 5, S]
     for q in range(n):
         result = search(index, query[q], max_places=k)
         assert result is not None

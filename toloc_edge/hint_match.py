@@ -46,45 +46,68 @@ def list_keys(codes: np.ndarray) -> np.ndarray:
         return (codes.astype(np.uint64) * powers).sum(axis=-1, dtype=np.uint64)
 
 
+def distinct_lists(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distinct ordered lists [V, S] of [..., S] codes, found by their order keys; each entry's index [...])."""
+    keys = list_keys(codes)
+    _, first, inverse = np.unique(keys.ravel(), return_index=True, return_inverse=True)
+    return codes.reshape(-1, codes.shape[-1])[first], inverse.reshape(keys.shape)
+
+
 @dataclass(frozen=True)
 class ListTable:
-    """Distinct ordered class lists with their masks, sizes and order keys, for scoring many cells at once.
+    """The class lists each direction uses, with their masks, sizes and order keys, for scoring many at once.
 
-    `ids` [..., 5] holds, per description and direction d, d * V + the index of its list there, so a query's
-    per-direction table of V values, flattened, is indexed by them directly.
+    Entries are grouped by direction (direction d owns entries offsets[d]:offsets[d + 1]), so a query scores
+    each direction only against the lists seen in that direction. `ids` [..., 5] holds, per description and
+    direction, the index of its entry: a query's table of entry values is indexed by them directly.
     """
 
     ids: np.ndarray
-    lists: np.ndarray
-    keys: np.ndarray
-    masks: np.ndarray
-    sizes: np.ndarray
+    lists: np.ndarray  # [E, S] codes of each entry
+    keys: np.ndarray  # [E] order keys
+    masks: np.ndarray  # [E] class bitmasks
+    sizes: np.ndarray  # [E] classes named
+    entry_direction: np.ndarray  # [E] the direction of each entry
 
     @classmethod
     def of(cls, codes: np.ndarray) -> ListTable:
-        """The table of [..., 5, S] uint8 codes: distinct lists found by their order keys."""
-        keys = list_keys(codes)
-        _, first, inverse = np.unique(keys.ravel(), return_index=True, return_inverse=True)
-        lists = codes.reshape(-1, codes.shape[-1])[first]
-        return cls.from_lists(lists, inverse.reshape(keys.shape))
+        """The table of [..., 5, S] uint8 codes."""
+        return cls.from_lists(*distinct_lists(codes))
 
     @classmethod
     def from_lists(cls, lists: np.ndarray, list_ids: np.ndarray) -> ListTable:
-        """The table of distinct lists [V, S] and per-direction indices into them [..., 5]."""
-        offsets = np.arange(list_ids.shape[-1], dtype=np.int64) * len(lists)
-        ids = list_ids.astype(np.int64) + offsets
-        id_dtype = np.uint32 if ids.max(initial=0) <= np.iinfo(np.uint32).max else np.int64
-        masks = class_masks(lists)
-        return cls(ids.astype(id_dtype), lists, list_keys(lists), masks, np.bitwise_count(masks))
+        """From distinct lists [V, S] and per-direction indices into them [..., 5]."""
+        flat = list_ids.reshape(-1, list_ids.shape[-1]).astype(np.int64)
+        ids = np.zeros_like(flat)
+        used_per_direction = []
+        offset = 0
+        for d in range(flat.shape[1]):
+            used, inverse = np.unique(flat[:, d], return_inverse=True)
+            ids[:, d] = inverse.ravel() + offset
+            used_per_direction.append(used)
+            offset += len(used)
+        used_all = np.concatenate(used_per_direction) if used_per_direction else np.zeros(0, dtype=np.int64)
+        directions = np.repeat(np.arange(flat.shape[1]), [len(u) for u in used_per_direction])
+        entries = lists[used_all]
+        masks = class_masks(entries)
+        id_dtype = np.uint32 if offset <= np.iinfo(np.uint32).max else np.int64
+        return cls(
+            ids.astype(id_dtype).reshape(list_ids.shape),
+            entries,
+            list_keys(entries),
+            masks,
+            np.bitwise_count(masks),
+            directions,
+        )
 
     def direction_table(self, query_codes: np.ndarray) -> np.ndarray:
-        """[5 * V] float32: what each list contributes to the score in each direction, for one query [5, S]."""
-        q_mask = class_masks(query_codes)[:, None]
-        inter = np.bitwise_count(self.masks[None, :] & q_mask)
-        union = (self.sizes[None, :] + np.bitwise_count(q_mask) - inter).astype(np.float32)
+        """[E] float32: what each entry contributes to the score in its direction, for one query [5, S]."""
+        q_mask = class_masks(query_codes)[self.entry_direction]
+        inter = np.bitwise_count(self.masks & q_mask)
+        union = (self.sizes + np.bitwise_count(q_mask) - inter).astype(np.float32)
         jaccard = np.where(union > 0, inter.astype(np.float32) / np.maximum(union, 1.0), 1.0)
-        same = self.keys[None, :] == list_keys(query_codes)[:, None]
-        return (jaccard / np.float32(len(query_codes)) + np.float32(EXACT_BONUS) * same).astype(np.float32).ravel()
+        same = self.keys == list_keys(query_codes)[self.entry_direction]
+        return (jaccard / np.float32(len(query_codes)) + np.float32(EXACT_BONUS) * same).astype(np.float32)
 
     def take(self, flat: np.ndarray) -> np.ndarray:
         """[n, 5] ids of the descriptions at flat indices of the leading axes."""

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from toloc_edge.hint_match import TIE_TOLERANCE, ListTable
+from toloc_edge.hint_match import TIE_TOLERANCE, ListTable, distinct_lists, list_keys, score
 
 CLUSTER_LINK_M = 6.0
 MAX_PLACE_BUCKETS = 4096
@@ -50,9 +50,13 @@ class SearchResult:
 class DescriptionIndex:
     """Candidate cells grouped by description: description k owns cell_xy[starts[k]:starts[k + 1]]."""
 
-    table: ListTable  # distinct lists; table.ids [D, 5] are the descriptions
+    table: ListTable  # the lists of each direction; table.ids [D, 5] are the descriptions
     cell_xy: np.ndarray  # [n, 2] float64, grouped by description
     starts: np.ndarray  # [D + 1] int64
+    entry_hashes: np.ndarray  # [E] sorted hashes of (order key, direction) of the table's entries
+    entry_of_hash: np.ndarray  # [E] entry index of each sorted hash
+    desc_hashes: np.ndarray  # [D] sorted hashes of the descriptions' entry ids
+    desc_of_hash: np.ndarray  # [D] description index of each sorted hash
 
     @classmethod
     def build(
@@ -65,7 +69,12 @@ class DescriptionIndex:
         order = np.argsort(desc, kind="stable")
         counts = np.bincount(desc, minlength=len(descriptions))
         starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        return cls(ListTable.from_lists(lists, descriptions), xy[order].astype(np.float64), starts)
+        table = ListTable.from_lists(lists, descriptions)
+        e_hash = _entry_hash(table.keys, table.entry_direction)
+        e_order = np.argsort(e_hash, kind="stable")
+        d_hash = _row_hash(table.ids.astype(np.int64))
+        d_order = np.argsort(d_hash, kind="stable")
+        return cls(table, xy[order].astype(np.float64), starts, e_hash[e_order], e_order, d_hash[d_order], d_order)
 
     @classmethod
     def of_codes(cls, codes: np.ndarray, cell_xy: np.ndarray) -> DescriptionIndex:
@@ -78,10 +87,31 @@ class DescriptionIndex:
     def descriptions(self) -> int:
         return len(self.starts) - 1
 
+    def exact(self, query_codes: np.ndarray) -> int | None:
+        """The description identical to the query's, by hash lookups (no scoring), or None."""
+        hashes = _entry_hash(list_keys(query_codes), np.arange(len(query_codes)))
+        at = np.minimum(np.searchsorted(self.entry_hashes, hashes), len(self.entry_hashes) - 1)
+        if len(self.entry_hashes) == 0 or not (self.entry_hashes[at] == hashes).all():
+            return None
+        entries = self.entry_of_hash[at]
+        if not (self.table.keys[entries] == list_keys(query_codes)).all():
+            return None
+        h = _row_hash(entries[None, :].astype(np.int64))[0]
+        k = int(np.searchsorted(self.desc_hashes, h))
+        if k >= len(self.desc_hashes) or self.desc_hashes[k] != h:
+            return None
+        desc = int(self.desc_of_hash[k])
+        return desc if (self.table.ids[desc].astype(np.int64) == entries).all() else None
+
     def scores(self, query_codes: np.ndarray) -> np.ndarray:
         """[D] float32 agreement of every distinct description with the query."""
         values = self.table.direction_table(query_codes)
         return np.take(values, self.table.ids.T).sum(axis=0, dtype=np.float32)
+
+    def scores_of(self, query_codes: np.ndarray, desc: np.ndarray) -> np.ndarray:
+        """Agreement of some descriptions with the query, scored directly (as scores() would give them)."""
+        codes = self.table.lists[self.table.ids[desc].astype(np.int64)]
+        return score(query_codes, codes)
 
     def cells_of(self, desc: np.ndarray) -> np.ndarray:
         """[m, 2] positions of the cells of the given descriptions."""
@@ -93,21 +123,26 @@ class DescriptionIndex:
         return self.cell_xy[idx]
 
 
-def distinct_lists(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(distinct ordered lists [V, S], each [..., 5] entry's index into them)."""
-    table = ListTable.of(codes)
-    per_direction = table.ids.astype(np.int64) - np.arange(codes.shape[-2], dtype=np.int64) * len(table.lists)
-    return table.lists, per_direction
+def _row_hash(rows: np.ndarray) -> np.ndarray:
+    """[n] uint64 hash of integer rows [n, k]."""
+    with np.errstate(over="ignore"):
+        keys = np.zeros(len(rows), dtype=np.uint64)
+        for d in range(rows.shape[-1]):
+            keys = keys * _HASH_PRIME + rows[:, d].astype(np.uint64) + np.uint64(1)
+    return keys
+
+
+def _entry_hash(order_keys: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """[E] uint64 hash of (list order key, direction)."""
+    with np.errstate(over="ignore"):
+        return order_keys.astype(np.uint64) * _HASH_PRIME + directions.astype(np.uint64) + np.uint64(1)
 
 
 def distinct_descriptions(list_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(distinct rows [D, 5] of per-cell list indices [n, 5], each cell's row index [n])."""
     if len(list_ids) == 0:
         return np.zeros((0, list_ids.shape[-1]), dtype=np.int64), np.zeros(0, dtype=np.int64)
-    with np.errstate(over="ignore"):
-        keys = np.zeros(len(list_ids), dtype=np.uint64)
-        for d in range(list_ids.shape[-1]):
-            keys = keys * _HASH_PRIME + list_ids[:, d].astype(np.uint64) + np.uint64(1)
+    keys = _row_hash(list_ids)
     _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
     return list_ids[first], inverse.ravel()
 
@@ -153,9 +188,14 @@ def search(
     """
     if index.descriptions == 0:
         return None
-    s = index.scores(query_codes)
-    best = float(s.max())
-    xy = index.cells_of(np.flatnonzero(s >= best - TIE_TOLERANCE))
+    exact = index.exact(query_codes)
+    if exact is not None:  # the identical description is the unique best: nothing needs scoring
+        best = float(index.scores_of(query_codes, np.array([exact]))[0])
+        xy = index.cells_of(np.array([exact]))
+    else:
+        s = index.scores(query_codes)
+        best = float(s.max())
+        xy = index.cells_of(np.flatnonzero(s >= best - TIE_TOLERANCE))
     labels = _bucket_labels(xy, CLUSTER_LINK_M)
     roots, label_of = np.unique(labels, return_inverse=True)
     sizes = np.bincount(label_of).astype(np.float64)
@@ -182,6 +222,8 @@ def search(
 GRID_FORMAT = 2
 GRID_BLOB = "description_grid.zlib"
 MAX_GRID_BYTES = 512 * 1024 * 1024
+GRID_M_RANGE = (0.01, 1000.0)
+MAX_GRID_CORNER_M = 1e6  # 1000 km: a town's grid lies far inside; beyond, cell arithmetic loses its metres
 _GRID_KEYS = ("format", "rows", "cols", "lists", "slots", "descriptions", "directions", "grid_m", "x_min_m", "y_max_m")
 
 
@@ -224,8 +266,10 @@ def grid_spec_problem(spec: Any) -> str | None:
         return f"description grid format {spec['format']} (this runtime reads {GRID_FORMAT})"
     if spec["directions"] != 5 or not 1 <= spec["slots"] <= 64 or spec["lists"] < 1 or spec["descriptions"] < 1:
         return "description grid: implausible lists, slots, descriptions or directions"
-    if spec["rows"] < 1 or spec["cols"] < 1 or not spec["grid_m"] > 0:
+    if spec["rows"] < 1 or spec["cols"] < 1 or not GRID_M_RANGE[0] <= spec["grid_m"] <= GRID_M_RANGE[1]:
         return "description grid: implausible shape or spacing"
+    if max(abs(spec["x_min_m"]), abs(spec["y_max_m"])) > MAX_GRID_CORNER_M:
+        return f"description grid corner more than {MAX_GRID_CORNER_M / 1000:.0f} km from the origin"
     if _grid_bytes(spec) > MAX_GRID_BYTES:
         return f"description grid over {MAX_GRID_BYTES >> 20} MiB inflated"
     return None

@@ -7,12 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from toloc_edge.hint_match import ListTable, encode, score, score_ids
+from toloc_edge.hint_match import ListTable, distinct_lists, encode, score, score_ids
 from toloc_edge.place_search import (
     DescriptionIndex,
     NearestTile,
     distinct_descriptions,
-    distinct_lists,
     index_of_grid,
     pack_grid,
     search,
@@ -110,3 +109,24 @@ def test_list_table_scores_equal_the_direct_score_bit_for_bit(seed: int, slots: 
     flat = rng.permutation(40 * 30)[:700]
     want = score(query, codes.reshape(-1, 5, slots)[flat])
     np.testing.assert_array_equal(score_ids(query, table, table.take(flat)), want)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_the_exact_match_shortcut_gives_what_scoring_every_description_gives(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    codes = rng.integers(1, 8, size=(300, 5, 4)).astype(np.uint8)
+    codes[rng.random((300, 5, 4)) < 0.5] = 0
+    codes = np.sort(codes, axis=-1)[..., ::-1].copy()
+    codes[::7] = codes[3]
+    xy = rng.uniform(0.0, 200.0, size=(300, 2))
+    index = DescriptionIndex.of_codes(codes, xy)
+    query = codes[rng.integers(300)]
+    exact = index.exact(query)
+    assert exact is not None
+    s = index.scores(query)
+    assert set(np.flatnonzero(s >= s.max() - 1e-6).tolist()) == {exact}
+    assert index.scores_of(query, np.array([exact]))[0] == s[exact]
+    missing = query.copy()
+    missing[0, 0] = 60  # a class no cell names
+    assert index.exact(missing) is None
