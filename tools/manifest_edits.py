@@ -1,6 +1,6 @@
 """Manifest edits re-sealed with a valid checksum, and the rule they are judged by: `bundle verify` exits 0
-exactly when `localize` answers, and neither ends in a traceback or exit 1 (issue 17). Both verbs run through
-the CLI's own entry point, in this process.
+exactly when `localize` answers (with a finite position), and neither ends in a traceback or exit 1 (issue 17).
+Both verbs run through the CLI's own entry point, in this process.
 
 Every field of the manifest except the payload table (tools.bundle_mutations lies about that) is edited in
 turn: removed, given a value of each wrong type, an out-of-range number, or a shortened or emptied list. The
@@ -13,6 +13,7 @@ import contextlib
 import copy
 import hashlib
 import io
+import json
 import math
 import struct
 import sys
@@ -28,7 +29,7 @@ from tools.bundle_mutations import split_manifest
 
 Path_ = tuple[str | int, ...]
 OK = "exit 0"
-FAULTS = ("traceback", "exit 1", "disagree")
+FAULTS = ("traceback", "exit 1", "disagree", "nonsense")
 _WRONG_TYPES: tuple[object, ...] = (None, True, "x", 7, -1, 0.5, [], {}, [1, 2])
 _NUMBERS: tuple[object, ...] = (0, -1, 1, 99, 1 << 31, 1 << 62, -(1 << 62), 1e300, -1e300, math.nan, math.inf, 1e-300)
 
@@ -72,7 +73,7 @@ def _variants(value: object) -> Iterator[tuple[str, object]]:
             yield f"type_{type(wrong).__name__}", wrong
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         for number in _NUMBERS:
-            yield "number", number
+            yield f"number={number!r}", number
         yield "negated", -value
         yield "scaled", value * 1000
     if isinstance(value, list):
@@ -111,18 +112,33 @@ def _edited(manifest: dict, path: Path_, value: object, remove: bool = False) ->
 
 def cli_outcome(*args: str) -> str:
     """How `toloc-edge ARGS` ends, run in this process: `exit N`, or `traceback: ...` for an uncaught error."""
-    argv = sys.argv
+    return cli_run(*args)[0]
+
+
+def cli_run(*args: str) -> tuple[str, str]:
+    """(outcome as cli_outcome says it, stdout) of `toloc-edge ARGS` run in this process."""
+    argv, out = sys.argv, io.StringIO()
     sys.argv = ["toloc-edge", *args]
     try:
-        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
             main()
     except SystemExit as exc:
-        return f"exit {exc.code or 0}"
+        return f"exit {exc.code or 0}", out.getvalue()
     except Exception as exc:
-        return f"traceback: {type(exc).__name__}: {str(exc)[:120]}"
+        return f"traceback: {type(exc).__name__}: {str(exc)[:120]}", out.getvalue()
     finally:
         sys.argv = argv
-    return "exit 0"
+    return "exit 0", out.getvalue()
+
+
+def _finite_answer(stdout: str) -> bool:
+    """Whether localize --json printed a position of finite numbers, lat/lon on the globe."""
+    try:
+        record = json.loads(stdout)
+        values = [float(record[k]) for k in ("lat_deg", "lon_deg", "x_m", "y_m")]
+    except (ValueError, KeyError, TypeError):
+        return False
+    return all(math.isfinite(v) for v in values) and abs(values[0]) <= 90.0 and abs(values[1]) <= 180.0
 
 
 def query_text(manifest: dict) -> str:
@@ -140,7 +156,9 @@ def query_text(manifest: dict) -> str:
 def judge(path: Path, manifest: dict) -> tuple[str, str, str]:
     """(verify outcome, localize outcome, fault or "") of the bundle at `path`, written with `manifest`."""
     verified = cli_outcome("bundle", "verify", str(path))
-    localized = cli_outcome("localize", query_text(manifest), "--bundle", str(path))
+    localized, stdout = cli_run("localize", query_text(manifest), "--bundle", str(path), "--json")
+    if localized == OK and not _finite_answer(stdout):
+        return verified, localized, "nonsense"
     for outcome in (verified, localized):
         if outcome.startswith("traceback"):
             return verified, localized, "traceback"
