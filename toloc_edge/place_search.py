@@ -2,9 +2,10 @@
 
 Candidates (grid cells) are grouped by their description, so a query scores each distinct description once
 (toloc_edge.hint_match) and only the best ones are expanded to cells. The cells tied at the best score are
-clustered into places (cells closer than CLUSTER_LINK_M belong to one place). The tie rule, in one home: with a
-prior (the learned similarity of the place's nearest tile) the place with the highest prior wins, else the
-largest place (then the first); the answer is that place's centroid.
+clustered into places (cells closer than CLUSTER_LINK_M belong to one place). The tie rule, in one home: each
+place's probability is proportional to its size times exp(prior / PRIOR_TEMPERATURE) (the prior: the learned
+similarity of the place's nearest tile; without one, size alone); the most probable place wins (ties: the
+first), and the answer is its centroid.
 """
 
 from __future__ import annotations
@@ -203,10 +204,9 @@ def search(
     if prior is not None and len(roots) > 1:
         p = np.asarray(prior(centroids), dtype=np.float64)
         logits = np.log(sizes) + (p - p.max()) / PRIOR_TEMPERATURE
-        order = np.lexsort((-sizes, -p))
     else:
         logits = np.log(sizes)
-        order = np.argsort(-sizes, kind="stable")
+    order = np.argsort(-logits, kind="stable")
     shares = np.exp(logits - logits.max())
     shares /= shares.sum()
     places = tuple(
