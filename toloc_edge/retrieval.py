@@ -24,8 +24,9 @@ from toloc_edge.sessions import make_options
 _UNIT_TOLERANCE = 1e-2
 # Z * D below which one thread scans alone: measured here, 2 threads pay off from about 30K tiles of D = 128.
 PARALLEL_MIN_ELEMENTS = 1 << 22
-# Tiles from which the int8 scan answers (measured here: it overtakes the fp32 scan between 100K and 1M tiles).
-INT8_MIN_ROWS = 200_000
+# Tiles from which the int8 scan answers: measured here (toloc-edge bench --scaling), it takes 0.46x the fp32
+# scan's time at 20K tiles of D = 128 and loses to it at the default bundle's 1.4K (its short list costs more).
+INT8_MIN_ROWS = 20_000
 # The int8 short list re-scored in fp32: max(SHORTLIST_MIN, SHORTLIST_FACTOR * k) rows.
 SHORTLIST_MIN = 64
 SHORTLIST_FACTOR = 4
@@ -102,25 +103,6 @@ def top_k(
     order = np.lexsort((cand, -cand_scores), axis=-1)[:, : min(k, rows)]
     idx = np.take_along_axis(cand, order, axis=-1)
     return idx, np.take_along_axis(cand_scores, order, axis=-1)
-
-
-def quantize_rows_int8(d_o: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Symmetric int8 per-row quantization of d_O: (int8 [Z, D], float32 scale [Z])."""
-    mat = np.asarray(d_o, dtype=np.float32)
-    scale = np.maximum(np.max(np.abs(mat), axis=1), 1e-12) / 127.0
-    q = np.clip(np.rint(mat / scale[:, None]), -127, 127).astype(np.int8)
-    return q, scale.astype(np.float32)
-
-
-def top_k_int8(q: np.ndarray, scale: np.ndarray, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """top_k over int8 rows with per-row scales: the int8 matrix is widened block by block to bound memory."""
-    block = 65536
-    scores = np.empty((d_t.shape[0], q.shape[0]), dtype=np.float32)
-    for start in range(0, q.shape[0], block):
-        stop = min(start + block, q.shape[0])
-        scores[:, start:stop] = scores_of(q[start:stop].astype(np.float32), d_t) * scale[start:stop]
-    idx = order_top_k(scores, k)
-    return idx, np.take_along_axis(scores, idx, axis=-1)
 
 
 def quantize_db_int8(d_o: np.ndarray) -> tuple[np.ndarray, float]:

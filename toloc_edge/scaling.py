@@ -1,8 +1,9 @@
 """Retrieval scaling on SYNTHETIC descriptor sets (random unit vectors): time and memory against Z.
 
 Options measured per Z: d_O held as float32 (fp16 in the bundle widens to this at load) scanned by 1 and by 2
-threads (the runtime scans on every available core), int8 with per-row scale widened block by block per query,
-and a float32 batch of 64 queries (per-query cost when batching).
+threads, the int8 scan the runtime uses from INT8_MIN_ROWS tiles (onnxruntime MatMulInteger over a prepacked
+int8 copy, a short list re-scored in fp32) on 1 and 2 threads, and a float32 batch of 64 queries (per-query cost
+when batching). The int8 answer is compared with the fp32 scan's: top-10 identical (same tiles, same order).
 Bundle bytes per tile are computed for fp32, fp16 and int8 PE memory from the bundle's real M, C and D.
 """
 
@@ -15,12 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from toloc_edge.bundle import schema
-from toloc_edge.retrieval import quantize_rows_int8, top_k, top_k_int8
+from toloc_edge.retrieval import INT8_MIN_ROWS, Int8Scan, top_k
 from toloc_edge.runtime import Localizer
 
+# export.bundle_payload.PQ_SUBSPACES (the build side; not imported by the runtime)
+PQ_SUBSPACES = 16
 SIZES = (10_000, 100_000, 1_000_000)
 REPEATS = 15
+AGREEMENT_QUERIES = 200
 K = 10
 BATCH = 64
 SCAN_THREADS = (1, 2)
@@ -50,37 +53,51 @@ def _unit_rows(rng: np.random.Generator, rows: int, dim: int) -> np.ndarray:
 def scale_one(z: int, dim: int, rng: np.random.Generator) -> dict[str, Any]:
     """Query time (ms) and resident bytes of each option at Z tiles; top-10 agreement of int8 with fp32."""
     d_o = _unit_rows(rng, z, dim)
-    queries = _unit_rows(rng, BATCH, dim)
-    q8, scale = quantize_rows_int8(d_o)
+    queries = _unit_rows(rng, max(BATCH, AGREEMENT_QUERIES), dim)
     one = queries[:1]
-    exact, _ = top_k(d_o, queries, K)
-    approx, _ = top_k_int8(q8, scale, queries, K)
-    overlap = np.mean([len(set(a) & set(b)) / K for a, b in zip(exact, approx, strict=True)])
-    batch_ms = _time_ms(lambda: top_k(d_o, queries, K), repeats=5)
+    fp32_ms = {str(w): _time_ms(partial(top_k, d_o, one, K, workers=w)) for w in SCAN_THREADS}
+    int8_ms, identical = {}, 0.0
+    for workers in SCAN_THREADS:
+        t0 = time.perf_counter()
+        scan = Int8Scan(d_o, workers)
+        build_s = time.perf_counter() - t0
+        int8_ms[str(workers)] = {**_time_ms(partial(scan.top_k, one, K)), "build_s": round(build_s, 2)}
+        if workers == SCAN_THREADS[-1]:
+            exact = top_k(d_o, queries[:AGREEMENT_QUERIES], K, workers=workers)
+            approx = scan.top_k(queries[:AGREEMENT_QUERIES], K)
+            identical = float(np.mean(np.all(exact[0] == approx[0], axis=1)))
+        del scan
+    batch_ms = _time_ms(lambda: top_k(d_o, queries[:BATCH], K), repeats=5)
+    best_fp32 = min(v["p50"] for v in fp32_ms.values())
     return {
         "Z": z,
-        "fp32_ms_by_threads": {str(w): _time_ms(partial(top_k, d_o, one, K, workers=w)) for w in SCAN_THREADS},
+        "fp32_ms_by_threads": fp32_ms,
         "fp32_bytes": int(d_o.nbytes),
-        "int8_blockwise_ms": _time_ms(lambda: top_k_int8(q8, scale, one, K)),
-        "int8_bytes": int(q8.nbytes + scale.nbytes),
+        "int8_ms_by_threads": int8_ms,
+        "int8_bytes": int(d_o.shape[0] * d_o.shape[1]),
+        "int8_over_best_fp32_p50": round(min(v["p50"] for v in int8_ms.values()) / best_fp32, 3),
+        "runtime_scan": "int8" if z >= INT8_MIN_ROWS else "fp32",
         "fp32_batch64_per_query_ms": round(batch_ms["p50"] / BATCH, 4),
-        "int8_top10_overlap_with_fp32": round(float(overlap), 4),
+        "int8_top10_identical_to_fp32": round(identical, 4),
+        "agreement_queries": AGREEMENT_QUERIES,
     }
 
 
 def bytes_per_tile(localizer: Localizer) -> dict[str, Any]:
-    """Bundle bytes per tile (d_O fp16 + PE memory + centre) for fp32, fp16 and int8 memory."""
-    spec = localizer.bundle.payload(schema.PE_MEMORY)
-    cells, channels = spec.shape[1], spec.shape[2]
+    """Bundle bytes per tile (d_O fp16 + PE memory + centre) for fp32, fp16, int8 and PQ memory at this Z."""
+    cells, channels = localizer.bundle.memory_dims()
     dim = localizer.d_o.shape[1]
     fixed = dim * 2 + 2 * 8
+    codebooks = PQ_SUBSPACES * 256 * (channels // PQ_SUBSPACES) * 4
     return {
         "pe_memory_shape_per_tile": [cells, channels],
         "D": dim,
         "fp32": fixed + cells * channels * 4,
         "fp16": fixed + cells * channels * 2,
         "int8": fixed + cells * channels + 4,
-        "note": "d_O stored fp16 (D * 2 bytes), centre float64 x 2, int8 adds a float32 scale per tile",
+        "pq": round(fixed + cells * PQ_SUBSPACES + codebooks / localizer.bundle.num_tiles, 1),
+        "note": "d_O stored fp16 (D * 2 bytes), centre float64 x 2, int8 adds a float32 scale per tile, pq "
+        f"{PQ_SUBSPACES} one-byte codes per token plus its codebooks over Z; tile ids (8 bytes) not counted",
     }
 
 
@@ -92,7 +109,8 @@ def scaling_report(localizer: Localizer, sizes: tuple[int, ...] = SIZES, seed: i
         "data": "synthetic: random unit vectors, not a real map",
         "D": dim,
         "k": K,
-        "scan": "numpy einsum + argpartition per row block, one block per thread (toloc_edge.retrieval.top_k)",
+        "scan": "fp32: numpy einsum + argpartition per row block, one block per thread (retrieval.top_k); int8: "
+        "onnxruntime MatMulInteger over a prepacked int8 copy, 64-row short list re-scored in fp32 (Int8Scan)",
         "rows": [scale_one(z, dim, rng) for z in sizes],
         "bundle_bytes_per_tile": bytes_per_tile(localizer),
     }

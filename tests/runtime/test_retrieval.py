@@ -13,9 +13,7 @@ from toloc_edge.retrieval import (
     order_top_k,
     quantize_db_int8,
     quantize_query_u8,
-    quantize_rows_int8,
     top_k,
-    top_k_int8,
     widen_descriptors,
 )
 
@@ -35,17 +33,6 @@ def test_fp16_descriptors_are_widened_to_unit_float32_rows() -> None:
     wide = widen_descriptors(raw)
     assert wide.dtype == np.float32 and wide.flags.c_contiguous
     assert np.allclose(np.linalg.norm(wide, axis=1), 1.0, atol=1e-5)
-
-
-def test_int8_rows_with_scales_keep_the_top_10_nearly_unchanged() -> None:
-    rng = np.random.default_rng(0)
-    d_o = widen_descriptors(rng.standard_normal((5000, 64)).astype(np.float32))
-    queries = widen_descriptors(rng.standard_normal((20, 64)).astype(np.float32))
-    exact, _ = top_k(d_o, queries, 10)
-    q, scale = quantize_rows_int8(d_o)
-    approx, _ = top_k_int8(q, scale, queries, 10)
-    overlap = np.mean([len(set(a) & set(b)) for a, b in zip(exact, approx, strict=True)]) / 10
-    assert overlap >= 0.9
 
 
 @pytest.mark.parametrize("workers", [2, 3])
