@@ -18,13 +18,12 @@ from typing import Any
 
 import numpy as np
 import onnxruntime
-import tokenizers
 
 from toloc_edge.runtime import STAGES, Localizer
 from toloc_edge.sessions import available_cores
 
 WARMUP_QUERIES = 30
-COLD_RUNS = 3
+COLD_RUNS = 5
 
 
 def machine_info() -> dict[str, Any]:
@@ -44,8 +43,18 @@ def machine_info() -> dict[str, Any]:
         "python": platform.python_version(),
         "onnxruntime": onnxruntime.__version__,
         "numpy": np.__version__,
-        "tokenizers": tokenizers.__version__,
+        "tokenizers": _version_of("tokenizers"),
     }
+
+
+def _version_of(package: str) -> str | None:
+    """An installed package's version, None when it is not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(package)
+    except PackageNotFoundError:
+        return None
 
 
 def synthetic_texts(templates: dict[str, Any], count: int, seed: int = 0) -> list[str]:
@@ -108,18 +117,35 @@ def bench_threads(bundle: Path, texts: list[str], threads: int, method: str = "t
     }
 
 
+def _wall_s(cmd: list[str]) -> tuple[float, str | None]:
+    """Wall seconds of one fresh process running `cmd`, and the last stderr line if it failed."""
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t0
+    return wall, (done.stderr.strip().splitlines() or [""])[-1] if done.returncode != 0 else None
+
+
 def cold_cli_seconds(bundle: Path, text: str) -> dict[str, Any]:
-    """Wall time of fresh `toloc-edge localize --json` processes (interpreter start to answer), median."""
-    cmd = [sys.executable, "-c", "from toloc_edge.cli import main; main()", "localize", text]
-    cmd += ["--bundle", str(bundle), "--json"]
-    walls = []
+    """A fresh `toloc-edge localize --json` process (interpreter start to answer) beside a fresh process that
+    only imports numpy and onnxruntime, the floor any answer pays: COLD_RUNS of each, alternated, medians and
+    their ratio."""
+    cli = [sys.executable, "-c", "from toloc_edge.cli import main; main()", "localize", text]
+    cli += ["--bundle", str(bundle), "--json"]
+    floor = [sys.executable, "-c", "import numpy, onnxruntime"]
+    walls: dict[str, list[float]] = {"cli": [], "floor": []}
     for _ in range(COLD_RUNS):
-        t0 = time.perf_counter()
-        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        walls.append(time.perf_counter() - t0)
-        if done.returncode != 0:
-            return {"error": done.stderr.strip().splitlines()[-1:]}
-    return {"median_s": round(statistics.median(walls), 3), "runs_s": [round(w, 3) for w in walls]}
+        for key, cmd in (("floor", floor), ("cli", cli)):
+            wall, error = _wall_s(cmd)
+            if error is not None:
+                return {"error": error}
+            walls[key].append(wall)
+    cli_s, floor_s = statistics.median(walls["cli"]), statistics.median(walls["floor"])
+    return {
+        "median_s": round(cli_s, 3),
+        "runs_s": [round(w, 3) for w in walls["cli"]],
+        "imports_numpy_onnxruntime_median_s": round(floor_s, 3),
+        "over_imports": round(cli_s / floor_s, 2),
+    }
 
 
 def _texts(bundle: Path, count: int, data: Path | None, split: str) -> tuple[list[str], str]:
