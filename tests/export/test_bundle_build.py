@@ -10,13 +10,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from export.bundle_bands import GridMerger, TownMap, kept_tiles
 from export.bundle_build import build_town_bundle
+from export.bundle_payload import description_grid_payload
+from export.bundle_plan import plan_build
 from export.export_bundle import build_bundle
 from export.model_package import load_package_model, write_model_package
 from export.onnx_export import PARITY_TOLERANCE, map_tower_parity
 from export.package_reader import MAP_TOWER_GRAPH, read_model_package
 from maps.build import BuildOptions, build_dataset
 from maps.dataset import load_dataset
+from maps.osm_reader import read_osm
+from maps.raster import rasterize
 from tests.export.crop_model import CROP, crop_dataset_and_checkpoint
 from toloc_edge.bundle import schema as s
 from toloc_edge.bundle.reader import open_bundle
@@ -29,6 +34,7 @@ GRID_M = 4.0
 QUERIES = 200
 # Rankings closer than this are float noise (ORT and torch sum in different orders); they are not compared.
 SCORE_GAP = 1e-5
+BAND_BUDGET = 8_000_000  # cuts the crop into 4 bands of 4 tile rows
 
 
 @pytest.fixture(scope="module")
@@ -98,9 +104,10 @@ def test_bundle_build_gives_the_torch_exports_top5(built: dict) -> None:
 def test_empty_windows_are_skipped_and_counted(built: dict) -> None:
     report = built["report"]
     with open_bundle(built["root"] / "ort.tolb") as bundle:
-        skipped = bundle.manifest["export"]["skipped_empty_tiles"]
+        skipped = bundle.manifest["export"]["skipped_tiles"]
         kept = bundle.array(s.D_O).shape[0]
     assert kept == report["tiles_kept"] and kept + skipped == report["tiles_in_layout"]
+    assert report["bands"] == 1
 
 
 def test_export_without_a_checkpoint_uses_the_shipped_package(built: dict, tmp_path: Path) -> None:
@@ -171,6 +178,25 @@ def test_a_build_beyond_the_memory_limit_is_refused_with_its_size(built: dict, t
     done = _cli_without_torch("bundle", "build", str(CROP), "--out", str(tmp_path / "x.tolb"), "--max-memory-gb", "0.1")
     assert done.returncode == 2 and "GiB" in done.stderr and "extract" in done.stderr
     assert not (tmp_path / "x.tolb").exists()
+
+
+def test_bands_merge_into_the_one_piece_tiles_and_description_grid() -> None:
+    osm = read_osm(CROP)
+    plan = plan_build(osm, GRID_M, tile_bytes=30_000, budget_bytes=BAND_BUDGET)
+    assert len(plan.bands) == 4
+    whole = TownMap(rasterize(osm.elements, plan.grid), plan.grid, osm.frame)
+    kept = kept_tiles(whole, plan, 0, len(plan.centres_xy))
+    want = description_grid_payload(whole, GRID_M, plan.centres_xy[kept])
+    merger, own = GridMerger.over(plan.grid, GRID_M), []
+    for band in plan.bands:
+        row0 = round((plan.grid.y_max_m - band.grid.y_max_m) * plan.grid.px_per_m)
+        col0 = round((band.grid.x_min_m - plan.grid.x_min_m) * plan.grid.px_per_m)
+        block = whole.raster[:, row0 : row0 + band.grid.rows, col0 : col0 + band.grid.cols]
+        town = TownMap(np.ascontiguousarray(block), band.grid, osm.frame)
+        own.append(kept_tiles(town, plan, band.row0, band.row1))
+        merger.add_band(town, band, plan.centres_xy[kept_tiles(town, plan, band.row0 - 1, band.row1 + 1)])
+    np.testing.assert_array_equal(np.concatenate(own), kept)
+    assert merger.payload() == want
 
 
 def _sparse_osm(path: Path) -> Path:

@@ -1,0 +1,170 @@
+"""One band of a `bundle build`: its raster block, its tiles through the map tower, its description cells.
+
+A band's raster is a block of the extract's raster grid, drawn from the elements that reach it, so its pixels
+are the whole raster's pixels there. Each tile is decided and encoded by the band that owns its row; each
+description cell is described by the band that owns the row its centre lies in (maps.description_grid on the
+band's block), and the bands' cells are merged into the one grid the whole map would have given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from export.bundle_plan import Band, Plan
+from export.tower_input import histogram_batch
+from maps.description_grid import build_description_grid
+from maps.osm_reader import Element
+from maps.queries import standable_mask
+from maps.raster import rasterize
+from maps.templates import DEFAULT_LISTING
+from maps.tiles import DEFAULT_GRID_STRIDE_M, TILE_SIZE_M, crop, tile_size_px
+from toloc_edge.geo import LocalFrame, RasterGrid
+from toloc_edge.hint_match import list_keys
+from toloc_edge.place_search import distinct_descriptions, pack_grid
+
+ENCODE_BATCH = 64
+DRAW_PAD_M = 4.0
+
+
+@dataclass
+class TownMap:
+    """A raster block in memory, shaped like maps.dataset.Dataset for the description grid and manifest."""
+
+    raster: np.ndarray
+    grid: RasterGrid
+    frame: LocalFrame
+
+    @cached_property
+    def meta(self) -> dict[str, Any]:
+        """The dataset meta keys the bundle needs."""
+        return {"tile_size_m": TILE_SIZE_M, "px_per_m": self.grid.px_per_m, "listing": DEFAULT_LISTING.name}
+
+    @property
+    def tile_size_px(self) -> int:
+        return tile_size_px(self.grid, TILE_SIZE_M)
+
+    def crop_at(self, centre_xy: tuple[float, float]) -> np.ndarray:
+        """The tile window at any centre, uint8 [3, S, S], zero-padded at the edge."""
+        return crop(self.raster, self.grid, centre_xy, self.tile_size_px)
+
+    def can_stand_in_centre(self, centre_xy: tuple[float, float]) -> bool:
+        """Whether a query could stand in the tile's central square (maps.queries' rule: on the map, not inside
+        a building); tiles where none can are left out, as `maps build` leaves them out."""
+        half_px = self.tile_size_px // 4
+        row = round((self.grid.y_max_m - centre_xy[1]) * self.grid.px_per_m)
+        col = round((centre_xy[0] - self.grid.x_min_m) * self.grid.px_per_m)
+        r0, r1 = max(row - half_px, 0), min(row + half_px, self.grid.rows)
+        c0, c1 = max(col - half_px, 0), min(col + half_px, self.grid.cols)
+        return bool(standable_mask(self.raster[:, r0:r1, c0:c1]).any())
+
+    def keeps(self, centre_xy: tuple[float, float]) -> bool:
+        """A tile is kept when a query could stand in its centre and its window holds a mapped pixel."""
+        return self.can_stand_in_centre(centre_xy) and bool(self.crop_at(centre_xy).any())
+
+
+def _padded(block: RasterGrid, whole: RasterGrid, pad_px: int) -> tuple[RasterGrid, int, int]:
+    """The block grown by pad_px on every side that is not the whole grid's edge; (grid, top pad, left pad)."""
+    row0 = round((whole.y_max_m - block.y_max_m) * whole.px_per_m)
+    col0 = round((block.x_min_m - whole.x_min_m) * whole.px_per_m)
+    top, left = min(pad_px, row0), min(pad_px, col0)
+    bottom = min(pad_px, whole.rows - row0 - block.rows)
+    right = min(pad_px, whole.cols - col0 - block.cols)
+    grid = RasterGrid(
+        block.x_min_m - left / whole.px_per_m,
+        block.y_max_m + top / whole.px_per_m,
+        whole.px_per_m,
+        block.rows + top + bottom,
+        block.cols + left + right,
+    )
+    return grid, top, left
+
+
+def draw_band(
+    band: Band, whole: RasterGrid, elements: list[Element], extents: np.ndarray, frame: LocalFrame
+) -> TownMap:
+    """The band's raster block, equal to that block of the whole raster: drawn from the elements that reach it
+    on a canvas grown by the widest line, since PIL draws a line that leaves its canvas differently near the
+    edge."""
+    widest_m = max((e.width_m for e in elements), default=0.0)
+    grid, top, left = _padded(band.grid, whole, int(np.ceil((widest_m / 2.0 + DRAW_PAD_M) * whole.px_per_m)))
+    x1, y0 = grid.x_min_m + grid.cols / grid.px_per_m, grid.y_max_m - grid.rows / grid.px_per_m
+    reach = (extents[:, 0] <= x1 + 1) & (extents[:, 2] >= grid.x_min_m - 1)
+    reach &= (extents[:, 1] <= grid.y_max_m + 1) & (extents[:, 3] >= y0 - 1)
+    raster = rasterize([e for e, r in zip(elements, reach, strict=True) if r], grid)
+    block = np.ascontiguousarray(raster[:, top : top + band.grid.rows, left : left + band.grid.cols])
+    return TownMap(block, band.grid, frame)
+
+
+def kept_tiles(town: TownMap, plan: Plan, row0: int, row1: int) -> np.ndarray:
+    """Ids of the candidate tiles of layout rows [row0, row1) that the band's raster keeps."""
+    rows = plan.tile_rows()
+    ids = np.flatnonzero(plan.candidates & (rows >= max(row0, 0)) & (rows < row1))
+    return np.array([t for t in ids if town.keeps(tuple(plan.centres_xy[t]))], dtype=np.int64)
+
+
+def encode(town: TownMap, centres_xy: np.ndarray, session: Any, pool_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """(d_O [n, D], PE memory [n, M, C]) of the tiles at these centres, through the map tower graph."""
+    d_os, memories = [], []
+    for start in range(0, len(centres_xy), ENCODE_BATCH):
+        tiles = [town.crop_at((float(x), float(y))) for x, y in centres_xy[start : start + ENCODE_BATCH]]
+        d_o, memory = session.run(["d_O", "pe_memory"], {"tower_input": histogram_batch(tiles, pool_px)})
+        d_os.append(d_o)
+        memories.append(memory)
+    return np.concatenate(d_os), np.concatenate(memories)
+
+
+@dataclass
+class GridMerger:
+    """Collects each band's own description cells and merges them into the whole map's grid."""
+
+    rows: int
+    cols: int
+    x_min_m: float
+    y_max_m: float
+    grid_m: float
+    flat: list[np.ndarray] = field(default_factory=list)
+    keys: list[np.ndarray] = field(default_factory=list)
+    lists: list[np.ndarray] = field(default_factory=list)
+
+    @classmethod
+    def over(cls, grid: RasterGrid, grid_m: float) -> GridMerger:
+        """An empty merger for the cells of the whole raster grid (as build_description_grid lays them)."""
+        cols = int(np.ceil(grid.cols / grid.px_per_m / grid_m))
+        rows = int(np.ceil(grid.rows / grid.px_per_m / grid_m))
+        return cls(rows, cols, grid.x_min_m, grid.y_max_m, grid_m)
+
+    def add_band(self, town: TownMap, band: Band, window_centres_xy: np.ndarray) -> None:
+        """Describe the band's block and keep the cells whose centre lies in the band's own rows."""
+        grid = build_description_grid(town, self.grid_m, window_centres_xy)
+        row_off = round((self.y_max_m - grid.y_max_m) / self.grid_m)
+        col_off = round((grid.x_min_m - self.x_min_m) / self.grid_m)
+        i, j = np.nonzero(grid.cells >= 0)
+        gi, gj = i + row_off, j + col_off
+        centre_from_top_m = (gi + 0.5) * self.grid_m
+        own = centre_from_top_m >= band.row0 * DEFAULT_GRID_STRIDE_M
+        own &= (centre_from_top_m < band.row1 * DEFAULT_GRID_STRIDE_M) & (gi < self.rows) & (gj < self.cols)
+        band_keys = list_keys(grid.lists)
+        self.flat.append(gi[own] * self.cols + gj[own])
+        self.keys.append(band_keys[grid.descriptions[grid.cells[i[own], j[own]]]])
+        self.lists.append(grid.lists)
+
+    def payload(self) -> tuple[bytes, dict[str, Any]]:
+        """The merged grid as the bundle stores it (place_search.pack_grid), ordered as one build would be."""
+        all_lists = np.concatenate(self.lists)
+        all_keys = list_keys(all_lists)
+        cell_keys = np.concatenate(self.keys)
+        # Only lists the owned cells use, and the None list (key 0), as one build over the whole map keeps.
+        used = np.isin(all_keys, cell_keys) | (all_keys == 0)
+        unique_keys, first = np.unique(all_keys[used], return_index=True)
+        flat = np.concatenate(self.flat)
+        order = np.argsort(flat, kind="stable")
+        list_ids = np.searchsorted(unique_keys, cell_keys[order])
+        descriptions, cell_desc = distinct_descriptions(list_ids)
+        cells = np.full(self.rows * self.cols, -1, dtype=np.int32)
+        cells[flat[order]] = cell_desc
+        grid = cells.reshape(self.rows, self.cols)
+        return pack_grid(all_lists[used][first], descriptions, grid, self.x_min_m, self.y_max_m, self.grid_m)

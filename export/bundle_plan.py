@@ -1,0 +1,215 @@
+"""The plan of a `bundle build`, made from the elements' extents before any raster is drawn.
+
+Tiles lie on the 25 m deployment grid over the extract's raster grid; a tile is a candidate when some element's
+extent reaches its 50 m window. The map is built in bands of tile rows, each band's raster covering only its
+candidates' columns (plus margins), so neither time nor memory follows the extract's empty bounding box.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from maps.osm_reader import Element, OsmMap
+from maps.raster import PX_PER_M, grid_for_bounds
+from maps.taxonomy import NODE_RADIUS_M
+from maps.tiles import DEFAULT_GRID_STRIDE_M, TILE_SIZE_M, grid_centres
+from maps.visibility import RADIUS_M
+from toloc_edge.errors import InputFileError
+from toloc_edge.geo import RasterGrid
+
+# A band's raster reaches this far above and below its own rows: the windows of the neighbouring tile rows
+# (1.5 strides) and the visibility radius of its own description cells both fit.
+Y_MARGIN_M = 1.5 * DEFAULT_GRID_STRIDE_M + 1.0
+# ...and this far beside its candidates' centres: half a window, then the visibility radius.
+X_MARGIN_M = TILE_SIZE_M / 2.0 + RADIUS_M + 1.0
+BAND_BUDGET_BYTES = 512 * 1024 * 1024
+# Cost model, measured on the 2-core build machine (docs/results/bundle_build_*.json): bytes of memory per
+# band raster pixel at the peak (raster, packed visibility raster, drawing canvas and their temporaries),
+# seconds per band megapixel, per encoded tile and per described cell, and each tile's stored float32 arrays.
+PEAK_BYTES_PER_PX = 12.0
+SECONDS_PER_MPX = 0.06
+SECONDS_PER_TILE = 0.005
+SECONDS_PER_CELL = 0.00015
+FIXED_BYTES = 300 * 1024 * 1024
+CELL_BYTES = 64  # a described cell's list keys, flat index and description index while bands are merged
+
+
+@dataclass(frozen=True)
+class Band:
+    """Tile rows [row0, row1) of the layout and the block of the extract's raster grid drawn for them."""
+
+    row0: int
+    row1: int
+    grid: RasterGrid
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The tile layout, its candidates, the bands and the estimated cost."""
+
+    grid: RasterGrid
+    centres_xy: np.ndarray  # every tile centre of the layout, row-major; tile ids index it
+    layout_cols: int
+    candidates: np.ndarray  # bool per tile: some element's extent reaches its window
+    bands: tuple[Band, ...]
+    cells: int
+    peak_bytes: int
+    seconds: float
+
+    @property
+    def box_km2(self) -> float:
+        return self.grid.rows * self.grid.cols / self.grid.px_per_m**2 / 1e6
+
+    def tile_rows(self) -> np.ndarray:
+        """Layout row of every tile."""
+        return np.arange(len(self.centres_xy)) // self.layout_cols
+
+    def describe(self) -> str:
+        """One line for stderr."""
+        return (
+            f"estimate: {int(self.candidates.sum()):,} of {len(self.centres_xy):,} tiles hold mapped elements "
+            f"({self.box_km2:.2f} km2 box, raster {self.grid.cols:,} x {self.grid.rows:,} px, {len(self.bands)} "
+            f"bands), {self.cells:,} description cells, about {self.seconds:.0f} s and "
+            f"{self.peak_bytes / 2**30:.1f} GiB"
+        )
+
+
+def element_extents(elements: list[Element]) -> np.ndarray:
+    """[n, 4] (x_min, y_min, x_max, y_max) metres of each element as drawn (line widths and node discs included)."""
+    boxes = np.full((len(elements), 4), np.nan)
+    for i, e in enumerate(elements):
+        if e.point_xy is not None:
+            xy, pad = np.array([e.point_xy]), NODE_RADIUS_M
+        elif e.line_xy is not None:
+            xy, pad = e.line_xy, e.width_m / 2.0
+        else:
+            rings = [p.exterior for p in e.polygons if len(p.exterior)]
+            xy, pad = (np.concatenate(rings) if rings else np.zeros((0, 2))), 0.0
+        if len(xy):
+            boxes[i, :2], boxes[i, 2:] = xy.min(axis=0) - pad, xy.max(axis=0) + pad
+    return boxes
+
+
+def windows_touched(xs: np.ndarray, ys: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """[len(ys), len(xs)] bool over a layout (xs ascending, ys descending): some box overlaps the window."""
+    half = TILE_SIZE_M / 2.0
+    boxes = boxes[np.isfinite(boxes).all(axis=1)]
+    j0 = np.searchsorted(xs, boxes[:, 0] - half, side="left")
+    j1 = np.searchsorted(xs, boxes[:, 2] + half, side="right")
+    i0 = np.searchsorted(-ys, -(boxes[:, 3] + half), side="left")
+    i1 = np.searchsorted(-ys, -(boxes[:, 1] - half), side="right")
+    marks = np.zeros((len(ys) + 1, len(xs) + 1), dtype=np.int64)
+    np.add.at(marks, (i0, j0), 1)
+    np.add.at(marks, (i0, j1), -1)
+    np.add.at(marks, (i1, j0), -1)
+    np.add.at(marks, (i1, j1), 1)
+    return marks.cumsum(axis=0).cumsum(axis=1)[: len(ys), : len(xs)] > 0
+
+
+def covered_cells(touched: np.ndarray, grid_m: float) -> int:
+    """Description cells inside the union of the touched tiles' windows (counted on quarter-window blocks)."""
+    rows, cols = touched.shape
+    blocks = np.zeros((2 * rows + 2, 2 * cols + 2), dtype=bool)
+    for di in range(4):
+        for dj in range(4):
+            blocks[di : di + 2 * rows : 2, dj : dj + 2 * cols : 2] |= touched
+    block_m = TILE_SIZE_M / 4.0
+    return int(blocks.sum() * (block_m / grid_m) ** 2)
+
+
+def alignment_m(grid_m: float) -> tuple[float, int] | None:
+    """(metres every band edge is a multiple of, tile rows a band height is a multiple of), or None when the
+    description grid cannot be cut into bands that line up with it (its spacing is not a quarter metre)."""
+    if grid_m <= 0:
+        return 1.0 / PX_PER_M, 1
+    if abs(grid_m * PX_PER_M - round(grid_m * PX_PER_M)) > 1e-9:
+        return None
+    for rows in range(1, 401):
+        if abs(rows * DEFAULT_GRID_STRIDE_M / grid_m - round(rows * DEFAULT_GRID_STRIDE_M / grid_m)) < 1e-9:
+            return grid_m, rows
+    return None
+
+
+def _band_grid(grid: RasterGrid, row0: int, row1: int, xs: np.ndarray, align_m: float) -> RasterGrid:
+    """The block of `grid` a band draws: its rows plus the Y margin, the given centres' columns plus X margin."""
+    stride = DEFAULT_GRID_STRIDE_M
+    margin = math.ceil(Y_MARGIN_M / align_m) * align_m
+    y_min = grid.y_max_m - grid.rows / grid.px_per_m
+    x_max = grid.x_min_m + grid.cols / grid.px_per_m
+    y1 = min(grid.y_max_m, grid.y_max_m - row0 * stride + margin)
+    y0 = max(y_min, grid.y_max_m - row1 * stride - margin)
+    x0 = grid.x_min_m + math.floor((xs.min() - X_MARGIN_M - grid.x_min_m) / align_m) * align_m
+    x1 = grid.x_min_m + math.ceil((xs.max() + X_MARGIN_M - grid.x_min_m) / align_m) * align_m
+    x0, x1 = max(x0, grid.x_min_m), min(x1, x_max)
+    rows = round((y1 - y0) * grid.px_per_m)
+    cols = round((x1 - x0) * grid.px_per_m)
+    return RasterGrid(x0, y1, grid.px_per_m, rows, cols)
+
+
+def plan_bands(
+    grid: RasterGrid, centres: np.ndarray, touched: np.ndarray, grid_m: float, budget_bytes: int
+) -> tuple[Band, ...]:
+    """Bands of tile rows, each as tall as the budget allows for its width; rows with no candidate near are
+    never drawn. One band (the whole map) when the description grid cannot be cut."""
+    n_rows, n_cols = touched.shape
+    align = alignment_m(grid_m)
+    if align is None:
+        return (Band(0, n_rows, grid),)
+    align_m, multiple = align
+    xs = centres.reshape(n_rows, n_cols, 2)[0, :, 0]
+    row_px = DEFAULT_GRID_STRIDE_M * grid.px_per_m
+    bands: list[Band] = []
+    row0 = 0
+    while row0 < n_rows:
+        height = max(multiple, int(budget_bytes / PEAK_BYTES_PER_PX / grid.cols / row_px) // multiple * multiple)
+        row1 = min(row0 + height, n_rows)
+        cols = np.flatnonzero(touched[max(row0 - 1, 0) : min(row1 + 1, n_rows)].any(axis=0))
+        if len(cols):
+            bands.append(Band(row0, row1, _band_grid(grid, row0, row1, xs[cols], align_m)))
+        row0 = row1
+    return tuple(bands)
+
+
+def plan_build(osm: OsmMap, rerank_grid_m: float, tile_bytes: int, budget_bytes: int = BAND_BUDGET_BYTES) -> Plan:
+    """The tile layout over the extract, its candidates, bands and estimated cost; `tile_bytes` is what one
+    encoded tile keeps in memory until the bundle is written."""
+    stride_m = DEFAULT_GRID_STRIDE_M
+    grid = grid_for_bounds(osm.bounds_xy, PX_PER_M)
+    centres = grid_centres(grid, stride_m)
+    xs, ys = np.unique(centres[:, 0]), np.unique(centres[:, 1])[::-1]
+    touched = windows_touched(xs, ys, element_extents(osm.elements))
+    bands = plan_bands(grid, centres, touched, rerank_grid_m, budget_bytes)
+    cells = covered_cells(touched, rerank_grid_m) if rerank_grid_m > 0 else 0
+    pixels = [b.grid.rows * b.grid.cols for b in bands]
+    kept = int(touched.sum())
+    seconds = sum(pixels) / 1e6 * SECONDS_PER_MPX + kept * SECONDS_PER_TILE + cells * SECONDS_PER_CELL
+    peak = int(max(pixels, default=0) * PEAK_BYTES_PER_PX + kept * tile_bytes + cells * CELL_BYTES + FIXED_BYTES)
+    return Plan(grid, centres, len(xs), touched.ravel(), bands, cells, peak, seconds)
+
+
+def check_fits(plan: Plan, limit_bytes: int) -> None:
+    """One-line InputFileError when the build would need more memory than it may use."""
+    if plan.peak_bytes <= limit_bytes:
+        return
+    width_km = plan.grid.cols / plan.grid.px_per_m / 1000.0
+    height_km = plan.grid.rows / plan.grid.px_per_m / 1000.0
+    raise InputFileError(
+        f"this extract's box is {width_km:.1f} x {height_km:.1f} km: building it needs about "
+        f"{plan.peak_bytes / 2**30:.1f} GiB of memory, more than the {limit_bytes / 2**30:.1f} GiB available; "
+        "cut it into smaller extracts (osmium extract --bbox ...) or run where more memory is free"
+    )
+
+
+def available_memory_bytes() -> int:
+    """MemAvailable of /proc/meminfo (the kernel's estimate of what can be allocated without swapping)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 1 << 62
