@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 
 from export.bundle_writer import write_bundle
+from export.evaluate_bundle import evaluate_bundle
 from toloc_edge.bundle import schema
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import InputFileError
-from toloc_edge.evaluate import evaluate_bundle
 from toloc_edge.runtime import CONFIDENCE_FEATURES
 
 L2 = 1e-3

@@ -148,29 +148,14 @@ def cold_cli_seconds(bundle: Path, text: str) -> dict[str, Any]:
     }
 
 
-def _texts(bundle: Path, count: int, data: Path | None, split: str) -> tuple[list[str], str]:
-    """Benchmark queries: a dataset split's hints, else synthetic template sentences."""
-    if data is not None:
-        from toloc_edge.evaluate import read_queries
-
-        hints, _ = read_queries(data, split)
-        texts = [" ".join(h) for h in hints]
-        return (texts * (count // len(texts) + 1))[:count], f"dataset {data} split {split}"
+def synthetic_queries(bundle: Path, count: int) -> tuple[list[str], str]:
+    """`count` synthetic queries in the bundle's own template wording, and a line saying so."""
     localizer = Localizer.open(bundle)
     return synthetic_texts(localizer.bundle.manifest["templates"], count), "synthetic template sentences (seed 0)"
 
 
-def bench_report(
-    bundle: Path,
-    queries: int,
-    threads: list[int],
-    data: Path | None,
-    split: str,
-    scaling: bool,
-    vs_torch: Path | None,
-) -> dict[str, Any]:
-    """The whole benchmark as one JSON-ready dict."""
-    texts, source = _texts(bundle, queries, data, split)
+def bench_report(bundle: Path, texts: list[str], source: str, threads: list[int]) -> dict[str, Any]:
+    """The runtime benchmark as one JSON-ready dict (the CLI adds the build side's --scaling and --vs-torch)."""
     report: dict[str, Any] = {
         "bundle": str(bundle),
         "bundle_bytes": bundle.stat().st_size,
@@ -183,14 +168,6 @@ def bench_report(
         "cold_cli_first_answer": cold_cli_seconds(bundle, texts[0]),
         "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
     }
-    if scaling:
-        from toloc_edge.scaling import scaling_report
-
-        report["scaling"] = scaling_report(Localizer.open(bundle))
-    if vs_torch is not None:
-        from toloc_edge.bench_torch import torch_comparison
-
-        report["vs_torch"] = torch_comparison(bundle, vs_torch, texts, threads)
     return report
 
 

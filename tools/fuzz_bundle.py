@@ -4,11 +4,13 @@
     python -m tools.fuzz_bundle --mode manifest [--bundle PATH] [--out docs/results/fuzz_manifest.json]
 
 A worker process generates mutation i from (seed, i), reports that it starts, then opens and verifies
-it. The parent counts a crash when the worker dies, a hang when it does not answer within --timeout seconds
-(then kills and replaces it), and a memory fault when the traced peak of opening and verifying exceeds twice
-the file size plus MEMORY_ALLOWANCE_BYTES (or on a MemoryError under the worker's address-space cap). Counts
-are printed and saved as JSON. `--inject-faults` makes mutation 0 abort its worker and mutation 1 sleep past
-the timeout, to show that the harness counts exactly one crash and one hang.
+it, then runs `bundle verify` and `localize` on it through the CLI (tools.manifest_edits.judge: they must
+agree, without a traceback or exit 1). The parent counts a crash when the worker dies, a hang when it does
+not answer within --timeout seconds (then kills and replaces it), and a memory fault when the traced peak of
+opening and verifying exceeds twice the file size plus MEMORY_ALLOWANCE_BYTES (or on a MemoryError under the
+worker's address-space cap). Counts are printed and saved as JSON. `--inject-faults` makes mutation 0 abort
+its worker and mutation 1 sleep past the timeout, to show that the harness counts exactly one crash and one
+hang.
 
 `--mode manifest` edits every manifest field of the bundle (default: the fixture with a description grid) in
 turn, re-sealed with valid checksums (tools.manifest_edits), and counts the edits where `bundle verify` and
@@ -86,6 +88,7 @@ def _worker(conn: Connection, data: bytes, seed: int, workdir: str, inject: bool
     original = payload_bytes(base)
     cuts = truncations(data)
     _judge(base, original, False)
+    judge(base, _manifest_or_empty(data))
     _cap_address_space()
     conn.send("ready")
     while (index := conn.recv()) is not None:
@@ -99,12 +102,25 @@ def _worker(conn: Connection, data: bytes, seed: int, workdir: str, inject: bool
             time.sleep(10.0)
         try:
             status, peak = _judge(path, original, label.startswith("graph"))
-            detail = ""
+            verified, localized, fault = judge(path, _manifest_or_empty(mutated))
+            if fault:
+                status, detail = fault, f"verify {verified}, localize {localized}"
+            else:
+                detail = ""
         except MemoryError:
             status, peak, detail = "memory", 0, "MemoryError"
         except Exception as exc:
             status, peak, detail = "error", 0, f"{type(exc).__name__}: {str(exc)[:200]}"
         conn.send((index, label.split("@")[0], status, peak, len(mutated), detail))
+
+
+def _manifest_or_empty(data: bytes) -> dict:
+    """The mutated file's manifest if it still decodes as a map (to word the query in its templates), else {}."""
+    try:
+        manifest = split_manifest(data)[0]
+    except Exception:
+        return {}
+    return manifest if isinstance(manifest, dict) else {}
 
 
 class _Slot:
@@ -250,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
         kinds: tuple[str, ...] = FAULTS
     else:
         report = run(args.n, args.seed, args.workers, args.timeout, args.inject_faults)
-        kinds = ("crash", "hang", "memory", "error", "lied")
+        kinds = ("crash", "hang", "memory", "error", "lied", *FAULTS)
     text = json.dumps(report, indent=2, sort_keys=True)
     sys.stdout.write(text + "\n")
     out = args.out or Path(f"docs/results/fuzz_{'manifest' if args.mode == 'manifest' else 'bundle'}.json")

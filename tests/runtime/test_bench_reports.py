@@ -5,14 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from export.bench_scaling import scaling_report
 from tests.runtime.conftest import run_cli
-from toloc_edge.bench import bench_report
+from toloc_edge.bench import bench_report, synthetic_queries
 from toloc_edge.runtime import Localizer
-from toloc_edge.scaling import scaling_report
 
 
 def test_bench_report_has_load_first_query_stage_percentiles_and_machine(bundle_path: Path) -> None:
-    report = bench_report(bundle_path, 12, [1], None, "val", scaling=False, vs_torch=None)
+    report = bench_report(bundle_path, *synthetic_queries(bundle_path, 12), [1])
     run = report["runs"][0]
     assert run["threads"] == 1 and run["queries_timed"] == 12
     assert set(run["warm_ms"]) == {"hints", "tokenize", "text_graph", "retrieval", "search", "toa", "total"}

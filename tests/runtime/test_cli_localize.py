@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -10,14 +12,17 @@ import pytest
 from tests.runtime.conftest import QUERY, run_cli
 
 SNAPSHOTS = Path(__file__).parent / "snapshots"
+UPDATE_ENV = "UPDATE_SNAPSHOTS"
 
 
 def _snapshot(name: str, actual: str) -> str:
-    """The pinned output; written on first run (then committed), compared ever after."""
+    """The pinned output; a missing snapshot fails. UPDATE_SNAPSHOTS=1 writes the actual output instead."""
     path = SNAPSHOTS / name
-    if not path.exists():
+    if os.environ.get(UPDATE_ENV) == "1":
         path.parent.mkdir(exist_ok=True)
         path.write_text(actual, encoding="utf-8")
+    if not path.exists():
+        pytest.fail(f"no snapshot {path}: run with {UPDATE_ENV}=1 once, check the file and commit it")
     return path.read_text(encoding="utf-8")
 
 
@@ -35,6 +40,14 @@ def test_text_output_of_a_fixed_query_is_pinned(bundle_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert done.stdout == _snapshot("localize.txt", done.stdout)
     assert "lat, lon:" in done.stdout
+
+
+def test_a_missing_snapshot_fails_instead_of_being_written(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setattr(sys.modules[__name__], "SNAPSHOTS", tmp_path)
+    monkeypatch.delenv(UPDATE_ENV, raising=False)
+    with pytest.raises(pytest.fail.Exception, match="no snapshot"):
+        _snapshot("absent.txt", "anything")
+    assert not (tmp_path / "absent.txt").exists()
 
 
 def test_profile_adds_every_stage_time(bundle_path: Path) -> None:

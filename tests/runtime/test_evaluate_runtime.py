@@ -10,9 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from export.evaluate_bundle import evaluate_bundle, read_queries
+from maps.dataset import DATASET_FORMAT, DATASET_VERSION
 from maps.templates import template_manifest
 from toloc_edge.bench import synthetic_texts
-from toloc_edge.evaluate import evaluate_bundle, read_queries
 from toloc_edge.hints import HintReader
 from toloc_edge.metrics import localization_report
 from toloc_edge.runtime import Localizer
@@ -30,7 +31,10 @@ def _write_dataset(root: Path, centres: np.ndarray, val_tiles: np.ndarray, count
             with zf.open(f"{name}.npy", "w") as fh:
                 np.lib.format.write_array(fh, arr)
     (root / "tiles.npz").write_bytes(buf.getvalue())
-    (root / "meta.json").write_text(json.dumps({"split_codes": ["train", "val", "test"]}))
+    grid = {"x_min_m": 0.0, "y_max_m": 0.0, "px_per_m": 4.0, "rows": 1, "cols": 1}
+    meta = {"format": DATASET_FORMAT, "version": DATASET_VERSION, "grid": grid, "origin_lat_deg": 60.0,
+            "origin_lon_deg": 25.0}  # fmt: skip
+    (root / "meta.json").write_text(json.dumps(meta))
     with open(root / "queries_val.jsonl", "w") as fh:
         for i, text in enumerate(synthetic_texts(template_manifest(), count, seed=5)):
             tile = int(val_tiles[i % len(val_tiles)])
@@ -70,7 +74,7 @@ def test_runtime_metrics_match_one_by_one_answers_on_the_split_database(dataset:
 def test_missing_query_file_is_a_usage_error(tmp_path: Path, bundle_path: Path) -> None:
     from toloc_edge.errors import InputFileError
 
-    with pytest.raises(InputFileError, match=r"queries_val\.jsonl"):
+    with pytest.raises(InputFileError, match=r"meta\.json"):
         evaluate_bundle(bundle_path, tmp_path, "val")
 
 

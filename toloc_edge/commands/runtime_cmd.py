@@ -152,9 +152,23 @@ def bench(
     out: Path | None = typer.Option(None, "--out", help="Also save the JSON report here."),
 ) -> None:
     """Measure load time, first-query and warm per-stage latency, queries/s and memory."""
-    from toloc_edge.bench import bench_report, format_report
+    from toloc_edge.bench import bench_report, format_report, synthetic_queries
+    from toloc_edge.commands.lazy import import_build_module
+    from toloc_edge.runtime import Localizer
 
-    report = bench_report(resolve_bundle(bundle), queries, threads, data, split, scaling, vs_torch)
+    path = resolve_bundle(bundle)
+    if data is not None:
+        hints, _ = import_build_module("export.evaluate_bundle", "maps").read_queries(data, split)
+        texts = [" ".join(h) for h in hints] * (queries // len(hints) + 1)
+        texts, source = texts[:queries], f"dataset {data} split {split}"
+    else:
+        texts, source = synthetic_queries(path, queries)
+    report = bench_report(path, texts, source, threads)
+    if scaling:
+        report["scaling"] = import_build_module("export.bench_scaling", "maps").scaling_report(Localizer.open(path))
+    if vs_torch is not None:
+        comparison = import_build_module("export.bench_torch", "train").torch_comparison
+        report["vs_torch"] = comparison(path, vs_torch, texts, threads)
     _emit(report, as_json, out, format_report)
 
 
@@ -173,15 +187,15 @@ def evaluate_bundle(
     bundle: Path | None, data: Path, split: str, threads: int, as_json: bool, out: Path | None, method: str = "search"
 ) -> None:
     """`evaluate --bundle`: the paper's metrics through the runtime on exactly what ships."""
-    from toloc_edge.evaluate import evaluate_bundle as run_eval
-    from toloc_edge.evaluate import format_metrics
+    from toloc_edge.commands.lazy import import_build_module
 
     if bundle is None:
         raise UsageError("evaluate needs a CHECKPOINT (torch) or --bundle PATH (runtime)")
     if method not in EVAL_METHODS:
         raise UsageError(f"--method must be one of {', '.join(EVAL_METHODS)}")
-    report = run_eval(bundle, data, split, batch=EVAL_BATCH, threads=threads, method=method)
-    _emit(report, as_json, out, format_metrics)
+    evaluation = import_build_module("export.evaluate_bundle", "maps")
+    report = evaluation.evaluate_bundle(bundle, data, split, batch=EVAL_BATCH, threads=threads, method=method)
+    _emit(report, as_json, out, evaluation.format_metrics)
 
 
 def _emit(report: dict[str, Any], as_json: bool, out: Path | None, fmt: Any) -> None:

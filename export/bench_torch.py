@@ -1,10 +1,10 @@
 """`bench --vs-torch CKPT`: the same queries through torch eager, stage by stage, in this process.
 
-Needs the [train] extra; imported only by that flag. Both sides read the same hints (the runtime's reader),
-retrieve over the same bundle d_O and run the same algorithm: the exported inference form of the text encoder
-(last block on the pooled row, the bundle's fixed prefix skipped, ids cut to the longest hint) and the PE
-head's per-query part on the bundle's per-tile memory, so the per-stage ratio is onnxruntime against torch
-eager on equal work, not against the training-form model.
+Build side (needs the [train] extra): the CLI imports it only for that flag. Both sides read the same hints
+(the runtime's reader), retrieve over the same bundle d_O and run the same algorithm: the exported inference
+form of the text encoder (last block on the pooled row, the bundle's fixed prefix skipped, ids cut to the
+longest hint) and the PE head's per-query part on the bundle's per-tile memory, so the per-stage ratio is
+onnxruntime against torch eager on equal work, not against the training-form model.
 Each side is measured at every requested thread count; the ratio is taken between each side's best setting.
 """
 
@@ -16,9 +16,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
+from export.checkpoint import load_model
+from export.model.text_inference import InferenceTextEncoder
 from toloc_edge.bench import WARMUP_QUERIES, bench_threads, percentiles_ms
-from toloc_edge.commands.lazy import import_build_module
 from toloc_edge.runtime import Localizer
 
 TORCH_STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
@@ -47,15 +49,12 @@ def _torch_one(torch: Any, model: Any, text_encoder: Any, tokenizer: Any, loc: L
 
 def torch_threads(checkpoint: Path, bundle: Path, texts: list[str], threads: int) -> dict[str, Any]:
     """Warm per-stage latency of torch eager at one intra-op thread count."""
-    torch = import_build_module("torch", "train")
-    load_model = import_build_module("export.checkpoint", "train").load_model
     torch.set_num_threads(threads)
     model, tokenizer, _ = load_model(checkpoint)
     model.eval()
     loc = Localizer.open(bundle)
     prefix = loc.tokenizer.fixed_prefix
-    inference = import_build_module("export.model.text_inference", "train").InferenceTextEncoder
-    text_encoder = inference(model.text, None if prefix is None else torch.from_numpy(prefix))
+    text_encoder = InferenceTextEncoder(model.text, None if prefix is None else torch.from_numpy(prefix))
     d_o = torch.from_numpy(np.array(loc.d_o, dtype=np.float32))
     stage_ms: dict[str, list[float]] = {s: [] for s in TORCH_STAGES}
     with torch.inference_mode():
@@ -81,8 +80,7 @@ def _best(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 def parity(checkpoint: Path, bundle: Path, texts: list[str]) -> dict[str, Any]:
     """Max |d_T| difference and top-1 tile agreement between torch eager and the shipped graphs."""
-    torch = import_build_module("torch", "train")
-    model, tokenizer, _ = import_build_module("export.checkpoint", "train").load_model(checkpoint)
+    model, tokenizer, _ = load_model(checkpoint)
     model.eval()
     loc = Localizer.open(bundle)
     sentences = [loc.reader.read(t).sentences for t in texts]

@@ -1,4 +1,4 @@
-"""Retrieval scaling on SYNTHETIC descriptor sets (random unit vectors): time and memory against Z.
+"""`bench --scaling` (build side): retrieval on SYNTHETIC descriptors (random unit vectors), time and memory by Z.
 
 Options measured per Z: d_O held as float32 (fp16 in the bundle widens to this at load) scanned by 1 and by 2
 threads, the int8 scan the runtime uses from INT8_MIN_ROWS tiles (onnxruntime MatMulInteger over a prepacked

@@ -1,20 +1,20 @@
-"""The paper's metrics through the runtime (ONNX graphs + bundle arrays): what ships is what is scored.
+"""`evaluate --bundle`: the paper's metrics through the runtime (ONNX graphs + bundle arrays), so what ships
+is what is scored. Build side: the dataset folder is read by maps.dataset, its one reader.
 
-Queries come from a dataset folder's `queries_<split>.jsonl` (plain JSON lines, docs/INTERFACES.md), read with
-json so the runtime needs nothing of maps/. Each query's five sentences go through the same hint reader as
-`localize`. As in the torch evaluation, the database is the split's tiles: the bundle tiles whose centres are
-the split's tile centres in the folder's tiles.npz (all bundle tiles when the folder names none of them).
+Each query's five sentences go through the same hint reader as `localize`. As in the torch evaluation, the
+database is the split's tiles: the bundle tiles whose centres are the split's tile centres (all bundle tiles
+when none of them is).
 """
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from maps.dataset import load_dataset
 from toloc_edge import metrics
 from toloc_edge.errors import InputFileError
 from toloc_edge.runtime import Localizer, confidence_features
@@ -25,36 +25,16 @@ MAX_K = max(metrics.RECALL_KS)
 
 def read_queries(data_dir: Path, split: str) -> tuple[list[list[str]], np.ndarray]:
     """(hint sentence lists, true positions float64 [N, 2]) of a dataset split."""
-    path = Path(data_dir) / f"queries_{split}.jsonl"
-    if not path.is_file():
-        raise InputFileError(f"no query file {path} (is {data_dir} a dataset folder with a {split!r} split?)")
-    hints: list[list[str]] = []
-    positions: list[list[float]] = []
-    with open(path, encoding="utf-8") as fh:
-        for line_no, line in enumerate(fh, start=1):
-            if not line.strip():
-                continue
-            try:
-                record = json.loads(line)
-                hints.append([str(s) for s in record["hints"]])
-                positions.append([float(v) for v in record["position"]])
-            except (ValueError, KeyError, TypeError) as exc:
-                raise InputFileError(f"{path}:{line_no} is not a query record ({exc})") from None
-    if not hints:
-        raise InputFileError(f"{path} holds no queries")
-    return hints, np.asarray(positions, dtype=np.float64)
+    records = load_dataset(data_dir).queries(split)
+    if not records:
+        raise InputFileError(f"{data_dir} holds no {split!r} queries")
+    return [list(r.hints) for r in records], np.array([r.position_xy for r in records], dtype=np.float64)
 
 
 def split_tile_mask(data_dir: Path, split: str, centres_xy_m: np.ndarray) -> np.ndarray:
     """Bool [Z]: bundle tiles whose centre (to the millimetre) is a tile centre of `split` in the dataset."""
-    meta_path, tiles_path = Path(data_dir) / "meta.json", Path(data_dir) / "tiles.npz"
-    if not (meta_path.is_file() and tiles_path.is_file()):
-        return np.ones(len(centres_xy_m), dtype=bool)
-    codes = json.loads(meta_path.read_text(encoding="utf-8")).get("split_codes", [])
-    if split not in codes:
-        return np.ones(len(centres_xy_m), dtype=bool)
-    with np.load(tiles_path, allow_pickle=False) as tiles:
-        split_xy = tiles["centre_xy"][tiles["split"] == codes.index(split)]
+    dataset = load_dataset(data_dir)
+    split_xy = dataset.tile_centres_xy[dataset.tile_ids(split)]
     keys = {(round(x * 1000), round(y * 1000)) for x, y in split_xy}
     mask = np.array([(round(x * 1000), round(y * 1000)) in keys for x, y in centres_xy_m], dtype=bool)
     return mask if mask.any() else np.ones(len(centres_xy_m), dtype=bool)
