@@ -24,6 +24,7 @@ from toloc_edge.hints import HintReader, Hints
 from toloc_edge.place_search import GRID_BLOB, DescriptionIndex, NearestTile, SearchResult, index_of_grid, search
 from toloc_edge.retrieval import DescriptorScan, widen_descriptors
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession, available_cores
+from toloc_edge.shipped import resolve_bundle
 from toloc_edge.tile_geo import TileGeo
 from toloc_edge.token_ids import BundleTokenizer
 
@@ -62,6 +63,10 @@ class Answer:
     def top(self) -> Candidate:
         """The top-1 tile."""
         return self.candidates[0]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The answer as `localize --json` prints it (JSON-ready, floats rounded, no timings)."""
+        return answer_record(self, profile=False)
 
 
 class Localizer:
@@ -109,9 +114,9 @@ class Localizer:
         )
 
     @classmethod
-    def open(cls, path: str | Path, threads: int = DEFAULT_THREADS) -> Localizer:
-        """Open and verify the bundle at `path`, then build a Localizer over it."""
-        return cls(open_bundle(path), threads=threads)
+    def open(cls, path: str | Path | None = None, threads: int = DEFAULT_THREADS) -> Localizer:
+        """Open and verify the bundle at `path` (None: the one shipped in the package), then build a Localizer."""
+        return cls(open_bundle(resolve_bundle(path)), threads=threads)
 
     def restrict_database(self, mask: np.ndarray) -> None:
         """Retrieve only among tiles where `mask` [Z] is true (one split, for evaluation); not thread-safe."""
@@ -249,6 +254,10 @@ class Localizer:
             confidence_10m=confidence,
             place_latlon=place_latlon,
         )
+
+    def localize_batch(self, texts: Sequence[str], top_k_tiles: int = 5, method: str = "search") -> list[Answer]:
+        """localize() of each text, in order; refuses (UsageError) at the first text without a hint."""
+        return [self.localize(text, top_k_tiles, method) for text in texts]
 
     def places_latlon(self, found: SearchResult) -> tuple[tuple[float, float], ...]:
         """(lat, lon) of each place of a search result, by the expansion around its nearest tile."""

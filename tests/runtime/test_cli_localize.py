@@ -102,12 +102,12 @@ def test_not_a_bundle_exits_3(tmp_path: Path) -> None:
 
 
 def test_absent_default_bundle_names_the_fix(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    from toloc_edge.commands import runtime_cmd
+    from toloc_edge import shipped
     from toloc_edge.errors import BundleError
 
-    monkeypatch.setattr(runtime_cmd, "DEFAULT_BUNDLE", tmp_path / "default.tolb")
+    monkeypatch.setattr(shipped, "DEFAULT_BUNDLE", tmp_path / "default.tolb")
     with pytest.raises(BundleError, match="--bundle"):
-        runtime_cmd.resolve_bundle(None)
+        shipped.resolve_bundle(None)
 
 
 def test_bad_option_exits_2(bundle_path: Path) -> None:
@@ -115,7 +115,7 @@ def test_bad_option_exits_2(bundle_path: Path) -> None:
 
 
 def test_shipped_default_bundle_is_read_by_this_runtime() -> None:
-    from toloc_edge.commands.runtime_cmd import DEFAULT_BUNDLE
+    from toloc_edge.shipped import DEFAULT_BUNDLE
 
     assert DEFAULT_BUNDLE.exists(), "the committed default bundle is missing"
     done = run_cli("localize", QUERY, "--json")

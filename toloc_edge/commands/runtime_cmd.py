@@ -10,24 +10,12 @@ from typing import Any
 
 import typer
 
-from toloc_edge.errors import BundleError, UsageError, UserError
+from toloc_edge.errors import UsageError, UserError
 from toloc_edge.sessions import DEFAULT_THREADS
-
-DEFAULT_BUNDLE = Path(__file__).resolve().parent.parent / "data" / "default.tolb"
+from toloc_edge.shipped import resolve_bundle
 
 BUNDLE_OPT = typer.Option(None, "--bundle", help="Bundle (.tolb); default: the one shipped in the package.")
 THREADS_OPT = typer.Option(DEFAULT_THREADS, "--threads", min=1, help="onnxruntime intra-op threads.")
-
-
-def resolve_bundle(bundle: Path | None) -> Path:
-    """The bundle to use: the given path, else the packaged default; exit 3 with one line if absent."""
-    if bundle is not None:
-        return bundle
-    if not DEFAULT_BUNDLE.is_file():
-        raise BundleError(
-            f"no --bundle given and the default bundle is not installed ({DEFAULT_BUNDLE}); pass --bundle PATH"
-        )
-    return DEFAULT_BUNDLE
 
 
 def _queries(text: str) -> Iterator[str]:
