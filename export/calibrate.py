@@ -53,6 +53,22 @@ def calibrate_bundle(bundle_path: Path, data_dir: Path, split: str, out: Path, t
         "target": "within_10m",
         "fitted_on": {"data": Path(data_dir).name, "split": split, "queries": len(within)},
     }
+    write_with_confidence(bundle_path, entry, out)
+    return {"confidence": entry, "train_share_within_10m": round(float(within.mean()), 4)}
+
+
+def copy_confidence(source: Path, bundle_path: Path, out: Path) -> dict[str, Any]:
+    """Give a bundle the confidence fitted for another (e.g. an unseen city's bundle the training city's fit)."""
+    with open_bundle(source) as bundle:
+        entry = bundle.manifest.get("confidence")
+    if entry is None:
+        raise InputFileError(f"{source} carries no fitted confidence; run 'toloc-edge bundle calibrate' on it first")
+    write_with_confidence(bundle_path, entry, out)
+    return {"confidence": entry, "copied_from": str(source)}
+
+
+def write_with_confidence(bundle_path: Path, entry: dict[str, Any], out: Path) -> None:
+    """Write the bundle again, its manifest carrying the confidence entry (every payload unchanged)."""
     with open_bundle(bundle_path) as bundle:
         fields = {k: v for k, v in bundle.manifest.items() if k not in schema.WRITER_KEYS}
         fields["confidence"] = entry
@@ -63,4 +79,3 @@ def calibrate_bundle(bundle_path: Path, data_dir: Path, split: str, out: Path, t
             else:
                 blobs[name] = bundle.blob(name)
     write_bundle(out, fields, arrays, blobs)
-    return {"confidence": entry, "train_share_within_10m": round(float(within.mean()), 4)}

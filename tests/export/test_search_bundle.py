@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from export.calibrate import calibrate_bundle, fit_logistic
+from export.calibrate import calibrate_bundle, copy_confidence, fit_logistic
 from export.export_bundle import build_bundle
 from maps.oracle import dataset_listing, describe_positions
 from tests.export.crop_model import crop_dataset_and_checkpoint
@@ -85,3 +85,7 @@ def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: di
     with open_bundle(out) as bundle:
         answer = Localizer(bundle, threads=1).localize(" ".join(exported["dataset"].queries("val")[0].hints))
     assert answer.confidence_10m is not None and 0.0 <= answer.confidence_10m <= 1.0
+    copied = exported["root"] / "copied.tolb"
+    copy_confidence(out, exported["bundle"], copied)
+    with open_bundle(copied) as bundle:
+        assert bundle.manifest["confidence"] == report["confidence"]

@@ -12,12 +12,22 @@ from toloc_edge.commands.lazy import import_build_module
 
 def calibrate(
     bundle: Path = typer.Argument(..., help="Bundle (.tolb) with a description grid."),
-    data: Path = typer.Option(..., "--data", help="Dataset folder whose queries the fit uses."),
+    data: Path = typer.Option(None, "--data", help="Dataset folder whose queries the fit uses."),
     split: str = typer.Option("train", "--split", help="Split of --data (never the one you report on)."),
     out: Path = typer.Option(None, "--out", help="Bundle to write [default: overwrite BUNDLE]."),
     threads: int = typer.Option(1, "--threads", min=1, help="onnxruntime intra-op threads."),
+    weights_from: Path = typer.Option(
+        None, "--weights-from", help="Copy the fit of this bundle instead (e.g. for a city never trained on)."
+    ),
 ) -> None:
     """Fit P(answer within 10 m) on the split's queries and store it in the bundle's manifest."""
+    from toloc_edge.errors import UsageError
+
     calibrate_mod = import_build_module("export.calibrate", "maps")
-    report = calibrate_mod.calibrate_bundle(bundle, data, split, out or bundle, threads)
+    if weights_from is not None:
+        report = calibrate_mod.copy_confidence(weights_from, bundle, out or bundle)
+    elif data is None:
+        raise UsageError("bundle calibrate needs --data DIR (queries to fit on) or --weights-from BUNDLE")
+    else:
+        report = calibrate_mod.calibrate_bundle(bundle, data, split, out or bundle, threads)
     typer.echo(json.dumps(report, sort_keys=True))
