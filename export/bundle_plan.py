@@ -29,7 +29,7 @@ BAND_BUDGET_BYTES = 512 * 1024 * 1024
 # Cost model, measured on the 2-core build machine (docs/results/bundle_build_*.json): bytes of memory per
 # band raster pixel at the peak (raster, packed visibility raster, drawing canvas and their temporaries),
 # seconds per band megapixel, per encoded tile and per described cell, and each tile's stored float32 arrays.
-PEAK_BYTES_PER_PX = 12.0
+PEAK_BYTES_PER_PX = 36.0  # Helsinki in one band: 1.23 GB peak RSS for 27 Mpx
 SECONDS_PER_MPX = 0.06
 SECONDS_PER_TILE = 0.005
 SECONDS_PER_CELL = 0.00015

@@ -40,7 +40,7 @@ def build(
             rerank_grid_m=rerank_grid_m,
             memory_limit_bytes=None if max_memory_gb is None else int(max_memory_gb * 2**30),
             progress=progress,
-            announce=lambda line: (progress.close(), typer.echo(line, err=True)),
+            announce=progress.say,
         )
     except BaseException:
         progress.close(finished=False)

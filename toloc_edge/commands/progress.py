@@ -41,6 +41,12 @@ class StageProgress:
             self.stream.flush()
         self.done = done
 
+    def say(self, line: str) -> None:
+        """A line of its own on the stream (the current stage's bar is closed first)."""
+        self.close()
+        self.stream.write(line + "\n")
+        self.stream.flush()
+
     def close(self, finished: bool = True) -> None:
         """End the current stage's bar; plain mode says how long the stage took if it `finished`."""
         if self.bar is not None:
