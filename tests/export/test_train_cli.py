@@ -22,7 +22,9 @@ def crop_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def test_train_then_evaluate_reports_every_metric_with_the_split_database(crop_dir: Path, tmp_path: Path) -> None:
+def test_train_from_queries_then_evaluate_reports_every_metric_with_the_split_database(
+    crop_dir: Path, tmp_path: Path
+) -> None:
     runner = CliRunner()
     run = tmp_path / "run"
     trained = runner.invoke(
@@ -33,6 +35,7 @@ def test_train_then_evaluate_reports_every_metric_with_the_split_database(crop_d
             str(crop_dir),
             "--out",
             str(run),
+            "--from-queries",
             "--epochs-pr",
             "1",
             "--epochs-joint",
@@ -78,3 +81,44 @@ def test_train_then_evaluate_reports_every_metric_with_the_split_database(crop_d
             assert key in row
         assert row["R@1_eta25m"] <= row["R@5_eta25m"] <= row["R@10_eta25m"]
     assert report["method"] == "TOA"
+
+
+def test_generator_training_writes_the_curve_and_best_checkpoint_that_evaluate_reads(
+    crop_dir: Path, tmp_path: Path
+) -> None:
+    runner = CliRunner()
+    run = tmp_path / "gen"
+    args = ["train", "--data", str(crop_dir), "--out", str(run), "--batch-size", "16", "--val-queries", "16",
+            "--eval-every", "64", "--warmup-steps", "2", "--threads", "1"]  # fmt: skip
+    trained = runner.invoke(app, [*args, "--samples", "256"])
+    assert trained.exit_code == 0, trained.output
+    assert "estimated" in trained.stderr
+    records = [json.loads(line) for line in trained.stdout.splitlines() if line.startswith('{"')]
+    curve = [json.loads(line) for line in (run / "curve.jsonl").read_text().splitlines()]
+    assert curve == records[:-1]
+    seen = [r["samples_seen"] for r in curve]
+    assert seen == sorted(seen) and seen[-1] == 256
+    assert {r["stage"] for r in curve} == {"pr", "joint"} and curve[-1]["stage"] == "joint"
+    assert all(r["hints_at_context_limit"] == 0 for r in curve)
+    assert records[-1]["checkpoint"] == str(run / "best.pt") and (run / "last.pt").is_file()
+    run_info = json.loads((run / "run.json").read_text())
+    assert run_info["context_length"] > run_info["tokens_per_hint"]["val_split"]["max"]
+
+    evaluated = runner.invoke(app, ["evaluate", str(run / "best.pt"), "--data", str(crop_dir), "--json"])
+    assert evaluated.exit_code == 0, evaluated.output
+    assert json.loads(evaluated.stdout)["method"] == "TOA"
+
+
+def test_minutes_budget_stops_before_the_sample_count_with_a_checkpoint(crop_dir: Path, tmp_path: Path) -> None:
+    run = tmp_path / "budget"
+    args = ["train", "--data", str(crop_dir), "--out", str(run), "--batch-size", "16", "--val-queries", "16",
+            "--eval-every", "64", "--threads", "1", "--samples", "10000000", "--minutes", "0.05"]  # fmt: skip
+    trained = CliRunner().invoke(app, args)
+    assert trained.exit_code == 0, trained.output
+    curve = [json.loads(line) for line in (run / "curve.jsonl").read_text().splitlines()]
+    assert curve[-1]["samples_seen"] < 10_000_000 and (run / "last.pt").is_file()
+
+
+def test_generator_refuses_a_batch_that_is_not_whole_groups(crop_dir: Path, tmp_path: Path) -> None:
+    result = CliRunner().invoke(app, ["train", "--data", str(crop_dir), "--out", str(tmp_path), "--batch-size", "6"])
+    assert result.exit_code != 0 and "multiple of 4" in str(result.exception)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import resource
 import time
 from pathlib import Path
@@ -10,8 +11,10 @@ from pathlib import Path
 import typer
 
 from toloc_edge.commands import runtime_cmd
+from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
-from toloc_edge.errors import UsageError
+from toloc_edge.commands.output import PER_QUERY_OPT, emit_report
+from toloc_edge.errors import InputFileError, UsageError
 
 
 def _emit(record: dict) -> None:
@@ -55,6 +58,11 @@ def train(
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last.pt."),
 ) -> None:
     """Train TOLoc in two stages on fresh generator samples; one JSON line per evaluation on stdout."""
+    for folder in data:
+        if not (folder / "meta.json").is_file():
+            raise InputFileError(
+                f"{folder} is not a dataset folder (no meta.json): build one with `toloc-edge maps build`"
+            )
     choices = {
         "pe_head": (pe_head, ("toa", "mlp", "none")),
         "pe_readout": (pe_readout, ("heatmap", "flatten")),
@@ -89,6 +97,8 @@ def train(
             raise UsageError("--batch-size must be a positive multiple of 4 (groups of anchor and negatives)")
         if not 0.0 <= pr_share <= 1.0:
             raise UsageError("--pr-share must lie in [0, 1]")
+        # idle OpenMP threads sleep instead of spinning: on 2 shared cores spinning made each step 5x slower
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
         gen = import_build_module("export.train_generator", "train")
         options = gen.GeneratorOptions(
             data_dirs=list(data), out_dir=out, val_data=val_data, config=config, overrides=overrides,
@@ -115,14 +125,12 @@ def evaluate(
     threads: int = typer.Option(1, "--threads", help="torch intra-op threads."),
     bundle: Path = runtime_cmd.EVAL_BUNDLE_OPT,
     method: str = runtime_cmd.EVAL_METHOD_OPT,
+    per_query: bool = PER_QUERY_OPT,
 ) -> None:
     """Recall@{1,5,10} at eta 10/25 m, SR@{5,10,25} m, LE percentiles, Z and query count."""
     if bundle is not None or checkpoint is None:
-        return runtime_cmd.evaluate_bundle(bundle, data, split, threads, as_json, out, method)
+        return runtime_cmd.evaluate_bundle(bundle, data, split, threads, as_json, out, method, per_query)
     eval_mod = import_build_module("export.evaluate_split", "train")
-    report = eval_mod.evaluate_checkpoint(checkpoint, data, split, pe_as_center, threads, max_queries, with_pr_only)
-    text = json.dumps(report, sort_keys=True, indent=None if as_json else 2)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(report, sort_keys=True, indent=2) + "\n")
-    typer.echo(text)
+    with Heartbeat("evaluate"):
+        report = eval_mod.evaluate_checkpoint(checkpoint, data, split, pe_as_center, threads, max_queries, with_pr_only)
+    emit_report(report, as_json, out, lambda r: json.dumps(r, indent=2, sort_keys=True), per_query)
