@@ -5,13 +5,13 @@ dataset builder places queries), its five hints from the real generator, and the
 = position - offset, offset uniform over the tile's central 25 m square on the pixel grid (centres on pixel
 corners), so training sees every offset a 25 m-stride deployment grid produces.
 
-A batch is built from groups of GROUP_SIZE samples sharing one city and one symmetry: an anchor drawn from the
-epoch's pool, a position NEAR_RANGE_M away from it (a tile near the positive), the pool entry of the same city
-whose hint codes (classes seen per direction) look most like the anchor's (a look-alike description), and a random
-pool entry. Every sample carries its position and tile centre in a frame of its own city and symmetry, placed
-FRAME_SPACING_M apart from the others, so distances between samples of different frames are huge: the loss's
-exclusion (a tile whose centre is within eta of another sample's position is no negative for it) and the PE
-validity then need no extra bookkeeping.
+A batch is built from groups of GROUP_SIZE samples sharing one city (cities in equal shares) and one symmetry:
+an anchor drawn from the epoch's pool, a position NEAR_RANGE_M away from it (a tile near the positive), the pool
+entry of the same city whose hint codes (classes seen per direction) look most like the anchor's (a look-alike
+description), and a random pool entry. Every sample carries its position and tile centre in a frame of its own
+city and symmetry, placed FRAME_SPACING_M apart from the others, so distances between samples of different
+frames are huge: the loss's exclusion (a tile whose centre is within eta of another sample's position is no
+negative for it) and the PE validity then need no extra bookkeeping.
 """
 
 from __future__ import annotations
@@ -176,7 +176,7 @@ class Pool:
 
 
 class Sampler:
-    """Draws batches from several cities (anchors per city in proportion to its element pixels)."""
+    """Draws batches from several cities, each city an equal share of the groups."""
 
     def __init__(
         self,
@@ -193,8 +193,8 @@ class Sampler:
         self.rng = np.random.default_rng(seed)
         self.hard_negatives = hard_negatives
         self.symmetries = tuple(symmetries)
-        weights = np.array([c.preferred_count for c in self.cities], dtype=np.float64)
-        self.city_share = weights / weights.sum()
+        # equal shares: by area, the two suburban extracts would leave dense Helsinki under a tenth of the samples
+        self.city_share = np.full(len(self.cities), 1.0 / len(self.cities))
         self.pool: Pool | None = None
         self.pad_id = special_ids(tokenizer.json)[1]
         self.hints_at_context_limit = 0  # hints filling all L tokens (the context length has no room left)
