@@ -7,11 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from tokenizers import Tokenizer
+from torch.nn import functional
 
 from export.symmetry import IDENTITY
 from export.tokenizer import HintTokenizer
 from export.tower_input import class_counts
-from export.train_generator import vocabulary_tokenizer
+from export.train_generator import pr_loss_excluding, stage_lr_factor, token_counts, vocabulary_tokenizer
 from export.train_sampler import (
     FRAME_SPACING_M,
     GROUP_SIZE,
@@ -22,9 +24,10 @@ from export.train_sampler import (
 )
 from maps.build import BuildOptions, build_dataset
 from maps.dataset import Dataset, load_dataset
+from maps.directions import DIRECTIONS
 from maps.queries import hints_for_positions
-from maps.taxonomy import BUILDING_VALUE
-from maps.templates import Listing
+from maps.taxonomy import ALL_CLASSES, BUILDING_VALUE
+from maps.templates import Listing, sentence
 from maps.tiles import crop
 
 CROP = Path(__file__).resolve().parents[1] / "data" / "helsinki_crop.osm.pbf"
@@ -96,3 +99,34 @@ def test_exclusion_marks_tiles_that_also_answer_a_query_and_identical_texts(crop
     flat = batch.token_ids.flatten(1)
     for i, j in zip(*torch.nonzero(exclude & ~close).T.tolist(), strict=True):
         assert torch.equal(flat[i], flat[j])
+
+
+def test_excluded_pairs_neither_push_nor_count_and_no_exclusion_is_plain_infonce() -> None:
+    logits = torch.tensor([[2.0, 0.0, 1.0], [0.5, 3.0, 0.0], [1.0, 0.0, 2.5]])
+    none = torch.zeros(3, 3, dtype=torch.bool)
+    target = torch.arange(3)
+    plain = functional.cross_entropy(logits, target) + functional.cross_entropy(logits.T, target)
+    assert torch.isclose(pr_loss_excluding(logits, none), plain)
+    exclude = none.clone()
+    exclude[0, 2] = True  # tile 2 also answers text 0
+    moved = logits.clone()
+    moved[0, 2] = 50.0
+    assert torch.isclose(pr_loss_excluding(logits, exclude), pr_loss_excluding(moved, exclude))
+    assert pr_loss_excluding(logits, exclude) < plain
+
+
+def test_each_stage_warms_up_then_decays_to_five_percent() -> None:
+    assert stage_lr_factor(0.0, 0, 10) == pytest.approx(0.1)
+    assert stage_lr_factor(0.0, 9, 10) == pytest.approx(1.0)
+    assert stage_lr_factor(0.5, 500, 10) == pytest.approx(0.525)
+    assert stage_lr_factor(1.0, 900, 10) == pytest.approx(0.05)
+    assert stage_lr_factor(1.7, 900, 10) == pytest.approx(0.05)
+
+
+def test_the_vocabulary_covers_every_class_and_template_word_without_unknowns() -> None:
+    tokenizer = Tokenizer.from_str(vocabulary_tokenizer(128))
+    sentences = [sentence(d, list(ALL_CLASSES)) for d in DIRECTIONS]
+    unk = tokenizer.token_to_id("[UNK]")
+    assert all(unk not in e.ids for e in tokenizer.encode_batch(sentences))
+    counts = token_counts(vocabulary_tokenizer(16), sentences)
+    assert counts.min() > 100  # counted without truncation
