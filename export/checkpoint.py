@@ -10,6 +10,7 @@ import torch
 from export.configs import ModelConfig
 from export.model import TOLocModel
 from export.tokenizer import HintTokenizer, special_ids
+from toloc_edge.errors import InputFileError
 
 CHECKPOINT_FORMAT = "toloc-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -37,18 +38,34 @@ def save_checkpoint(path: Path, model: TOLocModel, tokenizer_json: str, state: d
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
-    """The raw checkpoint dict (tensors and plain Python values only)."""
-    payload = torch.load(path, map_location="cpu", weights_only=True)
-    if payload.get("format") != CHECKPOINT_FORMAT or payload.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path} is not a toloc checkpoint v{CHECKPOINT_VERSION}")
+    """The raw checkpoint dict (tensors and plain Python values only); InputFileError (exit 2, one line) for a
+    file that is corrupt, not a torch file, or another program's checkpoint."""
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except OSError as exc:
+        raise InputFileError(f"cannot read checkpoint {path}: {exc.strerror or exc}") from None
+    except Exception as exc:
+        raise InputFileError(f"{path} is not a readable torch checkpoint ({type(exc).__name__})") from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise InputFileError(f"{path} is not a toloc-edge checkpoint (written by `toloc-edge train`)")
+    if payload.get("version") != CHECKPOINT_VERSION:
+        raise InputFileError(
+            f"{path} is a toloc-edge checkpoint v{payload.get('version')}; this reads v{CHECKPOINT_VERSION}"
+        )
     return payload
 
 
 def load_model(path: Path) -> tuple[TOLocModel, HintTokenizer, dict[str, Any]]:
     """Model (eval mode), its tokenizer and the checkpoint dict."""
     payload = read_checkpoint(path)
-    cfg = ModelConfig.from_dict(payload["config"])
-    model = build_model(cfg, payload["tokenizer_json"])
-    model.load_state_dict(payload["model"])
+    try:
+        cfg = ModelConfig.from_dict(payload["config"])
+        model = build_model(cfg, payload["tokenizer_json"])
+        model.load_state_dict(payload["model"])
+        tokenizer = HintTokenizer(payload["tokenizer_json"], paragraph=cfg.text_fusion == "paragraph")
+    except Exception as exc:
+        raise InputFileError(
+            f"checkpoint {path} does not hold a model this version builds ({type(exc).__name__})"
+        ) from None
     model.eval()
-    return model, HintTokenizer(payload["tokenizer_json"], paragraph=cfg.text_fusion == "paragraph"), payload
+    return model, tokenizer, payload

@@ -19,6 +19,7 @@ from toloc_edge.commands import (
     runtime_cmd,
     train_cmd,
 )
+from toloc_edge.commands.defaults import show_every_default
 from toloc_edge.errors import UserError
 
 app = typer.Typer(
@@ -27,6 +28,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},  # inherited by every subcommand
 )
 app.add_typer(maps_cmd.app, name="maps")
 app.command("oracle")(oracle_cmd.oracle)
@@ -56,8 +58,10 @@ def _root(
 
 def main() -> None:
     """Entry point: click reports usage errors (exit 2); user errors become one line on stderr and their code."""
+    command = typer.main.get_command(app)
+    show_every_default(command)
     try:
-        app()
+        command(prog_name="toloc-edge")
     except UserError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(exc.exit_code)

@@ -38,6 +38,8 @@ def summarize(bundle: Bundle) -> dict:
         "taxonomy_version": manifest["taxonomy_version"],
         "template_version": manifest["template_version"],
         "tokenizer": manifest["tokenizer"],
+        "classes": list(manifest["templates"]["classes"]),
+        "listing": manifest["templates"].get("listing"),
         "metrics": manifest["metrics"],
         "model_config": manifest["model_config"],
         "payloads": [
@@ -64,6 +66,7 @@ def describe(summary: dict) -> list[str]:
         f"taxonomy v{summary['taxonomy_version']}, templates v{summary['template_version']}",
     ]
     metrics = summary["metrics"]
+    lines.append(f"classes a description may use ({len(summary['classes'])}): " + ", ".join(summary["classes"]))
     lines.append("metrics at export: " + (", ".join(f"{k} {v}" for k, v in metrics.items()) or "none recorded"))
     lines.append("payloads:")
     for p in summary["payloads"]:

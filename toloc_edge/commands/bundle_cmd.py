@@ -15,14 +15,14 @@ def info(
     path: Path = typer.Argument(..., help="Bundle file (.tolb)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON object instead of words."),
 ) -> None:
-    """Say what a bundle holds: model, tiles, storage, geo-reference, versions, payloads."""
+    """Say what a bundle holds: model, tiles, storage, geo-reference, versions, class names, payloads."""
     from toloc_edge.bundle.reader import open_bundle
     from toloc_edge.bundle.summary import describe, summarize
 
     with open_bundle(path) as bundle:
         summary = summarize(bundle)
     if as_json:
-        typer.echo(json.dumps(summary, indent=2, sort_keys=True))
+        typer.echo(json.dumps(summary, sort_keys=True))
     else:
         typer.echo("\n".join(describe(summary)))
 

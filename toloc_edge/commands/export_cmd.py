@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
 
+from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
+from toloc_edge.commands.output import json_line
 from toloc_edge.errors import InputFileError, UsageError
 
 QUANTIZE_CHOICES = ("none", "fp16", "int8", "pq")
@@ -41,14 +42,15 @@ def export(
     pipeline = import_build_module("export.export_bundle", "train")
     if split != "all" and split not in pipeline.load_dataset(data).splits():
         raise UsageError(f"dataset {data} has no split {split!r}")
-    report = pipeline.build_bundle(
-        checkpoint,
-        data,
-        out,
-        quantize=quantize,
-        split=split,
-        threads=threads,
-        quantize_graphs=quantize_graphs,
-        rerank_grid_m=rerank_grid_m,
-    )
-    typer.echo(json.dumps(report, indent=2, sort_keys=True))
+    with Heartbeat("export"):
+        report = pipeline.build_bundle(
+            checkpoint,
+            data,
+            out,
+            quantize=quantize,
+            split=split,
+            threads=threads,
+            quantize_graphs=quantize_graphs,
+            rerank_grid_m=rerank_grid_m,
+        )
+    typer.echo(json_line(report))

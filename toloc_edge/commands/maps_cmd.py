@@ -9,6 +9,7 @@ from pathlib import Path
 
 import typer
 
+from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
 
 app = typer.Typer(help="Build datasets from OpenStreetMap extracts and look at their tiles.", no_args_is_help=True)
@@ -65,7 +66,8 @@ def build(
     )
     bar = _LazyBar("queries")
     try:
-        stats = build_mod.build_dataset(osm_file, out, options, bar.update)
+        with Heartbeat("maps build"):
+            stats = build_mod.build_dataset(osm_file, out, options, bar.update)
     finally:
         bar.close()
     summary = {

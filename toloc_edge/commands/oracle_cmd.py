@@ -8,7 +8,9 @@ from pathlib import Path
 
 import typer
 
+from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
+from toloc_edge.commands.output import PER_QUERY_OPT, emit_report
 
 
 def oracle(
@@ -21,6 +23,7 @@ def oracle(
     bundle: Path = typer.Option(
         None, "--bundle", help="Candidates are this bundle's description grid (the whole map, as localize sees it)."
     ),
+    per_query: bool = PER_QUERY_OPT,
 ) -> None:
     """Match every query against the hints generated on a grid over the split's region; print the metrics."""
     from toloc_edge.errors import UsageError
@@ -28,13 +31,13 @@ def oracle(
     if bundle is not None:
         from toloc_edge.commands.runtime_cmd import evaluate_bundle
 
-        return evaluate_bundle(bundle, data_dir, split, 1, as_json, out, "hints")
+        return evaluate_bundle(bundle, data_dir, split, 1, as_json, out, "hints", per_query)
     if grid_m <= 0:
         raise UsageError("--grid-m must be positive")
     dataset_mod = import_build_module("maps.dataset", "maps")
     oracle_mod = import_build_module("maps.oracle", "maps")
     ds = dataset_mod.load_dataset(data_dir)
-    with typer.progressbar(length=1, label="candidates", file=sys.stderr) as bar:
+    with Heartbeat("oracle"), typer.progressbar(length=1, label="candidates", file=sys.stderr) as bar:
         seen = [0]
 
         def progress(done: int, total: int) -> None:
@@ -43,8 +46,4 @@ def oracle(
             seen[0] = done
 
         report = oracle_mod.run_oracle(ds, split, grid_m, limit or None, progress)
-    text = json.dumps(report, indent=None if as_json else 2, sort_keys=True)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
-    typer.echo(text)
+    emit_report(report, as_json, out, lambda r: json.dumps(r, indent=2, sort_keys=True), per_query)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
 
 
@@ -15,5 +16,6 @@ def report(
 ) -> None:
     """Write the paper's tables with our rows, the error CDF, example tiles and the runtime table."""
     report_mod = import_build_module("export.report", "train")
-    report_mod.write_results(results, out)
+    with Heartbeat("report"):
+        report_mod.write_results(results, out)
     typer.echo(str(out))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -10,6 +9,8 @@ from typing import Any
 
 import typer
 
+from toloc_edge.commands.heartbeat import Heartbeat
+from toloc_edge.commands.output import emit_report, json_line
 from toloc_edge.errors import UsageError, UserError
 from toloc_edge.sessions import DEFAULT_THREADS
 from toloc_edge.shipped import resolve_bundle
@@ -39,13 +40,24 @@ def _ambiguity_line(found: dict[str, Any]) -> str:
     )
 
 
+def _answered_line(record: dict[str, Any]) -> str:
+    """The first line of a text answer: what answered, the place (for the search) and the tile it lies in."""
+    offset = f"{record['offset_m'][0]:.3f} m east, {record['offset_m'][1]:.3f} m north of its centre"
+    found = record.get("search")
+    if record["answered_by"] == "search" and found:
+        return (
+            f"answered by search: place 1 of {found['places_fitting_equally']} "
+            f"({found['places'][0]['positions']} grid positions) in tile {record['answer_tile']}, {offset}"
+        )
+    return f"answered by {record['answered_by']} in tile {record['answer_tile']}: {offset}"
+
+
 def _format_text(record: dict[str, Any]) -> str:
-    """The human-readable answer."""
+    """The human-readable answer, what answered first."""
     lines = [
+        _answered_line(record),
         f"lat, lon: {record['lat_deg']:.7f}, {record['lon_deg']:.7f}",
         f"x, y: {record['x_m']:.3f} m, {record['y_m']:.3f} m (local frame, east/north)",
-        f"answered by {record['answered_by']} in tile {record['answer_tile']}: "
-        f"{record['offset_m'][0]:.3f} m east, {record['offset_m'][1]:.3f} m north of its centre",
     ]
     if "search" in record:
         lines.append(_ambiguity_line(record["search"]))
@@ -107,10 +119,10 @@ def localize(
             failed += 1
             typer.echo(f"error: line {line_no}: {exc}", err=True)
             if as_json:
-                typer.echo(json.dumps({"error": str(exc), "line": line_no}, sort_keys=True))
+                typer.echo(json_line({"error": str(exc), "line": line_no}))
             continue
         if as_json:
-            typer.echo(json.dumps(record, sort_keys=True))
+            typer.echo(json_line(record))
         else:
             _warn(record)
             typer.echo(_format_text(record) + ("\n" if text == "-" else ""))
@@ -140,11 +152,22 @@ def bench(
     out: Path | None = typer.Option(None, "--out", help="Also save the JSON report here."),
 ) -> None:
     """Measure load time, first-query and warm per-stage latency, queries/s and memory."""
-    from toloc_edge.bench import bench_report, format_report, synthetic_queries
+    from toloc_edge.bench import format_report
+
+    path = resolve_bundle(bundle)
+    with Heartbeat("bench"):
+        report = _bench(path, queries, threads, data, split, scaling, vs_torch)
+    emit_report(report, as_json, out, format_report)
+
+
+def _bench(
+    path: Path, queries: int, threads: list[int], data: Path | None, split: str, scaling: bool, vs_torch: Path | None
+) -> dict[str, Any]:
+    """The bench report, with the build side's extras when asked for."""
+    from toloc_edge.bench import bench_report, synthetic_queries
     from toloc_edge.commands.lazy import import_build_module
     from toloc_edge.runtime import Localizer
 
-    path = resolve_bundle(bundle)
     if data is not None:
         hints, _ = import_build_module("export.evaluate_bundle", "maps").read_queries(data, split)
         texts = [" ".join(h) for h in hints] * (queries // len(hints) + 1)
@@ -157,7 +180,7 @@ def bench(
     if vs_torch is not None:
         comparison = import_build_module("export.bench_torch", "train").torch_comparison
         report["vs_torch"] = comparison(path, vs_torch, texts, threads)
-    _emit(report, as_json, out, format_report)
+    return report
 
 
 EVAL_BUNDLE_OPT = typer.Option(None, "--bundle", help="Evaluate this bundle through the runtime instead.")
@@ -172,7 +195,14 @@ EVAL_METHODS = ("search", "toa", "hints")
 
 
 def evaluate_bundle(
-    bundle: Path | None, data: Path, split: str, threads: int, as_json: bool, out: Path | None, method: str = "search"
+    bundle: Path | None,
+    data: Path,
+    split: str,
+    threads: int,
+    as_json: bool,
+    out: Path | None,
+    method: str = "search",
+    per_query: bool = False,
 ) -> None:
     """`evaluate --bundle`: the paper's metrics through the runtime on exactly what ships."""
     from toloc_edge.commands.lazy import import_build_module
@@ -182,17 +212,9 @@ def evaluate_bundle(
     if method not in EVAL_METHODS:
         raise UsageError(f"--method must be one of {', '.join(EVAL_METHODS)}")
     evaluation = import_build_module("export.evaluate_bundle", "maps")
-    report = evaluation.evaluate_bundle(bundle, data, split, batch=EVAL_BATCH, threads=threads, method=method)
-    _emit(report, as_json, out, evaluation.format_metrics)
-
-
-def _emit(report: dict[str, Any], as_json: bool, out: Path | None, fmt: Any) -> None:
-    """Print a report (JSON or text) and optionally save it as JSON."""
-    text = json.dumps(report, sort_keys=True, indent=2)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text + "\n", encoding="utf-8")
-    typer.echo(text if as_json else fmt(report))
+    with Heartbeat("evaluate"):
+        report = evaluation.evaluate_bundle(bundle, data, split, batch=EVAL_BATCH, threads=threads, method=method)
+    emit_report(report, as_json, out, evaluation.format_metrics, per_query)
 
 
 def register(app: typer.Typer) -> None:

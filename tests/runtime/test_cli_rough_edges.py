@@ -1,0 +1,131 @@
+"""The rough edges a new user meets first: -h, shown defaults, bad checkpoints, empty data, progress when piped,
+one compact JSON object, the class names of a bundle, and which place answered."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import typer
+
+from tests.runtime.conftest import QUERY, REPO, run_cli
+from toloc_edge.cli import app, main
+from toloc_edge.commands.defaults import show_every_default
+
+REAL = REPO / "tests" / "data" / "runtime_tiny"
+
+
+def _commands() -> list[list[str]]:
+    """Every command path of the CLI, groups included."""
+    out: list[list[str]] = []
+
+    def walk(command: object, path: list[str]) -> None:
+        out.append(path)
+        for name, sub in getattr(command, "commands", {}).items():
+            walk(sub, [*path, name])
+
+    walk(typer.main.get_command(app), [])
+    return out
+
+
+def _in_process(*args: str) -> tuple[int, str]:
+    """(exit code, stdout) of `toloc-edge ARGS` run through main() in this process."""
+    argv, out = sys.argv, io.StringIO()
+    sys.argv = ["toloc-edge", *args]
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+            main()
+    except SystemExit as exc:
+        return int(exc.code or 0), out.getvalue()
+    finally:
+        sys.argv = argv
+    return 0, out.getvalue()
+
+
+def test_dash_h_is_help_for_every_command() -> None:
+    for path in _commands():
+        code, stdout = _in_process(*path, "-h")
+        assert code == 0 and "Usage:" in stdout, path
+
+
+def test_every_option_has_a_default_to_show(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("COLUMNS", "200")
+    command = typer.main.get_command(app)
+    show_every_default(command)
+    missing = []
+    for path in _commands():
+        node = command
+        for name in path:
+            node = node.commands[name]  # type: ignore[attr-defined]
+        for p in node.params:
+            if p.param_type_name != "option" or p.required or p.name == "help":
+                continue
+            if not (isinstance(p.show_default, str) or (p.default is not None and p.show_default)):
+                missing.append((" ".join(path), p.opts))
+    assert missing == []
+    _, help_text = _in_process("localize", "-h")
+    assert "(the one shipped in the package)" in help_text and "(off)" in help_text
+
+
+@pytest.mark.parametrize("kind", ["corrupt", "foreign"])
+def test_a_bad_checkpoint_is_one_line_and_exit_2(tmp_path: Path, kind: str) -> None:
+    torch = pytest.importorskip("torch")
+    checkpoint = tmp_path / "bad.pt"
+    if kind == "corrupt":
+        checkpoint.write_bytes(b"PK\x03\x04 not a torch file" * 20)
+    else:
+        torch.save({"state_dict": {"w": torch.zeros(2)}}, checkpoint)
+    for args in (["export", str(checkpoint), "--data", str(REAL), "--out", str(tmp_path / "x.tolb")],
+                 ["evaluate", str(checkpoint), "--data", str(REAL)]):  # fmt: skip
+        done = run_cli(*args)
+        assert done.returncode == 2, done.stderr
+        assert done.stderr.count("\n") == 1 and "checkpoint" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_train_on_an_empty_folder_refuses_without_creating_its_out(tmp_path: Path) -> None:
+    (tmp_path / "empty").mkdir()
+    done = run_cli("train", "--data", str(tmp_path / "empty"), "--out", str(tmp_path / "run"))
+    assert done.returncode == 2 and "dataset folder" in done.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_long_verb_prints_plain_progress_lines_when_piped(bundle_path: Path) -> None:
+    cmd = [sys.executable, "-c", "from toloc_edge.cli import main; main()"]
+    cmd += ["evaluate", "--bundle", str(bundle_path), "--data", str(REAL), "--json"]
+    env = {**os.environ, "TOLOC_PROGRESS_EVERY_S": "0.05"}
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env=env, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    lines = done.stderr.splitlines()
+    assert any(line.startswith("evaluate: running") for line in lines)
+    assert lines[-1].startswith("evaluate: done in")
+
+
+def test_json_is_one_compact_object_with_per_query_detail_only_when_asked(bundle_path: Path) -> None:
+    args = ["evaluate", "--bundle", str(bundle_path), "--data", str(REAL), "--json"]
+    plain, detailed = run_cli(*args), run_cli(*args, "--per-query")
+    assert plain.stdout.count("\n") == 1 and detailed.stdout.count("\n") == 1
+    assert "errors_m" not in json.loads(plain.stdout)
+    assert len(json.loads(detailed.stdout)["errors_m"]) == json.loads(plain.stdout)["queries"]
+    info = run_cli("bundle", "info", str(bundle_path), "--json")
+    assert info.stdout.count("\n") == 1
+
+
+def test_bundle_info_names_the_classes_a_description_may_use(bundle_path: Path) -> None:
+    summary = json.loads(run_cli("bundle", "info", str(bundle_path), "--json").stdout)
+    assert "building" in summary["classes"] and "street lamp" in summary["classes"]
+    text = run_cli("bundle", "info", str(bundle_path)).stdout
+    assert f"classes a description may use ({len(summary['classes'])}): building" in text
+
+
+def test_the_text_answer_names_what_answered_first(bundle_path: Path) -> None:
+    done = run_cli("localize", QUERY, "--bundle", str(bundle_path))
+    record = json.loads(run_cli("localize", QUERY, "--bundle", str(bundle_path), "--json").stdout)
+    first = done.stdout.splitlines()[0]
+    assert first.startswith(f"answered by {record['answered_by']}")
+    assert f"in tile {record['answer_tile']}" in first
