@@ -93,12 +93,14 @@ def test_runtime_evaluation_of_the_real_export_covers_the_split(bundle_path: Pat
     assert 0.0 <= report["metrics"]["R@10_eta25m"] <= 100.0
 
 
-def test_evaluate_bundle_cli_prints_and_saves_the_same_json(bundle_path: Path, tmp_path: Path) -> None:
+def test_evaluate_bundle_cli_prints_the_saved_json_less_its_per_query_lists(bundle_path: Path, tmp_path: Path) -> None:
     from tests.runtime.conftest import run_cli
+    from toloc_edge.commands.output import without_per_query
 
     out = tmp_path / "eval.json"
     args = ["evaluate", "--bundle", str(bundle_path), "--data", str(REAL), "--split", "val"]
     done = run_cli(*args, "--json", "--out", str(out))
     assert done.returncode == 0, done.stderr
-    assert json.loads(done.stdout) == json.loads(out.read_text())
-    assert json.loads(done.stdout)["queries"] == 48
+    saved = json.loads(out.read_text())
+    assert json.loads(done.stdout) == without_per_query(saved)
+    assert json.loads(done.stdout)["queries"] == 48 and len(saved["errors_m"]) == 48
