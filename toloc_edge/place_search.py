@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from toloc_edge.bundle.schema import DESCRIPTION_GRID
 from toloc_edge.hint_match import TIE_TOLERANCE, ListTable, distinct_lists, list_keys, score
 
 CLUSTER_LINK_M = 6.0
@@ -220,7 +221,7 @@ def search(
 
 
 GRID_FORMAT = 2
-GRID_BLOB = "description_grid.zlib"
+GRID_BLOB = DESCRIPTION_GRID  # the payload name lives in the bundle schema's registry
 MAX_GRID_BYTES = 512 * 1024 * 1024
 GRID_M_RANGE = (0.01, 1000.0)
 MAX_GRID_CORNER_M = 1e6  # 1000 km: a town's grid lies far inside; beyond, cell arithmetic loses its metres
