@@ -74,8 +74,9 @@ def test_every_option_has_a_default_to_show(monkeypatch: pytest.MonkeyPatch) -> 
 
 
 @pytest.mark.parametrize("kind", ["corrupt", "foreign"])
-def test_a_bad_checkpoint_is_one_line_and_exit_2(tmp_path: Path, kind: str) -> None:
+def test_a_bad_checkpoint_is_one_line_and_exit_2(monkeypatch: pytest.MonkeyPatch, tmp_path: Path, kind: str) -> None:
     torch = pytest.importorskip("torch")
+    monkeypatch.setenv("TOLOC_PROGRESS_EVERY_S", "600")  # a slow torch import must not add a progress line
     checkpoint = tmp_path / "bad.pt"
     if kind == "corrupt":
         checkpoint.write_bytes(b"PK\x03\x04 not a torch file" * 20)
