@@ -129,6 +129,7 @@ def build_description_grid(
     all_lists = np.concatenate(found_lists)
     unique_keys, first = np.unique(list_keys(all_lists), return_index=True)
     lists = all_lists[first]
+    lists = lists[:, : max(int((lists > 0).sum(axis=1).max(initial=0)), 1)]  # no column that is always empty
     list_ids = np.searchsorted(unique_keys, keys[candidate])
     descriptions, cell_desc = distinct_descriptions(list_ids)
     cells = np.full(len(centres), -1, dtype=np.int32)

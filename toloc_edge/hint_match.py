@@ -19,6 +19,7 @@ import numpy as np
 EXACT_BONUS = 0.01
 TIE_TOLERANCE = 1e-6
 _ORDER_PRIME = np.uint64(0x100000001B3)
+_CODE_BITS = np.array([0] + [1 << (c - 1) if c <= 64 else 0 for c in range(1, 256)], dtype=np.uint64)
 
 
 def encode(per_direction: Sequence[Sequence[int]], slots: int) -> np.ndarray:
@@ -31,19 +32,24 @@ def encode(per_direction: Sequence[Sequence[int]], slots: int) -> np.ndarray:
 
 
 def class_masks(codes: np.ndarray) -> np.ndarray:
-    """Set bitmasks of descriptions: [..., S] uint8 codes -> [...] uint64 (bit c = class c named)."""
-    shifted = np.left_shift(np.uint64(1), np.maximum(codes.astype(np.uint64), np.uint64(1)) - np.uint64(1))
-    bits = np.where(codes > 0, shifted, np.uint64(0))
-    return np.bitwise_or.reduce(bits, axis=-1)
+    """Set bitmasks of descriptions: [..., S] uint8 codes -> [...] uint64 (bit c = class c named).
+
+    A table of the 256 possible codes' bits, OR-ed slot by slot: no [..., S] uint64 temporaries."""
+    out = np.zeros(codes.shape[:-1], dtype=np.uint64)
+    for s in range(codes.shape[-1]):
+        out |= _CODE_BITS[codes[..., s]]
+    return out
 
 
 def list_keys(codes: np.ndarray) -> np.ndarray:
     """One uint64 order key per ordered list of [..., S] codes; trailing empty slots do not change it."""
-    powers = np.ones(codes.shape[-1], dtype=np.uint64)
+    out = np.zeros(codes.shape[:-1], dtype=np.uint64)
+    power = np.uint64(1)
     with np.errstate(over="ignore"):
-        for i in range(1, codes.shape[-1]):
-            powers[i] = powers[i - 1] * _ORDER_PRIME
-        return (codes.astype(np.uint64) * powers).sum(axis=-1, dtype=np.uint64)
+        for s in range(codes.shape[-1]):
+            out += codes[..., s].astype(np.uint64) * power
+            power = power * _ORDER_PRIME
+    return out
 
 
 def distinct_lists(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -81,9 +87,10 @@ class ListTable:
         ids = np.zeros_like(flat)
         used_per_direction = []
         offset = 0
-        for d in range(flat.shape[1]):
-            used, inverse = np.unique(flat[:, d], return_inverse=True)
-            ids[:, d] = inverse.ravel() + offset
+        for d in range(flat.shape[1]):  # a presence table over the V lists, not a sort
+            present = np.bincount(flat[:, d], minlength=len(lists)) > 0
+            used = np.flatnonzero(present)
+            ids[:, d] = (np.cumsum(present) - 1)[flat[:, d]] + offset
             used_per_direction.append(used)
             offset += len(used)
         used_all = np.concatenate(used_per_direction) if used_per_direction else np.zeros(0, dtype=np.int64)
