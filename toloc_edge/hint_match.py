@@ -36,9 +36,17 @@ def class_masks(codes: np.ndarray) -> np.ndarray:
 
     A table of the 256 possible codes' bits, OR-ed slot by slot: no [..., S] uint64 temporaries."""
     out = np.zeros(codes.shape[:-1], dtype=np.uint64)
-    for s in range(codes.shape[-1]):
+    for s in range(_used_width(codes)):
         out |= _CODE_BITS[codes[..., s]]
     return out
+
+
+def _used_width(codes: np.ndarray) -> int:
+    """Slots up to the last one any list fills (lists fill their slots from the first)."""
+    if codes.size == 0:
+        return 0
+    filled = np.flatnonzero(codes.reshape(-1, codes.shape[-1]).any(axis=0))
+    return int(filled[-1]) + 1 if len(filled) else 0
 
 
 def list_keys(codes: np.ndarray) -> np.ndarray:
@@ -46,7 +54,7 @@ def list_keys(codes: np.ndarray) -> np.ndarray:
     out = np.zeros(codes.shape[:-1], dtype=np.uint64)
     power = np.uint64(1)
     with np.errstate(over="ignore"):
-        for s in range(codes.shape[-1]):
+        for s in range(_used_width(codes)):
             out += codes[..., s].astype(np.uint64) * power
             power = power * _ORDER_PRIME
     return out
@@ -107,14 +115,35 @@ class ListTable:
             directions,
         )
 
-    def direction_table(self, query_codes: np.ndarray) -> np.ndarray:
-        """[E] float32: what each entry contributes to the score in its direction, for one query [5, S]."""
-        q_mask = class_masks(query_codes)[self.entry_direction]
-        inter = np.bitwise_count(self.masks & q_mask)
-        union = (self.sizes + np.bitwise_count(q_mask) - inter).astype(np.float32)
+    def direction_table(self, query_codes: np.ndarray, entries: slice = slice(None)) -> np.ndarray:
+        """[E] float32 (or the `entries` slice of it): what each entry contributes to the score in its direction,
+        for one query [5, S]."""
+        direction = self.entry_direction[entries]
+        q_mask = class_masks(query_codes)[direction]
+        inter = np.bitwise_count(self.masks[entries] & q_mask)
+        union = (self.sizes[entries] + np.bitwise_count(q_mask) - inter).astype(np.float32)
         jaccard = np.where(union > 0, inter.astype(np.float32) / np.maximum(union, 1.0), 1.0)
-        same = self.keys == list_keys(query_codes)[self.entry_direction]
+        same = self.keys[entries] == list_keys(query_codes)[direction]
         return (jaccard / np.float32(len(query_codes)) + np.float32(EXACT_BONUS) * same).astype(np.float32)
+
+    def one_direction_table(self, query_codes: np.ndarray, direction: int) -> np.ndarray:
+        """direction_table() of one direction's entries only, the query's list a scalar (fewer passes)."""
+        entries = self.direction_entries(direction)
+        q_mask = class_masks(query_codes[direction])
+        q_size = np.bitwise_count(q_mask)
+        inter = np.bitwise_count(self.masks[entries] & q_mask).astype(np.float32)
+        union = self.sizes[entries].astype(np.float32) + np.float32(q_size) - inter
+        if q_size == 0:  # None: only None lists agree (1), the rest share nothing (0)
+            jaccard = (union == 0).astype(np.float32)
+        else:
+            jaccard = inter / union
+        same = self.keys[entries] == list_keys(query_codes[direction])
+        return (jaccard / np.float32(len(query_codes)) + np.float32(EXACT_BONUS) * same).astype(np.float32)
+
+    def direction_entries(self, direction: int) -> slice:
+        """The entries of one direction (they are contiguous, in direction order)."""
+        start, stop = np.searchsorted(self.entry_direction, [direction, direction + 1])
+        return slice(int(start), int(stop))
 
     def take(self, flat: np.ndarray) -> np.ndarray:
         """[n, 5] ids of the descriptions at flat indices of the leading axes."""

@@ -13,12 +13,13 @@ from __future__ import annotations
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 
 from toloc_edge.bundle.schema import DESCRIPTION_GRID
-from toloc_edge.hint_match import TIE_TOLERANCE, ListTable, distinct_lists, list_keys, score
+from toloc_edge.hint_match import EXACT_BONUS, TIE_TOLERANCE, ListTable, distinct_lists, list_keys, score
 
 CLUSTER_LINK_M = 6.0
 MAX_PLACE_BUCKETS = 4096
@@ -110,6 +111,51 @@ class DescriptionIndex:
         values = self.table.direction_table(query_codes)
         return np.take(values, self.table.ids.T).sum(axis=0, dtype=np.float32)
 
+    def best(self, query_codes: np.ndarray) -> tuple[float, np.ndarray]:
+        """(best score, the descriptions within TIE_TOLERANCE of it), exactly, gathering as little as it can.
+
+        Every direction's list values are computed (a few thousand lists each); the two directions with the
+        most lists are then gathered for every description, the rest only for the descriptions that can still
+        reach the best: a description's partial sum plus the most the directions not yet added can give
+        (1/5 + EXACT_BONUS each) must reach a lower bound, the full score of the partial leader. The
+        survivors' scores are summed in direction order, as scores() sums them.
+        """
+        table = self.table
+        directions = table.ids.shape[1]
+        values = [table.one_direction_table(query_codes, d) for d in range(directions)]
+        local = self.local_ids
+        order = self.gather_order
+        part = values[order[0]][local[order[0]]] + values[order[1]][local[order[1]]]
+        leader = int(np.argmax(part))
+        lower = float(sum(values[d][local[d][leader]] for d in range(directions)))
+        most = 1.0 / directions + EXACT_BONUS
+        cand = np.flatnonzero(part >= np.float32(lower - (directions - 2) * most - 2 * TIE_TOLERANCE))
+        part = part[cand]
+        for step, d in enumerate(order[2:], start=3):
+            part = part + values[d][local[d][cand]]
+            keep = part >= np.float32(lower - (directions - step) * most - 2 * TIE_TOLERANCE)
+            cand, part = cand[keep], part[keep]
+        s = np.zeros(len(cand), dtype=np.float32)
+        for d in range(directions):
+            s += values[d][local[d][cand]]
+        best = float(s.max())
+        return best, cand[s >= best - TIE_TOLERANCE]
+
+    @cached_property
+    def local_ids(self) -> list[np.ndarray]:
+        """Per direction, each description's entry index local to that direction (int32)."""
+        table = self.table
+        return [
+            (table.ids[:, d].astype(np.int64) - table.direction_entries(d).start).astype(np.int32)
+            for d in range(table.ids.shape[1])
+        ]
+
+    @cached_property
+    def gather_order(self) -> list[int]:
+        """Directions by how many distinct lists they hold, most first: the most selective are gathered first."""
+        counts = np.bincount(self.table.entry_direction, minlength=self.table.ids.shape[1])
+        return [int(d) for d in np.argsort(-counts, kind="stable")]
+
     def scores_of(self, query_codes: np.ndarray, desc: np.ndarray) -> np.ndarray:
         """Agreement of some descriptions with the query, scored directly (as scores() would give them)."""
         codes = self.table.lists[self.table.ids[desc].astype(np.int64)]
@@ -153,7 +199,9 @@ def _bucket_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
     """Place label of each cell: cells in 8-neighbouring buckets of side link_m are joined (union-find)."""
     while True:
         buckets = np.floor(xy / link_m).astype(np.int64)
-        unique, inverse = np.unique(buckets, axis=0, return_inverse=True)
+        keys = buckets[:, 0] * (1 << 32) + buckets[:, 1]  # one integer per bucket: a 1-D unique, not a row sort
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        unique = buckets[first]
         if len(unique) <= MAX_PLACE_BUCKETS:
             break
         link_m *= 2.0
@@ -195,9 +243,8 @@ def search(
         best = float(index.scores_of(query_codes, np.array([exact]))[0])
         xy = index.cells_of(np.array([exact]))
     else:
-        s = index.scores(query_codes)
-        best = float(s.max())
-        xy = index.cells_of(np.flatnonzero(s >= best - TIE_TOLERANCE))
+        best, tied = index.best(query_codes)
+        xy = index.cells_of(tied)
     labels = _bucket_labels(xy, CLUSTER_LINK_M)
     roots, label_of = np.unique(labels, return_inverse=True)
     sizes = np.bincount(label_of).astype(np.float64)

@@ -130,3 +130,20 @@ def test_the_exact_match_shortcut_gives_what_scoring_every_description_gives(see
     missing = query.copy()
     missing[0, 0] = 60  # a class no cell names
     assert index.exact(missing) is None
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.0, 0.9))
+def test_the_pruned_best_equals_scoring_every_description(seed: int, none_share: float) -> None:
+    rng = np.random.default_rng(seed)
+    codes = rng.integers(1, 12, size=(600, 5, 4)).astype(np.uint8)
+    codes[rng.random((600, 5, 4)) < 0.5] = 0
+    codes[rng.random(600) < none_share] = 0
+    codes = np.sort(codes, axis=-1)[..., ::-1].copy()
+    index = DescriptionIndex.of_codes(codes, rng.uniform(0.0, 300.0, size=(600, 2)))
+    query = rng.integers(0, 12, size=(5, 4)).astype(np.uint8)
+    query = np.sort(query, axis=-1)[..., ::-1].copy()
+    best, tied = index.best(query)
+    s = index.scores(query)
+    assert best == float(s.max())
+    assert set(tied.tolist()) == set(np.flatnonzero(s >= s.max() - 1e-6).tolist())
