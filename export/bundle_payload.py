@@ -6,7 +6,6 @@ the manifest fields, the description grid, and the write itself. numpy, msgpack 
 
 from __future__ import annotations
 
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -18,10 +17,11 @@ from export.configs import ModelConfig
 from export.memory_pq import fit_encode
 from export.tokenizer import special_ids
 from maps.description_grid import build_description_grid
+from maps.oracle import dataset_listing
 from maps.taxonomy import TAXONOMY_VERSION
 from maps.templates import TEMPLATES_VERSION, template_manifest
 from toloc_edge.bundle import schema as s
-from toloc_edge.rerank import DESCRIPTION_BLOB
+from toloc_edge.place_search import GRID_BLOB, pack_grid
 
 FEATURE_STORAGE = ("none", "fp16", "int8", "pq")
 # "pq": the 2 KB-a-tile storage. Memory tokens as 16 one-byte product-quantization codes (4 values each;
@@ -53,7 +53,7 @@ def manifest_fields(cfg: ModelConfig, tokenizer_json: str, dataset: Any, metrics
         "model_config": cfg.to_dict(),
         "taxonomy_version": TAXONOMY_VERSION,
         "template_version": TEMPLATES_VERSION,
-        "templates": template_manifest(),
+        "templates": template_manifest(dataset_listing(dataset)),
         "tile_size_m": float(dataset.meta["tile_size_m"]),
         "px_per_m": float(dataset.meta["px_per_m"]),
         "geo": {
@@ -71,18 +71,8 @@ def description_grid_payload(
 ) -> tuple[bytes, dict[str, Any]]:
     """The zlib-compressed description grid for runtime re-ranking (cells inside the bundle's tiles), and its
     manifest entry. `dataset` needs `grid` and `raster` (maps.description_grid.build_description_grid)."""
-    grid = build_description_grid(dataset, grid_m, centres_xy, progress)
-    rows, cols, directions, slots = grid.codes.shape
-    spec = {
-        "rows": rows,
-        "cols": cols,
-        "directions": directions,
-        "slots": slots,
-        "grid_m": grid_m,
-        "x_min_m": grid.x_min_m,
-        "y_max_m": grid.y_max_m,
-    }
-    return zlib.compress(np.ascontiguousarray(grid.codes).tobytes(), 9), spec
+    grid = build_description_grid(dataset, grid_m, centres_xy, progress=progress)
+    return pack_grid(grid.lists, grid.descriptions, grid.cells, grid.x_min_m, grid.y_max_m, grid.grid_m)
 
 
 @dataclass
@@ -119,5 +109,5 @@ def write_tile_bundle(
     if prefix_ids is not None:
         fields["tokenizer"]["fixed_prefix_ids"] = np.asarray(prefix_ids).tolist()
     if description is not None:
-        blobs[DESCRIPTION_BLOB], fields["description_grid"] = description
+        blobs[GRID_BLOB], fields["description_grid"] = description
     return write_bundle(out, fields, arrays, blobs)

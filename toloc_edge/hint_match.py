@@ -133,10 +133,8 @@ class ListTable:
         q_size = np.bitwise_count(q_mask)
         inter = np.bitwise_count(self.masks[entries] & q_mask).astype(np.float32)
         union = self.sizes[entries].astype(np.float32) + np.float32(q_size) - inter
-        if q_size == 0:  # None: only None lists agree (1), the rest share nothing (0)
-            jaccard = (union == 0).astype(np.float32)
-        else:
-            jaccard = inter / union
+        # a None query agrees only with None lists (1); otherwise the union is never empty
+        jaccard = (union == 0).astype(np.float32) if q_size == 0 else inter / union
         same = self.keys[entries] == list_keys(query_codes[direction])
         return (jaccard / np.float32(len(query_codes)) + np.float32(EXACT_BONUS) * same).astype(np.float32)
 
