@@ -154,7 +154,8 @@ class GridMerger:
 
     def payload(self) -> tuple[bytes, dict[str, Any]]:
         """The merged grid as the bundle stores it (place_search.pack_grid), ordered as one build would be."""
-        all_lists = np.concatenate(self.lists)
+        width = max(lists.shape[1] for lists in self.lists)
+        all_lists = np.concatenate([np.pad(lists, ((0, 0), (0, width - lists.shape[1]))) for lists in self.lists])
         all_keys = list_keys(all_lists)
         cell_keys = np.concatenate(self.keys)
         # Only lists the owned cells use, and the None list (key 0), as one build over the whole map keeps.
@@ -167,4 +168,6 @@ class GridMerger:
         cells = np.full(self.rows * self.cols, -1, dtype=np.int32)
         cells[flat[order]] = cell_desc
         grid = cells.reshape(self.rows, self.cols)
-        return pack_grid(all_lists[used][first], descriptions, grid, self.x_min_m, self.y_max_m, self.grid_m)
+        lists = all_lists[used][first]
+        lists = lists[:, : max(int((lists > 0).sum(axis=1).max(initial=0)), 1)]  # as one build trims them
+        return pack_grid(lists, descriptions, grid, self.x_min_m, self.y_max_m, self.grid_m)
