@@ -41,13 +41,22 @@ def split_tile_mask(data_dir: Path, split: str, centres_xy_m: np.ndarray) -> np.
 
 
 def evaluate_bundle(
-    bundle_path: Path, data_dir: Path, split: str, batch: int = 64, threads: int = 2, method: str = "search"
+    bundle_path: Path,
+    data_dir: Path,
+    split: str,
+    batch: int = 64,
+    threads: int = 2,
+    method: str = "search",
+    max_queries: int = 0,
 ) -> dict[str, Any]:
     """Recall@K, SR@d and LE percentiles of a bundle on a dataset split, with counts and timing.
 
     method "search" measures exactly what `localize` does by default, "toa" the paper's path, and "hints" the
     search without the learned prior: the information limit of the bundle's own search space."""
     hint_lists, positions = read_queries(data_dir, split)
+    if max_queries:  # evenly spaced over the split, so a subset spreads over its whole region
+        step = max(1, len(hint_lists) // max_queries)
+        hint_lists, positions = hint_lists[::step][:max_queries], positions[::step][:max_queries]
     localizer = Localizer.open(bundle_path, threads=threads)
     mask = split_tile_mask(data_dir, split, localizer.centres_xy_m)
     localizer.restrict_database(mask)

@@ -203,6 +203,7 @@ def evaluate_bundle(
     out: Path | None,
     method: str = "search",
     per_query: bool = False,
+    max_queries: int = 0,
 ) -> None:
     """`evaluate --bundle`: the paper's metrics through the runtime on exactly what ships."""
     from toloc_edge.commands.lazy import import_build_module
@@ -213,7 +214,9 @@ def evaluate_bundle(
         raise UsageError(f"--method must be one of {', '.join(EVAL_METHODS)}")
     evaluation = import_build_module("export.evaluate_bundle", "maps")
     with Heartbeat("evaluate"):
-        report = evaluation.evaluate_bundle(bundle, data, split, batch=EVAL_BATCH, threads=threads, method=method)
+        report = evaluation.evaluate_bundle(
+            bundle, data, split, batch=EVAL_BATCH, threads=threads, method=method, max_queries=max_queries
+        )
     emit_report(report, as_json, out, evaluation.format_metrics, per_query)
 
 

@@ -119,7 +119,9 @@ def evaluate(
     split: str = typer.Option("val", "--split", help="Split to evaluate: all its tiles are the database."),
     pe_as_center: bool = typer.Option(False, "--pe-as-center", help="PR only: predict the top-1 tile centre."),
     with_pr_only: bool = typer.Option(False, "--with-pr-only", help="Add the PR-only row (same database)."),
-    max_queries: int = typer.Option(0, "--max-queries", help="Seeded subsample of the queries (0: all)."),
+    max_queries: int = typer.Option(
+        0, "--max-queries", help="A subsample of the queries (0: all): seeded (checkpoint), evenly spaced (--bundle)."
+    ),
     as_json: bool = typer.Option(False, "--json", help="One JSON object on stdout."),
     out: Path = typer.Option(None, "--out", help="Also write the JSON report to this file."),
     threads: int = typer.Option(1, "--threads", help="torch intra-op threads."),
@@ -129,7 +131,7 @@ def evaluate(
 ) -> None:
     """Recall@{1,5,10} at eta 10/25 m, SR@{5,10,25} m, LE percentiles, Z and query count."""
     if bundle is not None or checkpoint is None:
-        return runtime_cmd.evaluate_bundle(bundle, data, split, threads, as_json, out, method, per_query)
+        return runtime_cmd.evaluate_bundle(bundle, data, split, threads, as_json, out, method, per_query, max_queries)
     eval_mod = import_build_module("export.evaluate_split", "train")
     with Heartbeat("evaluate"):
         report = eval_mod.evaluate_checkpoint(checkpoint, data, split, pe_as_center, threads, max_queries, with_pr_only)
