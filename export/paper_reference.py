@@ -39,3 +39,15 @@ LOCALIZATION = (
 # TOLoc-C-B32 on an RTX 4090 (sec. 5.5): milliseconds per query, and parameters
 RUNTIME_MS = {"text encoder": 52.35, "map encoder": 18.01, "PE (TOA)": 2.80}
 RUNTIME_PARAMETERS = "176M"
+
+# Cross-scene generalization on TOL-K360 (Tabs. gen_pr_n and gen_loc_k): sequence names, then TOLoc rows
+# (backbone, R@1 at eta 25 m per sequence) and (variant with TOA, SR@10 m per sequence)
+CROSS_CITY_SEQUENCES = ("00", "02", "03", "04", "05", "06", "07", "08", "09", "10", "18")
+CROSS_CITY_R1 = (
+    ("TOLoc SigLIP-224", (13.26, 9.83, 35.35, 10.41, 14.37, 11.04, 16.44, 16.19, 13.92, 26.07, 20.01)),
+    ("TOLoc SigLIP-384", (9.81, 11.15, 40.69, 12.72, 15.29, 11.64, 17.47, 17.68, 14.19, 25.88, 19.55)),
+)
+CROSS_CITY_SR10 = (
+    ("TOLoc-S-B224 + TOA", (7.41, 6.87, 20.50, 6.31, 8.50, 7.82, 8.20, 11.06, 9.19, 16.09, 11.46)),
+    ("TOLoc-S-B384 + TOA", (4.46, 7.49, 26.73, 7.95, 10.00, 8.07, 9.52, 12.16, 10.89, 13.62, 8.93)),
+)

@@ -19,28 +19,30 @@ from export import paper_reference as paper
 PR_KEYS = ("R@1_eta25m", "R@5_eta25m", "R@10_eta25m", "R@1_eta10m", "R@5_eta10m", "R@10_eta10m")
 LOC_KEYS = ("SR@5m", "SR@10m", "SR@25m", "LE@5%", "LE@10%", "LE@25%")
 
-HELSINKI = "Helsinki val, val tiles (Z 4,973)"
-HELSINKI_CITY = "Helsinki val, default bundle (city grid, Z 1,392)"
-MONACO = "Monaco, unseen (Z 14,360)"
+HELSINKI_TILES = "Helsinki val, its trajectory tiles"
+HELSINKI_REGION = "Helsinki val, 2 m grid of the val region"
+HELSINKI_CITY = "Helsinki val, default bundle (whole city)"
+MONACO = "Monaco (unseen), bundle over the city"
+MONACO_REGION = "Monaco (unseen), 2 m grid of the city"
 
 # (file in docs/results, key inside it or None, row label, data label): the rows of our tables, in order.
 ROWS = (
-    ("helsinki_val_tiny_ct2loc_like.json", None, "CT2Loc-like tiny (PR only)", HELSINKI),
-    ("helsinki_val_tiny_toa.json", "pr_only", "TOLoc tiny, PR only (tile centre)", HELSINKI),
-    ("helsinki_val_tiny_mlp.json", None, "TOLoc tiny + MLP PE", HELSINKI),
-    ("helsinki_val_tiny_toa.json", None, "TOLoc tiny + TOA PE (torch)", HELSINKI),
-    ("eval_runtime_helsinki_val_toa.json", None, "TOLoc tiny + TOA, bundle (onnxruntime)", HELSINKI),
-    ("eval_runtime_helsinki_val_rerank.json", None, "TOLoc tiny + TOA + re-rank, bundle", HELSINKI),
-    ("oracle_helsinki_val.json", None, "oracle: hint matching, 2 m grid", HELSINKI),
-    ("eval_runtime_default_helsinki_val_toa.json", None, "default bundle, TOA", HELSINKI_CITY),
-    ("eval_runtime_default_helsinki_val_rerank.json", None, "default bundle, TOA + re-rank", HELSINKI_CITY),
-    ("monaco_tiny_ct2loc_like.json", None, "CT2Loc-like tiny (PR only)", MONACO),
-    ("monaco_tiny_toa.json", "pr_only", "TOLoc tiny, PR only (tile centre)", MONACO),
-    ("monaco_tiny_mlp.json", None, "TOLoc tiny + MLP PE", MONACO),
-    ("monaco_tiny_toa.json", None, "TOLoc tiny + TOA PE (torch)", MONACO),
-    ("eval_runtime_monaco_test_toa.json", None, "TOLoc tiny + TOA, bundle (onnxruntime)", MONACO),
-    ("eval_runtime_monaco_test_rerank.json", None, "TOLoc tiny + TOA + re-rank, bundle", MONACO),
-    ("oracle_monaco_test.json", None, "oracle: hint matching, 2 m grid (2,000 queries)", MONACO),
+    ("eval_valtiles_helsinki_val_toa.json", None, "TOLoc tiny + TOA (paper's path), shipped model", HELSINKI_TILES),
+    ("oracle_helsinki_val.json", None, "oracle: hint matching, full listing", HELSINKI_REGION),
+    ("oracle_helsinki_n3_val.json", None, "oracle: hint matching, nearest-3 listing", HELSINKI_REGION),
+    ("eval_default_helsinki_val_toa.json", None, "default bundle, TOA (--method toa)", HELSINKI_CITY),
+    ("eval_default_helsinki_val_search.json", None, "default bundle, search (the default)", HELSINKI_CITY),
+    (
+        "eval_default_helsinki_val_hints.json",
+        None,
+        "default bundle, search without prior (oracle --bundle)",
+        HELSINKI_CITY,
+    ),
+    ("eval_monaco_test_toa.json", None, "Monaco bundle, TOA (--method toa)", MONACO),
+    ("eval_monaco_test_search.json", None, "Monaco bundle, search (the default)", MONACO),
+    ("eval_monaco_test_hints.json", None, "Monaco bundle, search without prior (oracle --bundle)", MONACO),
+    ("oracle_monaco_test.json", None, "oracle: hint matching, full listing", MONACO_REGION),
+    ("oracle_monaco_n3_test.json", None, "oracle: hint matching, nearest-3 listing", MONACO_REGION),
 )
 
 
@@ -156,14 +158,11 @@ def runtime_table(bench: dict[str, Any]) -> str:
     for stage, figures in best["warm_ms"].items():
         ref = paper_of.get(stage, "-")
         lines.append(f"| {label_of.get(stage, stage)} | {figures['p50']:.3f} | {figures['p95']:.3f} | {ref} |")
-    reranked = [run for run in bench.get("rerank_runs", []) if run["threads"] == best["threads"]]
-    for run in reranked:
+    searched = [run for run in bench.get("search_runs", []) if run["threads"] == best["threads"]]
+    for run in searched:
         figures = run["warm_ms"]
-        lines.append(
-            f"| re-rank (top-{run['rerank_tiles']} tiles) | {figures['rerank']['p50']:.3f} | "
-            f"{figures['rerank']['p95']:.3f} | - |"
-        )
-        lines.append(f"| total with re-rank | {figures['total']['p50']:.3f} | {figures['total']['p95']:.3f} | - |")
+        lines.append(f"| search (default path) | {figures['search']['p50']:.3f} | {figures['search']['p95']:.3f} | - |")
+        lines.append(f"| total, default path | {figures['total']['p50']:.3f} | {figures['total']['p95']:.3f} | - |")
     lines.append(f"| map encoder | precomputed in the bundle | - | {paper.RUNTIME_MS['map encoder']} |")
     lines.append(f"| parameters | {bench.get('parameters', 'see bundle info')} | - | {paper.RUNTIME_PARAMETERS} |")
     versus = bench.get("vs_torch")
@@ -198,22 +197,41 @@ def render_examples(rows: list[dict[str, Any]], figures_dir: Path, per_row: int 
     return written
 
 
+def extra_sections(results_dir: Path, figures: Path) -> list[str]:
+    """Learning curve, the 10 m confidence's reliability, the cross-city table and bundle build costs."""
+    from export.report_sections import (
+        bundle_build_table,
+        calibration_section,
+        cross_city_table,
+        learning_curve_section,
+    )
+
+    parts: list[str] = []
+    for section in (
+        learning_curve_section(results_dir, figures),
+        calibration_section(results_dir),
+        cross_city_table(results_dir),
+        bundle_build_table(results_dir),
+    ):
+        parts += section
+    return parts
+
+
 def write_results(results_dir: Path, out_md: Path) -> str:
     """Write RESULTS.md and its figures from the JSON files in results_dir; returns the Markdown."""
     rows = load_results(results_dir)
     figures = out_md.parent / "figures"
     cdf_figure(rows, figures / "le_cdf.png")
-    examples = render_examples(
-        [r for r in rows if r["label"].endswith("bundle (onnxruntime)") or r["label"].endswith("re-rank, bundle")],
-        figures,
-    )
+    examples = render_examples([r for r in rows if "search (the default)" in r["label"]], figures)
     parts = [
         "# Results",
         "",
         "Written by `toloc-edge report` from the JSON in `docs/results/` (each file names the command that made it).",
-        "Our rows: models trained from scratch here on the Helsinki train region; Helsinki val is a held-out region",
-        "of the same city, Monaco a city never seen in training. Paper rows: as published, measured by the paper's",
-        "authors on their own data (TOL-N), with pretrained backbones - a reference, not a like-for-like comparison.",
+        "Our rows: the shipped model, trained from scratch here on the Helsinki train region, Kotka and Borås;",
+        "Helsinki val is a held-out region of the same city, Monaco a city never seen in training. Queries name",
+        "every class seen in a direction (listing `all`) unless a row says nearest-3. Paper rows: as published,",
+        "measured by the paper's authors on their own data (TOL-N), with pretrained backbones - a reference, not",
+        "a like-for-like comparison.",
         "",
         "## Place recognition",
         "",
@@ -229,9 +247,10 @@ def write_results(results_dir: Path, out_md: Path) -> str:
     if examples:
         parts += ["Examples (black: true position, red: predicted):", ""]
         parts += [f"![{p.stem}](figures/{p.name})" for p in examples] + [""]
-    bench_files = sorted(results_dir.glob("bench_*.json"))
-    if bench_files:
-        parts += ["## Runtime", "", runtime_table(json.loads(bench_files[0].read_text())), ""]
+    parts += extra_sections(results_dir, out_md.parent / "figures")
+    bench_path = results_dir / "bench_default.json"
+    if bench_path.is_file():
+        parts += ["## Runtime", "", runtime_table(json.loads(bench_path.read_text())), ""]
     text = "\n".join(parts)
     out_md.write_text(text)
     return text

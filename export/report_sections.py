@@ -1,0 +1,155 @@
+"""The sections of docs/RESULTS.md beyond the paper's two tables: the learning curve, the 10 m confidence's
+reliability, the cross-city table in the paper's layout and the cost of building bundles. Each reads the JSON
+its command wrote to docs/results/ and is left out while that file does not exist."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from export import paper_reference as paper
+
+CURVE_FILE = "train_main_curve.jsonl"
+CALIBRATED = (
+    ("eval_default_helsinki_val_search.json", "Helsinki val, default bundle"),
+    ("eval_monaco_test_search.json", "Monaco (unseen), its bundle with the Helsinki fit"),
+)
+CROSS_CITY = (
+    ("eval_monaco_test_toa.json", "TOLoc tiny + TOA, bundle (paper's path)"),
+    ("eval_monaco_test_search.json", "TOLoc tiny + search (the default)"),
+    ("eval_monaco_test_hints.json", "search without prior (the bundle's limit)"),
+)
+
+
+def _load(path: Path) -> Any:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def learning_curve_section(results_dir: Path, figures: Path) -> list[str]:
+    """Val R@1, R@10 and SR@10 on the fixed val subset against samples seen, as a figure and a short table."""
+    path = results_dir / CURVE_FILE
+    if not path.is_file():
+        return []
+    records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    records = [r for r in records if "samples_seen" in r and "val_R@1_eta25m" in r]
+    if not records:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    samples = [r["samples_seen"] for r in records]
+    fig, ax = plt.subplots(figsize=(7, 3.8), dpi=120)
+    for key, label in (("val_R@1_eta25m", "R@1 (25 m)"), ("val_R@10_eta25m", "R@10 (25 m)"), ("val_SR@10m", "SR@10 m")):
+        ax.plot(samples, [r[key] for r in records], marker=".", label=label)
+    ax.set_xlabel("training samples seen")
+    ax.set_ylabel("Helsinki val subset (%)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    figures.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figures / "learning_curve.png")
+    plt.close(fig)
+    last = records[-1]
+    z = last.get("val_subset_Z", "?")
+    lines = [
+        "## Learning curve",
+        "",
+        f"`{CURVE_FILE}`: validation on a fixed Helsinki val subset ({last.get('val_subset_queries', '?')} queries, "
+        f"database of their {z} tiles) against samples seen, training on positions drawn afresh from the generator.",
+        "",
+        "![Learning curve](figures/learning_curve.png)",
+        "",
+        "| samples seen | stage | R@1 (25 m) | R@10 (25 m) | SR@10 m |",
+        "|---|---|---|---|---|",
+    ]
+    picks = records[:: max(1, len(records) // 8)]
+    if picks[-1] is not records[-1]:
+        picks.append(records[-1])
+    for r in picks:
+        lines.append(
+            f"| {r['samples_seen']:,} | {r.get('stage', '')} | {r['val_R@1_eta25m']:.1f} | "
+            f"{r['val_R@10_eta25m']:.1f} | {r['val_SR@10m']:.1f} |"
+        )
+    return [*lines, ""]
+
+
+def calibration_section(results_dir: Path) -> list[str]:
+    """The reliability table of the 10 m confidence and its expected calibration error, per dataset."""
+    lines: list[str] = []
+    for name, label in CALIBRATED:
+        record = _load(results_dir / name)
+        if not record or "calibration_10m" not in record:
+            continue
+        cal = record["calibration_10m"]
+        if not lines:
+            lines = [
+                "## Confidence",
+                "",
+                "P(answer within 10 m), fitted on Helsinki train-region queries only (`toloc-edge bundle "
+                "calibrate`), measured on:",
+                "",
+            ]
+        lines += [f"**{label}**: expected calibration error {cal['ece']:.3f} over {cal['queries']} queries.", ""]
+        lines += ["| confidence bin | queries | mean confidence | observed within 10 m |", "|---|---|---|---|"]
+        for b in cal["bins"]:
+            lo, hi = b["bin"]
+            lines.append(f"| {lo:.1f}-{hi:.1f} | {b['count']} | {b['confidence']:.3f} | {b['observed']:.3f} |")
+        lines.append("")
+    return lines
+
+
+def cross_city_table(results_dir: Path) -> list[str]:
+    """R@1 (25 m) and SR@10 m in a city never trained on, beside the paper's best TOL-K360 rows."""
+    ours = [(label, _load(results_dir / name)) for name, label in CROSS_CITY]
+    ours = [(label, r) for label, r in ours if r]
+    if not ours:
+        return []
+    seqs = paper.CROSS_CITY_SEQUENCES
+    lines = [
+        "## Cross-city generalization",
+        "",
+        "Trained on Helsinki, Kotka and Borås; evaluated in Monaco, never seen (the paper: trained on TOL-N, "
+        "evaluated on each TOL-K360 sequence).",
+        "",
+        "| method | Monaco R@1 (25 m) | Monaco SR@10 m | " + " | ".join(f"K360 {s}" for s in seqs) + " |",
+        "|---|---|---|" + "---|" * len(seqs),
+    ]
+    for label, r in ours:
+        m = r["metrics"]
+        lines.append(f"| {label} | {m['R@1_eta25m']:.2f} | {m['SR@10m']:.2f} |" + " - |" * len(seqs))
+    for label, values in paper.CROSS_CITY_R1:
+        lines.append(f"| {label} (paper), R@1 | - | - | " + " | ".join(f"{v:.2f}" for v in values) + " |")
+    for label, values in paper.CROSS_CITY_SR10:
+        lines.append(f"| {label} (paper), SR@10 m | - | - | " + " | ".join(f"{v:.2f}" for v in values) + " |")
+    return [*lines, ""]
+
+
+def bundle_build_table(results_dir: Path) -> list[str]:
+    """Time, peak memory and size of `toloc-edge bundle build` on each shipped extract, per mapped km2."""
+    records = [
+        (p.stem.removeprefix("bundle_build_"), _load(p)) for p in sorted(results_dir.glob("bundle_build_*.json"))
+    ]
+    if not records:
+        return []
+    lines = [
+        "## Building a bundle without torch",
+        "",
+        "`toloc-edge bundle build CITY.osm.pbf --out CITY.tolb` with the shipped model (onnxruntime, no torch).",
+        "",
+        "| extract | box km2 | mapped km2 | tiles kept | bundle MB | wall s | peak RSS MiB | s per mapped km2 | "
+        "MB per mapped km2 | load average |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for city, r in records:
+        rep = r["report"]
+        per = r.get("per_mapped_km2", {})
+        load = r.get("machine", {}).get("load_average_before", ["?"])[0]
+        lines.append(
+            f"| {city} | {rep['box_km2']:.2f} | {rep['mapped_km2']:.2f} | {rep['tiles_kept']:,} | "
+            f"{rep['bundle_bytes'] / 1e6:.1f} | {r['wall_s']:.0f} | {r['peak_rss_mib']:.0f} | "
+            f"{per.get('wall_s', 0):.1f} | {per.get('bundle_mib', 0) * 1.048576:.1f} | {load} |"
+        )
+    return [*lines, ""]
