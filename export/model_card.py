@@ -15,6 +15,19 @@ def _metrics_table(metrics: dict[str, float]) -> list[str]:
     return rows
 
 
+def _recipe(training: dict[str, Any]) -> str:
+    run = training.get("run") or {}
+    if not run:
+        return "no run.json was found beside the checkpoint; see README.md for the recipe"
+    cities = ", ".join(run.get("cities", [])) or "unknown cities"
+    listing = run.get("listing", "unknown")
+    options = run.get("options", {})
+    knobs = ", ".join(
+        f"{k} {options[k]}" for k in ("samples", "batch_size", "lr", "minutes", "symmetries") if k in options
+    )
+    return f"cities {cities}, listing `{listing}`, validated on {run.get('val_data', 'unknown')}; {knobs}"
+
+
 def model_card(config: dict[str, Any], history: list[dict[str, Any]]) -> str:
     """The card: what the model is, what it was trained on and how, its last metrics and its limits."""
     cfg = config["model_config"]
@@ -41,8 +54,8 @@ def model_card(config: dict[str, Any], history: list[dict[str, Any]]) -> str:
         "",
         "## Data and protocol",
         "Trained on tiles and generated queries of `toloc-edge maps build` (taxonomy "
-        f"v{config['versions']['taxonomy']}, templates v{config['versions']['templates']}); see the checkpoint's "
-        f"recipe in README.md. Source checkpoint: `{training['checkpoint']}` (sha256 {training['checkpoint_sha256']}).",
+        f"v{config['versions']['taxonomy']}, templates v{config['versions']['templates']}): {_recipe(training)}. "
+        f"Source checkpoint: `{training['checkpoint']}` (sha256 {training['checkpoint_sha256']}).",
         "",
         "## Metrics (last validation record of the checkpoint)",
         f"Measured on the checkpoint's float32 weights; the package stores them rounded to {config['weights_dtype']}.",

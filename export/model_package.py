@@ -35,6 +35,7 @@ from toloc_edge import __version__
 from toloc_edge.errors import InputFileError
 
 WEIGHT_DTYPE = torch.float16
+RUN_JSON = "run.json"
 
 
 def last_metrics(payload: dict[str, Any]) -> dict[str, float]:
@@ -67,6 +68,16 @@ def _state_tensors(model: TOLocModel, dtype: torch.dtype) -> dict[str, torch.Ten
     return out
 
 
+def training_run(checkpoint: Path) -> dict[str, Any]:
+    """The recipe `toloc-edge train` left beside the checkpoint (run.json: cities, listing, options), if any."""
+    path = checkpoint.parent / RUN_JSON
+    try:
+        run = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return {k: run[k] for k in ("cities", "listing", "val_data", "options") if k in run}
+
+
 def write_model_package(checkpoint: Path, out: Path) -> dict[str, Any]:
     """Write every package file for a checkpoint into `out`; returns the config written plus file sizes."""
     torch.set_num_threads(1)
@@ -78,6 +89,7 @@ def write_model_package(checkpoint: Path, out: Path) -> dict[str, Any]:
     graphs[p.MAP_TOWER_GRAPH], parity[p.MAP_TOWER_GRAPH] = export_map_tower(model)
     out.mkdir(parents=True, exist_ok=True)
     save_file(_state_tensors(model, WEIGHT_DTYPE), str(out / p.WEIGHTS), metadata={"format": "pt"})
+    (out / p.WEIGHTS).chmod(0o644)  # safetensors writes it owner-only; an installed package must be readable
     (out / p.TOKENIZER).write_text(tokenizer.json, encoding="utf-8")
     for name, graph in graphs.items():
         (out / name).write_bytes(graph)
@@ -95,6 +107,7 @@ def write_model_package(checkpoint: Path, out: Path) -> dict[str, Any]:
             "train_seconds": float(payload.get("train_seconds", 0.0)),
             "checkpoint": checkpoint.name,
             "checkpoint_sha256": _sha256(checkpoint),
+            "run": training_run(checkpoint),
         },
         "parity_max_abs_diff": {name: {str(b): d for b, d in per.items()} for name, per in parity.items()},
         "versions": {
