@@ -15,7 +15,6 @@ from export.evaluate_bundle import evaluate_bundle
 from toloc_edge.bundle import schema
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import InputFileError
-from toloc_edge.runtime import CONFIDENCE_FEATURES
 
 L2 = 1e-3
 NEWTON_STEPS = 50
@@ -48,7 +47,7 @@ def calibrate_bundle(bundle_path: Path, data_dir: Path, split: str, out: Path, t
     within = np.asarray(report["within_10m"], dtype=bool)
     weights = fit_logistic(features, within)
     entry = {
-        "features": list(CONFIDENCE_FEATURES),
+        "features": list(schema.CONFIDENCE_FEATURES),
         "weights": [float(v) for v in weights],
         "target": "within_10m",
         "fitted_on": {"data": Path(data_dir).name, "split": split, "queries": len(within)},

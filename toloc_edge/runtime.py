@@ -98,10 +98,7 @@ class Localizer:
         self._index: DescriptionIndex | None = None
         self._index_lock = threading.Lock()
         self.nearest_tile = NearestTile(self.centres_xy_m)
-        self._confidence = manifest.get("confidence")
-        problem = confidence_problem(self._confidence)
-        if problem is not None:
-            raise BundleError(problem)
+        self._confidence = manifest.get("confidence")  # checked by the bundle contract on open
         self._graph_dims: dict[str, int] = {}
         self.text_session = self._session(schema.TEXT_GRAPH)
         self.toa_session = self._session(schema.TOA_GRAPH)
@@ -285,23 +282,6 @@ class Localizer:
                     xy[q] = result.position_xy
                 found[q] = result
         return idx[:, :k], scores[:, :k], xy, found
-
-
-CONFIDENCE_FEATURES = ("bias", "log_place_count", "log1p_spread_m", "answer_share", "score")
-
-
-def confidence_problem(entry: Any) -> str | None:
-    """Why a manifest `confidence` entry cannot be used (None when absent or usable)."""
-    if entry is None:
-        return None
-    if not isinstance(entry, dict) or entry.get("features") != list(CONFIDENCE_FEATURES):
-        return f"bundle confidence entry must fit the features {', '.join(CONFIDENCE_FEATURES)}"
-    weights = entry.get("weights")
-    if not isinstance(weights, list) or len(weights) != len(CONFIDENCE_FEATURES):
-        return "bundle confidence entry needs one weight per feature"
-    if not all(isinstance(w, (int, float)) and not isinstance(w, bool) and np.isfinite(w) for w in weights):
-        return "bundle confidence weights must be finite numbers"
-    return None
 
 
 def confidence_features(found: SearchResult) -> np.ndarray:

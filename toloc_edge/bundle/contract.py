@@ -171,9 +171,13 @@ def _check_template(template: object, key: str, fields: tuple[str, ...]) -> None
 
 def _check_confidence(entry: object) -> None:
     """The calibrated-confidence fit: one finite weight per feature of runtime.confidence_features."""
+    features = entry.get("features") if isinstance(entry, dict) else None
+    if features != list(s.CONFIDENCE_FEATURES):
+        raise BundleError(f"bundle confidence must be fitted on the features {', '.join(s.CONFIDENCE_FEATURES)}")
     weights = entry.get("weights") if isinstance(entry, dict) else None
-    if not (isinstance(weights, list) and len(weights) == s.CONFIDENCE_WEIGHTS and all(map(_is_number, weights))):
-        raise BundleError(f"bundle confidence needs 'weights': {s.CONFIDENCE_WEIGHTS} finite numbers")
+    count = len(s.CONFIDENCE_FEATURES)
+    if not (isinstance(weights, list) and len(weights) == count and all(map(_is_number, weights))):
+        raise BundleError(f"bundle confidence needs 'weights': {count} finite numbers")
 
 
 def payload_specs(manifest: dict, data_start: int, file_size: int) -> dict[str, PayloadSpec]:

@@ -111,5 +111,5 @@ MAX_PX_PER_M = 1_000.0
 # The text graph reads exactly five hints (T, N, S, W, E); class sets are uint64 bitmasks, so at most 64 classes.
 NUM_DIRECTIONS = 5
 MAX_CLASSES = 64
-# The optional "confidence" fit: one weight per feature of toloc_edge.runtime.confidence_features.
-CONFIDENCE_WEIGHTS = 5
+# The optional "confidence" fit: one weight per feature, in this order (toloc_edge.runtime.confidence_features).
+CONFIDENCE_FEATURES = ("bias", "log_place_count", "log1p_spread_m", "answer_share", "score")
