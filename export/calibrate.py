@@ -17,6 +17,8 @@ from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import InputFileError
 
 L2 = 1e-3
+TEMPERATURES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1e6)
+SWEEP_QUERIES = 2000
 NEWTON_STEPS = 50
 
 
@@ -39,8 +41,27 @@ def fit_logistic(features: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def calibrate_bundle(bundle_path: Path, data_dir: Path, split: str, out: Path, threads: int = 1) -> dict[str, Any]:
-    """Fit the confidence on a split's queries through the runtime and write the bundle again with it."""
-    report = evaluate_bundle(bundle_path, data_dir, split, threads=threads, method="search")
+    """Choose the prior's temperature and fit the confidence on a split's queries through the runtime, then write
+    the bundle again with both.
+
+    The temperature is the one of TEMPERATURES with the best SR@10 m over SWEEP_QUERIES of the split (ties: the
+    larger, which trusts the learned prior less); 1e6 means size alone decides between equally good places."""
+    sweep = {
+        t: evaluate_bundle(
+            bundle_path,
+            data_dir,
+            split,
+            threads=threads,
+            method="search",
+            max_queries=SWEEP_QUERIES,
+            prior_temperature=t,
+        )["metrics"]["SR@10m"]
+        for t in TEMPERATURES
+    }
+    temperature = max(TEMPERATURES, key=lambda t: (sweep[t], t))
+    report = evaluate_bundle(
+        bundle_path, data_dir, split, threads=threads, method="search", prior_temperature=temperature
+    )
     if "confidence_features" not in report:
         raise InputFileError(f"{bundle_path} has no description grid: there is no search to calibrate")
     features = np.asarray(report["confidence_features"])
@@ -50,6 +71,8 @@ def calibrate_bundle(bundle_path: Path, data_dir: Path, split: str, out: Path, t
         "features": list(schema.CONFIDENCE_FEATURES),
         "weights": [float(v) for v in weights],
         "target": "within_10m",
+        "prior_temperature": temperature,
+        "temperature_sweep_sr10": {f"{t:g}": round(v, 2) for t, v in sweep.items()},
         "fitted_on": {"data": Path(data_dir).name, "split": split, "queries": len(within)},
     }
     write_with_confidence(bundle_path, entry, out)

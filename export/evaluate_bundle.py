@@ -48,6 +48,7 @@ def evaluate_bundle(
     threads: int = 2,
     method: str = "search",
     max_queries: int = 0,
+    prior_temperature: float | None = None,
 ) -> dict[str, Any]:
     """Recall@K, SR@d and LE percentiles of a bundle on a dataset split, with counts and timing.
 
@@ -58,6 +59,8 @@ def evaluate_bundle(
         step = max(1, len(hint_lists) // max_queries)
         hint_lists, positions = hint_lists[::step][:max_queries], positions[::step][:max_queries]
     localizer = Localizer.open(bundle_path, threads=threads)
+    if prior_temperature is not None:
+        localizer.prior_temperature = prior_temperature
     mask = split_tile_mask(data_dir, split, localizer.centres_xy_m)
     localizer.restrict_database(mask)
     sentences = [localizer.reader.read(" ".join(h)).sentences for h in hint_lists]

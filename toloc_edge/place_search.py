@@ -3,7 +3,7 @@
 Candidates (grid cells) are grouped by their description, so a query scores each distinct description once
 (toloc_edge.hint_match) and only the best ones are expanded to cells. The cells tied at the best score are
 clustered into places (cells closer than CLUSTER_LINK_M belong to one place). The tie rule, in one home: each
-place's probability is proportional to its size times exp(prior / PRIOR_TEMPERATURE) (the prior: the learned
+place's probability is proportional to its size times exp(prior / T) (the prior: the learned
 similarity of the place's nearest tile; without one, size alone); the most probable place wins (ties: the
 first), and the answer is its centroid.
 """
@@ -230,11 +230,12 @@ def search(
     query_codes: np.ndarray,
     prior: Callable[[np.ndarray], np.ndarray] | None = None,
     max_places: int = 5,
+    temperature: float = PRIOR_TEMPERATURE,
 ) -> SearchResult | None:
     """The best-agreeing place for a query, or None when the index holds no cell.
 
     `prior(centroids [P, 2]) -> [P]` scores places (higher is better); it decides between tied places and gives
-    their probability shares (softmax at PRIOR_TEMPERATURE, weighted by size); without it shares follow size.
+    their probability shares (softmax at `temperature`, weighted by size); without it shares follow size.
     """
     if index.descriptions == 0:
         return None
@@ -251,7 +252,7 @@ def search(
     centroids = np.stack([np.bincount(label_of, weights=xy[:, k]) for k in range(2)], axis=1) / sizes[:, None]
     if prior is not None and len(roots) > 1:
         p = np.asarray(prior(centroids), dtype=np.float64)
-        logits = np.log(sizes) + (p - p.max()) / PRIOR_TEMPERATURE
+        logits = np.log(sizes) + (p - p.max()) / temperature
     else:
         logits = np.log(sizes)
     order = np.argsort(-logits, kind="stable")

@@ -21,7 +21,15 @@ from toloc_edge.bundle.reader import Bundle, open_bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.hint_match import encode
 from toloc_edge.hints import HintReader, Hints
-from toloc_edge.place_search import GRID_BLOB, DescriptionIndex, NearestTile, SearchResult, index_of_grid, search
+from toloc_edge.place_search import (
+    GRID_BLOB,
+    PRIOR_TEMPERATURE,
+    DescriptionIndex,
+    NearestTile,
+    SearchResult,
+    index_of_grid,
+    search,
+)
 from toloc_edge.retrieval import DescriptorScan, widen_descriptors
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession, available_cores
 from toloc_edge.shipped import resolve_bundle
@@ -99,6 +107,8 @@ class Localizer:
         self._index_lock = threading.Lock()
         self.nearest_tile = NearestTile(self.centres_xy_m)
         self._confidence = manifest.get("confidence")  # checked by the bundle contract on open
+        fitted = self._confidence.get("prior_temperature") if isinstance(self._confidence, dict) else None
+        self.prior_temperature = float(fitted) if fitted is not None else PRIOR_TEMPERATURE
         self._graph_dims: dict[str, int] = {}
         self.text_session = self._session(schema.TEXT_GRAPH)
         self.toa_session = self._session(schema.TOA_GRAPH)
@@ -161,7 +171,12 @@ class Localizer:
         def prior(centroids: np.ndarray) -> np.ndarray:
             return self.d_o[self.nearest_tile(centroids)] @ d_t
 
-        return search(self.index(), self.query_codes(hints), prior if d_t is not None else None)
+        return search(
+            self.index(),
+            self.query_codes(hints),
+            prior if d_t is not None else None,
+            temperature=self.prior_temperature,
+        )
 
     def confidence(self, found: SearchResult) -> float | None:
         """Calibrated P(within 10 m) of a search answer from the bundle's fit (None when it has none)."""

@@ -171,6 +171,9 @@ def _check_template(template: object, key: str, fields: tuple[str, ...]) -> None
 
 def _check_confidence(entry: object) -> None:
     """The calibrated-confidence fit: one finite weight per feature of runtime.confidence_features."""
+    temperature = entry.get("prior_temperature", 1.0) if isinstance(entry, dict) else None
+    if not (_is_number(temperature) and 0.0 < temperature <= 1e6):
+        raise BundleError("bundle confidence 'prior_temperature' must be a number in (0, 1e6]")
     features = entry.get("features") if isinstance(entry, dict) else None
     if features != list(s.CONFIDENCE_FEATURES):
         raise BundleError(f"bundle confidence must be fitted on the features {', '.join(s.CONFIDENCE_FEATURES)}")
