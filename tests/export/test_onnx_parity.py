@@ -62,7 +62,7 @@ def test_toa_graph_matches_torch_on_real_map_features(setup: dict, database: Dat
     model = setup["model"]
     with open_bundle(setup["bundle_path"]) as bundle:
         graph = bundle.blob("toa.onnx")
-    f_o = database.f_o[torch.from_numpy(np.arange(batch) * 7)]
+    f_o = database.f_o[torch.from_numpy(np.arange(batch) * 5 % len(database.f_o))]
     with torch.no_grad():
         d_t, hints = model.encode_text(torch.from_numpy(setup["tokenizer"].encode(setup["hints"][-batch:])))
     assert toa_parity(model, graph, (d_t, hints, f_o)) <= PARITY_TOLERANCE
@@ -105,7 +105,7 @@ def test_runtime_pipeline_gives_torch_top5_and_positions(setup: dict, database: 
     top, xy, scores = _torch_pipeline(setup, database)
     with open_bundle(setup["bundle_path"]) as bundle:
         localizer = Localizer(bundle, threads=1)
-        got_top, _, got_xy = localizer.predict_batch(setup["hints"], 5)
+        got_top, _, got_xy, _ = localizer.predict_batch(setup["hints"], 5)
     ranked = -np.sort(-scores, axis=1)[:, :6]
     separated = np.all(-np.diff(ranked, axis=1) > SCORE_GAP, axis=1)
     assert separated.mean() >= 0.8, "too many near-ties to compare rankings"
