@@ -42,6 +42,7 @@ from maps.templates import DEFAULT_LISTING, Listing, sentence
 SECONDS_PER_SAMPLE_2_CORES = 0.01
 CONTEXT_MARGIN_SHARE = 0.2  # room above the longest measured hint (probes find most, not all, of the longest)
 CONTEXT_PROBE_SAMPLES = 4096
+VAL_SUBSET_SEED = 0  # one val subset for every run, whatever its --seed, so curves compare
 
 
 @dataclass
@@ -238,7 +239,7 @@ def train_generator(
 
     sampler = Sampler(cities, tokenizer, cfg.histogram_pool_px, options.seed * 7919 + state["steps"],
                       options.hard_negatives, SYMMETRIES if options.symmetries else (IDENTITY,))  # fmt: skip
-    val_q = _fixed_val_subset(val_ds, tokenizer, options.val_queries, options.seed)
+    val_q = _fixed_val_subset(val_ds, tokenizer, options.val_queries, VAL_SUBSET_SEED)
     val_ids = np.unique(val_q.tile_ids)
     val_tiles = TileInputs(val_ds, val_ids, cfg)
     budget = _Budget(options, state["train_seconds"])
