@@ -69,7 +69,7 @@ def manifest_fields(cfg: ModelConfig, tokenizer_json: str, dataset: Any, metrics
 def description_grid_payload(
     dataset: Any, grid_m: float, centres_xy: np.ndarray, progress: Callable[[int, int], None] | None = None
 ) -> tuple[bytes, dict[str, Any]]:
-    """The zlib-compressed description grid for runtime re-ranking (cells inside the bundle's tiles), and its
+    """The zlib-compressed description grid for the runtime place search (cells inside the bundle's tiles), and its
     manifest entry. `dataset` needs `grid` and `raster` (maps.description_grid.build_description_grid)."""
     grid = build_description_grid(dataset, grid_m, centres_xy, progress=progress)
     return pack_grid(grid.lists, grid.descriptions, grid.cells, grid.x_min_m, grid.y_max_m, grid.grid_m)

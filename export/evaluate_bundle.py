@@ -32,11 +32,19 @@ def read_queries(data_dir: Path, split: str) -> tuple[list[list[str]], np.ndarra
 
 
 def split_tile_mask(data_dir: Path, split: str, centres_xy_m: np.ndarray) -> np.ndarray:
-    """Bool [Z]: bundle tiles whose centre (to the millimetre) is a tile centre of `split` in the dataset."""
+    """Bool [Z]: the bundle tiles to retrieve among. A bundle exported from this dataset's tiles (every centre,
+    to the millimetre, is one of them) is cut to the split's tiles; any other bundle (a deployment grid over
+    the city) keeps all its tiles, as `localize` does."""
     dataset = load_dataset(data_dir)
-    split_xy = dataset.tile_centres_xy[dataset.tile_ids(split)]
-    keys = {(round(x * 1000), round(y * 1000)) for x, y in split_xy}
-    mask = np.array([(round(x * 1000), round(y * 1000)) in keys for x, y in centres_xy_m], dtype=bool)
+
+    def keys(xy: np.ndarray) -> set[tuple[int, int]]:
+        return {(round(x * 1000), round(y * 1000)) for x, y in xy}
+
+    bundle_keys = [(round(x * 1000), round(y * 1000)) for x, y in centres_xy_m]
+    if not set(bundle_keys) <= keys(dataset.tile_centres_xy):
+        return np.ones(len(centres_xy_m), dtype=bool)
+    split_keys = keys(dataset.tile_centres_xy[dataset.tile_ids(split)])
+    mask = np.array([k in split_keys for k in bundle_keys], dtype=bool)
     return mask if mask.any() else np.ones(len(centres_xy_m), dtype=bool)
 
 

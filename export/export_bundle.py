@@ -84,7 +84,7 @@ def write(
 ) -> dict[str, Any]:
     """Export and check both graphs (int8-quantize them if asked), write the bundle; parity and a summary.
 
-    rerank_grid_m > 0 adds the description grid at that spacing, for description-verified re-ranking."""
+    rerank_grid_m > 0 adds the description grid at that spacing, for the runtime place search."""
     vocab, pad_id, eos_id = special_ids(encoded.tokenizer.json)
     prefix = fixed_prefix_ids(encoded.tokenizer) if pools_one_causal_row(encoded.model.text.tower) else None
     graphs, parity = export_graphs(encoded.model, vocab, pad_id, eos_id, prefix_ids=prefix)

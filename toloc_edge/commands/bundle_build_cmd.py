@@ -16,7 +16,7 @@ def build(
         "int8", "--quantize", help="Per-tile PE memory storage: none (fp32) | fp16 | int8 | pq (~2 KB a tile)."
     ),
     rerank_grid_m: float = typer.Option(
-        2.0, "--rerank-grid-m", min=0.0, help="Description grid spacing for re-ranking, metres (0: none)."
+        2.0, "--rerank-grid-m", min=0.0, help="Description grid spacing for the place search, metres (0: none)."
     ),
     max_memory_gb: float | None = typer.Option(
         None, "--max-memory-gb", min=0.1, help="Refuse builds estimated above this [the memory available now]."

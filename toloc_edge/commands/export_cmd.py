@@ -29,7 +29,7 @@ def export(
     ),
     threads: int = typer.Option(1, "--threads", help="torch intra-op threads for encoding the map."),
     rerank_grid_m: float = typer.Option(
-        2.0, "--rerank-grid-m", min=0.0, help="Description grid spacing for runtime re-ranking (0: none)."
+        2.0, "--rerank-grid-m", min=0.0, help="Description grid spacing for the place search, metres (0: none)."
     ),
 ) -> None:
     """Encode the database tiles with the torch map encoder, export and check both graphs, write a bundle."""
