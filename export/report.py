@@ -85,6 +85,8 @@ def place_recognition_table(rows: list[dict[str, Any]]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        if "search" in r["label"]:  # a search row's recall is its bundle's learned retrieval: the TOA row's
+            continue
         lines.append(
             f"| {r['label']} | {r['dataset']} | {r['Z']} | {r['queries']} | "
             + " | ".join(_fmt(r[k]) for k in PR_KEYS)
