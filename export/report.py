@@ -24,6 +24,7 @@ HELSINKI_REGION = "Helsinki val, 2 m grid of the val region"
 HELSINKI_CITY = "Helsinki val, default bundle (whole city)"
 MONACO = "Monaco (unseen), bundle over the city"
 MONACO_REGION = "Monaco (unseen), 2 m grid of the city"
+MONACO_TILES = "Monaco (unseen), its trajectory tiles"
 
 # (file in docs/results, key inside it or None, row label, data label): the rows of our tables, in order.
 ROWS = (
@@ -38,6 +39,7 @@ ROWS = (
         "default bundle, search without prior (oracle --bundle)",
         HELSINKI_CITY,
     ),
+    ("eval_monacotiles_test_toa.json", None, "TOLoc tiny + TOA (paper's path), shipped model", MONACO_TILES),
     ("eval_monaco_test_toa.json", None, "Monaco bundle, TOA (--method toa)", MONACO),
     ("eval_monaco_test_search.json", None, "Monaco bundle, search (the default)", MONACO),
     ("eval_monaco_test_hints.json", None, "Monaco bundle, search without prior (oracle --bundle)", MONACO),

@@ -16,7 +16,8 @@ CALIBRATED = (
     ("eval_monaco_test_search.json", "Monaco (unseen), its bundle with the Helsinki fit"),
 )
 CROSS_CITY = (
-    ("eval_monaco_test_toa.json", "TOLoc tiny + TOA, bundle (paper's path)"),
+    ("eval_monacotiles_test_toa.json", "TOLoc tiny + TOA over the trajectory tiles (Z 40,038)"),
+    ("eval_monaco_test_toa.json", "TOLoc tiny + TOA, city bundle (25 m grid, Z 4,211)"),
     ("eval_monaco_test_search.json", "TOLoc tiny + search (the default)"),
     ("eval_monaco_test_hints.json", "search without prior (the bundle's limit)"),
 )
