@@ -69,3 +69,17 @@ def load_model(path: Path) -> tuple[TOLocModel, HintTokenizer, dict[str, Any]]:
         ) from None
     model.eval()
     return model, tokenizer, payload
+
+
+def model_from_checkpoint(path: Path, overrides: dict[str, Any] | None = None) -> tuple[TOLocModel, str]:
+    """A model for further training: the checkpoint's config (with overrides), its tokenizer, and every weight
+    whose shape still fits (the rest keep their fresh initialization)."""
+    source = read_checkpoint(path)
+    cfg = ModelConfig.from_dict(source["config"]).with_overrides(**(overrides or {}))
+    tokenizer_json = source["tokenizer_json"]
+    model = build_model(cfg, tokenizer_json)
+    own = model.state_dict()
+    model.load_state_dict(
+        {k: v for k, v in source["model"].items() if k in own and own[k].shape == v.shape}, strict=False
+    )
+    return model, tokenizer_json

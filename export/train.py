@@ -19,7 +19,7 @@ import torch
 from torch.nn import functional
 from tqdm import tqdm
 
-from export.checkpoint import build_model, read_checkpoint, save_checkpoint
+from export.checkpoint import build_model, model_from_checkpoint, read_checkpoint, save_checkpoint
 from export.configs import ModelConfig, get_config
 from export.evaluate import encode_database, evaluate
 from export.model import TOLocModel
@@ -168,14 +168,8 @@ def train(options: TrainOptions, on_epoch: Callable[[dict[str, Any]], None], dat
         model.load_state_dict(payload["model"])
         state = {k: payload[k] for k in ("epoch_done", "history", "train_seconds")}
     elif options.init_from is not None:
-        source = read_checkpoint(options.init_from)
-        cfg = ModelConfig.from_dict(source["config"]).with_overrides(**options.overrides)
-        tokenizer_json = source["tokenizer_json"]
-        model = build_model(cfg, tokenizer_json)
-        own = model.state_dict()
-        model.load_state_dict(
-            {k: v for k, v in source["model"].items() if k in own and own[k].shape == v.shape}, strict=False
-        )
+        model, tokenizer_json = model_from_checkpoint(options.init_from, options.overrides)
+        cfg = model.cfg
     else:
         cfg = get_config(options.config).with_overrides(**options.overrides)
         tokenizer_json = _tokenizer_for(cfg, dataset)

@@ -23,7 +23,7 @@ import torch
 from tokenizers import Tokenizer
 from torch.nn import functional
 
-from export.checkpoint import build_model, read_checkpoint, save_checkpoint
+from export.checkpoint import build_model, model_from_checkpoint, read_checkpoint, save_checkpoint
 from export.configs import ModelConfig, get_config
 from export.evaluate import encode_database, evaluate
 from export.model import TOLocModel
@@ -167,14 +167,7 @@ def _setup_model(options: GeneratorOptions, context_length: int) -> tuple[TOLocM
         model.load_state_dict(payload["model"])
         return model, payload["tokenizer_json"], payload
     if options.init_from is not None:
-        source = read_checkpoint(options.init_from)
-        cfg = ModelConfig.from_dict(source["config"]).with_overrides(**options.overrides)
-        tokenizer_json = source["tokenizer_json"]
-        model = build_model(cfg, tokenizer_json)
-        own = model.state_dict()
-        model.load_state_dict(
-            {k: v for k, v in source["model"].items() if k in own and own[k].shape == v.shape}, strict=False
-        )
+        model, tokenizer_json = model_from_checkpoint(options.init_from, options.overrides)
         return model, tokenizer_json, None
     cfg = get_config(options.config).with_overrides(context_length=context_length, **options.overrides)
     tokenizer_json = vocabulary_tokenizer(cfg.context_length)

@@ -3,8 +3,6 @@ one compact JSON object, the class names of a bundle, and which place answered."
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import subprocess
@@ -15,8 +13,9 @@ import pytest
 import typer
 
 from tests.runtime.conftest import QUERY, REPO, run_cli
-from toloc_edge.cli import app, main
+from toloc_edge.cli import app
 from toloc_edge.commands.defaults import show_every_default
+from tools.manifest_edits import cli_run
 
 REAL = REPO / "tests" / "data" / "runtime_tiny"
 
@@ -35,17 +34,10 @@ def _commands() -> list[list[str]]:
 
 
 def _in_process(*args: str) -> tuple[int, str]:
-    """(exit code, stdout) of `toloc-edge ARGS` run through main() in this process."""
-    argv, out = sys.argv, io.StringIO()
-    sys.argv = ["toloc-edge", *args]
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
-            main()
-    except SystemExit as exc:
-        return int(exc.code or 0), out.getvalue()
-    finally:
-        sys.argv = argv
-    return 0, out.getvalue()
+    """(exit code, stdout) of `toloc-edge ARGS` run through main() in this process (a traceback fails)."""
+    outcome, stdout = cli_run(*args)
+    assert outcome.startswith("exit "), outcome
+    return int(outcome.removeprefix("exit ")), stdout
 
 
 def test_dash_h_is_help_for_every_command() -> None:
