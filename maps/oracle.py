@@ -22,7 +22,7 @@ from maps.taxonomy import ALL_CLASSES
 from maps.templates import Listing, template_manifest
 from maps.tiles import TILE_SIZE_M
 from maps.visibility import PackedRaster, ordered_codes, polar_grid, seen_classes
-from toloc_edge.hint_match import encode, exact_matches
+from toloc_edge.hint_match import encode
 from toloc_edge.hints import HintReader
 from toloc_edge.metrics import localization_report
 from toloc_edge.place_search import DescriptionIndex, search
@@ -117,7 +117,6 @@ def match(query: np.ndarray, candidates: np.ndarray, candidate_xy: np.ndarray, k
     exact = np.zeros(n, dtype=np.int64)
     places = np.zeros(n, dtype=np.int64)
     desc_sizes = np.diff(index.starts)
-    described = index.table.lists[index.table.ids.astype(np.int64)]  # [D, 5, S]
     for q in range(n):
         result = search(index, query[q], max_places=k)
         assert result is not None
@@ -128,7 +127,8 @@ def match(query: np.ndarray, candidates: np.ndarray, candidate_xy: np.ndarray, k
         top = [(p.x_m, p.y_m) for p in result.places]
         top += [tuple(xy) for xy in index.cells_of(first)[: k - len(top)]]
         top_k[q] = np.array((top + [top[-1]] * k)[:k])
-        exact[q] = int(desc_sizes[exact_matches(query[q], described)].sum())
+        identical = index.exact(query[q])
+        exact[q] = int(desc_sizes[identical]) if identical is not None else 0
     return OracleResult(predicted, top_k, ties, exact, places)
 
 

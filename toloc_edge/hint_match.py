@@ -71,8 +71,8 @@ def distinct_lists(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class ListTable:
     """The class lists each direction uses, with their masks, sizes and order keys, for scoring many at once.
 
-    Entries are grouped by direction (direction d owns entries offsets[d]:offsets[d + 1]), so a query scores
-    each direction only against the lists seen in that direction. `ids` [..., 5] holds, per description and
+    Entries are grouped by direction (`entry_direction` is sorted; direction_entries(d) is d's slice), so a query
+    scores each direction only against the lists seen in that direction. `ids` [..., 5] holds, per description and
     direction, the index of its entry: a query's table of entry values is indexed by them directly.
     """
 
@@ -82,11 +82,6 @@ class ListTable:
     masks: np.ndarray  # [E] class bitmasks
     sizes: np.ndarray  # [E] classes named
     entry_direction: np.ndarray  # [E] the direction of each entry
-
-    @classmethod
-    def of(cls, codes: np.ndarray) -> ListTable:
-        """The table of [..., 5, S] uint8 codes."""
-        return cls.from_lists(*distinct_lists(codes))
 
     @classmethod
     def from_lists(cls, lists: np.ndarray, list_ids: np.ndarray) -> ListTable:
@@ -115,19 +110,12 @@ class ListTable:
             directions,
         )
 
-    def direction_table(self, query_codes: np.ndarray, entries: slice = slice(None)) -> np.ndarray:
-        """[E] float32 (or the `entries` slice of it): what each entry contributes to the score in its direction,
-        for one query [5, S]."""
-        direction = self.entry_direction[entries]
-        q_mask = class_masks(query_codes)[direction]
-        inter = np.bitwise_count(self.masks[entries] & q_mask)
-        union = (self.sizes[entries] + np.bitwise_count(q_mask) - inter).astype(np.float32)
-        jaccard = np.where(union > 0, inter.astype(np.float32) / np.maximum(union, 1.0), 1.0)
-        same = self.keys[entries] == list_keys(query_codes)[direction]
-        return (jaccard / np.float32(len(query_codes)) + np.float32(EXACT_BONUS) * same).astype(np.float32)
+    def direction_table(self, query_codes: np.ndarray) -> np.ndarray:
+        """[E] float32: what each entry contributes to the score in its direction, for one query [5, S]."""
+        return np.concatenate([self.one_direction_table(query_codes, d) for d in range(self.ids.shape[-1])])
 
     def one_direction_table(self, query_codes: np.ndarray, direction: int) -> np.ndarray:
-        """direction_table() of one direction's entries only, the query's list a scalar (fewer passes)."""
+        """[entries of `direction`] float32: what each contributes to the score against the query [5, S]."""
         entries = self.direction_entries(direction)
         q_mask = class_masks(query_codes[direction])
         q_size = np.bitwise_count(q_mask)
@@ -143,17 +131,6 @@ class ListTable:
         start, stop = np.searchsorted(self.entry_direction, [direction, direction + 1])
         return slice(int(start), int(stop))
 
-    def take(self, flat: np.ndarray) -> np.ndarray:
-        """[n, 5] ids of the descriptions at flat indices of the leading axes."""
-        return self.ids.reshape(-1, self.ids.shape[-1])[flat]
-
-
-def score_ids(query_codes: np.ndarray, table: ListTable, ids: np.ndarray) -> np.ndarray:
-    """score() of candidates given as ids [n, 5] of `table`, each list scored once and gathered per candidate."""
-    values = table.direction_table(query_codes)
-    # Direction-major gathers, reduced over the leading axis: a reduction over a last axis of length 5 costs more.
-    return np.take(values, ids.T).sum(axis=0, dtype=np.float32)
-
 
 def score(query_codes: np.ndarray, candidate_codes: np.ndarray) -> np.ndarray:
     """Agreement of one query [5, S] with n candidates [n, 5, S']; [n] float32 (see the module docstring)."""
@@ -164,8 +141,3 @@ def score(query_codes: np.ndarray, candidate_codes: np.ndarray) -> np.ndarray:
     jaccard = np.where(union > 0, inter / np.maximum(union, 1.0), 1.0)
     same = list_keys(candidate_codes) == list_keys(query_codes)
     return (jaccard / np.float32(len(query_codes)) + np.float32(EXACT_BONUS) * same).sum(axis=-1, dtype=np.float32)
-
-
-def exact_matches(query_codes: np.ndarray, candidate_codes: np.ndarray) -> np.ndarray:
-    """[n] bool: candidates whose five sentences would be identical to the query's."""
-    return (list_keys(candidate_codes) == list_keys(query_codes)).all(axis=-1)

@@ -18,7 +18,8 @@ from maps.oracle import (
 )
 from maps.taxonomy import ALL_CLASSES
 from maps.templates import Listing, sentence
-from toloc_edge.hint_match import encode, exact_matches, score
+from toloc_edge.hint_match import encode, score
+from toloc_edge.place_search import DescriptionIndex
 
 
 def test_reading_generated_sentences_gives_back_their_classes_in_order() -> None:
@@ -42,7 +43,10 @@ def test_identical_description_scores_highest_and_none_matches_none() -> None:
     assert s[0] > s[1] > s[2]
     assert np.isclose(s[1], (4 + 0.5) / 5 + 0.04)
     assert np.isclose(s[2], 0.0)
-    assert exact_matches(query, cands).tolist() == [True, False, False]
+    xy = np.array([[0.0, 0.0], [50.0, 0.0], [100.0, 0.0]])
+    index = DescriptionIndex.of_codes(cands, xy)
+    identical = index.exact(query)
+    assert identical is not None and index.cells_of(np.array([identical])).tolist() == [[0.0, 0.0]]
 
 
 def test_order_of_classes_only_breaks_ties() -> None:

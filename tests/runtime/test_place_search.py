@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from toloc_edge.hint_match import ListTable, distinct_lists, encode, score, score_ids
+from toloc_edge.hint_match import distinct_lists, encode, score
 from toloc_edge.place_search import (
     DescriptionIndex,
     NearestTile,
@@ -105,10 +105,9 @@ def test_list_table_scores_equal_the_direct_score_bit_for_bit(seed: int, slots: 
     codes[::3, ::4] = codes[1, 1]  # repeated descriptions, so lists are shared between cells
     query = codes[rng.integers(40), rng.integers(30)].copy()
     query[rng.integers(5)] = 0
-    table = ListTable.of(codes)
-    flat = rng.permutation(40 * 30)[:700]
-    want = score(query, codes.reshape(-1, 5, slots)[flat])
-    np.testing.assert_array_equal(score_ids(query, table, table.take(flat)), want)
+    index = DescriptionIndex.of_codes(codes.reshape(-1, 5, slots), np.zeros((40 * 30, 2)))
+    described = index.table.lists[index.table.ids.astype(np.int64)]  # [D, 5, S] codes of each description
+    np.testing.assert_array_equal(index.scores(query), score(query, described))
 
 
 @settings(max_examples=30, deadline=None)
