@@ -104,6 +104,9 @@ class Localizer:
         self.scan = DescriptorScan(self.d_o, self.scan_workers)
         self._trim_padding = _padding_is_inert(manifest.get("model_config", {}))
         self._index: DescriptionIndex | None = None
+        # whether the bundle carries the description grid that the place search needs
+        self.can_search = GRID_BLOB in bundle.names() and "description_grid" in manifest
+        self._class_index = {name: i for i, name in enumerate(self.reader.class_names)}
         self._index_lock = threading.Lock()
         self.nearest_tile = NearestTile(self.centres_xy_m)
         self._confidence = manifest.get("confidence")  # checked by the bundle contract on open
@@ -141,17 +144,12 @@ class Localizer:
         if self.can_search:
             self.index()
 
-    @property
-    def can_search(self) -> bool:
-        """Whether the bundle carries the description grid that the place search needs."""
-        return GRID_BLOB in self.bundle.names() and "description_grid" in self.bundle.manifest
-
     def index(self) -> DescriptionIndex:
         """The bundle's description grid as a search index, built once on first use (thread-safe)."""
         with self._index_lock:
             if self._index is None:
                 if not self.can_search:
-                    raise BundleError("this bundle carries no description grid; build it with a --grid-m > 0")
+                    raise BundleError("this bundle carries no description grid; build it with --rerank-grid-m > 0")
                 try:
                     self._index = index_of_grid(self.bundle.blob(GRID_BLOB), self.bundle.manifest["description_grid"])
                 except ValueError as exc:
@@ -160,9 +158,8 @@ class Localizer:
 
     def query_codes(self, hints: Hints) -> np.ndarray:
         """Codes [5, S] of a parsed query, S wide enough for every class of the manifest."""
-        index = {name: i for i, name in enumerate(self.reader.class_names)}
-        per_dir = [[index[c] for c in classes] for classes in hints.classes]
-        return encode(per_dir, max(len(self.reader.class_names), 1))
+        per_dir = [[self._class_index[c] for c in classes] for classes in hints.classes]
+        return encode(per_dir, max(len(self._class_index), 1))
 
     def find(self, hints: Hints, d_t: np.ndarray | None) -> SearchResult | None:
         """The place search over the whole grid, the learned similarity of each place's nearest tile its prior
