@@ -11,9 +11,11 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 
 import numpy as np
-from tokenizers import Tokenizer, normalizers, pre_tokenizers, processors
+from tokenizers import Tokenizer, normalizers, processors
 from tokenizers.models import WordLevel
 from tokenizers.trainers import WordLevelTrainer
+
+from maps.templates import word_pre_tokenizer
 
 PAD, UNK, EOS = "[PAD]", "[UNK]", "[EOS]"
 SPECIAL_TOKENS = (PAD, UNK, EOS)
@@ -23,7 +25,7 @@ def train_wordlevel(corpus: Iterable[str], length: int, extra_words: Sequence[st
     """Train a WordLevel tokenizer on `corpus`; every sequence becomes exactly `length` ids ending in [EOS]."""
     tokenizer = Tokenizer(WordLevel(unk_token=UNK))
     tokenizer.normalizer = normalizers.Sequence([normalizers.NFKC(), normalizers.Lowercase()])
-    tokenizer.pre_tokenizer = pre_tokenizers.Sequence([pre_tokenizers.WhitespaceSplit(), pre_tokenizers.Punctuation()])
+    tokenizer.pre_tokenizer = word_pre_tokenizer()
     trainer = WordLevelTrainer(special_tokens=list(SPECIAL_TOKENS), min_frequency=1, show_progress=False)
     tokenizer.train_from_iterator([*corpus, *extra_words], trainer=trainer)
     eos_id = tokenizer.token_to_id(EOS)

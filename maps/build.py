@@ -16,7 +16,14 @@ from maps.osm_reader import read_osm
 from maps.queries import iter_hint_batches, sample_position, semantic_mask, standable_mask
 from maps.raster import PX_PER_M, rasterize_map
 from maps.taxonomy import TAXONOMY_VERSION
-from maps.templates import DEFAULT_LISTING, TEMPLATES_VERSION, Listing, template_manifest
+from maps.templates import (
+    DEFAULT_LISTING,
+    TEMPLATES_VERSION,
+    Listing,
+    hint_token_count,
+    template_manifest,
+    word_pre_tokenizer,
+)
 from maps.tiles import (
     DEFAULT_GRID_STRIDE_M,
     DEFAULT_TRAJECTORY_STRIDE_M,
@@ -54,12 +61,10 @@ def _sentence_stats(hints: list[list[str]], listing: Listing) -> dict:
 
     Sentences are read back by the runtime's hint reader (one parser); tokens are counted as the word-level
     tokenizer splits them (whitespace, then punctuation) plus its [EOS]."""
-    from tokenizers import pre_tokenizers
-
     from toloc_edge.hints import HintReader
 
     reader = HintReader(template_manifest(listing))
-    splitter = pre_tokenizers.Sequence([pre_tokenizers.WhitespaceSplit(), pre_tokenizers.Punctuation()])
+    splitter = word_pre_tokenizer()
     counts: Counter[str] = Counter()
     classes_per_hint: list[int] = []
     tokens: list[int] = []
@@ -67,7 +72,7 @@ def _sentence_stats(hints: list[list[str]], listing: Listing) -> dict:
         for per_dir in reader.read(" ".join(five)).classes:
             counts.update(per_dir)
             classes_per_hint.append(len(per_dir))
-        tokens.extend(len(splitter.pre_tokenize_str(sentence)) + 1 for sentence in five)
+        tokens.extend(hint_token_count(sentence, splitter) for sentence in five)
     per_hint = np.array(classes_per_hint or [0])
     token_counts = np.array(tokens or [0])
     return {

@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from maps.directions import DIRECTIONS
 from maps.taxonomy import ALL_CLASSES, TAXONOMY_VERSION
@@ -66,6 +67,19 @@ def sentence(direction: str, classes: Sequence[str]) -> str:
     if direction not in DIRECTIONS:
         raise ValueError(f"unknown direction {direction!r}")
     return DIRECTION_TEMPLATE.format(direction=direction, semantic=semantic)
+
+
+def word_pre_tokenizer() -> Any:
+    """How the word-level hint tokenizer splits a sentence (whitespace, then punctuation): the one definition,
+    used by the tokenizer export/ trains and by every count of tokens per hint."""
+    from tokenizers import pre_tokenizers
+
+    return pre_tokenizers.Sequence([pre_tokenizers.WhitespaceSplit(), pre_tokenizers.Punctuation()])
+
+
+def hint_token_count(sentence: str, splitter: Any = None) -> int:
+    """Tokens the word-level tokenizer makes of one hint sentence, its [EOS] included."""
+    return len((splitter or word_pre_tokenizer()).pre_tokenize_str(sentence)) + 1
 
 
 def template_manifest(listing: Listing = DEFAULT_LISTING) -> dict[str, object]:

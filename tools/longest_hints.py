@@ -12,9 +12,8 @@ import json
 import sys
 from pathlib import Path
 
-from tokenizers import pre_tokenizers
-
 from maps.dataset import load_dataset
+from maps.templates import hint_token_count, word_pre_tokenizer
 
 OUT = Path(__file__).resolve().parents[1] / "tests" / "data" / "longest_hints.json"
 
@@ -22,14 +21,14 @@ OUT = Path(__file__).resolve().parents[1] / "tests" / "data" / "longest_hints.js
 def longest_hint(data_dir: Path) -> dict[str, object]:
     """The dataset's longest hint sentence over every split, with its token count (+ [EOS])."""
     ds = load_dataset(data_dir)
-    splitter = pre_tokenizers.Sequence([pre_tokenizers.WhitespaceSplit(), pre_tokenizers.Punctuation()])
+    splitter = word_pre_tokenizer()
     best = max(
         (sentence for split in ds.splits() for q in ds.queries(split) for sentence in q.hints),
-        key=lambda s: len(splitter.pre_tokenize_str(s)),
+        key=lambda s: hint_token_count(s, splitter),
     )
     return {
         "sentence": best,
-        "tokens_with_eos": len(splitter.pre_tokenize_str(best)) + 1,
+        "tokens_with_eos": hint_token_count(best, splitter),
         "listing": ds.meta["listing"],
     }
 
