@@ -21,7 +21,7 @@ from maps.templates import Listing
 from maps.tiles import TILE_SIZE_M
 from maps.visibility import RADIUS_M
 from toloc_edge.hint_match import list_keys
-from toloc_edge.place_search import distinct_descriptions
+from toloc_edge.place_search import distinct_descriptions, grid_cell_centres_xy
 
 DESCRIBE_CHUNK = 65536
 
@@ -41,10 +41,7 @@ class DescriptionGrid:
     def cell_centres_xy(self) -> np.ndarray:
         """[rows, cols, 2] local metres of every cell centre."""
         rows, cols = self.cells.shape
-        xs = self.x_min_m + (np.arange(cols) + 0.5) * self.grid_m
-        ys = self.y_max_m - (np.arange(rows) + 0.5) * self.grid_m
-        gx, gy = np.meshgrid(xs, ys)
-        return np.stack([gx, gy], axis=-1)
+        return grid_cell_centres_xy(rows, cols, self.x_min_m, self.y_max_m, self.grid_m).reshape(rows, cols, 2)
 
 
 def _box_any(mask: np.ndarray, radius: int) -> np.ndarray:

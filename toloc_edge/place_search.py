@@ -356,10 +356,15 @@ def index_of_grid(blob: bytes, spec: Any) -> DescriptionIndex:
     """The search index of a bundle's description grid payload (cells of index -1 are not candidates)."""
     lists, descriptions, cells = unpack_grid(blob, spec)
     rows, cols = cells.shape
-    g = float(spec["grid_m"])
-    ii, jj = np.divmod(np.arange(rows * cols), cols)
-    xy = np.stack([spec["x_min_m"] + (jj + 0.5) * g, spec["y_max_m"] - (ii + 0.5) * g], axis=1)
+    xy = grid_cell_centres_xy(rows, cols, spec["x_min_m"], spec["y_max_m"], float(spec["grid_m"]))
     return DescriptionIndex.build(lists, descriptions, cells.ravel().astype(np.int64), xy)
+
+
+def grid_cell_centres_xy(rows: int, cols: int, x_min_m: float, y_max_m: float, grid_m: float) -> np.ndarray:
+    """[rows * cols, 2] local metres of the cell centres of a north-up grid, row-major (rows grow south):
+    cell (i, j) at x = x_min_m + (j + 0.5) grid_m, y = y_max_m - (i + 0.5) grid_m."""
+    ii, jj = np.divmod(np.arange(rows * cols), cols)
+    return np.stack([x_min_m + (jj + 0.5) * grid_m, y_max_m - (ii + 0.5) * grid_m], axis=1)
 
 
 class NearestTile:
