@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -51,7 +51,8 @@ class Candidate:
 
 @dataclass(frozen=True)
 class Answer:
-    """A localized query: position, top-1 tile offset, the top-K candidates and what the reader noticed."""
+    """A localized query: position, offset from its tile's centre, the learned top-K tiles if asked for, and what
+    the reader noticed."""
 
     lat_deg: float
     lon_deg: float
@@ -68,9 +69,9 @@ class Answer:
     place_latlon: tuple[tuple[float, float], ...] = ()  # (lat, lon) of each of search.places
 
     @property
-    def top(self) -> Candidate:
-        """The top-1 tile."""
-        return self.candidates[0]
+    def top(self) -> Candidate | None:
+        """The learned top-1 tile, when tiles were asked for."""
+        return self.candidates[0] if self.candidates else None
 
     def to_dict(self) -> dict[str, Any]:
         """The answer as `localize --json` prints it (JSON-ready, floats rounded, no timings)."""
@@ -161,19 +162,21 @@ class Localizer:
         per_dir = [[self._class_index[c] for c in classes] for classes in hints.classes]
         return encode(per_dir, max(len(self._class_index), 1))
 
-    def find(self, hints: Hints, d_t: np.ndarray | None) -> SearchResult | None:
-        """The place search over the whole grid, the learned similarity of each place's nearest tile its prior
-        (d_t None: no prior, the largest equally good place wins)."""
+    def find(self, hints: Hints, text_descriptor: Callable[[], np.ndarray] | None) -> SearchResult | None:
+        """The place search over the whole grid, the learned similarity of each place's nearest tile its prior.
 
-        def prior(centroids: np.ndarray) -> np.ndarray:
-            return self.d_o[self.nearest_tile(centroids)] @ d_t
+        `text_descriptor` gives the query's d_T [D]; it is called only when several places tie (None: no
+        prior, the largest equally good place wins).
+        """
 
-        return search(
-            self.index(),
-            self.query_codes(hints),
-            prior if d_t is not None else None,
-            temperature=self.prior_temperature,
-        )
+        prior = None
+        if text_descriptor is not None:
+            descriptor = text_descriptor
+
+            def prior(centroids: np.ndarray) -> np.ndarray:
+                return self.d_o[self.nearest_tile(centroids)] @ descriptor()
+
+        return search(self.index(), self.query_codes(hints), prior, temperature=self.prior_temperature)
 
     def confidence(self, found: SearchResult) -> float | None:
         """Calibrated P(within 10 m) of a search answer from the bundle's fit (None when it has none)."""
@@ -210,44 +213,42 @@ class Localizer:
         (offset,) = self.toa_session.get().run(["offset_m"], feeds)
         return np.asarray(offset, dtype=np.float64)
 
-    def localize(self, text: str, top_k_tiles: int = 5, method: str = "search") -> Answer:
+    def localize(self, text: str, top_k_tiles: int = 0, method: str = "search") -> Answer:
         """Localize one query text; refuses text without a hint (UsageError).
 
         method "search" (the default, when the bundle has a description grid): the place of the whole grid whose
         description agrees best with the query, the learned similarity deciding between equally good places
-        (toloc_edge.place_search); "toa": the paper's path, retrieval then TOA on the top-1 tile.
+        (toloc_edge.place_search); the text graph runs only when several places tie or tiles are asked for.
+        "toa": the paper's path, retrieval then TOA on the top-1 tile. `top_k_tiles`: the learned top-K tiles
+        to report in Answer.candidates (0: none).
         """
         clock = _Clock()
         hints = self.reader.read(text)
         clock.lap("hints")
-        token_ids = self.tokenizer.encode([hints.sentences])
-        clock.lap("tokenize")
-        d_t, hint_tokens = self.encode(token_ids)
-        clock.lap("text_graph")
-        idx, scores = self.scan.top_k(d_t, max(1, top_k_tiles))
-        clock.lap("retrieval")
-        found = self.find(hints, d_t[0]) if method == "search" and self.can_search else None
+        learned = _LearnedStages(self, hints, clock)
+        found = (
+            self.find(hints, lambda: learned.text(during="search")[0][0])
+            if method == "search" and self.can_search
+            else None
+        )
         clock.lap("search")
         if found is None:
+            d_t, hint_tokens = learned.text()
+            idx, _ = learned.top(max(1, top_k_tiles))
+            clock.lap(None)
             row = int(idx[0, 0])
             offset = self.offsets(d_t, hint_tokens, idx[:, 0])[0]
         else:
             row = int(self.nearest_tile(np.asarray([found.position_xy]))[0])
             offset = np.asarray(found.position_xy) - self.centres_xy_m[row]
         clock.lap("toa")
+        candidates = learned.candidates(top_k_tiles) if top_k_tiles > 0 else ()
+        clock.lap(None)
         xy = self.centres_xy_m[row] + offset
         lat, lon = self.geo.latlon(int(self._tile_ids[row]), offset)
         confidence = self.confidence(found) if found is not None else None
         place_latlon = self.places_latlon(found) if found is not None else ()
         clock.lap(None)
-        candidates = tuple(
-            Candidate(
-                int(self._tile_ids[t]),
-                float(s),
-                (float(self.centres_xy_m[t, 0]), float(self.centres_xy_m[t, 1])),
-            )
-            for t, s in zip(idx[0, :top_k_tiles], scores[0, :top_k_tiles], strict=True)
-        )
         return Answer(
             lat_deg=float(lat),
             lon_deg=float(lon),
@@ -264,7 +265,7 @@ class Localizer:
             place_latlon=place_latlon,
         )
 
-    def localize_batch(self, texts: Sequence[str], top_k_tiles: int = 5, method: str = "search") -> list[Answer]:
+    def localize_batch(self, texts: Sequence[str], top_k_tiles: int = 0, method: str = "search") -> list[Answer]:
         """localize() of each text, in order; refuses (UsageError) at the first text without a hint."""
         return [self.localize(text, top_k_tiles, method) for text in texts]
 
@@ -289,11 +290,54 @@ class Localizer:
         found: list[SearchResult | None] = [None] * len(sentence_sets)
         if method in ("search", "hints") and self.can_search:
             for q, sentences in enumerate(sentence_sets):
-                result = self.find(self.reader.read(" ".join(sentences)), d_t[q] if method == "search" else None)
+                descriptor = (lambda row=d_t[q]: row) if method == "search" else None
+                result = self.find(self.reader.read(" ".join(sentences)), descriptor)
                 if result is not None:
                     xy[q] = result.position_xy
                 found[q] = result
         return idx[:, :k], scores[:, :k], xy, found
+
+
+class _LearnedStages:
+    """The learned half of one query (tokenize, text graph, retrieval), each run at most once and only when the
+    answer needs it; their times land in the query's clock (0 for a stage that did not run)."""
+
+    def __init__(self, localizer: Localizer, hints: Hints, clock: _Clock) -> None:
+        self._loc = localizer
+        self._hints = hints
+        self._clock = clock
+        self._text: tuple[np.ndarray, np.ndarray] | None = None
+        self._top: tuple[np.ndarray, np.ndarray] | None = None
+        for stage in ("tokenize", "text_graph", "retrieval"):
+            clock.zero(stage)
+
+    def text(self, during: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(d_T [1, D], hint_tokens [1, 5, H]) of the query; the time so far counts to the stage `during`."""
+        if self._text is None:
+            self._clock.lap(during)
+            token_ids = self._loc.tokenizer.encode([self._hints.sentences])
+            self._clock.lap("tokenize")
+            self._text = self._loc.encode(token_ids)
+            self._clock.lap("text_graph")
+        return self._text
+
+    def top(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(indices [1, >= k], cosine scores [1, >= k]) of the best tiles."""
+        if self._top is None or self._top[0].shape[1] < min(k, self._loc.d_o.shape[0]):
+            d_t, _ = self.text()
+            self._clock.lap(None)
+            self._top = self._loc.scan.top_k(d_t, k)
+            self._clock.lap("retrieval")
+        return self._top
+
+    def candidates(self, k: int) -> tuple[Candidate, ...]:
+        """The top-k tiles as Candidates, best first."""
+        idx, scores = self.top(k)
+        loc = self._loc
+        return tuple(
+            Candidate(int(loc._tile_ids[t]), float(s), (float(loc.centres_xy_m[t, 0]), float(loc.centres_xy_m[t, 1])))
+            for t, s in zip(idx[0, :k], scores[0, :k], strict=True)
+        )
 
 
 def confidence_features(found: SearchResult) -> np.ndarray:
@@ -322,8 +366,12 @@ class _Clock:
     def lap(self, stage: str | None) -> None:
         now = time.perf_counter_ns()
         if stage is not None:
-            self._laps[stage] = (now - self._last) / 1e6
+            self._laps[stage] = self._laps.get(stage, 0.0) + (now - self._last) / 1e6
         self._last = now
+
+    def zero(self, stage: str) -> None:
+        """Record `stage` as not run (0 ms) unless it runs later."""
+        self._laps.setdefault(stage, 0.0)
 
     def done(self) -> dict[str, float]:
         self._laps["total"] = (self._last - self._start) / 1e6
@@ -339,8 +387,8 @@ def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
         "x_m": round(answer.x_m, 3),
         "y_m": round(answer.y_m, 3),
         "offset_m": [round(v, 3) for v in answer.offset_m],
-        "tile": answer.top.tile,
-        "score": round(answer.top.score, 6),
+        "tile": None if answer.top is None else answer.top.tile,
+        "score": None if answer.top is None else round(answer.top.score, 6),
         "candidates": [
             {"tile": c.tile, "score": round(c.score, 6), "centre_xy_m": [round(v, 3) for v in c.centre_xy_m]}
             for c in answer.candidates

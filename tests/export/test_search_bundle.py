@@ -58,6 +58,22 @@ def test_search_over_the_bundle_finds_most_queries_within_ten_metres(exported: d
     assert np.mean(np.asarray(errors) <= 10.0) >= 0.5
 
 
+def test_the_model_runs_only_for_ties_and_the_answers_equal_those_with_it_always_run(exported: dict) -> None:
+    queries = exported["dataset"].queries("val")
+    with open_bundle(exported["bundle"]) as bundle:
+        localizer = Localizer(bundle, threads=1)
+        ties = 0
+        for q in queries:
+            text = " ".join(q.hints)
+            lazy, eager = localizer.localize(text), localizer.localize(text, top_k_tiles=3)
+            assert lazy.search is not None and lazy.search == eager.search
+            assert (lazy.x_m, lazy.y_m, lazy.confidence_10m) == (eager.x_m, eager.y_m, eager.confidence_10m)
+            tied = lazy.search.place_count > 1
+            ties += tied
+            assert (lazy.timings_ms["text_graph"] > 0) == tied and lazy.candidates == ()
+    assert 0 < ties < len(queries)
+
+
 def test_cli_says_which_answered_and_how_ambiguous_and_method_toa_is_the_papers_path(exported: dict) -> None:
     text = " ".join(exported["dataset"].queries("val")[0].hints)
     base = [sys.executable, "-m", "toloc_edge", "localize", text, "--bundle", str(exported["bundle"]), "--json"]

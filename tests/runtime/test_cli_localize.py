@@ -27,12 +27,23 @@ def _snapshot(name: str, actual: str) -> str:
 
 
 def test_json_output_of_a_fixed_query_is_pinned(bundle_path: Path) -> None:
-    done = run_cli("localize", QUERY, "--bundle", str(bundle_path), "--json")
+    done = run_cli("localize", QUERY, "--bundle", str(bundle_path), "--json", "--top-k", "5")
     assert done.returncode == 0, done.stderr
     assert done.stdout == _snapshot("localize.json", done.stdout)
     record = json.loads(done.stdout)
     assert len(record["candidates"]) == 5 and record["tile"] == record["candidates"][0]["tile"]
     assert "timings_ms" not in record
+
+
+def test_default_answer_skips_the_learned_tiles_and_is_otherwise_the_same(bundle_path: Path) -> None:
+    with_tiles = json.loads(run_cli("localize", QUERY, "--bundle", str(bundle_path), "--json", "--top-k", "5").stdout)
+    done = run_cli("localize", QUERY, "--bundle", str(bundle_path), "--json")
+    assert done.returncode == 0, done.stderr
+    record = json.loads(done.stdout)
+    assert record["candidates"] == [] and record["tile"] is None and record["score"] is None
+    for key in ("candidates", "tile", "score"):
+        with_tiles.pop(key), record.pop(key)
+    assert record == with_tiles
 
 
 def test_text_output_of_a_fixed_query_is_pinned(bundle_path: Path) -> None:
@@ -111,14 +122,14 @@ def test_absent_default_bundle_names_the_fix(monkeypatch: pytest.MonkeyPatch, tm
 
 
 def test_bad_option_exits_2(bundle_path: Path) -> None:
-    assert run_cli("localize", QUERY, "--bundle", str(bundle_path), "--top-k", "0").returncode == 2
+    assert run_cli("localize", QUERY, "--bundle", str(bundle_path), "--top-k", "-1").returncode == 2
 
 
 def test_shipped_default_bundle_is_read_by_this_runtime() -> None:
     from toloc_edge.shipped import DEFAULT_BUNDLE
 
     assert DEFAULT_BUNDLE.exists(), "the committed default bundle is missing"
-    done = run_cli("localize", QUERY, "--json")
+    done = run_cli("localize", QUERY, "--json", "--top-k", "5")
     assert done.returncode == 0, done.stderr
     record = json.loads(done.stdout)
     assert -90.0 <= record["lat_deg"] <= 90.0 and len(record["candidates"]) == 5

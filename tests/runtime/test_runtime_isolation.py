@@ -22,7 +22,7 @@ class Block(importlib.abc.MetaPathFinder):
 sys.meta_path.insert(0, Block())
 from toloc_edge.runtime import Localizer, answer_record
 loc = Localizer.open(sys.argv[1])
-record = answer_record(loc.localize(sys.argv[2]), profile=False)
+record = answer_record(loc.localize(sys.argv[2], top_k_tiles=1), profile=False)
 loaded = sorted(m for m in sys.modules if m.split(".")[0] in BLOCKED)
 print(json.dumps({{"tile": record["tile"], "loaded": loaded}}))
 """

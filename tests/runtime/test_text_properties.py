@@ -57,7 +57,7 @@ def test_control_and_space_characters_alone_are_refused(localizer: Localizer, te
 @SETTINGS
 @given(st.lists(hint_sentence(), min_size=1, max_size=100), st.sampled_from([" ", "\n", "  ", "\t"]))
 def test_any_mix_of_up_to_100_hints_is_answered(localizer: Localizer, hints: list[str], sep: str) -> None:
-    answer = localizer.localize(sep.join(hints))
+    answer = localizer.localize(sep.join(hints), top_k_tiles=5)
     assert len(answer.candidates) == 5
 
 
@@ -90,4 +90,4 @@ def test_one_megabyte_of_text_is_refused_with_one_line(localizer: Localizer) -> 
 def test_text_just_under_the_limit_is_answered(localizer: Localizer) -> None:
     unit = "The pose is north of tree. "
     text = unit * (MAX_TEXT_BYTES // len(unit))
-    assert len(localizer.localize(text).candidates) == 5
+    assert len(localizer.localize(text, top_k_tiles=5).candidates) == 5

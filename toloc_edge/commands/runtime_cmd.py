@@ -61,10 +61,11 @@ def _format_text(record: dict[str, Any]) -> str:
     ]
     if "search" in record:
         lines.append(_ambiguity_line(record["search"]))
-    lines += [
-        f"learned top-1 tile: {record['tile']} (score {record['score']:.6f})",
-        f"learned top-{len(record['candidates'])} tiles:",
-    ]
+    if record["candidates"]:
+        lines += [
+            f"learned top-1 tile: {record['tile']} (score {record['score']:.6f})",
+            f"learned top-{len(record['candidates'])} tiles:",
+        ]
     for rank, cand in enumerate(record["candidates"], start=1):
         x_m, y_m = cand["centre_xy_m"]
         lines.append(f"  {rank:2d}. tile {cand['tile']:6d}  score {cand['score']:.6f}  centre ({x_m:.3f}, {y_m:.3f})")
@@ -90,7 +91,13 @@ def _warn(record: dict[str, Any]) -> None:
 def localize(
     text: str = typer.Argument(..., help="Query text (hint sentences), or '-' to read one query per stdin line."),
     bundle: Path | None = BUNDLE_OPT,
-    top_k: int = typer.Option(5, "--top-k", min=1, help="Candidate tiles to report."),
+    top_k: int = typer.Option(
+        0,
+        "--top-k",
+        min=0,
+        help="Learned top-K tiles to report (0: none; the search then runs the model only "
+        "when several places fit equally).",
+    ),
     as_json: bool = typer.Option(False, "--json", help="One JSON object per query on stdout, nothing else."),
     profile: bool = typer.Option(False, "--profile", help="Add per-stage times (ms)."),
     threads: int = THREADS_OPT,
