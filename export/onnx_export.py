@@ -1,4 +1,4 @@
-"""Export the text and TOA graphs to ONNX (fp32, dynamic batch) and check each against torch before use.
+"""Export the text and TOA graphs to ONNX (fp32 arithmetic, dynamic batch) and check each against torch before use.
 
 TorchScript exporter (dynamo=False) with the fused MHA fast path off, an example batch of 2 (a batch of 1 can
 freeze the batch axis), and every graph compared with the training-form torch model at batch 1, 3 and 8 (max
@@ -8,6 +8,8 @@ TOA graph is the per-query part of the head (`pe_decode`) over the per-tile `pe_
 stores. The parity check runs the whole TOA chain against `model.toa` on F_O. The map tower graph
 (`export_map_tower`, shipped with the model for the torch-free `bundle build`) maps the histogram tower input
 (export.tower_input, numpy) to d_O and the per-tile PE memory, checked against torch from the uint8 tiles.
+Every graph is then stored with its float16-exact weights as float16 (export.onnx_fp16), refused unless it
+answers the parity inputs bit-identically to the float32 graph.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from export.configs import CHANNEL_CLASS_COUNTS
 from export.model import TOLocModel
 from export.model.text import N_HINTS
 from export.model.text_inference import InferenceTextEncoder
+from export.onnx_fp16 import store_fp16
 from export.tower_input import histogram_batch
 
 OPSET = 17
@@ -87,7 +90,8 @@ def export_map_tower(model: TOLocModel, seed: int = 0) -> tuple[bytes, dict[int,
     worst = max(diffs.values())
     if not worst < PARITY_TOLERANCE:
         raise ExportError(f"map_tower.onnx differs from torch by {worst:.2e} (tolerance {PARITY_TOLERANCE:.0e})")
-    return graph, diffs
+    feeds = {"tower_input": histogram_batch(example_tiles(rng, PARITY_BATCHES[-1]), model.cfg.histogram_pool_px)}
+    return narrowed(graph, "map_tower.onnx", feeds), diffs
 
 
 def example_token_ids(
@@ -164,6 +168,16 @@ def session(graph: bytes, threads: int = 1) -> ort.InferenceSession:
     return ort.InferenceSession(graph, sess_options=options, providers=["CPUExecutionProvider"])
 
 
+def narrowed(graph: bytes, name: str, feeds: dict[str, np.ndarray]) -> bytes:
+    """The graph with float16-stored weights (export.onnx_fp16); ExportError unless it answers `feeds` exactly
+    as the float32 graph does."""
+    narrow = store_fp16(graph)
+    wide_out, narrow_out = session(graph).run(None, feeds), session(narrow).run(None, feeds)
+    if not all(np.array_equal(a, b) for a, b in zip(wide_out, narrow_out, strict=True)):
+        raise ExportError(f"{name} with float16-stored weights does not reproduce the float32 graph bit for bit")
+    return narrow
+
+
 def _max_diff(got: Sequence[np.ndarray], want: Sequence[torch.Tensor]) -> float:
     return max(float(np.abs(g - w.numpy()).max()) for g, w in zip(got, want, strict=True))
 
@@ -222,4 +236,12 @@ def export_graphs(
         worst = max(per_batch.values())
         if not worst < PARITY_TOLERANCE:
             raise ExportError(f"{name} differs from torch by {worst:.2e} (tolerance {PARITY_TOLERANCE:.0e})")
-    return {"text.onnx": text, "toa.onnx": toa}, diffs
+    d_t, hint_tokens, f_o = example_toa_inputs(model, rng, ids)
+    with torch.no_grad():
+        memory = model.pe_memory(f_o).numpy()
+    toa_feeds = {"d_T": d_t.numpy(), "hint_tokens": hint_tokens.numpy(), "memory": memory}
+    graphs = {
+        "text.onnx": narrowed(text, "text.onnx", {"token_ids": ids.numpy()}),
+        "toa.onnx": narrowed(toa, "toa.onnx", toa_feeds),
+    }
+    return graphs, diffs
