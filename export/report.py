@@ -202,17 +202,24 @@ def render_examples(rows: list[dict[str, Any]], figures_dir: Path, per_row: int 
 
 
 def extra_sections(results_dir: Path, figures: Path) -> list[str]:
-    """Learning curve, the 10 m confidence's reliability, the cross-city table and bundle build costs."""
+    """Learning curve, training-city ablation, nearest-3 listing, model sizing, the 10 m confidence's
+    reliability, the cross-city table and bundle build costs."""
     from export.report_sections import (
+        ablation_table,
         bundle_build_table,
         calibration_section,
         cross_city_table,
         learning_curve_section,
+        model_size_table,
+        nearest3_table,
     )
 
     parts: list[str] = []
     for section in (
         learning_curve_section(results_dir, figures),
+        ablation_table(results_dir),
+        nearest3_table(results_dir),
+        model_size_table(results_dir),
         calibration_section(results_dir),
         cross_city_table(results_dir),
         bundle_build_table(results_dir),

@@ -1,5 +1,6 @@
-"""The sections of docs/RESULTS.md beyond the paper's two tables: the learning curve, the 10 m confidence's
-reliability, the cross-city table in the paper's layout and the cost of building bundles. Each reads the JSON
+"""The sections of docs/RESULTS.md beyond the paper's two tables: the learning curve, the training-city ablation,
+the nearest-3 listing, model size against latency, the 10 m confidence's reliability, the cross-city table in
+the paper's layout and the cost of building bundles. Each reads the JSON
 its command wrote to docs/results/ and is left out while that file does not exist."""
 
 from __future__ import annotations
@@ -152,5 +153,95 @@ def bundle_build_table(results_dir: Path) -> list[str]:
             f"| {city} | {rep['box_km2']:.2f} | {rep['mapped_km2']:.2f} | {rep['tiles_kept']:,} | "
             f"{rep['bundle_bytes'] / 1e6:.1f} | {r['wall_s']:.0f} | {r['peak_rss_mib']:.0f} | "
             f"{per.get('wall_s', 0):.1f} | {per.get('bundle_mib', 0) * 1.048576:.1f} | {load} |"
+        )
+    return [*lines, ""]
+
+
+ABLATION = (
+    ("h", "Helsinki train"),
+    ("hk", "Helsinki train + Kotka"),
+    ("hkb", "Helsinki train + Kotka + Borås"),
+)
+
+
+def ablation_table(results_dir: Path) -> list[str]:
+    """What each added city buys: equal wall-clock budgets from scratch, scored on Helsinki val and Monaco."""
+    rows = []
+    for key, label in ABLATION:
+        val = _load(results_dir / f"eval_torch_abl_{key}_helsinki_val.json")
+        monaco = _load(results_dir / f"eval_torch_abl_{key}_monaco_test.json")
+        run = _load(results_dir / f"abl_{key}_run.json")
+        if val and monaco and run:
+            rows.append((label, val, monaco, run))
+    if not rows:
+        return []
+    minutes = rows[0][3]["options"]["minutes"]
+    lines = [
+        "## Training cities",
+        "",
+        f"Each row: the tiny model trained from scratch for the same {minutes:g}-minute budget on these 2 cores "
+        "(`toloc-edge train --minutes`, same seed), then `toloc-edge evaluate` (torch) on Helsinki val (Z = its "
+        f"{rows[0][1]['Z']:,} trajectory tiles) and on Monaco (Z {rows[0][2]['Z']:,}, "
+        f"{rows[0][2]['queries']:,} queries). The budget is short of the shipped model's: compare rows, not "
+        "with the shipped model.",
+        "",
+        "| training cities | samples seen | Helsinki val R@1 (25 m) | R@10 (25 m) | SR@10 m | Monaco R@1 (25 m) | "
+        "Monaco SR@10 m |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, val, monaco, run in rows:
+        lines.append(
+            f"| {label} | {run.get('samples_seen', 0):,} | {val['R@1_eta25m']:.2f} | {val['R@10_eta25m']:.2f} | "
+            f"{val['SR@10m']:.2f} | {monaco['R@1_eta25m']:.2f} | {monaco['SR@10m']:.2f} |"
+        )
+    return [*lines, ""]
+
+
+NEAREST3 = (
+    ("eval_torch_shipped_helsinki_val_nearest3.json", "shipped model (trained on the full listing)"),
+    ("eval_torch_n3_helsinki_val_nearest3.json", "shipped model fine-tuned on nearest-3 hints"),
+)
+
+
+def nearest3_table(results_dir: Path) -> list[str]:
+    """The human-like listing: Helsinki val queries naming only the 3 nearest classes per direction."""
+    rows = [(label, _load(results_dir / name)) for name, label in NEAREST3]
+    rows = [(label, r) for label, r in rows if r]
+    if not rows:
+        return []
+    lines = [
+        "## Nearest-3 listing",
+        "",
+        "Helsinki val queries built with `--listing nearest-3` (each hint names at most the 3 nearest classes, "
+        f"as a person might), the database their {rows[0][1]['Z']:,} trajectory tiles, TOA path (torch).",
+        "",
+        "| model | R@1 (25 m) | R@10 (25 m) | SR@10 m |",
+        "|---|---|---|---|",
+    ]
+    for label, r in rows:
+        lines.append(f"| {label} | {r['R@1_eta25m']:.2f} | {r['R@10_eta25m']:.2f} | {r['SR@10m']:.2f} |")
+    return [*lines, ""]
+
+
+def model_size_table(results_dir: Path) -> list[str]:
+    """Per-query graph latency of untrained variants of the shipped config (tools/model_size_latency.py)."""
+    record = _load(results_dir / "model_size_latency.json")
+    if not record:
+        return []
+    machine = record["machine"]
+    lines = [
+        "## Model size against latency",
+        "",
+        f"`{record['command']}`: onnxruntime p50 at batch 1 on {record['queries']} Helsinki val queries, "
+        f"{machine['cpu']}, load average {record['load_average_1m_at_end']}. Only the shipped size was trained; "
+        "the rows price the alternatives, they do not score them.",
+        "",
+        "| variant | parameters | text graph ms | TOA graph ms | both ms | PE memory values per tile |",
+        "|---|---|---|---|---|---|",
+    ]
+    for v in record["variants"]:
+        lines.append(
+            f"| {v['variant']} | {v['parameters']:,} | {v['text_graph_p50_ms']:.3f} | {v['toa_graph_p50_ms']:.3f} | "
+            f"{v['graphs_p50_ms']:.3f} | {v['pe_memory_values_per_tile']:,} |"
         )
     return [*lines, ""]
