@@ -62,6 +62,7 @@ def test_every_option_has_a_default_to_show(monkeypatch: pytest.MonkeyPatch) -> 
                 missing.append((" ".join(path), p.opts))
     assert missing == []
     _, help_text = _in_process("localize", "-h")
+    help_text = " ".join(help_text.split())  # click wraps help at 80 columns whatever COLUMNS says (rich does not)
     assert "(the one shipped in the package)" in help_text and "(off)" in help_text
 
 
