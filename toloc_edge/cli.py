@@ -2,45 +2,28 @@
 
 from __future__ import annotations
 
+import importlib
 import sys
 
 import typer
 
 from toloc_edge import __version__
-from toloc_edge.commands import (
-    bundle_build_cmd,
-    bundle_cmd,
-    calibrate_cmd,
-    export_cmd,
-    maps_cmd,
-    model_cmd,
-    oracle_cmd,
-    report_cmd,
-    runtime_cmd,
-    train_cmd,
-)
 from toloc_edge.commands.defaults import show_every_default
 from toloc_edge.errors import UserError
 
-app = typer.Typer(
-    name="toloc-edge",
-    help="Offline text-to-OpenStreetMap localization on CPU.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    context_settings={"help_option_names": ["-h", "--help"]},  # inherited by every subcommand
-)
-app.add_typer(maps_cmd.app, name="maps")
-app.command("oracle")(oracle_cmd.oracle)
-app.command("report")(report_cmd.report)
-bundle_cmd.app.command("build")(bundle_build_cmd.build)
-bundle_cmd.app.command("calibrate")(calibrate_cmd.calibrate)
-app.add_typer(bundle_cmd.app, name="bundle")
-app.command("export")(export_cmd.export)
-app.add_typer(model_cmd.app, name="model")
-runtime_cmd.register(app)
-app.command("train")(train_cmd.train)
-app.command("evaluate")(train_cmd.evaluate)
+# verb -> (module of toloc_edge.commands, its command function or sub-app), in the order help lists them
+VERBS = {
+    "maps": ("maps_cmd", "app"),
+    "oracle": ("oracle_cmd", "oracle"),
+    "report": ("report_cmd", "report"),
+    "bundle": ("bundle_cmd", "app"),
+    "export": ("export_cmd", "export"),
+    "model": ("model_cmd", "app"),
+    "localize": ("runtime_cmd", "localize"),
+    "bench": ("runtime_cmd", "bench"),
+    "train": ("train_cmd", "train"),
+    "evaluate": ("train_cmd", "evaluate"),
+}
 
 
 def _version_callback(value: bool) -> None:
@@ -49,16 +32,38 @@ def _version_callback(value: bool) -> None:
         raise typer.Exit()
 
 
-@app.callback()
 def _root(
     version: bool = typer.Option(False, "--version", callback=_version_callback, is_eager=True, help="Show version."),
 ) -> None:
     """Offline text-to-OpenStreetMap localization on CPU."""
 
 
+def build_app(verb: str | None = None) -> typer.Typer:
+    """The CLI with every verb, or with `verb` alone: the other verbs' modules are then neither imported nor built,
+    which a cold `localize` would otherwise pay for (~10 ms of CPU) although argv parses the same."""
+    app = typer.Typer(
+        name="toloc-edge",
+        help="Offline text-to-OpenStreetMap localization on CPU.",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+        context_settings={"help_option_names": ["-h", "--help"]},  # inherited by every subcommand
+    )
+    app.callback()(_root)
+    for name, (module, attr) in VERBS.items():
+        if verb in (None, name):
+            target = getattr(importlib.import_module(f"toloc_edge.commands.{module}"), attr)
+            if isinstance(target, typer.Typer):
+                app.add_typer(target, name=name)
+            else:
+                app.command(name)(target)
+    return app
+
+
 def main() -> None:
     """Entry point: click reports usage errors (exit 2); user errors become one line on stderr and their code."""
-    command = typer.main.get_command(app)
+    verb = sys.argv[1] if len(sys.argv) > 1 and sys.argv[1] in VERBS else None
+    command = typer.main.get_command(build_app(verb))
     show_every_default(command)
     try:
         command(prog_name="toloc-edge")

@@ -13,7 +13,7 @@ import pytest
 import typer
 
 from tests.runtime.conftest import QUERY, REPO, run_cli
-from toloc_edge.cli import app
+from toloc_edge.cli import VERBS, build_app
 from toloc_edge.commands.defaults import show_every_default
 from tools.manifest_edits import cli_run
 
@@ -29,7 +29,7 @@ def _commands() -> list[list[str]]:
         for name, sub in getattr(command, "commands", {}).items():
             walk(sub, [*path, name])
 
-    walk(typer.main.get_command(app), [])
+    walk(typer.main.get_command(build_app()), [])
     return out
 
 
@@ -46,9 +46,21 @@ def test_dash_h_is_help_for_every_command() -> None:
         assert code == 0 and "Usage:" in stdout, path
 
 
+def test_a_verb_builds_only_itself_yet_help_lists_every_verb() -> None:
+    script = (
+        "import sys\nfrom toloc_edge.cli import main\nsys.argv = ['toloc-edge', 'localize', '-h']\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        "print(sorted(m for m in sys.modules if m.endswith('_cmd')))"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=REPO, check=True)
+    assert done.stdout.splitlines()[-1] == "['toloc_edge.commands.runtime_cmd']"
+    _, root_help = _in_process("-h")
+    assert all(verb in root_help for verb in VERBS)
+
+
 def test_every_option_has_a_default_to_show(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("COLUMNS", "200")
-    command = typer.main.get_command(app)
+    command = typer.main.get_command(build_app())
     show_every_default(command)
     missing = []
     for path in _commands():

@@ -1,4 +1,4 @@
-"""`toloc-edge bundle info|verify`: inspect a .tolb bundle and check it end to end."""
+"""`toloc-edge bundle info|verify|build|calibrate`: inspect and check a .tolb bundle; build and calibrate one."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import json
 from pathlib import Path
 
 import typer
+
+from toloc_edge.commands import bundle_build_cmd, calibrate_cmd
 
 app = typer.Typer(help="Inspect and verify .tolb bundles.", no_args_is_help=True)
 
@@ -37,3 +39,7 @@ def verify(path: Path = typer.Argument(..., help="Bundle file (.tolb).")) -> Non
         f"ok: {path}: manifest and {count} payloads pass the bundle contract and sha256; "
         "tokenizer, templates, both graphs and the description grid load as localize loads them"
     )
+
+
+app.command("build")(bundle_build_cmd.build)
+app.command("calibrate")(calibrate_cmd.calibrate)

@@ -225,9 +225,3 @@ def evaluate_bundle(
             bundle, data, split, batch=EVAL_BATCH, threads=threads, method=method, max_queries=max_queries
         )
     emit_report(report, as_json, out, evaluation.format_metrics, per_query)
-
-
-def register(app: typer.Typer) -> None:
-    """Add the runtime verbs to the CLI."""
-    app.command("localize")(localize)
-    app.command("bench")(bench)
