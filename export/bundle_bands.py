@@ -23,8 +23,9 @@ from maps.raster import rasterize
 from maps.templates import DEFAULT_LISTING
 from maps.tiles import DEFAULT_GRID_STRIDE_M, TILE_SIZE_M, crop, tile_size_px
 from toloc_edge.geo import LocalFrame, RasterGrid
+from toloc_edge.grid_payload import pack_grid
 from toloc_edge.hint_match import list_keys
-from toloc_edge.place_search import distinct_descriptions, pack_grid
+from toloc_edge.place_search import distinct_descriptions
 
 ENCODE_BATCH = 64
 DRAW_PAD_M = 4.0
@@ -153,7 +154,7 @@ class GridMerger:
         self.lists.append(grid.lists)
 
     def payload(self) -> tuple[bytes, dict[str, Any]]:
-        """The merged grid as the bundle stores it (place_search.pack_grid), ordered as one build would be."""
+        """The merged grid as the bundle stores it (grid_payload.pack_grid), ordered as one build would be."""
         width = max(lists.shape[1] for lists in self.lists)
         all_lists = np.concatenate([np.pad(lists, ((0, 0), (0, width - lists.shape[1]))) for lists in self.lists])
         all_keys = list_keys(all_lists)

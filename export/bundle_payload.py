@@ -21,7 +21,7 @@ from maps.oracle import dataset_listing
 from maps.taxonomy import TAXONOMY_VERSION
 from maps.templates import TEMPLATES_VERSION, template_manifest
 from toloc_edge.bundle import schema as s
-from toloc_edge.place_search import GRID_BLOB, pack_grid
+from toloc_edge.grid_payload import GRID_BLOB, pack_grid
 
 FEATURE_STORAGE = ("none", "fp16", "int8", "pq")
 # "pq": the 2 KB-a-tile storage. Memory tokens as 16 one-byte product-quantization codes (4 values each;
@@ -69,7 +69,7 @@ def manifest_fields(cfg: ModelConfig, tokenizer_json: str, dataset: Any, metrics
 def description_grid_payload(
     dataset: Any, grid_m: float, centres_xy: np.ndarray, progress: Callable[[int, int], None] | None = None
 ) -> tuple[bytes, dict[str, Any]]:
-    """The zlib-compressed description grid for the runtime place search (cells inside the bundle's tiles), and its
+    """The description grid payload for the runtime place search (cells inside the bundle's tiles), and its
     manifest entry. `dataset` needs `grid` and `raster` (maps.description_grid.build_description_grid)."""
     grid = build_description_grid(dataset, grid_m, centres_xy, progress=progress)
     return pack_grid(grid.lists, grid.descriptions, grid.cells, grid.x_min_m, grid.y_max_m, grid.grid_m)

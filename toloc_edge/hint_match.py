@@ -72,11 +72,9 @@ class ListTable:
     """The class lists each direction uses, with their masks, sizes and order keys, for scoring many at once.
 
     Entries are grouped by direction (`entry_direction` is sorted; direction_entries(d) is d's slice), so a query
-    scores each direction only against the lists seen in that direction. `ids` [..., 5] holds, per description and
-    direction, the index of its entry: a query's table of entry values is indexed by them directly.
+    scores each direction only against the lists seen in that direction.
     """
 
-    ids: np.ndarray
     lists: np.ndarray  # [E, S] codes of each entry
     keys: np.ndarray  # [E] order keys
     masks: np.ndarray  # [E] class bitmasks
@@ -84,35 +82,14 @@ class ListTable:
     entry_direction: np.ndarray  # [E] the direction of each entry
 
     @classmethod
-    def from_lists(cls, lists: np.ndarray, list_ids: np.ndarray) -> ListTable:
-        """From distinct lists [V, S] and per-direction indices into them [..., 5]."""
-        flat = list_ids.reshape(-1, list_ids.shape[-1]).astype(np.int64)
-        ids = np.zeros_like(flat)
-        used_per_direction = []
-        offset = 0
-        for d in range(flat.shape[1]):  # a presence table over the V lists, not a sort
-            present = np.bincount(flat[:, d], minlength=len(lists)) > 0
-            used = np.flatnonzero(present)
-            ids[:, d] = (np.cumsum(present) - 1)[flat[:, d]] + offset
-            used_per_direction.append(used)
-            offset += len(used)
-        used_all = np.concatenate(used_per_direction) if used_per_direction else np.zeros(0, dtype=np.int64)
-        directions = np.repeat(np.arange(flat.shape[1]), [len(u) for u in used_per_direction])
-        entries = lists[used_all]
-        masks = class_masks(entries)
-        id_dtype = np.uint32 if offset <= np.iinfo(np.uint32).max else np.int64
-        return cls(
-            ids.astype(id_dtype).reshape(list_ids.shape),
-            entries,
-            list_keys(entries),
-            masks,
-            np.bitwise_count(masks),
-            directions,
-        )
+    def of_entries(cls, lists: np.ndarray, entry_direction: np.ndarray) -> ListTable:
+        """From the entries' codes [E, S] and their directions [E] (sorted)."""
+        masks = class_masks(lists)
+        return cls(lists, list_keys(lists), masks, np.bitwise_count(masks), entry_direction)
 
     def direction_table(self, query_codes: np.ndarray) -> np.ndarray:
         """[E] float32: what each entry contributes to the score in its direction, for one query [5, S]."""
-        return np.concatenate([self.one_direction_table(query_codes, d) for d in range(self.ids.shape[-1])])
+        return np.concatenate([self.one_direction_table(query_codes, d) for d in range(len(query_codes))])
 
     def one_direction_table(self, query_codes: np.ndarray, direction: int) -> np.ndarray:
         """[entries of `direction`] float32: what each contributes to the score against the query [5, S]."""

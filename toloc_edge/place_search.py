@@ -10,15 +10,12 @@ first), and the answer is its centroid.
 
 from __future__ import annotations
 
-import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
 
 import numpy as np
 
-from toloc_edge.bundle.schema import DESCRIPTION_GRID
 from toloc_edge.hint_match import EXACT_BONUS, TIE_TOLERANCE, ListTable, distinct_lists, list_keys, score
 
 CLUSTER_LINK_M = 6.0
@@ -50,38 +47,65 @@ class SearchResult:
 
 
 @dataclass(frozen=True)
-class DescriptionIndex:
-    """Candidate cells grouped by description: description k owns cell_xy[starts[k]:starts[k + 1]]."""
+class GridGeometry:
+    """A north-up grid of square cells, numbered row-major from its north-west corner (rows grow south)."""
 
-    table: ListTable  # the lists of each direction; table.ids [D, 5] are the descriptions
-    cell_xy: np.ndarray  # [n, 2] float64, grouped by description
+    rows: int
+    cols: int
+    x_min_m: float
+    y_max_m: float
+    grid_m: float
+
+    def centres_xy(self, cells: np.ndarray) -> np.ndarray:
+        """[n, 2] local metres of the centres of cells numbered `cells` [n]: cell (i, j) lies at
+        x = x_min_m + (j + 0.5) grid_m, y = y_max_m - (i + 0.5) grid_m."""
+        ii, jj = np.divmod(np.asarray(cells, dtype=np.int64), self.cols)
+        return np.stack([self.x_min_m + (jj + 0.5) * self.grid_m, self.y_max_m - (ii + 0.5) * self.grid_m], axis=1)
+
+
+@dataclass(frozen=True)
+class DescriptionIndex:
+    """Candidate cells grouped by description: description k owns cells[starts[k]:starts[k + 1]], and its list in
+    direction d is entry local_ids[d, k] of that direction's part of the table."""
+
+    table: ListTable  # the distinct lists of each direction, grouped by direction
+    local_ids: np.ndarray  # [5, D] unsigned: each description's entry within each direction
     starts: np.ndarray  # [D + 1] int64
-    entry_hashes: np.ndarray  # [E] sorted hashes of (order key, direction) of the table's entries
-    entry_of_hash: np.ndarray  # [E] entry index of each sorted hash
-    desc_hashes: np.ndarray  # [D] sorted hashes of the descriptions' entry ids
-    desc_of_hash: np.ndarray  # [D] description index of each sorted hash
+    cells: np.ndarray  # grouped by description: [n] cell numbers of `grid`, or [n, 2] metres when grid is None
+    grid: GridGeometry | None = None
 
     @classmethod
     def build(
-        cls, lists: np.ndarray, descriptions: np.ndarray, cell_desc: np.ndarray, cell_xy: np.ndarray
+        cls,
+        lists: np.ndarray,
+        descriptions: np.ndarray,
+        cell_desc: np.ndarray,
+        cells: np.ndarray,
+        grid: GridGeometry | None = None,
     ) -> DescriptionIndex:
-        """From distinct lists [V, S], descriptions as list indices [D, 5], each cell's description [n] (< 0:
-        not a candidate) and the cells' positions [n, 2]."""
-        keep = cell_desc >= 0
-        desc, xy = cell_desc[keep], cell_xy[keep]
-        order = np.argsort(desc, kind="stable")
-        counts = np.bincount(desc, minlength=len(descriptions))
+        """From distinct lists [V, S], descriptions as list indices [D, 5], each cell's description [n] (< 0: not a
+        candidate) and the cells ([n] numbers of `grid`, or [n, 2] metres).
+
+        Descriptions are numbered by their first cell and each direction's entries by their first description,
+        so cells near each other get near numbers: the grid payload (toloc_edge.grid_payload) compresses well.
+        """
+        keep = np.flatnonzero(cell_desc >= 0)
+        used, first, inverse = np.unique(cell_desc[keep], return_index=True, return_inverse=True)
+        by_first = np.argsort(first, kind="stable")
+        rank = np.empty(len(used), dtype=np.int64)
+        rank[by_first] = np.arange(len(used))
+        desc = rank[inverse.ravel()]
+        counts = np.bincount(desc, minlength=len(used))
         starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        table = ListTable.from_lists(lists, descriptions)
-        e_hash = _entry_hash(table.keys, table.entry_direction)
-        e_order = np.argsort(e_hash, kind="stable")
-        d_hash = _row_hash(table.ids.astype(np.int64))
-        d_order = np.argsort(d_hash, kind="stable")
-        return cls(table, xy[order].astype(np.float64), starts, e_hash[e_order], e_order, d_hash[d_order], d_order)
+        local, entries = _first_use_ids(np.asarray(descriptions, dtype=np.int64)[used[by_first]])
+        directions = np.repeat(np.arange(len(entries)), [len(e) for e in entries])
+        table = ListTable.of_entries(lists[np.concatenate(entries)], directions)
+        order = np.argsort(desc, kind="stable")
+        return cls(table, local, starts, np.asarray(cells)[keep[order]], grid)
 
     @classmethod
     def of_codes(cls, codes: np.ndarray, cell_xy: np.ndarray) -> DescriptionIndex:
-        """From per-cell codes [n, 5, S] (the oracle's candidates)."""
+        """From per-cell codes [n, 5, S] (the oracle's candidates) and their positions [n, 2] in metres."""
         lists, list_ids = distinct_lists(codes)
         descriptions, cell_desc = distinct_descriptions(list_ids)
         return cls.build(lists, descriptions, cell_desc, cell_xy)
@@ -91,25 +115,26 @@ class DescriptionIndex:
         return len(self.starts) - 1
 
     def exact(self, query_codes: np.ndarray) -> int | None:
-        """The description identical to the query's, by hash lookups (no scoring), or None."""
-        hashes = _entry_hash(list_keys(query_codes), np.arange(len(query_codes)))
-        at = np.minimum(np.searchsorted(self.entry_hashes, hashes), len(self.entry_hashes) - 1)
-        if len(self.entry_hashes) == 0 or not (self.entry_hashes[at] == hashes).all():
-            return None
-        entries = self.entry_of_hash[at]
-        if not (self.table.keys[entries] == list_keys(query_codes)).all():
-            return None
-        h = _row_hash(entries[None, :].astype(np.int64))[0]
-        k = int(np.searchsorted(self.desc_hashes, h))
-        if k >= len(self.desc_hashes) or self.desc_hashes[k] != h:
-            return None
-        desc = int(self.desc_of_hash[k])
-        return desc if (self.table.ids[desc].astype(np.int64) == entries).all() else None
+        """The description identical to the query's, or None: per direction the entry with the query's order
+        key (lists are distinct within a direction), then the one description made of those entries."""
+        keys = list_keys(query_codes)
+        rows: np.ndarray | None = None
+        for d in self.gather_order:
+            hit = np.flatnonzero(self.table.keys[self.table.direction_entries(d)] == keys[d])
+            if len(hit) == 0:
+                return None
+            ids = self.local_ids[d]
+            rows = np.flatnonzero(ids == hit[0]) if rows is None else rows[ids[rows] == hit[0]]
+            if len(rows) == 0:
+                return None
+        return None if rows is None else int(rows[0])
 
     def scores(self, query_codes: np.ndarray) -> np.ndarray:
-        """[D] float32 agreement of every distinct description with the query."""
-        values = self.table.direction_table(query_codes)
-        return np.take(values, self.table.ids.T).sum(axis=0, dtype=np.float32)
+        """[D] float32 agreement of every distinct description with the query (directions summed in order)."""
+        out = np.zeros(self.descriptions, dtype=np.float32)
+        for d in range(self.local_ids.shape[0]):
+            out += self.table.one_direction_table(query_codes, d)[self.local_ids[d]]
+        return out
 
     def best(self, query_codes: np.ndarray) -> tuple[float, np.ndarray]:
         """(best score, the descriptions within TIE_TOLERANCE of it), exactly, gathering as little as it can.
@@ -121,7 +146,7 @@ class DescriptionIndex:
         survivors' scores are summed in direction order, as scores() sums them.
         """
         table = self.table
-        directions = table.ids.shape[1]
+        directions = self.local_ids.shape[0]
         values = [table.one_direction_table(query_codes, d) for d in range(directions)]
         local = self.local_ids
         order = self.gather_order
@@ -142,33 +167,51 @@ class DescriptionIndex:
         return best, cand[s >= best - TIE_TOLERANCE]
 
     @cached_property
-    def local_ids(self) -> list[np.ndarray]:
-        """Per direction, each description's entry index local to that direction (int32)."""
-        table = self.table
-        return [
-            (table.ids[:, d].astype(np.int64) - table.direction_entries(d).start).astype(np.int32)
-            for d in range(table.ids.shape[1])
-        ]
-
-    @cached_property
     def gather_order(self) -> list[int]:
         """Directions by how many distinct lists they hold, most first: the most selective are gathered first."""
-        counts = np.bincount(self.table.entry_direction, minlength=self.table.ids.shape[1])
+        counts = np.bincount(self.table.entry_direction, minlength=self.local_ids.shape[0])
         return [int(d) for d in np.argsort(-counts, kind="stable")]
+
+    def description_codes(self, desc: np.ndarray) -> np.ndarray:
+        """[m, 5, S] codes of the given descriptions."""
+        table = self.table
+        first = np.searchsorted(table.entry_direction, np.arange(self.local_ids.shape[0]))
+        entries = self.local_ids[:, desc].astype(np.int64) + first[:, None]
+        return table.lists[entries.T]
 
     def scores_of(self, query_codes: np.ndarray, desc: np.ndarray) -> np.ndarray:
         """Agreement of some descriptions with the query, scored directly (as scores() would give them)."""
-        codes = self.table.lists[self.table.ids[desc].astype(np.int64)]
-        return score(query_codes, codes)
+        return score(query_codes, self.description_codes(desc))
 
     def cells_of(self, desc: np.ndarray) -> np.ndarray:
-        """[m, 2] positions of the cells of the given descriptions."""
+        """[m, 2] positions (local metres) of the cells of the given descriptions."""
         lo, hi = self.starts[desc], self.starts[desc + 1]
         lengths = hi - lo
         if lengths.sum() == 0:
             return np.zeros((0, 2))
         idx = np.repeat(lo - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths) + np.arange(lengths.sum())
-        return self.cell_xy[idx]
+        found = self.cells[idx]
+        return found if self.grid is None else self.grid.centres_xy(found)
+
+
+def entry_id_dtype(entries_per_direction: Sequence[int]) -> np.dtype:
+    """The narrowest unsigned type of the local entry ids: uint16 while no direction has more than 65,536."""
+    return np.dtype(np.uint16 if max(entries_per_direction, default=0) <= 1 << 16 else np.uint32)
+
+
+def _first_use_ids(descriptions: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """(local ids [K, D], per direction the list indices of its entries): entries numbered by first use."""
+    local, entries = [], []
+    for column in descriptions.T:
+        used, first, inverse = np.unique(column, return_index=True, return_inverse=True)
+        by_first = np.argsort(first, kind="stable")
+        rank = np.empty(len(used), dtype=np.int64)
+        rank[by_first] = np.arange(len(used))
+        local.append(rank[inverse.ravel()])
+        entries.append(used[by_first])
+    dtype = entry_id_dtype([len(e) for e in entries])
+    width = descriptions.shape[0]
+    return np.stack(local).astype(dtype) if local else np.zeros((0, width), dtype), entries
 
 
 def _row_hash(rows: np.ndarray) -> np.ndarray:
@@ -178,12 +221,6 @@ def _row_hash(rows: np.ndarray) -> np.ndarray:
         for d in range(rows.shape[-1]):
             keys = keys * _HASH_PRIME + rows[:, d].astype(np.uint64) + np.uint64(1)
     return keys
-
-
-def _entry_hash(order_keys: np.ndarray, directions: np.ndarray) -> np.ndarray:
-    """[E] uint64 hash of (list order key, direction)."""
-    with np.errstate(over="ignore"):
-        return order_keys.astype(np.uint64) * _HASH_PRIME + directions.astype(np.uint64) + np.uint64(1)
 
 
 def distinct_descriptions(list_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -268,103 +305,9 @@ def search(
     )
 
 
-GRID_FORMAT = 2
-GRID_BLOB = DESCRIPTION_GRID  # the payload name lives in the bundle schema's registry
-MAX_GRID_BYTES = 512 * 1024 * 1024
-GRID_M_RANGE = (0.01, 1000.0)
-MAX_GRID_CORNER_M = 1e6  # 1000 km: a town's grid lies far inside; beyond, cell arithmetic loses its metres
-_GRID_KEYS = ("format", "rows", "cols", "lists", "slots", "descriptions", "directions", "grid_m", "x_min_m", "y_max_m")
-
-
-def pack_grid(
-    lists: np.ndarray, descriptions: np.ndarray, cells: np.ndarray, x_min_m: float, y_max_m: float, grid_m: float
-) -> tuple[bytes, dict[str, Any]]:
-    """The bundle payload of a description grid (zlib of lists uint8 [V, S], descriptions uint32 [D, 5] and
-    cells int32 [rows, cols], little-endian) and its manifest entry."""
-    rows, cols = cells.shape
-    spec = {
-        "format": GRID_FORMAT,
-        "rows": int(rows),
-        "cols": int(cols),
-        "lists": int(lists.shape[0]),
-        "slots": int(lists.shape[1]),
-        "descriptions": int(descriptions.shape[0]),
-        "directions": int(descriptions.shape[1]),
-        "grid_m": float(grid_m),
-        "x_min_m": float(x_min_m),
-        "y_max_m": float(y_max_m),
-    }
-    raw = b"".join(
-        np.ascontiguousarray(a).tobytes()
-        for a in (lists.astype(np.uint8), descriptions.astype("<u4"), cells.astype("<i4"))
-    )
-    return zlib.compress(raw, 9), spec
-
-
-def grid_spec_problem(spec: Any) -> str | None:
-    """Why a description grid manifest entry cannot be used, or None: the one check of its keys and ranges."""
-    if not isinstance(spec, dict) or any(k not in spec for k in _GRID_KEYS):
-        return f"description grid entry needs keys {', '.join(_GRID_KEYS)}"
-    ints = [spec[k] for k in _GRID_KEYS if k not in ("grid_m", "x_min_m", "y_max_m")]
-    floats = [spec[k] for k in ("grid_m", "x_min_m", "y_max_m")]
-    if not all(isinstance(v, int) and not isinstance(v, bool) for v in ints):
-        return "description grid sizes must be integers"
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in floats):
-        return "description grid geometry must be finite numbers"
-    if spec["format"] != GRID_FORMAT:
-        return f"description grid format {spec['format']} (this runtime reads {GRID_FORMAT})"
-    if spec["directions"] != 5 or not 1 <= spec["slots"] <= 64 or spec["lists"] < 1 or spec["descriptions"] < 1:
-        return "description grid: implausible lists, slots, descriptions or directions"
-    if spec["rows"] < 1 or spec["cols"] < 1 or not GRID_M_RANGE[0] <= spec["grid_m"] <= GRID_M_RANGE[1]:
-        return "description grid: implausible shape or spacing"
-    if max(abs(spec["x_min_m"]), abs(spec["y_max_m"])) > MAX_GRID_CORNER_M:
-        return f"description grid corner more than {MAX_GRID_CORNER_M / 1000:.0f} km from the origin"
-    if _grid_bytes(spec) > MAX_GRID_BYTES:
-        return f"description grid over {MAX_GRID_BYTES >> 20} MiB inflated"
-    return None
-
-
-def _grid_bytes(spec: dict[str, Any]) -> int:
-    return (
-        spec["lists"] * spec["slots"] + spec["descriptions"] * spec["directions"] * 4 + spec["rows"] * spec["cols"] * 4
-    )
-
-
-def unpack_grid(blob: bytes, spec: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(lists, descriptions, cells) of a description grid payload; ValueError for anything inconsistent."""
-    problem = grid_spec_problem(spec)
-    if problem is not None:
-        raise ValueError(problem)
-    expected = _grid_bytes(spec)
-    inflater = zlib.decompressobj()
-    try:
-        raw = inflater.decompress(blob, expected + 1)
-    except zlib.error as exc:
-        raise ValueError(f"description grid: corrupt zlib stream ({exc})") from exc
-    if len(raw) != expected or inflater.unconsumed_tail or not inflater.eof:
-        raise ValueError(f"description grid: {len(raw)} bytes inflated, manifest says {expected}")
-    v, s, d, k = spec["lists"], spec["slots"], spec["descriptions"], spec["directions"]
-    lists = np.frombuffer(raw, dtype=np.uint8, count=v * s).reshape(v, s)
-    descriptions = np.frombuffer(raw, dtype="<u4", count=d * k, offset=v * s).reshape(d, k).astype(np.int64)
-    cells = np.frombuffer(raw, dtype="<i4", offset=v * s + d * k * 4).reshape(spec["rows"], spec["cols"])
-    if descriptions.max(initial=0) >= v or cells.max(initial=-1) >= d or cells.min(initial=-1) < -1:
-        raise ValueError("description grid: an index points outside its table")
-    return lists, descriptions, cells
-
-
-def index_of_grid(blob: bytes, spec: Any) -> DescriptionIndex:
-    """The search index of a bundle's description grid payload (cells of index -1 are not candidates)."""
-    lists, descriptions, cells = unpack_grid(blob, spec)
-    rows, cols = cells.shape
-    xy = grid_cell_centres_xy(rows, cols, spec["x_min_m"], spec["y_max_m"], float(spec["grid_m"]))
-    return DescriptionIndex.build(lists, descriptions, cells.ravel().astype(np.int64), xy)
-
-
 def grid_cell_centres_xy(rows: int, cols: int, x_min_m: float, y_max_m: float, grid_m: float) -> np.ndarray:
-    """[rows * cols, 2] local metres of the cell centres of a north-up grid, row-major (rows grow south):
-    cell (i, j) at x = x_min_m + (j + 0.5) grid_m, y = y_max_m - (i + 0.5) grid_m."""
-    ii, jj = np.divmod(np.arange(rows * cols), cols)
-    return np.stack([x_min_m + (jj + 0.5) * grid_m, y_max_m - (ii + 0.5) * grid_m], axis=1)
+    """[rows * cols, 2] local metres of every cell centre of a north-up grid, row-major (GridGeometry.centres_xy)."""
+    return GridGeometry(rows, cols, x_min_m, y_max_m, grid_m).centres_xy(np.arange(rows * cols))
 
 
 class NearestTile:

@@ -19,17 +19,10 @@ from toloc_edge.bundle import schema
 from toloc_edge.bundle.graphs import check_graph
 from toloc_edge.bundle.reader import Bundle, open_bundle
 from toloc_edge.errors import BundleError
+from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
 from toloc_edge.hint_match import encode
 from toloc_edge.hints import HintReader, Hints
-from toloc_edge.place_search import (
-    GRID_BLOB,
-    PRIOR_TEMPERATURE,
-    DescriptionIndex,
-    NearestTile,
-    SearchResult,
-    index_of_grid,
-    search,
-)
+from toloc_edge.place_search import PRIOR_TEMPERATURE, DescriptionIndex, NearestTile, SearchResult, search
 from toloc_edge.retrieval import DescriptorScan, widen_descriptors
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession, available_cores
 from toloc_edge.shipped import resolve_bundle

@@ -19,7 +19,7 @@ from export.bundle_writer import quantize_features, write_bundle
 from maps.taxonomy import TAXONOMY_VERSION
 from maps.templates import TEMPLATES_VERSION, Listing, template_manifest
 from toloc_edge.bundle.schema import DESCRIPTION_GRID
-from toloc_edge.place_search import pack_grid
+from toloc_edge.grid_payload import pack_grid
 
 _OPSET = 17
 _IR_VERSION = 8
@@ -146,6 +146,7 @@ def _description_grid(rng: np.random.Generator, num_tiles: int, grid_m: float) -
     rows, cols, slots = round(50 / grid_m), round(50 * num_tiles / grid_m), 3
     classes = len(template_manifest()["classes"])  # type: ignore[arg-type]
     lists = rng.integers(0, classes + 1, size=(12, slots), dtype=np.uint8)
+    lists = np.ascontiguousarray(np.sort(lists, axis=1)[:, ::-1])  # named classes first, as hints list them
     descriptions = rng.integers(0, len(lists), size=(20, 5))
     cells = rng.integers(-1, len(descriptions), size=(rows, cols))
     return pack_grid(lists, descriptions, cells, 0.0, 50.0, grid_m)

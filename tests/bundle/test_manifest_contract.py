@@ -64,7 +64,7 @@ def test_sampled_manifest_edits_pass_verify_exactly_when_localize_answers(tmp_pa
         (("templates", "direction_template"), "The pose is of {semantic}."),
         (("tokenizer", "pad_id"), 10**6),
         (("tokenizer", "fixed_prefix_ids"), [[3, 4]] * 5),
-        (("description_grid", "rows"), 11),
+        (("description_grid", "rows"), 1),
         (("description_grid", "grid_m"), 0),
         (("description_grid", "slots"), 99),
     ],

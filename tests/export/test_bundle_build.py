@@ -26,7 +26,7 @@ from tests.export.crop_model import CROP, crop_dataset_and_checkpoint
 from toloc_edge.bundle import schema as s
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import InputFileError
-from toloc_edge.place_search import GRID_BLOB
+from toloc_edge.grid_payload import GRID_BLOB
 from toloc_edge.runtime import Localizer
 
 REPO = Path(__file__).resolve().parents[2]

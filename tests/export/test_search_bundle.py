@@ -15,8 +15,8 @@ from export.export_bundle import build_bundle
 from maps.oracle import dataset_listing, describe_positions
 from tests.export.crop_model import crop_dataset_and_checkpoint
 from toloc_edge.bundle.reader import open_bundle
+from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
 from toloc_edge.hint_match import list_keys
-from toloc_edge.place_search import GRID_BLOB, unpack_grid
 from toloc_edge.runtime import Localizer
 
 GRID_M = 4.0
@@ -33,17 +33,20 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> dict:
 def test_bundle_grid_holds_the_generators_descriptions_at_candidate_cells(exported: dict) -> None:
     with open_bundle(exported["bundle"]) as bundle:
         spec = bundle.manifest["description_grid"]
-        lists, descriptions, cells = unpack_grid(bundle.blob(GRID_BLOB), spec)
+        index = index_of_grid(bundle.blob(GRID_BLOB), spec)
         centres = bundle.array("tile_centres_xy")
+    desc_of_cell = np.full(spec["rows"] * spec["cols"], -1)
+    desc_of_cell[index.cells] = np.repeat(np.arange(index.descriptions), np.diff(index.starts))
     rng = np.random.default_rng(0)
-    rows, cols = rng.integers(0, cells.shape[0], 300), rng.integers(0, cells.shape[1], 300)
+    rows, cols = rng.integers(0, spec["rows"], 300), rng.integers(0, spec["cols"], 300)
     xy = np.stack([spec["x_min_m"] + (cols + 0.5) * GRID_M, spec["y_max_m"] - (rows + 0.5) * GRID_M], axis=1)
     inside = (np.abs(xy[:, None, :] - centres[None, :, :]).max(axis=-1) <= 25.0).any(axis=1)
-    candidate = cells[rows, cols] >= 0
+    desc = desc_of_cell[rows * spec["cols"] + cols]
+    candidate = desc >= 0
     assert candidate.sum() > 10 and not candidate[~inside].any()
     ds = exported["dataset"]
     expected = describe_positions(ds, xy[candidate], dataset_listing(ds))
-    stored = lists[descriptions[cells[rows[candidate], cols[candidate]]]]  # [n, 5, S]
+    stored = index.description_codes(desc[candidate])  # [n, 5, S]
     assert np.array_equal(list_keys(stored), list_keys(expected))
 
 

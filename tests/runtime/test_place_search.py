@@ -7,16 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from toloc_edge.hint_match import distinct_lists, encode, score
-from toloc_edge.place_search import (
-    DescriptionIndex,
-    NearestTile,
-    distinct_descriptions,
-    index_of_grid,
-    pack_grid,
-    search,
-    unpack_grid,
-)
+from toloc_edge.grid_payload import index_of_grid, pack_grid
+from toloc_edge.hint_match import distinct_lists, encode, list_keys, score
+from toloc_edge.place_search import DescriptionIndex, NearestTile, distinct_descriptions, search
 
 S = 49
 
@@ -67,20 +60,24 @@ def test_grid_payload_round_trips_and_refuses_what_does_not_add_up() -> None:
     cells = cell_desc.reshape(20, 20).astype(np.int32)
     cells[0, 0] = -1  # not a candidate (inside a building)
     blob, spec = pack_grid(lists, descriptions, cells, 0.0, 40.0, 2.0)
-    got_lists, got_desc, got_cells = unpack_grid(blob, spec)
-    assert np.array_equal(got_lists, lists) and np.array_equal(got_desc, descriptions)
-    assert np.array_equal(got_cells, cells)
     index = index_of_grid(blob, spec)
-    assert len(index.cell_xy) == 399
-    for bad in ({**spec, "rows": 21}, {**spec, "format": 1}, {**spec, "grid_m": 0.0}, {**spec, "slots": "3"}):
+    assert len(index.cells) == 399 and index.grid is not None
+    described = np.full((400, 5, S), 255, dtype=np.uint8)  # each cell's stored lists, read back from the index
+    for k in range(index.descriptions):
+        described[index.cells[index.starts[k] : index.starts[k + 1]]] = index.description_codes(np.array([k]))
+    keys = list_keys(described[cells.ravel() >= 0])
+    assert np.array_equal(keys, list_keys(codes.reshape(400, 5, S)[cells.ravel() >= 0]))
+    np.testing.assert_array_equal(index.cells_of(np.arange(index.descriptions))[:1], [[3.0, 39.0]])
+    shrunk = [{**spec, key: spec[key] - 1} for key in ("cells", "descriptions", "codes", "cols")]
+    for bad in (*shrunk, {**spec, "format": 2}, {**spec, "grid_m": 0.0}, {**spec, "slots": "3"}):
         with pytest.raises(ValueError):
-            unpack_grid(blob, bad)
+            index_of_grid(blob, bad)
     with pytest.raises(ValueError):
-        unpack_grid(b"not zlib at all", spec)
+        index_of_grid(b"not lzma at all", spec)
     spec_missing = dict(spec)
-    del spec_missing["lists"]
+    del spec_missing["entries"]
     with pytest.raises(ValueError):
-        unpack_grid(blob, spec_missing)
+        index_of_grid(blob, spec_missing)
 
 
 @settings(max_examples=30, deadline=None)
@@ -106,7 +103,7 @@ def test_list_table_scores_equal_the_direct_score_bit_for_bit(seed: int, slots: 
     query = codes[rng.integers(40), rng.integers(30)].copy()
     query[rng.integers(5)] = 0
     index = DescriptionIndex.of_codes(codes.reshape(-1, 5, slots), np.zeros((40 * 30, 2)))
-    described = index.table.lists[index.table.ids.astype(np.int64)]  # [D, 5, S] codes of each description
+    described = index.description_codes(np.arange(index.descriptions))  # [D, 5, S] codes of each description
     np.testing.assert_array_equal(index.scores(query), score(query, described))
 
 

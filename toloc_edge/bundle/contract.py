@@ -20,7 +20,7 @@ import numpy as np
 
 from toloc_edge.bundle import schema as s
 from toloc_edge.errors import BundleError
-from toloc_edge.place_search import grid_spec_problem
+from toloc_edge.grid_payload import grid_spec_problem
 
 _PLAIN_SCALARS = (str, int, float, bool, type(None))
 

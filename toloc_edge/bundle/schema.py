@@ -13,7 +13,9 @@ from dataclasses import dataclass
 
 FORMAT_NAME = "toloc-bundle"
 SCHEMA_MAJOR = 2  # 2: the PE head's per-tile memory replaces F_O (TOA self-attention done at export)
-SCHEMA_MINOR = 2  # 2.1: optional tokenizer.fixed_prefix_ids (the text graph skips those rows); 2.2: PQ memory
+# 2.1: optional tokenizer.fixed_prefix_ids (the text graph skips those rows); 2.2: PQ memory; 2.3: description
+# grid format 3 (the search index, LZMA)
+SCHEMA_MINOR = 3
 
 MAGIC = b"TOLB\r\n\x1a\n"
 LENGTH_BYTES = 8
@@ -56,7 +58,7 @@ PE_MEMORY_CODEBOOK = "pe_memory_codebook"
 TILE_CENTRES = "tile_centres_xy"
 TILE_IDS = "tile_ids"  # optional: each bundle tile's id in the dataset it was exported from
 
-DESCRIPTION_GRID = "description_grid.zlib"  # optional: the place search's grid, with "description_grid"
+DESCRIPTION_GRID = "description_grid.lzma"  # optional: the place search's grid, with "description_grid"
 
 
 @dataclass(frozen=True)
