@@ -130,6 +130,11 @@ def write_model_package(checkpoint: Path, out: Path) -> dict[str, Any]:
 def load_package_model(root: Path = p.DEFAULT_PACKAGE_DIR) -> tuple[TOLocModel, HintTokenizer, dict[str, Any]]:
     """The package's model (eval mode), its tokenizer and a checkpoint-like dict ({"history": [metrics]})."""
     package = p.read_model_package(root)
+    if not (root / p.WEIGHTS).is_file():
+        raise InputFileError(
+            f"model package {root} has no {p.WEIGHTS} (a non-editable install leaves the weights out: only torch "
+            "reads them): pass a checkpoint, or install from a clone with pip install -e '.[train]'"
+        )
     model = build_model(package.model_config, package.tokenizer_json)
     try:
         state = {k: v.float() if v.is_floating_point() else v for k, v in load_file(str(root / p.WEIGHTS)).items()}

@@ -1,9 +1,10 @@
 """The shipped model package, read without torch: config, tokenizer and the three inference graphs.
 
-A package is a folder (export/models/default/ ships in the wheel) written by export.model_package:
-config.json (ModelConfig, versions, parity, the sha256 of every other file), model.safetensors (the weights,
-for torch), tokenizer.json, text.onnx, toa.onnx, map_tower.onnx and MODEL_CARD.md. `bundle build` reads it
-here; `toloc-edge export` without a checkpoint loads its weights through export.model_package.
+A package is a folder (export/models/default/) written by export.model_package: config.json (ModelConfig,
+versions, parity, the sha256 of every other file), model.safetensors (the weights, for torch), tokenizer.json,
+text.onnx, toa.onnx, map_tower.onnx and MODEL_CARD.md. `bundle build` reads it here; `toloc-edge export` without
+a checkpoint loads its weights through export.model_package. The wheel ships the default package without its
+weights (OPTIONAL_FILES): only torch reads them, and a clone or an editable install has them.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ TOA_GRAPH = "toa.onnx"
 MAP_TOWER_GRAPH = "map_tower.onnx"
 MODEL_CARD = "MODEL_CARD.md"
 CHECKED_FILES = (WEIGHTS, TOKENIZER, TEXT_GRAPH, TOA_GRAPH, MAP_TOWER_GRAPH)
+# May be absent (a runtime wheel leaves them out, 2.8 MiB); checked like the rest whenever present.
+OPTIONAL_FILES = (WEIGHTS,)
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,8 @@ def read_model_package(root: Path = DEFAULT_PACKAGE_DIR) -> ModelPackage:
     for name in CHECKED_FILES:
         path = root / name
         if not path.is_file():
+            if name in OPTIONAL_FILES:
+                continue
             raise InputFileError(f"model package {root} lacks {name}")
         if _sha256(path) != config["files"].get(name):
             raise InputFileError(f"model package {root}: {name} does not match the sha256 in {CONFIG}")
