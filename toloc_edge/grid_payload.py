@@ -1,22 +1,22 @@
-"""The description grid as a bundle stores it (format 3): the search index's own arrays, LZMA-compressed.
+"""The description grid as a bundle stores it (format 3): the search index's own arrays, zlib-compressed.
 
 The runtime's place search (place_search.DescriptionIndex over a grid) is stored as the arrays it searches, so
-loading it is one decompression, a few range checks and cumulative sums: no sort and no hashing.
+loading it is one inflate, a few range checks and segment sums: no sort, no hashing, no padded table.
     counts  uint32 [D]            cells of each description (the index's starts are their running sum)
     steps   int32 [n]             the cell numbers, grouped by description, each as its step from the previous
     ids     uint16 | uint32 [5, D] each description's entry in each direction (place_search.entry_id_dtype)
-    sizes   uint8 [E]             classes each entry names (entries grouped by direction, `entries` per direction)
-    codes   uint8 [C]             the entries' class codes (class index + 1), concatenated
-little-endian, in that order, as one raw LZMA2 stream whose filter the reader fixes (a file cannot ask for a
-larger dictionary). DescriptionIndex.build numbers descriptions by first cell and entries by first description,
-so neighbouring cells hold alike numbers: Helsinki's 2 m grid (281,730 cells, 159,547 descriptions) takes
-0.93 MB, where format 2 (zlib of the raw list, description and cell tables, then sorted and hashed at load)
-took 2.54 MB.
+    sizes   uint8 [E]             codes of each entry (entries grouped by direction, `entries` per direction)
+    codes   uint8 [C]             the entries' class codes (class index + 1, nearest first), concatenated
+little-endian, in that order, as one zlib stream. DescriptionIndex.build numbers descriptions by first cell and
+entries by first description, so neighbouring cells hold alike numbers: Helsinki's 2 m grid (281,730 cells,
+159,547 descriptions) takes 1.20 MB, where format 2 (zlib of the raw list, description and cell tables, sorted
+and hashed at load) took 2.54 MB. LZMA would take 0.93 MB but inflates 3.5x slower (50 against 14 ms here),
+and the load is on every fresh `localize`.
 """
 
 from __future__ import annotations
 
-import lzma
+import zlib
 from typing import Any
 
 import numpy as np
@@ -31,7 +31,6 @@ MAX_GRID_BYTES = 512 * 1024 * 1024
 MAX_GRID_CELLS = (1 << 31) - 1  # cell numbers and their steps are int32
 GRID_M_RANGE = (0.01, 1000.0)
 MAX_GRID_CORNER_M = 1e6  # 1000 km: a town's grid lies far inside; beyond, cell arithmetic loses its metres
-GRID_FILTERS = [{"id": lzma.FILTER_LZMA2, "preset": 9 | lzma.PRESET_EXTREME, "dict_size": 1 << 24}]
 _INT_KEYS = ("format", "rows", "cols", "descriptions", "cells", "codes", "slots")
 _FLOAT_KEYS = ("grid_m", "x_min_m", "y_max_m")
 
@@ -44,14 +43,14 @@ def pack_grid(
     rows, cols = cells.shape
     grid = GridGeometry(int(rows), int(cols), float(x_min_m), float(y_max_m), float(grid_m))
     index = DescriptionIndex.build(lists, descriptions, cells.ravel(), np.arange(rows * cols), grid)
-    named = index.table.lists > 0  # lists fill their slots from the first
-    entries = np.bincount(index.table.entry_direction, minlength=NUM_DIRECTIONS).tolist()
+    table = index.table
+    entries = np.bincount(table.entry_direction, minlength=NUM_DIRECTIONS).tolist()
     parts = (
         np.diff(index.starts).astype("<u4"),
         np.diff(index.cells, prepend=0).astype("<i4"),
         index.local_ids.astype(entry_id_dtype(entries).newbyteorder("<")),
-        named.sum(axis=1).astype(np.uint8),
-        index.table.lists[named].astype(np.uint8),
+        np.diff(table.starts).astype(np.uint8),
+        table.codes.astype(np.uint8),
     )
     spec = {
         "format": GRID_FORMAT,
@@ -60,14 +59,14 @@ def pack_grid(
         "descriptions": index.descriptions,
         "cells": len(index.cells),
         "entries": entries,
-        "codes": int(named.sum()),
-        "slots": int(index.table.lists.shape[1]),
+        "codes": len(table.codes),
+        "slots": table.slots,
         "grid_m": float(grid_m),
         "x_min_m": float(x_min_m),
         "y_max_m": float(y_max_m),
     }
     raw = b"".join(np.ascontiguousarray(a).tobytes() for a in parts)
-    return lzma.compress(raw, format=lzma.FORMAT_RAW, filters=GRID_FILTERS), spec
+    return zlib.compress(raw, 9), spec
 
 
 def grid_spec_problem(spec: Any) -> str | None:
@@ -110,12 +109,12 @@ def _grid_bytes(spec: dict[str, Any]) -> int:
 
 
 def _inflate(blob: bytes, expected: int) -> bytes:
-    inflater = lzma.LZMADecompressor(format=lzma.FORMAT_RAW, filters=GRID_FILTERS)
+    inflater = zlib.decompressobj()
     try:
         raw = inflater.decompress(blob, expected + 1)
-    except lzma.LZMAError as exc:
-        raise ValueError(f"description grid: corrupt LZMA stream ({exc})") from None
-    if len(raw) != expected or not inflater.eof or inflater.unused_data:
+    except zlib.error as exc:
+        raise ValueError(f"description grid: corrupt zlib stream ({exc})") from None
+    if len(raw) != expected or inflater.unconsumed_tail or not inflater.eof or inflater.unused_data:
         raise ValueError(f"description grid: {len(raw)} bytes inflated, manifest says {expected}")
     return raw
 
@@ -149,9 +148,6 @@ def index_of_grid(blob: bytes, spec: Any) -> DescriptionIndex:
         raise ValueError("description grid: entry sizes do not add up to the manifest's codes")
     if len(codes) and not (int(codes.min()) >= 1 and int(codes.max()) <= MAX_CLASSES):
         raise ValueError(f"description grid: a class code outside 1..{MAX_CLASSES}")
-    lists = np.zeros((len(sizes), spec["slots"]), dtype=np.uint8)
-    rows = np.repeat(np.arange(len(sizes)), sizes)
-    lists[rows, np.arange(len(codes)) - np.repeat(np.cumsum(sizes, dtype=np.int64) - sizes, sizes)] = codes
-    table = ListTable.of_entries(lists, np.repeat(np.arange(NUM_DIRECTIONS), entries))
+    table = ListTable.of_codes(codes, sizes, spec["slots"], np.repeat(np.arange(NUM_DIRECTIONS), entries))
     grid = GridGeometry(spec["rows"], spec["cols"], float(spec["x_min_m"]), float(spec["y_max_m"]), spec["grid_m"])
     return DescriptionIndex(table, local, starts, cells, grid)

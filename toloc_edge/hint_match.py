@@ -20,6 +20,8 @@ EXACT_BONUS = 0.01
 TIE_TOLERANCE = 1e-6
 _ORDER_PRIME = np.uint64(0x100000001B3)
 _CODE_BITS = np.array([0] + [1 << (c - 1) if c <= 64 else 0 for c in range(1, 256)], dtype=np.uint64)
+# _ORDER_PRIME ** s for every slot s a list can have (uint64, wrapping as list_keys' running product does)
+_ORDER_POWERS = np.array([pow(int(_ORDER_PRIME), s, 1 << 64) for s in range(256)], dtype=np.uint64)
 
 
 def encode(per_direction: Sequence[Sequence[int]], slots: int) -> np.ndarray:
@@ -72,24 +74,51 @@ class ListTable:
     """The class lists each direction uses, with their masks, sizes and order keys, for scoring many at once.
 
     Entries are grouped by direction (`entry_direction` is sorted; direction_entries(d) is d's slice), so a query
-    scores each direction only against the lists seen in that direction.
+    scores each direction only against the lists seen in that direction. The entries' codes are kept end to end
+    (entry e: codes[starts[e]:starts[e + 1]]), as the bundle stores them; padded() widens the few that are needed.
     """
 
-    lists: np.ndarray  # [E, S] codes of each entry
+    codes: np.ndarray  # [C] uint8 class codes of every entry, concatenated
+    starts: np.ndarray  # [E + 1] int64
+    slots: int  # S, the width padded() gives
     keys: np.ndarray  # [E] order keys
     masks: np.ndarray  # [E] class bitmasks
     sizes: np.ndarray  # [E] classes named
     entry_direction: np.ndarray  # [E] the direction of each entry
 
     @classmethod
-    def of_entries(cls, lists: np.ndarray, entry_direction: np.ndarray) -> ListTable:
-        """From the entries' codes [E, S] and their directions [E] (sorted)."""
-        masks = class_masks(lists)
-        return cls(lists, list_keys(lists), masks, np.bitwise_count(masks), entry_direction)
+    def of_codes(cls, codes: np.ndarray, lengths: np.ndarray, slots: int, entry_direction: np.ndarray) -> ListTable:
+        """From the entries' codes end to end [C], how many each has [E], S, and their directions [E] (sorted).
 
-    def direction_table(self, query_codes: np.ndarray) -> np.ndarray:
-        """[E] float32: what each entry contributes to the score in its direction, for one query [5, S]."""
-        return np.concatenate([self.one_direction_table(query_codes, d) for d in range(len(query_codes))])
+        Masks and keys are reduced segment by segment over the codes (list_keys' and class_masks' formulas)."""
+        lengths = np.asarray(lengths, dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(lengths)])
+        first = starts[:-1]
+        position = np.arange(len(codes)) - np.repeat(first, lengths)
+        with np.errstate(over="ignore"):
+            terms = codes.astype(np.uint64) * _ORDER_POWERS[position]
+        # a trailing zero lets reduceat take every segment, the last included; empty segments are zeroed after
+        keys = np.add.reduceat(np.append(terms, np.uint64(0)), first) if len(first) else np.zeros(0, np.uint64)
+        masks = np.bitwise_or.reduceat(np.append(_CODE_BITS[codes], np.uint64(0)), first) if len(first) else keys
+        empty = lengths == 0
+        keys[empty], masks[empty] = 0, 0
+        return cls(codes, starts, slots, keys, masks, np.bitwise_count(masks), entry_direction)
+
+    @classmethod
+    def of_lists(cls, lists: np.ndarray, entry_direction: np.ndarray) -> ListTable:
+        """From the entries' codes [E, S] (filled from the first slot, as encode() writes them) and directions."""
+        named = lists > 0
+        return cls.of_codes(lists[named], named.sum(axis=1), lists.shape[1], entry_direction)
+
+    def padded(self, entries: np.ndarray) -> np.ndarray:
+        """[..., S] codes of the given entries [...], 0-padded."""
+        flat = np.asarray(entries, dtype=np.int64).ravel()
+        lo, lengths = self.starts[flat], self.starts[flat + 1] - self.starts[flat]
+        out = np.zeros((len(flat), self.slots), dtype=np.uint8)
+        rows = np.repeat(np.arange(len(flat)), lengths)
+        slot = np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        out[rows, slot] = self.codes[np.repeat(lo, lengths) + slot]
+        return out.reshape(*np.shape(entries), self.slots)
 
     def one_direction_table(self, query_codes: np.ndarray, direction: int) -> np.ndarray:
         """[entries of `direction`] float32: what each contributes to the score against the query [5, S]."""

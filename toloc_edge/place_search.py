@@ -99,7 +99,7 @@ class DescriptionIndex:
         starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         local, entries = _first_use_ids(np.asarray(descriptions, dtype=np.int64)[used[by_first]])
         directions = np.repeat(np.arange(len(entries)), [len(e) for e in entries])
-        table = ListTable.of_entries(lists[np.concatenate(entries)], directions)
+        table = ListTable.of_lists(lists[np.concatenate(entries)], directions)
         order = np.argsort(desc, kind="stable")
         return cls(table, local, starts, np.asarray(cells)[keep[order]], grid)
 
@@ -174,10 +174,9 @@ class DescriptionIndex:
 
     def description_codes(self, desc: np.ndarray) -> np.ndarray:
         """[m, 5, S] codes of the given descriptions."""
-        table = self.table
-        first = np.searchsorted(table.entry_direction, np.arange(self.local_ids.shape[0]))
+        first = np.searchsorted(self.table.entry_direction, np.arange(self.local_ids.shape[0]))
         entries = self.local_ids[:, desc].astype(np.int64) + first[:, None]
-        return table.lists[entries.T]
+        return self.table.padded(entries.T)
 
     def scores_of(self, query_codes: np.ndarray, desc: np.ndarray) -> np.ndarray:
         """Agreement of some descriptions with the query, scored directly (as scores() would give them)."""

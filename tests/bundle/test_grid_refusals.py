@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import lzma
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -10,16 +10,12 @@ import pytest
 
 from export.bundle_writer import write_bundle
 from toloc_edge.errors import BundleError
-from toloc_edge.grid_payload import GRID_BLOB, GRID_FILTERS, MAX_GRID_BYTES
+from toloc_edge.grid_payload import GRID_BLOB, MAX_GRID_BYTES
 from toloc_edge.runtime import Localizer
 from toloc_edge.verify import verify_bundle
 from tools.bundle_fixture import fixture_payloads
 
 GRID = {"grid_m": 5.0, "listing": "nearest-3"}
-
-
-def _lzma(raw: bytes) -> bytes:
-    return lzma.compress(raw, format=lzma.FORMAT_RAW, filters=GRID_FILTERS)
 
 
 def _written(tmp_path: Path, blob: bytes, spec_edits: dict) -> Path:
@@ -65,7 +61,7 @@ def _raw(spec: dict, edit: str) -> bytes:
 )
 def test_an_index_out_of_range_behind_an_honest_checksum_is_refused(tmp_path: Path, edit: str, match: str) -> None:
     spec = fixture_payloads(**GRID)[0]["description_grid"]  # type: ignore[arg-type]
-    _refused(_written(tmp_path, _lzma(_raw(spec, edit)), {}), match)
+    _refused(_written(tmp_path, zlib.compress(_raw(spec, edit)), {}), match)
 
 
 def test_a_corrupt_stream_is_refused(tmp_path: Path) -> None:
@@ -75,7 +71,7 @@ def test_a_corrupt_stream_is_refused(tmp_path: Path) -> None:
 
 
 def test_a_stream_inflating_past_its_manifest_stops_at_the_manifest_size(tmp_path: Path) -> None:
-    _refused(_written(tmp_path, _lzma(bytes(64 << 20)), {}), "inflated, manifest says")
+    _refused(_written(tmp_path, zlib.compress(bytes(64 << 20)), {}), "inflated, manifest says")
 
 
 def test_a_grid_declared_larger_than_the_limit_is_refused_before_anything_is_inflated(tmp_path: Path) -> None:

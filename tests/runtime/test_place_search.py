@@ -73,7 +73,7 @@ def test_grid_payload_round_trips_and_refuses_what_does_not_add_up() -> None:
         with pytest.raises(ValueError):
             index_of_grid(blob, bad)
     with pytest.raises(ValueError):
-        index_of_grid(b"not lzma at all", spec)
+        index_of_grid(b"not zlib at all", spec)
     spec_missing = dict(spec)
     del spec_missing["entries"]
     with pytest.raises(ValueError):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 FORMAT_NAME = "toloc-bundle"
 SCHEMA_MAJOR = 2  # 2: the PE head's per-tile memory replaces F_O (TOA self-attention done at export)
 # 2.1: optional tokenizer.fixed_prefix_ids (the text graph skips those rows); 2.2: PQ memory; 2.3: description
-# grid format 3 (the search index, LZMA)
+# grid format 3 (the search index itself) and int8 d_O rows
 SCHEMA_MINOR = 3
 
 MAGIC = b"TOLB\r\n\x1a\n"
@@ -58,7 +58,7 @@ PE_MEMORY_CODEBOOK = "pe_memory_codebook"
 TILE_CENTRES = "tile_centres_xy"
 TILE_IDS = "tile_ids"  # optional: each bundle tile's id in the dataset it was exported from
 
-DESCRIPTION_GRID = "description_grid.lzma"  # optional: the place search's grid, with "description_grid"
+DESCRIPTION_GRID = "description_grid.zlib"  # optional: the place search's grid, with "description_grid"
 
 
 @dataclass(frozen=True)
@@ -81,7 +81,8 @@ PAYLOADS: dict[str, PayloadRule] = {
     TEXT_GRAPH: PayloadRule(KIND_BLOB, required=True),
     TOA_GRAPH: PayloadRule(KIND_BLOB, required=True),
     DESCRIPTION_GRID: PayloadRule(KIND_BLOB, manifest_key="description_grid"),
-    D_O: PayloadRule(KIND_ARRAY, True, frozenset({"<f2", "<f4"}), 2, per_tile=True),
+    # int8 rows carry no scale: the runtime widens every row to unit length (retrieval.widen_descriptors)
+    D_O: PayloadRule(KIND_ARRAY, True, frozenset({"|i1", "<f2", "<f4"}), 2, per_tile=True),
     PE_MEMORY: PayloadRule(KIND_ARRAY, True, frozenset({"|u1", "|i1", "<f2", "<f4"}), 3, per_tile=True),
     # present exactly when pe_memory is int8
     PE_MEMORY_SCALE: PayloadRule(KIND_ARRAY, False, frozenset({"<f4"}), 1, per_tile=True),
