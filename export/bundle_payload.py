@@ -24,9 +24,11 @@ from toloc_edge.bundle import schema as s
 from toloc_edge.grid_payload import GRID_BLOB, pack_grid
 
 FEATURE_STORAGE = ("none", "fp16", "int8", "pq")
-# "pq": the 2 KB-a-tile storage. Memory tokens as 16 one-byte product-quantization codes (4 values each;
-# SR@10 within 0.1 point of int8 on the Helsinki val bundle, docs/results/bench_bytes_per_tile.json) and d_O as fp16.
-PQ_SUBSPACES = 16
+# "pq": the 2 KB-a-tile storage, all-in. Memory tokens as 8 one-byte product-quantization codes (8 values each,
+# float16 codebooks) and d_O as int8 rows. Helsinki's bundle build (2,482 tiles) against 16 codes and fp16 d_O, the
+# same grid and graphs: 2,045 against 2,889 B a tile all-in; TOA path R@10 67.26 vs 67.45, SR@10 18.11 vs 18.48
+# (of which 16 -> 8 codes 0.28 point, d_O int8 0.07); default search path SR@10 91.57 vs 91.78.
+PQ_SUBSPACES = 8
 
 
 def feature_arrays(memory: np.ndarray, quantize: str) -> dict[str, np.ndarray]:
@@ -39,6 +41,19 @@ def feature_arrays(memory: np.ndarray, quantize: str) -> dict[str, np.ndarray]:
         q, scale = quantize_features(memory)
         return {s.PE_MEMORY: q, s.PE_MEMORY_SCALE: scale}
     return {s.PE_MEMORY: memory.astype(np.float16 if quantize == "fp16" else np.float32)}
+
+
+def descriptors_int8(d_o: np.ndarray) -> np.ndarray:
+    """d_O as int8 rows, each scaled to a peak of 127: only a row's direction matters, the runtime re-normalizes."""
+    rows = np.asarray(d_o, dtype=np.float32)
+    peak = np.maximum(np.abs(rows).max(axis=1, keepdims=True), 1e-12)
+    return np.clip(np.rint(rows / peak * 127.0), -127, 127).astype(np.int8)
+
+
+def narrowest(values: np.ndarray, narrow: type[np.generic]) -> np.ndarray:
+    """`values` as the narrower type when that keeps every value exactly, else unchanged."""
+    cast = values.astype(narrow)
+    return cast if np.array_equal(cast.astype(values.dtype), values) else values
 
 
 def manifest_fields(cfg: ModelConfig, tokenizer_json: str, dataset: Any, metrics: dict[str, float]) -> dict[str, Any]:
@@ -99,9 +114,9 @@ def write_tile_bundle(
     if quantize not in FEATURE_STORAGE:
         raise ValueError(f"quantize must be one of {FEATURE_STORAGE}, not {quantize!r}")
     arrays = {
-        s.D_O: np.asarray(tiles.d_o, dtype=np.float16 if quantize == "pq" else np.float32),
-        s.TILE_CENTRES: np.asarray(tiles.centres_xy, dtype=np.float64),
-        s.TILE_IDS: np.asarray(tiles.tile_ids, dtype=np.int64),
+        s.D_O: descriptors_int8(tiles.d_o) if quantize == "pq" else np.asarray(tiles.d_o, dtype=np.float32),
+        s.TILE_CENTRES: narrowest(np.asarray(tiles.centres_xy, dtype=np.float64), np.float32),
+        s.TILE_IDS: narrowest(np.asarray(tiles.tile_ids, dtype=np.int64), np.int32),
         **feature_arrays(np.asarray(tiles.memory, dtype=np.float32), quantize),
     }
     blobs = {s.TOKENIZER: tokenizer_json.encode("utf-8"), **graphs}

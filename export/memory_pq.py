@@ -2,7 +2,7 @@
 
 The token is cut into S sub-vectors of C / S values; each sub-space has its own codebook of 256 centroids,
 fitted by k-means over the database's tokens. The bundle stores the codes uint8 [Z, M, S] and the codebooks
-float32 [S, 256, C / S]; the runtime decodes only the retrieved tile (toloc_edge.bundle.reader.memory_f32).
+float16 [S, 256, C / S]; the runtime decodes only the retrieved tile (toloc_edge.bundle.reader.memory_f32).
 numpy only.
 """
 
@@ -45,7 +45,10 @@ def _kmeans(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def fit_encode(memory: np.ndarray, subspaces: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """(codes uint8 [Z, M, S], codebooks float32 [S, 256, C / S]) of memory float32 [Z, M, C]."""
+    """(codes uint8 [Z, M, S], codebooks float16 [S, 256, C / S]) of memory float32 [Z, M, C].
+
+    The codebooks are rounded to float16 before the tokens are encoded, so each code is nearest in the stored book.
+    """
     z, m, c = memory.shape
     if c % subspaces:
         raise ValueError(f"memory width {c} is not a multiple of {subspaces} sub-spaces")
@@ -53,6 +56,8 @@ def fit_encode(memory: np.ndarray, subspaces: int, seed: int = 0) -> tuple[np.nd
     tokens = np.asarray(memory, dtype=np.float32).reshape(z * m, subspaces, width)
     rng = np.random.default_rng(seed)
     sample = tokens[rng.choice(tokens.shape[0], size=min(FIT_SAMPLE, tokens.shape[0]), replace=False)]
-    codebooks = np.stack([_kmeans(np.ascontiguousarray(sample[:, j]), rng) for j in range(subspaces)])
-    codes = np.stack([_nearest(np.ascontiguousarray(tokens[:, j]), codebooks[j]) for j in range(subspaces)], axis=1)
-    return codes.astype(np.uint8).reshape(z, m, subspaces), codebooks.astype(np.float32)
+    fitted = np.stack([_kmeans(np.ascontiguousarray(sample[:, j]), rng) for j in range(subspaces)])
+    codebooks = fitted.astype(np.float16)
+    stored = codebooks.astype(np.float32)
+    codes = np.stack([_nearest(np.ascontiguousarray(tokens[:, j]), stored[j]) for j in range(subspaces)], axis=1)
+    return codes.astype(np.uint8).reshape(z, m, subspaces), codebooks

@@ -28,6 +28,7 @@ def test_info_json_is_clean_json_with_bytes_per_tile(bundle_path: Path) -> None:
     summary = json.loads(result.stdout)
     assert summary["num_tiles"] == 6
     assert summary["bytes_per_tile"] == (6 * 8 * 4 + 6 * 16 + 6 * 4 * 4 + 6 * 4) / 6
+    assert summary["file_bytes_per_tile"] == bundle_path.stat().st_size / 6
 
 
 def test_verify_passes_a_good_bundle(bundle_path: Path) -> None:

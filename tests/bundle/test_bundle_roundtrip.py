@@ -9,12 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from export.bundle_payload import descriptors_int8, narrowest
 from export.bundle_writer import quantize_features, write_bundle
 from toloc_edge import __version__
 from toloc_edge.bundle import schema as s
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import BundleError
 from toloc_edge.geo import LocalFrame
+from toloc_edge.runtime import Localizer
 from tools.bundle_fixture import fixture_payloads, write_fixture_bundle
 
 
@@ -97,3 +99,21 @@ def test_unknown_major_version_is_refused(tmp_path: Path, monkeypatch: pytest.Mo
     monkeypatch.setattr(s, "SCHEMA_MAJOR", s.SCHEMA_MAJOR - 1)
     with warnings.catch_warnings(), pytest.raises(BundleError, match="not supported"):
         open_bundle(path)
+
+
+def test_int8_descriptors_are_widened_to_the_unit_rows_they_round(tmp_path: Path) -> None:
+    fields, arrays, blobs = fixture_payloads()
+    rows = arrays["d_O"] / np.linalg.norm(arrays["d_O"], axis=1, keepdims=True)
+    arrays["d_O"] = descriptors_int8(rows)
+    write_bundle(tmp_path / "i8.tolb", fields, arrays, blobs)
+    with open_bundle(tmp_path / "i8.tolb") as bundle:
+        widened = Localizer(bundle).d_o
+    np.testing.assert_allclose(np.linalg.norm(widened, axis=1), 1.0, atol=1e-6)
+    np.testing.assert_allclose(widened, rows, atol=0.01)
+
+
+def test_lattice_centres_and_ids_are_stored_narrow_only_where_that_is_exact() -> None:
+    lattice = np.array([[-487.5, 1012.5], [12.5, 37.5]])
+    assert narrowest(lattice, np.float32).dtype == np.float32
+    assert narrowest(lattice + 1e-9, np.float32).dtype == np.float64
+    assert narrowest(np.array([3, 2**40]), np.int32).dtype == np.int64

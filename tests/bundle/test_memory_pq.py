@@ -24,11 +24,12 @@ def _few_valued_memory(tiles: int, tokens: int, width: int, subspaces: int) -> n
     return values[np.arange(subspaces), pick].reshape(tiles, tokens, width)
 
 
-def test_pq_codes_reproduce_memory_with_few_sub_vector_values() -> None:
+def test_pq_codes_reproduce_memory_with_few_sub_vector_values_to_float16() -> None:
     memory = _few_valued_memory(40, 9, 8, 4)
     codes, books = fit_encode(memory, 4)
     assert codes.dtype == np.uint8 and codes.shape == (40, 9, 4) and books.shape == (4, 256, 2)
-    np.testing.assert_allclose(books[np.arange(4), codes].reshape(memory.shape), memory, atol=1e-5)
+    assert books.dtype == np.float16
+    np.testing.assert_array_equal(books[np.arange(4), codes].reshape(memory.shape), memory.astype(np.float16))
 
 
 def test_pq_bundle_decodes_each_tile_like_its_codebooks(tmp_path: Path) -> None:
@@ -41,6 +42,7 @@ def test_pq_bundle_decodes_each_tile_like_its_codebooks(tmp_path: Path) -> None:
         assert bundle.memory_dims() == memory.shape[1:]
         summary = summarize(bundle)
     books, codes = arrays[s.PE_MEMORY_CODEBOOK], arrays[s.PE_MEMORY][[4, 0]]
+    assert got.dtype == np.float32
     np.testing.assert_array_equal(got, books[np.arange(2), codes].reshape(2, *memory.shape[1:]))
     assert summary["channels"] == memory.shape[2] and "PQ" in summary["feature_dtype"]
 

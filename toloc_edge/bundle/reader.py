@@ -129,7 +129,8 @@ class Bundle:
             codes = self.array(s.PE_MEMORY)[idx]
             # One take over the stacked codebooks (row j * 256 + code): 5x faster than a two-axis gather.
             rows = codes.astype(np.intp) + np.arange(books.shape[0]) * books.shape[1]
-            return books.reshape(-1, books.shape[2]).take(rows, axis=0).reshape(*codes.shape[:2], -1)
+            tokens = books.reshape(-1, books.shape[2]).take(rows, axis=0).reshape(*codes.shape[:2], -1)
+            return tokens.astype(np.float32, copy=False)
         features = self.array(s.PE_MEMORY)[idx].astype(np.float32)
         if s.PE_MEMORY_SCALE in self._specs:
             features *= self.array(s.PE_MEMORY_SCALE)[idx][:, None, None]

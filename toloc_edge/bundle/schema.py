@@ -14,7 +14,7 @@ from dataclasses import dataclass
 FORMAT_NAME = "toloc-bundle"
 SCHEMA_MAJOR = 2  # 2: the PE head's per-tile memory replaces F_O (TOA self-attention done at export)
 # 2.1: optional tokenizer.fixed_prefix_ids (the text graph skips those rows); 2.2: PQ memory; 2.3: description
-# grid format 3 (the search index itself) and int8 d_O rows
+# grid format 3 (the search index itself), int8 d_O rows, float16 PQ codebooks, float32 centres, int32 tile ids
 SCHEMA_MINOR = 3
 
 MAGIC = b"TOLB\r\n\x1a\n"
@@ -87,9 +87,10 @@ PAYLOADS: dict[str, PayloadRule] = {
     # present exactly when pe_memory is int8
     PE_MEMORY_SCALE: PayloadRule(KIND_ARRAY, False, frozenset({"<f4"}), 1, per_tile=True),
     # present exactly when pe_memory is uint8 (product-quantization codes)
-    PE_MEMORY_CODEBOOK: PayloadRule(KIND_ARRAY, False, frozenset({"<f4"}), 3),
-    TILE_CENTRES: PayloadRule(KIND_ARRAY, True, frozenset({"<f8"}), 2, per_tile=True),
-    TILE_IDS: PayloadRule(KIND_ARRAY, False, frozenset({"<i8"}), 1, per_tile=True),
+    PE_MEMORY_CODEBOOK: PayloadRule(KIND_ARRAY, False, frozenset({"<f2", "<f4"}), 3),
+    # centres and ids are stored narrow where that is lossless (a lattice's centres fit float32 exactly)
+    TILE_CENTRES: PayloadRule(KIND_ARRAY, True, frozenset({"<f4", "<f8"}), 2, per_tile=True),
+    TILE_IDS: PayloadRule(KIND_ARRAY, False, frozenset({"<i4", "<i8"}), 1, per_tile=True),
 }
 
 # Manifest keys the writer fills itself; callers pass everything else in `manifest_fields`.

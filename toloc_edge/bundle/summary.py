@@ -32,6 +32,8 @@ def summarize(bundle: Bundle) -> dict:
         "feature_dtype": bundle.payload(s.PE_MEMORY).dtype
         + (" PQ codes" if s.PE_MEMORY_CODEBOOK in bundle.names() else ""),
         "bytes_per_tile": tile_bytes / bundle.num_tiles,
+        # everything the device stores (graphs, tokenizer, grid, manifest and padding included) over Z
+        "file_bytes_per_tile": os.path.getsize(bundle.path) / bundle.num_tiles,
         "tile_size_m": manifest["tile_size_m"],
         "px_per_m": manifest["px_per_m"],
         "geo": manifest["geo"],
@@ -60,7 +62,8 @@ def describe(summary: dict) -> list[str]:
         f"descriptors D={summary['descriptor_dim']} ({summary['descriptor_dtype']}), "
         f"PE memory {summary['patches']} x {summary['channels']} ({summary['feature_dtype']})",
         f"map: {summary['num_tiles']} tiles of {summary['tile_size_m']} m at {summary['px_per_m']} px/m, "
-        f"{summary['bytes_per_tile']:.0f} bytes per tile; origin {geo['origin_lat_deg']:.6f}, "
+        f"{summary['bytes_per_tile']:.0f} bytes of tile arrays per tile, {summary['file_bytes_per_tile']:.0f} all-in; "
+        f"origin {geo['origin_lat_deg']:.6f}, "
         f"{geo['origin_lon_deg']:.6f} ({geo['projection']})",
         f"text: context length {tok['context_length']}, pad id {tok['pad_id']}; "
         f"taxonomy v{summary['taxonomy_version']}, templates v{summary['template_version']}",
