@@ -5,13 +5,15 @@ its command wrote to docs/results/ and is left out while that file does not exis
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 from typing import Any
 
 from export import paper_reference as paper
 
-CURVE_FILE = "train_main_curve.jsonl"
+# The shipped model's training runs in order: each later run starts from the previous run's best checkpoint.
+CURVE_FILES = ("train_main_curve.jsonl", "train_cont_curve.jsonl", "train_cont2_curve.jsonl")
 CALIBRATED = (
     ("eval_default_helsinki_val_search.json", "Helsinki val, default bundle"),
     ("eval_monaco_test_search.json", "Monaco (unseen), its bundle with the Helsinki fit"),
@@ -28,13 +30,38 @@ def _load(path: Path) -> Any:
     return json.loads(path.read_text()) if path.is_file() else None
 
 
-def learning_curve_section(results_dir: Path, figures: Path) -> list[str]:
-    """Val R@1, R@10 and SR@10 on the fixed val subset against samples seen, as a figure and a short table."""
-    path = results_dir / CURVE_FILE
+def curve_records(path: Path) -> list[dict[str, Any]]:
+    """The evaluation lines of one run's curve.jsonl (none if the file is missing)."""
     if not path.is_file():
         return []
     records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    records = [r for r in records if "samples_seen" in r and "val_R@1_eta25m" in r]
+    return [r for r in records if "samples_seen" in r and "val_R@1_eta25m" in r]
+
+
+def best_record(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """The evaluation whose checkpoint became best.pt: the best val SR@10 of the joint stage (first of ties)."""
+    joint = [r for r in records if r.get("stage") == "joint"] or records
+    return max(joint, key=lambda r: r["val_SR@10m"])
+
+
+def chained_curve(results_dir: Path) -> list[dict[str, Any]]:
+    """The evaluations of the shipped model's runs on one axis: `samples_total` counts the samples behind each
+    checkpoint, a restart adding its samples to those of the best (val SR@10) checkpoint it started from."""
+    chained: list[dict[str, Any]] = []
+    offset = 0
+    for name in CURVE_FILES:
+        records = curve_records(results_dir / name)
+        if not records:
+            break
+        for r in records:
+            chained.append({**r, "run": name.removesuffix("_curve.jsonl"), "samples_total": offset + r["samples_seen"]})
+        offset += best_record(records)["samples_seen"]
+    return chained
+
+
+def learning_curve_section(results_dir: Path, figures: Path) -> list[str]:
+    """Val R@1, R@10 and SR@10 on the fixed val subset against samples seen, as a figure and a short table."""
+    records = chained_curve(results_dir)
     if not records:
         return []
     import matplotlib
@@ -42,11 +69,14 @@ def learning_curve_section(results_dir: Path, figures: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    samples = [r["samples_seen"] for r in records]
+    samples = [r["samples_total"] for r in records]
     fig, ax = plt.subplots(figsize=(7, 3.8), dpi=120)
     for key, label in (("val_R@1_eta25m", "R@1 (25 m)"), ("val_R@10_eta25m", "R@10 (25 m)"), ("val_SR@10m", "SR@10 m")):
         ax.plot(samples, [r[key] for r in records], marker=".", label=label)
-    ax.set_xlabel("training samples seen")
+    for prev, r in itertools.pairwise(records):
+        if r["run"] != prev["run"]:
+            ax.axvline(r["samples_total"], color="grey", linestyle=":", linewidth=1)
+    ax.set_xlabel("training samples behind the checkpoint (dotted: restart from the best so far)")
     ax.set_ylabel("Helsinki val subset (%)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
@@ -56,23 +86,26 @@ def learning_curve_section(results_dir: Path, figures: Path) -> list[str]:
     plt.close(fig)
     last = records[-1]
     z = last.get("val_subset_Z", "?")
+    runs = ", ".join(f"`{name}`" for name in CURVE_FILES[: len({r["run"] for r in records})])
     lines = [
         "## Learning curve",
         "",
-        f"`{CURVE_FILE}`: validation on a fixed Helsinki val subset ({last.get('val_subset_queries', '?')} queries, "
-        f"database of their {z} tiles) against samples seen, training on positions drawn afresh from the generator.",
+        f"{runs}: validation on a fixed Helsinki val subset ({last.get('val_subset_queries', '?')} queries, "
+        f"database of their {z} tiles) against the samples behind each checkpoint, training on positions drawn "
+        "afresh from the generator; each restart begins from the previous run's best checkpoint with a new "
+        "learning-rate schedule (tools/make_default_bundle.sh).",
         "",
         "![Learning curve](figures/learning_curve.png)",
         "",
-        "| samples seen | stage | R@1 (25 m) | R@10 (25 m) | SR@10 m |",
-        "|---|---|---|---|---|",
+        "| run | samples | stage | R@1 (25 m) | R@10 (25 m) | SR@10 m |",
+        "|---|---|---|---|---|---|",
     ]
-    picks = records[:: max(1, len(records) // 8)]
+    picks = records[:: max(1, len(records) // 10)]
     if picks[-1] is not records[-1]:
         picks.append(records[-1])
     for r in picks:
         lines.append(
-            f"| {r['samples_seen']:,} | {r.get('stage', '')} | {r['val_R@1_eta25m']:.1f} | "
+            f"| {r['run']} | {r['samples_total']:,} | {r.get('stage', '')} | {r['val_R@1_eta25m']:.1f} | "
             f"{r['val_R@10_eta25m']:.1f} | {r['val_SR@10m']:.1f} |"
         )
     return [*lines, ""]
@@ -171,8 +204,9 @@ def ablation_table(results_dir: Path) -> list[str]:
         val = _load(results_dir / f"eval_torch_abl_{key}_helsinki_val.json")
         monaco = _load(results_dir / f"eval_torch_abl_{key}_monaco_test.json")
         run = _load(results_dir / f"abl_{key}_run.json")
-        if val and monaco and run:
-            rows.append((label, val, monaco, run))
+        curve = curve_records(results_dir / f"abl_{key}_curve.jsonl")
+        if val and monaco and run and curve:
+            rows.append((label, val, monaco, {**run, "samples_seen": best_record(curve)["samples_seen"]}))
     if not rows:
         return []
     minutes = rows[0][3]["options"]["minutes"]
@@ -185,8 +219,8 @@ def ablation_table(results_dir: Path) -> list[str]:
         f"{rows[0][2]['queries']:,} queries). The budget is short of the shipped model's: compare rows, not "
         "with the shipped model.",
         "",
-        "| training cities | samples seen | Helsinki val R@1 (25 m) | R@10 (25 m) | SR@10 m | Monaco R@1 (25 m) | "
-        "Monaco SR@10 m |",
+        "| training cities | samples behind best.pt | Helsinki val R@1 (25 m) | R@10 (25 m) | SR@10 m | "
+        "Monaco R@1 (25 m) | Monaco SR@10 m |",
         "|---|---|---|---|---|---|---|",
     ]
     for label, val, monaco, run in rows:
