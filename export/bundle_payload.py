@@ -25,9 +25,9 @@ from toloc_edge.grid_payload import GRID_BLOB, pack_grid
 
 FEATURE_STORAGE = ("none", "fp16", "int8", "pq")
 # "pq": the 2 KB-a-tile storage, all-in. Memory tokens as 8 one-byte product-quantization codes (8 values each,
-# float16 codebooks) and d_O as int8 rows. Helsinki's bundle build (2,482 tiles) against 16 codes and fp16 d_O, the
-# same grid and graphs: 2,045 against 2,889 B a tile all-in; TOA path R@10 67.26 vs 67.45, SR@10 18.11 vs 18.48
-# (of which 16 -> 8 codes 0.28 point, d_O int8 0.07); default search path SR@10 91.57 vs 91.78.
+# float16 codebooks) and d_O as int8 rows. Helsinki's bundle build (2,482 tiles, fp16-stored graphs, grid format 3):
+# 2,045 B a tile all-in, against 2,998 with 16 codes, float32 books and fp16 d_O; TOA path R@10 67.26 vs 67.45,
+# SR@10 18.11 vs 18.48 (16 -> 8 codes 0.28 point, d_O int8 0.07, float16 books 0); search path SR@10 91.57 vs 91.78.
 PQ_SUBSPACES = 8
 
 
