@@ -2,14 +2,14 @@
 
 The runtime's place search (place_search.DescriptionIndex over a grid) is stored as the arrays it searches, so
 loading it is one inflate, a few range checks and segment sums: no sort, no hashing, no padded table.
-    counts  uint32 [D]            cells of each description (the index's starts are their running sum)
+    firsts  uint8 [ceil(n / 8)]   bits, most significant first: grouped cell i is the first of its description
     steps   int32 [n]             the cell numbers, grouped by description, each as its step from the previous
     ids     uint16 | uint32 [5, D] each description's entry in each direction (place_search.entry_id_dtype)
     sizes   uint8 [E]             codes of each entry (entries grouped by direction, `entries` per direction)
     codes   uint8 [C]             the entries' class codes (class index + 1, nearest first), concatenated
 little-endian, in that order, as one zlib stream. DescriptionIndex.build numbers descriptions by first cell and
 entries by first description, so neighbouring cells hold alike numbers: Helsinki's 2 m grid (281,730 cells,
-159,547 descriptions) takes 1.20 MB, where format 2 (zlib of the raw list, description and cell tables, sorted
+159,547 descriptions) takes 1.19 MB, where format 2 (zlib of the raw list, description and cell tables, sorted
 and hashed at load) took 2.54 MB. LZMA would take 0.93 MB but inflates 3.5x slower (50 against 14 ms here),
 and the load is on every fresh `localize`.
 """
@@ -45,8 +45,10 @@ def pack_grid(
     index = DescriptionIndex.build(lists, descriptions, cells.ravel(), np.arange(rows * cols), grid)
     table = index.table
     entries = np.bincount(table.entry_direction, minlength=NUM_DIRECTIONS).tolist()
+    firsts = np.zeros(len(index.cells), dtype=bool)
+    firsts[index.starts[:-1]] = True
     parts = (
-        np.diff(index.starts).astype("<u4"),
+        np.packbits(firsts),
         np.diff(index.cells, prepend=0).astype("<i4"),
         index.local_ids.astype(entry_id_dtype(entries).newbyteorder("<")),
         np.diff(table.starts).astype(np.uint8),
@@ -101,7 +103,7 @@ def grid_spec_problem(spec: Any) -> str | None:
 def _grid_bytes(spec: dict[str, Any]) -> int:
     ids = entry_id_dtype(spec["entries"]).itemsize
     return (
-        4 * spec["descriptions"]
+        -(-spec["cells"] // 8)
         + 4 * spec["cells"]
         + ids * NUM_DIRECTIONS * spec["descriptions"]
         + (sum(spec["entries"]) + spec["codes"])
@@ -135,13 +137,15 @@ def index_of_grid(blob: bytes, spec: Any) -> DescriptionIndex:
         at += out.nbytes
         return out
 
-    counts, steps = take("<u4", d), take("<i4", n)
+    firsts, steps = take("|u1", -(-n // 8)), take("<i4", n)
     local = take(ids_dtype, NUM_DIRECTIONS * d).reshape(NUM_DIRECTIONS, d)
     sizes, codes = take("|u1", sum(entries)), take("|u1", spec["codes"])
-    starts = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)])
+    starts = np.append(np.flatnonzero(np.unpackbits(firsts, count=n)), n)
+    if len(starts) != d + 1 or starts[0] != 0:
+        raise ValueError("description grid: its cells do not start the manifest's number of descriptions")
     cells = np.cumsum(steps, dtype=np.int64)
-    if starts[-1] != n or cells.min() < 0 or cells.max() >= spec["rows"] * spec["cols"]:
-        raise ValueError("description grid: its cells do not add up to the manifest's or leave the grid")
+    if cells.min() < 0 or cells.max() >= spec["rows"] * spec["cols"]:
+        raise ValueError("description grid: a cell lies outside the grid")
     if any(int(local[k].max()) >= entries[k] for k in range(NUM_DIRECTIONS)):
         raise ValueError("description grid: a description names an entry outside its direction")
     if int(sizes.max()) > spec["slots"] or int(sizes.sum(dtype=np.int64)) != len(codes):

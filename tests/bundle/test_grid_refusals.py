@@ -39,8 +39,8 @@ def _refused(path: Path, match: str) -> None:
 def _raw(spec: dict, edit: str) -> bytes:
     """A grid stream of the fixture's sizes with one part out of range."""
     d, n, entries = spec["descriptions"], spec["cells"], spec["entries"]
-    counts = np.zeros(d, "<u4")
-    counts[0] = n
+    firsts = np.zeros(n, dtype=bool)
+    firsts[:d] = True
     steps = np.zeros(n, "<i4")
     ids = np.zeros((5, d), "<u2")
     full, rest = divmod(spec["codes"], spec["slots"])
@@ -53,11 +53,19 @@ def _raw(spec: dict, edit: str) -> bytes:
         steps[-1] = spec["rows"] * spec["cols"]
     elif edit == "codes":
         codes[-1] = 200
-    return b"".join(a.tobytes() for a in (counts, steps, ids, sizes, codes))
+    if edit == "firsts":
+        firsts[0] = False
+    return b"".join(a.tobytes() for a in (np.packbits(firsts), steps, ids, sizes, codes))
 
 
 @pytest.mark.parametrize(
-    ("edit", "match"), [("ids", "outside its direction"), ("cells", "leave the grid"), ("codes", "class code")]
+    ("edit", "match"),
+    [
+        ("ids", "outside its direction"),
+        ("cells", "outside the grid"),
+        ("codes", "class code"),
+        ("firsts", "number of descriptions"),
+    ],
 )
 def test_an_index_out_of_range_behind_an_honest_checksum_is_refused(tmp_path: Path, edit: str, match: str) -> None:
     spec = fixture_payloads(**GRID)[0]["description_grid"]  # type: ignore[arg-type]
