@@ -94,14 +94,16 @@ class ListTable:
         lengths = np.asarray(lengths, dtype=np.int64)
         starts = np.concatenate([[0], np.cumsum(lengths)])
         first = starts[:-1]
-        position = np.arange(len(codes)) - np.repeat(first, lengths)
+        position = np.arange(len(codes), dtype=np.int32) - np.repeat(first.astype(np.int32), lengths)
+        terms = _ORDER_POWERS[position]
         with np.errstate(over="ignore"):
-            terms = codes.astype(np.uint64) * _ORDER_POWERS[position]
-        # a trailing zero lets reduceat take every segment, the last included; empty segments are zeroed after
-        keys = np.add.reduceat(np.append(terms, np.uint64(0)), first) if len(first) else np.zeros(0, np.uint64)
-        masks = np.bitwise_or.reduceat(np.append(_CODE_BITS[codes], np.uint64(0)), first) if len(first) else keys
-        empty = lengths == 0
-        keys[empty], masks[empty] = 0, 0
+            terms *= codes
+        # reduced over the non-empty entries only: each then runs exactly to the next one's first code
+        filled = lengths > 0
+        keys, masks = np.zeros(len(lengths), np.uint64), np.zeros(len(lengths), np.uint64)
+        if filled.any():
+            keys[filled] = np.add.reduceat(terms, first[filled])
+            masks[filled] = np.bitwise_or.reduceat(_CODE_BITS[codes], first[filled])
         return cls(codes, starts, slots, keys, masks, np.bitwise_count(masks), entry_direction)
 
     @classmethod
