@@ -20,8 +20,6 @@ EXACT_BONUS = 0.01
 TIE_TOLERANCE = 1e-6
 _ORDER_PRIME = np.uint64(0x100000001B3)
 _CODE_BITS = np.array([0] + [1 << (c - 1) if c <= 64 else 0 for c in range(1, 256)], dtype=np.uint64)
-# _ORDER_PRIME ** s for every slot s a list can have (uint64, wrapping as list_keys' running product does)
-_ORDER_POWERS = np.array([pow(int(_ORDER_PRIME), s, 1 << 64) for s in range(256)], dtype=np.uint64)
 
 
 def encode(per_direction: Sequence[Sequence[int]], slots: int) -> np.ndarray:
@@ -81,7 +79,6 @@ class ListTable:
     codes: np.ndarray  # [C] uint8 class codes of every entry, concatenated
     starts: np.ndarray  # [E + 1] int64
     slots: int  # S, the width padded() gives
-    keys: np.ndarray  # [E] order keys
     masks: np.ndarray  # [E] class bitmasks
     sizes: np.ndarray  # [E] classes named
     entry_direction: np.ndarray  # [E] the direction of each entry
@@ -90,21 +87,15 @@ class ListTable:
     def of_codes(cls, codes: np.ndarray, lengths: np.ndarray, slots: int, entry_direction: np.ndarray) -> ListTable:
         """From the entries' codes end to end [C], how many each has [E], S, and their directions [E] (sorted).
 
-        Masks and keys are reduced segment by segment over the codes (list_keys' and class_masks' formulas)."""
+        Masks are OR-ed segment by segment over the codes (class_masks' formula)."""
         lengths = np.asarray(lengths, dtype=np.int64)
         starts = np.concatenate([[0], np.cumsum(lengths)])
-        first = starts[:-1]
-        position = np.arange(len(codes), dtype=np.int32) - np.repeat(first.astype(np.int32), lengths)
-        terms = _ORDER_POWERS[position]
-        with np.errstate(over="ignore"):
-            terms *= codes
         # reduced over the non-empty entries only: each then runs exactly to the next one's first code
         filled = lengths > 0
-        keys, masks = np.zeros(len(lengths), np.uint64), np.zeros(len(lengths), np.uint64)
+        masks = np.zeros(len(lengths), np.uint64)
         if filled.any():
-            keys[filled] = np.add.reduceat(terms, first[filled])
-            masks[filled] = np.bitwise_or.reduceat(_CODE_BITS[codes], first[filled])
-        return cls(codes, starts, slots, keys, masks, np.bitwise_count(masks), entry_direction)
+            masks[filled] = np.bitwise_or.reduceat(_CODE_BITS[codes], starts[:-1][filled])
+        return cls(codes, starts, slots, masks, np.bitwise_count(masks), entry_direction)
 
     @classmethod
     def of_lists(cls, lists: np.ndarray, entry_direction: np.ndarray) -> ListTable:
@@ -131,8 +122,26 @@ class ListTable:
         union = self.sizes[entries].astype(np.float32) + np.float32(q_size) - inter
         # a None query agrees only with None lists (1); otherwise the union is never empty
         jaccard = (union == 0).astype(np.float32) if q_size == 0 else inter / union
-        same = self.keys[entries] == list_keys(query_codes[direction])
+        same = np.zeros(entries.stop - entries.start, dtype=bool)
+        identical = self._identical(query_codes[direction], entries, union == inter)
+        if identical is not None:
+            same[identical - entries.start] = True
         return (jaccard / np.float32(len(query_codes)) + np.float32(EXACT_BONUS) * same).astype(np.float32)
+
+    def entry_of(self, codes: np.ndarray, direction: int) -> int | None:
+        """The entry of `direction` that lists exactly the classes of `codes` [S], in their order, or None."""
+        entries = self.direction_entries(direction)
+        return self._identical(codes, entries, self.masks[entries] == class_masks(codes))
+
+    def _identical(self, codes: np.ndarray, entries: slice, same_set: np.ndarray) -> int | None:
+        """Among the entries whose class set is the query's (`same_set` over `entries`: a handful, the orders of
+        one set), the one listing them in the order of `codes` [S], or None."""
+        named = codes[codes > 0]
+        for e in np.flatnonzero(same_set) + entries.start:
+            listed = self.codes[self.starts[e] : self.starts[e + 1]]
+            if len(listed) == len(named) and np.array_equal(listed, named):
+                return int(e)
+        return None
 
     def direction_entries(self, direction: int) -> slice:
         """The entries of one direction (they are contiguous, in direction order)."""

@@ -16,7 +16,7 @@ from functools import cached_property
 
 import numpy as np
 
-from toloc_edge.hint_match import EXACT_BONUS, TIE_TOLERANCE, ListTable, distinct_lists, list_keys, score
+from toloc_edge.hint_match import EXACT_BONUS, TIE_TOLERANCE, ListTable, distinct_lists, score
 
 CLUSTER_LINK_M = 6.0
 MAX_PLACE_BUCKETS = 4096
@@ -115,16 +115,15 @@ class DescriptionIndex:
         return len(self.starts) - 1
 
     def exact(self, query_codes: np.ndarray) -> int | None:
-        """The description identical to the query's, or None: per direction the entry with the query's order
-        key (lists are distinct within a direction), then the one description made of those entries."""
-        keys = list_keys(query_codes)
+        """The description identical to the query's, or None: per direction the entry listing the query's
+        classes in its order (lists are distinct within a direction), then the one description made of those."""
         rows: np.ndarray | None = None
         for d in self.gather_order:
-            hit = np.flatnonzero(self.table.keys[self.table.direction_entries(d)] == keys[d])
-            if len(hit) == 0:
+            entry = self.table.entry_of(query_codes[d], d)
+            if entry is None:
                 return None
-            ids = self.local_ids[d]
-            rows = np.flatnonzero(ids == hit[0]) if rows is None else rows[ids[rows] == hit[0]]
+            ids, local = self.local_ids[d], entry - self.table.direction_entries(d).start
+            rows = np.flatnonzero(ids == local) if rows is None else rows[ids[rows] == local]
             if len(rows) == 0:
                 return None
         return None if rows is None else int(rows[0])
