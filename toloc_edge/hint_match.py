@@ -5,8 +5,9 @@ class index + 1 (0 = empty slot; all zeros = None); S is at least the listing's 
 Score of a candidate for a query, higher is better:
     mean over the five directions of Jaccard(query classes, candidate classes)   (None vs None counts 1)
     + EXACT_BONUS x the number of directions whose ordered class list is identical (refines ties)
-A class list is summarised by its class bitmask (49 classes fit a uint64) and an order key (a polynomial hash
-of its codes, independent of S), so scoring never looks at the slots again.
+A class list is summarised by its class bitmask (49 classes fit a uint64), so the Jaccard term never looks at
+the slots; order matters only among lists of the query's own class set (ListTable), or through an order key (a
+polynomial hash of the codes, independent of S) where lists are deduplicated and scored directly.
 """
 
 from __future__ import annotations
