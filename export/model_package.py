@@ -5,8 +5,9 @@ One command (`toloc-edge model package CKPT --out export/models/default`) writes
 versions and the sha256 of each file, the tokenizer, the three ONNX graphs (each parity-checked against
 torch at batch 1, 3 and 8) and a model card. The weights are rounded to float16 once, before anything is
 exported (WEIGHT_DTYPE): the graphs then hold exactly the stored values, so a bundle made by `export` from the
-package and one made by the torch-free `bundle build` agree, and the package stays under 10 MB although every
-graph carries its own copy of its weights (float32 TINY: 11.9 MB).
+package and one made by the torch-free `bundle build` agree, and each graph stores them as float16 at no cost in
+accuracy (export.onnx_fp16): the shipped TINY package is 6.1 MB although every graph carries its own copy of its
+weights (8.7 MB with float32 graphs, 11.9 MB with float32 weights).
 """
 
 from __future__ import annotations
