@@ -143,3 +143,17 @@ def test_the_pruned_best_equals_scoring_every_description(seed: int, none_share:
     s = index.scores(query)
     assert best == float(s.max())
     assert set(tied.tolist()) == set(np.flatnonzero(s >= s.max() - 1e-6).tolist())
+
+
+def test_a_direction_with_more_than_65536_lists_round_trips_with_wide_entry_ids() -> None:
+    side = 260  # 67,600 cells, each with its own ordered list of three classes to the north
+    digits = np.stack(np.divmod(np.arange(side * side), 49 * 49), axis=1)
+    codes = np.zeros((side * side, 5, 3), dtype=np.uint8)
+    codes[:, 1] = np.stack([digits[:, 0], *np.divmod(digits[:, 1], 49)], axis=1) + 1
+    lists, list_ids = distinct_lists(codes)
+    descriptions, cell_desc = distinct_descriptions(list_ids)
+    blob, spec = pack_grid(lists, descriptions, cell_desc.reshape(side, side), 0.0, 2.0 * side, 2.0)
+    index = index_of_grid(blob, spec)
+    assert max(spec["entries"]) > 1 << 16 and index.local_ids.dtype == np.uint32
+    found = search(index, codes[12_345])
+    assert found is not None and found.score == pytest.approx(1.0 + 5 * 0.01)
