@@ -11,6 +11,7 @@ runtime's modules, ...; a standard-library module to whoever imported it first),
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import platform
@@ -87,8 +88,10 @@ def cold_start(venv: Path, runs: int = RUNS) -> dict[str, Any]:
         for k, runs_ in (("import numpy, onnxruntime", base), ("toloc-edge localize", localize))
     }
     wall_ratio = medians["toloc-edge localize"][0] / medians["import numpy, onnxruntime"][0]
+    bundle = next(venv.glob("lib/python*/site-packages/toloc_edge/data/default.tolb"))
     return {
         "venv": str(venv),
+        "default_bundle": {"bytes": bundle.stat().st_size, "sha256": hashlib.sha256(bundle.read_bytes()).hexdigest()},
         "query": QUERY,
         "runs": runs,
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
