@@ -28,6 +28,20 @@ def _recipe(training: dict[str, Any]) -> str:
     return f"cities {cities}, listing `{listing}`, validated on {run.get('val_data', 'unknown')}; {knobs}"
 
 
+def lineage_sentence(training: dict[str, Any]) -> str:
+    """One sentence naming the runs behind the checkpoint, newest first (empty for a single run)."""
+    runs = training.get("lineage") or []
+    if len(runs) < 2:
+        return ""
+    steps = [f"`{r['checkpoint']}` ({r['minutes']:g} min at peak lr {r['lr']:g})" for r in runs]
+    return (
+        " Trained in "
+        + f"{len(runs)} runs, each from the best checkpoint of the one before: "
+        + ", from ".join(steps)
+        + "."
+    )
+
+
 def model_card(config: dict[str, Any], history: list[dict[str, Any]]) -> str:
     """The card: what the model is, what it was trained on and how, its last metrics and its limits."""
     cfg = config["model_config"]
@@ -55,7 +69,8 @@ def model_card(config: dict[str, Any], history: list[dict[str, Any]]) -> str:
         "## Data and protocol",
         "Trained on tiles and generated queries of `toloc-edge maps build` (taxonomy "
         f"v{config['versions']['taxonomy']}, templates v{config['versions']['templates']}): {_recipe(training)}. "
-        f"Source checkpoint: `{training['checkpoint']}` (sha256 {training['checkpoint_sha256']}).",
+        f"Source checkpoint: `{training['checkpoint']}` (sha256 {training['checkpoint_sha256']})."
+        + lineage_sentence(training),
         "",
         "## Metrics (last validation record of the checkpoint)",
         f"Measured on the checkpoint's float32 weights; the package stores them rounded to {config['weights_dtype']}.",

@@ -79,6 +79,25 @@ def training_run(checkpoint: Path) -> dict[str, Any]:
     return {k: run[k] for k in ("cities", "listing", "val_data", "options") if k in run}
 
 
+MAX_LINEAGE = 16
+
+
+def training_lineage(checkpoint: Path) -> list[dict[str, Any]]:
+    """The runs behind a checkpoint, newest first: each run's recipe, then that of the checkpoint it was started
+    from (its options.init_from), as far as run.json files are found beside them."""
+    runs: list[dict[str, Any]] = []
+    current: Path | None = checkpoint
+    while current is not None and len(runs) < MAX_LINEAGE:
+        run = training_run(current)
+        if not run:
+            break
+        options = run.get("options", {})
+        runs.append({"checkpoint": str(current), **{k: options.get(k) for k in ("minutes", "lr", "seed", "pr_share")}})
+        init = options.get("init_from")
+        current = Path(init) if init else None
+    return runs
+
+
 def write_model_package(checkpoint: Path, out: Path) -> dict[str, Any]:
     """Write every package file for a checkpoint into `out`; returns the config written plus file sizes."""
     torch.set_num_threads(1)
@@ -109,6 +128,7 @@ def write_model_package(checkpoint: Path, out: Path) -> dict[str, Any]:
             "checkpoint": checkpoint.name,
             "checkpoint_sha256": _sha256(checkpoint),
             "run": training_run(checkpoint),
+            "lineage": training_lineage(checkpoint),
         },
         "parity_max_abs_diff": {name: {str(b): d for b, d in per.items()} for name, per in parity.items()},
         "versions": {
