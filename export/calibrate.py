@@ -15,9 +15,10 @@ from export.evaluate_bundle import evaluate_bundle
 from toloc_edge.bundle import schema
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import InputFileError
+from toloc_edge.place_search import PRIOR_OFF_TEMPERATURE
 
 L2 = 1e-3
-TEMPERATURES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1e6)
+TEMPERATURES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, PRIOR_OFF_TEMPERATURE)
 SWEEP_QUERIES = 2000
 NEWTON_STEPS = 50
 
@@ -40,17 +41,22 @@ def fit_logistic(features: np.ndarray, target: np.ndarray) -> np.ndarray:
     return w
 
 
-def calibrate_bundle(bundle_path: Path, data_dir: Path, split: str, out: Path, threads: int = 1) -> dict[str, Any]:
-    """Choose the prior's temperature and fit the confidence on a split's queries through the runtime, then write
-    the bundle again with both.
+def calibrate_bundle(
+    bundle_path: Path, data_dir: Path, split: str, out: Path, threads: int = 1, select_split: str | None = None
+) -> dict[str, Any]:
+    """Choose the prior's temperature and fit the confidence through the runtime, then write the bundle again
+    with both.
 
-    The temperature is the one of TEMPERATURES with the best SR@10 m over SWEEP_QUERIES of the split (ties: the
-    larger, which trusts the learned prior less); 1e6 means size alone decides between equally good places."""
+    The temperature is the one of TEMPERATURES with the best SR@10 m over SWEEP_QUERIES of `select_split` (default:
+    `split`; ties: the larger, which trusts the learned prior less); PRIOR_OFF_TEMPERATURE switches the prior off.
+    A held-out split keeps the choice honest: on the training region the model's similarity is better than it
+    will be anywhere else. The confidence is fitted on `split` with the chosen temperature."""
+    sweep_split = select_split or split
     sweep = {
         t: evaluate_bundle(
             bundle_path,
             data_dir,
-            split,
+            sweep_split,
             threads=threads,
             method="search",
             max_queries=SWEEP_QUERIES,
@@ -73,6 +79,7 @@ def calibrate_bundle(bundle_path: Path, data_dir: Path, split: str, out: Path, t
         "target": "within_10m",
         "prior_temperature": temperature,
         "temperature_sweep_sr10": {f"{t:g}": round(v, 2) for t, v in sweep.items()},
+        "temperature_chosen_on": {"data": Path(data_dir).name, "split": sweep_split, "queries": SWEEP_QUERIES},
         "fitted_on": {"data": Path(data_dir).name, "split": split, "queries": len(within)},
     }
     write_with_confidence(bundle_path, entry, out)

@@ -21,6 +21,9 @@ from toloc_edge.hint_match import EXACT_BONUS, TIE_TOLERANCE, ListTable, distinc
 CLUSTER_LINK_M = 6.0
 MAX_PLACE_BUCKETS = 4096
 PRIOR_TEMPERATURE = 0.05
+# A fitted temperature this large switches the prior off: size alone decides between equally good places and the
+# learned model is not consulted (bundle calibrate's sweep offers it beside the finite temperatures).
+PRIOR_OFF_TEMPERATURE = 1e6
 _HASH_PRIME = np.uint64(0x9E3779B97F4A7C15)
 
 

@@ -22,7 +22,14 @@ from toloc_edge.errors import BundleError
 from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
 from toloc_edge.hint_match import encode
 from toloc_edge.hints import HintReader, Hints
-from toloc_edge.place_search import PRIOR_TEMPERATURE, DescriptionIndex, NearestTile, SearchResult, search
+from toloc_edge.place_search import (
+    PRIOR_OFF_TEMPERATURE,
+    PRIOR_TEMPERATURE,
+    DescriptionIndex,
+    NearestTile,
+    SearchResult,
+    search,
+)
 from toloc_edge.retrieval import DescriptorScan, widen_descriptors
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession, available_cores
 from toloc_edge.shipped import resolve_bundle
@@ -158,12 +165,12 @@ class Localizer:
     def find(self, hints: Hints, text_descriptor: Callable[[], np.ndarray] | None) -> SearchResult | None:
         """The place search over the whole grid, the learned similarity of each place's nearest tile its prior.
 
-        `text_descriptor` gives the query's d_T [D]; it is called only when several places tie (None: no
-        prior, the largest equally good place wins).
+        `text_descriptor` gives the query's d_T [D]; it is called only when several places tie (None, or a bundle
+        whose fitted temperature is PRIOR_OFF_TEMPERATURE: no prior, the largest equally good place wins).
         """
 
         prior = None
-        if text_descriptor is not None:
+        if text_descriptor is not None and self.prior_temperature < PRIOR_OFF_TEMPERATURE:
             descriptor = text_descriptor
 
             def prior(centroids: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ from tests.export.crop_model import crop_dataset_and_checkpoint
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
 from toloc_edge.hint_match import list_keys
+from toloc_edge.place_search import PRIOR_OFF_TEMPERATURE
 from toloc_edge.runtime import Localizer
 
 GRID_M = 4.0
@@ -77,6 +78,17 @@ def test_the_model_runs_only_for_ties_and_the_answers_equal_those_with_it_always
     assert 0 < ties < len(queries)
 
 
+def test_a_prior_fitted_off_never_runs_the_model_and_the_largest_tied_place_wins(exported: dict) -> None:
+    queries = exported["dataset"].queries("val")
+    with open_bundle(exported["bundle"]) as bundle:
+        localizer = Localizer(bundle, threads=1)
+        localizer.prior_temperature = PRIOR_OFF_TEMPERATURE
+        for q in queries:
+            answer = localizer.localize(" ".join(q.hints))
+            assert answer.timings_ms["text_graph"] == 0.0
+            assert answer.search == localizer.find(localizer.reader.read(" ".join(q.hints)), None)
+
+
 def test_cli_says_which_answered_and_how_ambiguous_and_method_toa_is_the_papers_path(exported: dict) -> None:
     text = " ".join(exported["dataset"].queries("val")[0].hints)
     base = [sys.executable, "-m", "toloc_edge", "localize", text, "--bundle", str(exported["bundle"]), "--json"]
@@ -99,8 +111,10 @@ def test_logistic_fit_recovers_a_known_rule() -> None:
 
 def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: dict) -> None:
     out = exported["root"] / "calibrated.tolb"
-    report = calibrate_bundle(exported["bundle"], exported["data_dir"], "train", out)
+    report = calibrate_bundle(exported["bundle"], exported["data_dir"], "train", out, select_split="val")
     assert len(report["confidence"]["weights"]) == 5
+    assert report["confidence"]["temperature_chosen_on"]["split"] == "val"
+    assert report["confidence"]["fitted_on"]["split"] == "train"
     with open_bundle(out) as bundle:
         answer = Localizer(bundle, threads=1).localize(" ".join(exported["dataset"].queries("val")[0].hints))
     assert answer.confidence_10m is not None and 0.0 <= answer.confidence_10m <= 1.0

@@ -15,6 +15,11 @@ from toloc_edge.commands.params import PATH
 @click.argument("bundle", type=PATH, help="Bundle (.tolb) with a description grid.")
 @click.option("--data", default=None, type=PATH, help="Dataset folder whose queries the fit uses.")
 @click.option("--split", default="train", help="Split of --data (never the one you report on).")
+@click.option(
+    "--select-split",
+    default=None,
+    help="Split of --data whose queries choose the prior's temperature, off included [default: --split].",
+)
 @click.option("--out", default=None, type=PATH, help="Bundle to write [default: overwrite BUNDLE].")
 @click.option("--threads", type=click.IntRange(min=1), default=1, help="onnxruntime intra-op threads.")
 @click.option(
@@ -24,7 +29,13 @@ from toloc_edge.commands.params import PATH
     help="Copy the fit of this bundle instead (e.g. for a city never trained on).",
 )
 def calibrate(
-    bundle: Path, data: Path | None, split: str, out: Path | None, threads: int, weights_from: Path | None
+    bundle: Path,
+    data: Path | None,
+    split: str,
+    select_split: str | None,
+    out: Path | None,
+    threads: int,
+    weights_from: Path | None,
 ) -> None:
     """Fit P(answer within 10 m) on the split's queries and store it in the bundle's manifest."""
     from toloc_edge.errors import UsageError
@@ -35,5 +46,5 @@ def calibrate(
     elif data is None:
         raise UsageError("bundle calibrate needs --data DIR (queries to fit on) or --weights-from BUNDLE")
     else:
-        report = calibrate_mod.calibrate_bundle(bundle, data, split, out or bundle, threads)
+        report = calibrate_mod.calibrate_bundle(bundle, data, split, out or bundle, threads, select_split)
     click.echo(json.dumps(report, sort_keys=True))
