@@ -5,73 +5,68 @@ from __future__ import annotations
 import importlib
 import sys
 
-import click
+import typer
 
 from toloc_edge import __version__
 from toloc_edge.commands.defaults import show_every_default
 from toloc_edge.errors import UserError
 
-# verb -> (module of toloc_edge.commands, its click command or group), in the order help lists them
+# verb -> (module of toloc_edge.commands, its command function or sub-app), in the order help lists them
 VERBS = {
+    "maps": ("maps_cmd", "app"),
     "oracle": ("oracle_cmd", "oracle"),
     "report": ("report_cmd", "report"),
+    "bundle": ("bundle_cmd", "app"),
     "export": ("export_cmd", "export"),
+    "model": ("model_cmd", "app"),
     "localize": ("runtime_cmd", "localize"),
     "bench": ("runtime_cmd", "bench"),
     "train": ("train_cmd", "train"),
     "evaluate": ("train_cmd", "evaluate"),
-    "maps": ("maps_cmd", "maps"),
-    "bundle": ("bundle_cmd", "bundle"),
-    "model": ("model_cmd", "model"),
 }
 
 
-class Verbs(click.Group):
-    """The root group: a verb's module is imported when that verb is asked for (help asks for every one), so a
-    cold `localize` imports and builds no other verb."""
-
-    def list_commands(self, ctx: click.Context) -> list[str]:
-        return list(VERBS)
-
-    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
-        if cmd_name not in VERBS:
-            return None
-        module, attr = VERBS[cmd_name]
-        command: click.Command = getattr(importlib.import_module(f"toloc_edge.commands.{module}"), attr)
-        show_every_default(command)
-        return command
-
-
-def _show_version(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
+def _version_callback(value: bool) -> None:
     if value:
-        click.echo(f"toloc-edge {__version__}")
-        ctx.exit()
+        typer.echo(f"toloc-edge {__version__}")
+        raise typer.Exit()
 
 
-@click.group(
-    cls=Verbs,
-    name="toloc-edge",
-    no_args_is_help=True,
-    context_settings={"help_option_names": ["-h", "--help"]},  # inherited by every subcommand
-)
-@click.option(
-    "--version",
-    is_flag=True,
-    default=False,
-    callback=_show_version,
-    expose_value=False,
-    is_eager=True,
-    help="Show version.",
-)
-def cli() -> None:
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version_callback, is_eager=True, help="Show version."),
+) -> None:
     """Offline text-to-OpenStreetMap localization on CPU."""
+
+
+def build_app(verb: str | None = None) -> typer.Typer:
+    """The CLI with every verb, or with `verb` alone: the other verbs' modules are then neither imported nor built,
+    which a cold `localize` would otherwise pay for (~10 ms of CPU) although argv parses the same."""
+    app = typer.Typer(
+        name="toloc-edge",
+        help="Offline text-to-OpenStreetMap localization on CPU.",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+        context_settings={"help_option_names": ["-h", "--help"]},  # inherited by every subcommand
+    )
+    app.callback()(_root)
+    for name, (module, attr) in VERBS.items():
+        if verb in (None, name):
+            target = getattr(importlib.import_module(f"toloc_edge.commands.{module}"), attr)
+            if isinstance(target, typer.Typer):
+                app.add_typer(target, name=name)
+            else:
+                app.command(name)(target)
+    return app
 
 
 def main() -> None:
     """Entry point: click reports usage errors (exit 2); user errors become one line on stderr and their code."""
-    show_every_default(cli)
+    verb = sys.argv[1] if len(sys.argv) > 1 and sys.argv[1] in VERBS else None
+    command = typer.main.get_command(build_app(verb))
+    show_every_default(command)
     try:
-        cli(prog_name="toloc-edge")
+        command(prog_name="toloc-edge")
     except UserError as exc:
-        click.echo(f"error: {exc}", err=True)
+        typer.echo(f"error: {exc}", err=True)
         sys.exit(exc.exit_code)

@@ -34,7 +34,9 @@ REASONS = {
     "protobuf": "required by onnxruntime's metadata (its Python tools); the runtime never imports it",
     "msgpack": "the bundle manifest",
     "packaging": "required by onnxruntime's metadata",
-    "click": "the CLI: verbs, options, help, usage errors (exit 2)",
+    "typer-slim": "the CLI (typer without rich): verbs, options, help",
+    "click": "required by typer-slim; usage errors (exit 2)",
+    "typing_extensions": "required by typer-slim",
     "flatbuffers": "required by onnxruntime's metadata",
 }
 

@@ -6,11 +6,11 @@ import json
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
+from typer.testing import CliRunner
 
 from maps.build import BuildOptions, build_dataset
 from maps.dataset import load_dataset
-from toloc_edge.cli import cli
+from toloc_edge.cli import build_app
 
 CROP = Path(__file__).resolve().parents[1] / "data" / "helsinki_crop.osm.pbf"
 
@@ -28,7 +28,7 @@ def test_train_from_queries_then_evaluate_reports_every_metric_with_the_split_da
     runner = CliRunner()
     run = tmp_path / "run"
     trained = runner.invoke(
-        cli,
+        build_app(),
         [
             "train",
             "--data",
@@ -57,7 +57,7 @@ def test_train_from_queries_then_evaluate_reports_every_metric_with_the_split_da
 
     result_file = tmp_path / "eval.json"
     evaluated = runner.invoke(
-        cli,
+        build_app(),
         [
             "evaluate",
             str(run / "last.pt"),
@@ -90,7 +90,7 @@ def test_generator_training_writes_the_curve_and_best_checkpoint_that_evaluate_r
     run = tmp_path / "gen"
     args = ["train", "--data", str(crop_dir), "--out", str(run), "--batch-size", "16", "--val-queries", "16",
             "--eval-every", "64", "--warmup-steps", "2", "--threads", "1"]  # fmt: skip
-    trained = runner.invoke(cli, [*args, "--samples", "256"])
+    trained = runner.invoke(build_app(), [*args, "--samples", "256"])
     assert trained.exit_code == 0, trained.output
     assert "estimated" in trained.stderr
     records = [json.loads(line) for line in trained.stdout.splitlines() if line.startswith('{"')]
@@ -104,7 +104,7 @@ def test_generator_training_writes_the_curve_and_best_checkpoint_that_evaluate_r
     run_info = json.loads((run / "run.json").read_text())
     assert run_info["context_length"] > run_info["tokens_per_hint"]["val_split"]["max"]
 
-    evaluated = runner.invoke(cli, ["evaluate", str(run / "best.pt"), "--data", str(crop_dir), "--json"])
+    evaluated = runner.invoke(build_app(), ["evaluate", str(run / "best.pt"), "--data", str(crop_dir), "--json"])
     assert evaluated.exit_code == 0, evaluated.output
     assert json.loads(evaluated.stdout)["method"] == "TOA"
 
@@ -113,12 +113,14 @@ def test_minutes_budget_stops_before_the_sample_count_with_a_checkpoint(crop_dir
     run = tmp_path / "budget"
     args = ["train", "--data", str(crop_dir), "--out", str(run), "--batch-size", "16", "--val-queries", "16",
             "--eval-every", "64", "--threads", "1", "--samples", "10000000", "--minutes", "0.05"]  # fmt: skip
-    trained = CliRunner().invoke(cli, args)
+    trained = CliRunner().invoke(build_app(), args)
     assert trained.exit_code == 0, trained.output
     curve = [json.loads(line) for line in (run / "curve.jsonl").read_text().splitlines()]
     assert curve[-1]["samples_seen"] < 10_000_000 and (run / "last.pt").is_file()
 
 
 def test_generator_refuses_a_batch_that_is_not_whole_groups(crop_dir: Path, tmp_path: Path) -> None:
-    result = CliRunner().invoke(cli, ["train", "--data", str(crop_dir), "--out", str(tmp_path), "--batch-size", "6"])
+    result = CliRunner().invoke(
+        build_app(), ["train", "--data", str(crop_dir), "--out", str(tmp_path), "--batch-size", "6"]
+    )
     assert result.exit_code != 0 and "multiple of 4" in str(result.exception)

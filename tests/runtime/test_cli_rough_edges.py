@@ -9,40 +9,27 @@ import subprocess
 import sys
 from pathlib import Path
 
-import click
 import pytest
+import typer
 
 from tests.runtime.conftest import QUERY, REPO, run_cli
-from toloc_edge.cli import VERBS, cli
+from toloc_edge.cli import VERBS, build_app
 from toloc_edge.commands.defaults import show_every_default
 from tools.manifest_edits import cli_run
 
 REAL = REPO / "tests" / "data" / "runtime_tiny"
 
 
-def _command_at(path: list[str]) -> click.Command:
-    """The click command at a path of verbs (the root for [])."""
-    command: click.Command = cli
-    for name in path:
-        assert isinstance(command, click.Group)
-        found = command.get_command(click.Context(command), name)
-        assert found is not None, path
-        command = found
-    return command
-
-
 def _commands() -> list[list[str]]:
     """Every command path of the CLI, groups included."""
     out: list[list[str]] = []
 
-    def walk(path: list[str]) -> None:
+    def walk(command: object, path: list[str]) -> None:
         out.append(path)
-        command = _command_at(path)
-        if isinstance(command, click.Group):
-            for name in command.list_commands(click.Context(command)):
-                walk([*path, name])
+        for name, sub in getattr(command, "commands", {}).items():
+            walk(sub, [*path, name])
 
-    walk([])
+    walk(typer.main.get_command(build_app()), [])
     return out
 
 
@@ -71,11 +58,15 @@ def test_a_verb_builds_only_itself_yet_help_lists_every_verb() -> None:
     assert all(verb in root_help for verb in VERBS)
 
 
-def test_every_option_has_a_default_to_show() -> None:
+def test_every_option_has_a_default_to_show(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("COLUMNS", "200")
+    command = typer.main.get_command(build_app())
+    show_every_default(command)
     missing = []
     for path in _commands():
-        node = _command_at(path)
-        show_every_default(node)
+        node = command
+        for name in path:
+            node = node.commands[name]  # type: ignore[attr-defined]
         for p in node.params:
             if p.param_type_name != "option" or p.required or p.name == "help":
                 continue
@@ -83,7 +74,7 @@ def test_every_option_has_a_default_to_show() -> None:
                 missing.append((" ".join(path), p.opts))
     assert missing == []
     _, help_text = _in_process("localize", "-h")
-    help_text = " ".join(help_text.split())  # click wraps help at 80 columns
+    help_text = " ".join(help_text.split())  # click wraps help at 80 columns whatever COLUMNS says (rich does not)
     assert "(the one shipped in the package)" in help_text and "(off)" in help_text
 
 

@@ -1,1 +1,1 @@
-"""CLI verbs, one module per group. Each imports only click at load time and its heavy modules lazily."""
+"""CLI verbs, one module per group. Each imports only typer at load time and its heavy modules lazily."""

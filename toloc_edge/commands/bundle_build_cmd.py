@@ -5,32 +5,22 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import click
-
-from toloc_edge.commands.params import PATH
+import typer
 
 
-@click.command("build")
-@click.argument("osm_file", type=PATH, help="OSM extract (.osm.pbf or .osm, sorted or not).")
-@click.option("--out", type=PATH, required=True, help="Bundle to write (.tolb).")
-@click.option("--model", default=None, type=PATH, help="Model package folder [the shipped default model].")
-@click.option(
-    "--quantize", default="int8", help="Per-tile PE memory storage: none (fp32) | fp16 | int8 | pq (~2 KB a tile)."
-)
-@click.option(
-    "--rerank-grid-m",
-    type=click.FloatRange(min=0.0),
-    default=2.0,
-    help="Description grid spacing for the place search, metres (0: none).",
-)
-@click.option(
-    "--max-memory-gb",
-    default=None,
-    type=click.FloatRange(min=0.1),
-    help="Refuse builds estimated above this [the memory available now].",
-)
 def build(
-    osm_file: Path, out: Path, model: Path | None, quantize: str, rerank_grid_m: float, max_memory_gb: float | None
+    osm_file: Path = typer.Argument(..., help="OSM extract (.osm.pbf or .osm, sorted or not)."),
+    out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
+    model: Path | None = typer.Option(None, "--model", help="Model package folder [the shipped default model]."),
+    quantize: str = typer.Option(
+        "int8", "--quantize", help="Per-tile PE memory storage: none (fp32) | fp16 | int8 | pq (~2 KB a tile)."
+    ),
+    rerank_grid_m: float = typer.Option(
+        2.0, "--rerank-grid-m", min=0.0, help="Description grid spacing for the place search, metres (0: none)."
+    ),
+    max_memory_gb: float | None = typer.Option(
+        None, "--max-memory-gb", min=0.1, help="Refuse builds estimated above this [the memory available now]."
+    ),
 ) -> None:
     """Build a bundle for any town from its OSM extract with the shipped model: no torch, no training."""
     from toloc_edge.commands.lazy import import_build_module
@@ -56,4 +46,4 @@ def build(
         progress.close(finished=False)
         raise
     progress.close()
-    click.echo(json.dumps(report, sort_keys=True))
+    typer.echo(json.dumps(report, sort_keys=True))

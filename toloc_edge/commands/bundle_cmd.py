@@ -5,21 +5,18 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import click
+import typer
 
 from toloc_edge.commands import bundle_build_cmd, calibrate_cmd
-from toloc_edge.commands.params import PATH
+
+app = typer.Typer(help="Inspect and verify .tolb bundles.", no_args_is_help=True)
 
 
-@click.group("bundle", no_args_is_help=True)
-def bundle() -> None:
-    """Inspect and verify .tolb bundles."""
-
-
-@bundle.command("info")
-@click.argument("path", type=PATH, help="Bundle file (.tolb).")
-@click.option("--json", "as_json", default=False, is_flag=True, help="Print a JSON object instead of words.")
-def info(path: Path, as_json: bool) -> None:
+@app.command("info")
+def info(
+    path: Path = typer.Argument(..., help="Bundle file (.tolb)."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON object instead of words."),
+) -> None:
     """Say what a bundle holds: model, tiles, storage, geo-reference, versions, class names, payloads."""
     from toloc_edge.bundle.reader import open_bundle
     from toloc_edge.bundle.summary import describe, summarize
@@ -27,23 +24,22 @@ def info(path: Path, as_json: bool) -> None:
     with open_bundle(path) as bundle:
         summary = summarize(bundle)
     if as_json:
-        click.echo(json.dumps(summary, sort_keys=True))
+        typer.echo(json.dumps(summary, sort_keys=True))
     else:
-        click.echo("\n".join(describe(summary)))
+        typer.echo("\n".join(describe(summary)))
 
 
-@bundle.command("verify")
-@click.argument("path", type=PATH, help="Bundle file (.tolb).")
-def verify(path: Path) -> None:
+@app.command("verify")
+def verify(path: Path = typer.Argument(..., help="Bundle file (.tolb).")) -> None:
     """Load the bundle as `localize` does (manifest contract, checksums, tokenizer, graphs, grid); exit 0 or 3."""
     from toloc_edge.verify import verify_bundle
 
     count = verify_bundle(path)
-    click.echo(
+    typer.echo(
         f"ok: {path}: manifest and {count} payloads pass the bundle contract and sha256; "
         "tokenizer, templates, both graphs and the description grid load as localize loads them"
     )
 
 
-bundle.add_command(bundle_build_cmd.build)
-bundle.add_command(calibrate_cmd.calibrate)
+app.command("build")(bundle_build_cmd.build)
+app.command("calibrate")(calibrate_cmd.calibrate)

@@ -5,37 +5,25 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import click
+import typer
 
 from toloc_edge.commands.lazy import import_build_module
-from toloc_edge.commands.params import PATH
 
 
-@click.command("calibrate")
-@click.argument("bundle", type=PATH, help="Bundle (.tolb) with a description grid.")
-@click.option("--data", default=None, type=PATH, help="Dataset folder whose queries the fit uses.")
-@click.option("--split", default="train", help="Split of --data (never the one you report on).")
-@click.option(
-    "--select-split",
-    default=None,
-    help="Split of --data whose queries choose the prior's temperature, off included [default: --split].",
-)
-@click.option("--out", default=None, type=PATH, help="Bundle to write [default: overwrite BUNDLE].")
-@click.option("--threads", type=click.IntRange(min=1), default=1, help="onnxruntime intra-op threads.")
-@click.option(
-    "--weights-from",
-    default=None,
-    type=PATH,
-    help="Copy the fit of this bundle instead (e.g. for a city never trained on).",
-)
 def calibrate(
-    bundle: Path,
-    data: Path | None,
-    split: str,
-    select_split: str | None,
-    out: Path | None,
-    threads: int,
-    weights_from: Path | None,
+    bundle: Path = typer.Argument(..., help="Bundle (.tolb) with a description grid."),
+    data: Path = typer.Option(None, "--data", help="Dataset folder whose queries the fit uses."),
+    split: str = typer.Option("train", "--split", help="Split of --data (never the one you report on)."),
+    select_split: str = typer.Option(
+        None,
+        "--select-split",
+        help="Split of --data whose queries choose the prior's temperature, off included [default: --split].",
+    ),
+    out: Path = typer.Option(None, "--out", help="Bundle to write [default: overwrite BUNDLE]."),
+    threads: int = typer.Option(1, "--threads", min=1, help="onnxruntime intra-op threads."),
+    weights_from: Path = typer.Option(
+        None, "--weights-from", help="Copy the fit of this bundle instead (e.g. for a city never trained on)."
+    ),
 ) -> None:
     """Fit P(answer within 10 m) on the split's queries and store it in the bundle's manifest."""
     from toloc_edge.errors import UsageError
@@ -47,4 +35,4 @@ def calibrate(
         raise UsageError("bundle calibrate needs --data DIR (queries to fit on) or --weights-from BUNDLE")
     else:
         report = calibrate_mod.calibrate_bundle(bundle, data, split, out or bundle, threads, select_split)
-    click.echo(json.dumps(report, sort_keys=True))
+    typer.echo(json.dumps(report, sort_keys=True))

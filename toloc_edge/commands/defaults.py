@@ -1,9 +1,8 @@
 """Every option's help shows its default: on/off for flags, and for options without a value what happens then.
 
-Click prints a default only when asked, and even then none for a flag or an option whose default is None. Help
-texts here say that case in a trailing "[...]" or "; default: ..." (e.g. "Tile spacing in metres [trajectory 3,
-grid 25]."); this moves it into the default slot, says "none" where the help names nothing, and asks for every
-other default.
+Click prints no default for a flag or an option whose default is None. Help texts here say that case in a
+trailing "[...]" or "; default: ..." (e.g. "Tile spacing in metres [trajectory 3, grid 25]."); this moves it
+into the default slot, and says "none" where the help names nothing.
 """
 
 from __future__ import annotations
@@ -37,5 +36,3 @@ def show_every_default(command: Any) -> None:
             param.show_default = "on" if param.default else "off"
         elif param.default is None:
             param.help, param.show_default = split_default(param.help or "")
-        else:
-            param.show_default = True

@@ -7,16 +7,12 @@ import sys
 import typing
 from pathlib import Path
 
-import click
+import typer
 
 from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
-from toloc_edge.commands.params import PATH
 
-
-@click.group("maps", no_args_is_help=True)
-def maps() -> None:
-    """Build datasets from OpenStreetMap extracts and look at their tiles."""
+app = typer.Typer(help="Build datasets from OpenStreetMap extracts and look at their tiles.", no_args_is_help=True)
 
 
 class _LazyBar:
@@ -29,7 +25,7 @@ class _LazyBar:
 
     def update(self, done: int, total: int) -> None:
         if self.bar is None:
-            self.bar = click.progressbar(length=total, label=self.label, file=sys.stderr)
+            self.bar = typer.progressbar(length=total, label=self.label, file=sys.stderr)
             self.bar.__enter__()
         self.bar.update(done - self.done)
         self.done = done
@@ -39,28 +35,18 @@ class _LazyBar:
             self.bar.__exit__(None, None, None)
 
 
-@maps.command("build")
-@click.argument("osm_file", type=PATH, help="OSM extract (.osm.pbf or .osm).")
-@click.option("--out", type=PATH, required=True, help="Dataset folder to write.")
-@click.option("--layout", default="trajectory", help="trajectory (along roads and paths) or grid (whole map).")
-@click.option("--stride-m", default=None, type=float, help="Tile spacing in metres [trajectory 3, grid 25].")
-@click.option("--seed", type=int, default=0, help="Seed for query positions.")
-@click.option("--split", default="regions", help="regions (train/val bands) or whole (all tiles in 'test').")
-@click.option("--val-share", type=float, default=0.15, help="Share of tiles in the val band (split=regions).")
-@click.option(
-    "--listing",
-    default="all",
-    help="Classes a hint names: all (every class seen, nearest first) or nearest-N (e.g. nearest-3).",
-)
+@app.command()
 def build(
-    osm_file: Path,
-    out: Path,
-    layout: str,
-    stride_m: float | None,
-    seed: int,
-    split: str,
-    val_share: float,
-    listing: str,
+    osm_file: Path = typer.Argument(..., help="OSM extract (.osm.pbf or .osm)."),
+    out: Path = typer.Option(..., "--out", help="Dataset folder to write."),
+    layout: str = typer.Option("trajectory", help="trajectory (along roads and paths) or grid (whole map)."),
+    stride_m: float = typer.Option(None, "--stride-m", help="Tile spacing in metres [trajectory 3, grid 25]."),
+    seed: int = typer.Option(0, help="Seed for query positions."),
+    split: str = typer.Option("regions", help="regions (train/val bands) or whole (all tiles in 'test')."),
+    val_share: float = typer.Option(0.15, help="Share of tiles in the val band (split=regions)."),
+    listing: str = typer.Option(
+        "all", help="Classes a hint names: all (every class seen, nearest first) or nearest-N (e.g. nearest-3)."
+    ),
 ) -> None:
     """Build a dataset folder: city raster, tiles, text queries, splits and stats.json."""
     build_mod = import_build_module("maps.build", "maps")
@@ -88,15 +74,16 @@ def build(
         k: stats[k]
         for k in ("queries", "tiles", "trajectory_km", "classes_in_sentences", "none_sentence_share", "seconds_total")
     }
-    click.echo(json.dumps(summary, sort_keys=True))
+    typer.echo(json.dumps(summary, sort_keys=True))
 
 
-@maps.command("render")
-@click.argument("data_dir", type=PATH, help="Dataset folder.")
-@click.argument("tile_id", type=int, help="Tile id (its query is drawn too).")
-@click.option("--out", type=PATH, required=True, help="PNG to write.")
-def render(data_dir: Path, tile_id: int, out: Path) -> None:
+@app.command()
+def render(
+    data_dir: Path = typer.Argument(..., help="Dataset folder."),
+    tile_id: int = typer.Argument(..., help="Tile id (its query is drawn too)."),
+    out: Path = typer.Option(..., "--out", help="PNG to write."),
+) -> None:
     """Draw a tile's three channels with its query position and five sentences, to check a query by eye."""
     render_mod = import_build_module("maps.render", "maps")
     render_mod.render_tile(Path(data_dir), tile_id, out)
-    click.echo(str(out))
+    typer.echo(str(out))

@@ -6,37 +6,24 @@ import json
 import sys
 from pathlib import Path
 
-import click
+import typer
 
 from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
 from toloc_edge.commands.output import PER_QUERY_OPT, emit_report
-from toloc_edge.commands.params import PATH
 
 
-@click.command("oracle")
-@click.argument("data_dir", type=PATH, help="Dataset folder written by `maps build`.")
-@click.option("--split", default="val", help="Split whose queries and region are matched.")
-@click.option("--grid-m", type=float, default=2.0, help="Spacing of candidate positions, metres.")
-@click.option("--limit", type=int, default=0, help="Only N queries, evenly spaced over the split (0: all).")
-@click.option("--json", "as_json", default=False, is_flag=True, help="Print the full JSON report.")
-@click.option("--out", default=None, type=PATH, help="Also write the JSON report here.")
-@click.option(
-    "--bundle",
-    default=None,
-    type=PATH,
-    help="Candidates are this bundle's description grid (the whole map, as localize sees it).",
-)
-@PER_QUERY_OPT
 def oracle(
-    data_dir: Path,
-    split: str,
-    grid_m: float,
-    limit: int,
-    as_json: bool,
-    out: Path | None,
-    bundle: Path | None,
-    per_query: bool,
+    data_dir: Path = typer.Argument(..., help="Dataset folder written by `maps build`."),
+    split: str = typer.Option("val", help="Split whose queries and region are matched."),
+    grid_m: float = typer.Option(2.0, "--grid-m", help="Spacing of candidate positions, metres."),
+    limit: int = typer.Option(0, help="Only N queries, evenly spaced over the split (0: all)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the full JSON report."),
+    out: Path = typer.Option(None, "--out", help="Also write the JSON report here."),
+    bundle: Path = typer.Option(
+        None, "--bundle", help="Candidates are this bundle's description grid (the whole map, as localize sees it)."
+    ),
+    per_query: bool = PER_QUERY_OPT,
 ) -> None:
     """Match every query against the hints generated on a grid over the split's region; print the metrics."""
     from toloc_edge.errors import UsageError
@@ -50,7 +37,7 @@ def oracle(
     dataset_mod = import_build_module("maps.dataset", "maps")
     oracle_mod = import_build_module("maps.oracle", "maps")
     ds = dataset_mod.load_dataset(data_dir)
-    with Heartbeat("oracle"), click.progressbar(length=1, label="candidates", file=sys.stderr) as bar:
+    with Heartbeat("oracle"), typer.progressbar(length=1, label="candidates", file=sys.stderr) as bar:
         seen = [0]
 
         def progress(done: int, total: int) -> None:

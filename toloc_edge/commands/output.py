@@ -7,13 +7,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import click
+import typer
 
 # Report keys holding one value per query: kept in --out files (the report reads them), on stdout only if asked.
 PER_QUERY_KEYS = frozenset({"errors_m", "confidence_features", "within_10m"})
-PER_QUERY_OPT = click.option(
-    "--per-query", default=False, is_flag=True, help="With --json: keep each query's detail (errors, features)."
-)
+PER_QUERY_OPT = typer.Option(False, "--per-query", help="With --json: keep each query's detail (errors, features).")
 
 
 def json_line(record: dict[str, Any]) -> str:
@@ -38,6 +36,6 @@ def emit_report(
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(report, sort_keys=True, indent=2) + "\n", encoding="utf-8")
     if as_json:
-        click.echo(json_line(report if per_query else without_per_query(report)))
+        typer.echo(json_line(report if per_query else without_per_query(report)))
     else:
-        click.echo(fmt(report))
+        typer.echo(fmt(report))

@@ -6,7 +6,7 @@ import sys
 import time
 from typing import Any, TextIO
 
-import click
+import typer
 
 PLAIN_EVERY_S = 5.0
 
@@ -30,7 +30,7 @@ class StageProgress:
             self.stage, self.done, self.started_s = stage, 0, time.perf_counter()
             self.last_line_s = 0.0
             if not self.plain:
-                self.bar = click.progressbar(length=max(total, 1), label=f"{stage:<18}", file=self.stream)
+                self.bar = typer.progressbar(length=max(total, 1), label=f"{stage:<18}", file=self.stream)
                 self.bar.__enter__()
         if self.bar is not None:
             self.bar.update(done - self.done)

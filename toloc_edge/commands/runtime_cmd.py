@@ -7,21 +7,16 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import click
+import typer
 
 from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.output import emit_report, json_line
-from toloc_edge.commands.params import PATH
 from toloc_edge.errors import UsageError, UserError
 from toloc_edge.sessions import DEFAULT_THREADS
 from toloc_edge.shipped import resolve_bundle
 
-BUNDLE_OPT = click.option(
-    "--bundle", default=None, type=PATH, help="Bundle (.tolb); default: the one shipped in the package."
-)
-THREADS_OPT = click.option(
-    "--threads", type=click.IntRange(min=1), default=DEFAULT_THREADS, help="onnxruntime intra-op threads."
-)
+BUNDLE_OPT = typer.Option(None, "--bundle", help="Bundle (.tolb); default: the one shipped in the package.")
+THREADS_OPT = typer.Option(DEFAULT_THREADS, "--threads", min=1, help="onnxruntime intra-op threads.")
 
 
 def _queries(text: str) -> Iterator[str]:
@@ -90,32 +85,28 @@ def _warn(record: dict[str, Any]) -> None:
     }
     for key, words in notes.items():
         if record[key]:
-            click.echo(f"note: {words}: {', '.join(record[key])}", err=True)
+            typer.echo(f"note: {words}: {', '.join(record[key])}", err=True)
 
 
-@click.command("localize")
-@click.argument("text", help="Query text (hint sentences), or '-' to read one query per stdin line.")
-@BUNDLE_OPT
-@click.option(
-    "--top-k",
-    type=click.IntRange(min=0),
-    default=0,
-    help="Learned top-K tiles to report (0: none; the search then runs the model only when several places fit "
-    "equally).",
-)
-@click.option(
-    "--json", "as_json", default=False, is_flag=True, help="One JSON object per query on stdout, nothing else."
-)
-@click.option("--profile", default=False, is_flag=True, help="Add per-stage times (ms).")
-@THREADS_OPT
-@click.option(
-    "--method",
-    default="search",
-    help="search: the best-agreeing place of the whole map, learned similarity as prior (needs the bundle's "
-    "description grid, else toa); toa: the paper's retrieval + TOA.",
-)
 def localize(
-    text: str, bundle: Path | None, top_k: int, as_json: bool, profile: bool, threads: int, method: str
+    text: str = typer.Argument(..., help="Query text (hint sentences), or '-' to read one query per stdin line."),
+    bundle: Path | None = BUNDLE_OPT,
+    top_k: int = typer.Option(
+        0,
+        "--top-k",
+        min=0,
+        help="Learned top-K tiles to report (0: none; the search then runs the model only "
+        "when several places fit equally).",
+    ),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object per query on stdout, nothing else."),
+    profile: bool = typer.Option(False, "--profile", help="Add per-stage times (ms)."),
+    threads: int = THREADS_OPT,
+    method: str = typer.Option(
+        "search",
+        "--method",
+        help="search: the best-agreeing place of the whole map, learned similarity as prior (needs the bundle's "
+        "description grid, else toa); toa: the paper's retrieval + TOA.",
+    ),
 ) -> None:
     """Localize hint text on the bundle's map: latitude/longitude, local x/y, top-1 tile, top-K tiles."""
     from toloc_edge.runtime import METHODS, Localizer, answer_record
@@ -133,15 +124,15 @@ def localize(
             if text != "-":
                 raise
             failed += 1
-            click.echo(f"error: line {line_no}: {exc}", err=True)
+            typer.echo(f"error: line {line_no}: {exc}", err=True)
             if as_json:
-                click.echo(json_line({"error": str(exc), "line": line_no}))
+                typer.echo(json_line({"error": str(exc), "line": line_no}))
             continue
         if as_json:
-            click.echo(json_line(record))
+            typer.echo(json_line(record))
         else:
             _warn(record)
-            click.echo(_format_text(record) + ("\n" if text == "-" else ""))
+            typer.echo(_format_text(record) + ("\n" if text == "-" else ""))
     if failed:
         raise UsageError(f"{failed} of {line_no} queries refused")
 
@@ -156,33 +147,23 @@ def _run(localizer: Any, query: str, top_k: int, method: str) -> Any:
         raise UserError(f"localization failed: {type(exc).__name__}: {exc}".splitlines()[0]) from exc
 
 
-@click.command("bench")
-@BUNDLE_OPT
-@click.option("--queries", type=click.IntRange(min=10), default=300, help="Warm queries timed per thread setting.")
-@click.option("--threads", type=int, multiple=True, default=[1, 2], help="Thread counts to measure (repeatable).")
-@click.option("--data", default=None, type=PATH, help="Dataset folder to draw real queries from.")
-@click.option("--split", default="val", help="Split of --data.")
-@click.option("--scaling", default=False, is_flag=True, help="Also time retrieval over synthetic 10K-1M tiles.")
-@click.option("--vs-torch", default=None, type=PATH, help="Checkpoint: compare with torch eager.")
-@click.option("--json", "as_json", default=False, is_flag=True, help="Print the report as JSON.")
-@click.option("--out", default=None, type=PATH, help="Also save the JSON report here.")
 def bench(
-    bundle: Path | None,
-    queries: int,
-    threads: tuple[int, ...],
-    data: Path | None,
-    split: str,
-    scaling: bool,
-    vs_torch: Path | None,
-    as_json: bool,
-    out: Path | None,
+    bundle: Path | None = BUNDLE_OPT,
+    queries: int = typer.Option(300, "--queries", min=10, help="Warm queries timed per thread setting."),
+    threads: list[int] = typer.Option([1, 2], "--threads", help="Thread counts to measure (repeatable)."),
+    data: Path | None = typer.Option(None, "--data", help="Dataset folder to draw real queries from."),
+    split: str = typer.Option("val", "--split", help="Split of --data."),
+    scaling: bool = typer.Option(False, "--scaling", help="Also time retrieval over synthetic 10K-1M tiles."),
+    vs_torch: Path | None = typer.Option(None, "--vs-torch", help="Checkpoint: compare with torch eager."),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
+    out: Path | None = typer.Option(None, "--out", help="Also save the JSON report here."),
 ) -> None:
     """Measure load time, first-query and warm per-stage latency, queries/s and memory."""
     from toloc_edge.bench import format_report
 
     path = resolve_bundle(bundle)
     with Heartbeat("bench"):
-        report = _bench(path, queries, list(threads), data, split, scaling, vs_torch)
+        report = _bench(path, queries, threads, data, split, scaling, vs_torch)
     emit_report(report, as_json, out, format_report)
 
 
@@ -209,13 +190,11 @@ def _bench(
     return report
 
 
-EVAL_BUNDLE_OPT = click.option(
-    "--bundle", default=None, type=PATH, help="Evaluate this bundle through the runtime instead."
-)
+EVAL_BUNDLE_OPT = typer.Option(None, "--bundle", help="Evaluate this bundle through the runtime instead.")
 EVAL_BATCH = 64
-EVAL_METHOD_OPT = click.option(
+EVAL_METHOD_OPT = typer.Option(
+    "search",
     "--method",
-    default="search",
     help="With --bundle: search (what localize does by default), toa (the paper's path) or hints (the search "
     "without the learned prior: the limit of the bundle's search space).",
 )

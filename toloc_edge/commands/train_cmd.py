@@ -8,18 +8,17 @@ import resource
 import time
 from pathlib import Path
 
-import click
+import typer
 
 from toloc_edge.commands import runtime_cmd
 from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
 from toloc_edge.commands.output import PER_QUERY_OPT, emit_report
-from toloc_edge.commands.params import PATH
 from toloc_edge.errors import InputFileError, UsageError
 
 
 def _emit(record: dict) -> None:
-    click.echo(json.dumps(record, sort_keys=True))
+    typer.echo(json.dumps(record, sort_keys=True))
 
 
 def _peak_rss_mib() -> float:
@@ -27,68 +26,36 @@ def _peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-@click.command("train")
-@click.option(
-    "--data", type=PATH, multiple=True, required=True, help="Dataset folder(s) to train on; repeat for more cities."
-)
-@click.option("--out", type=PATH, required=True, help="Run folder: last.pt, best.pt, curve.jsonl, run.json.")
-@click.option("--minutes", type=float, default=0.0, help="Wall-clock budget; stops cleanly with best.pt (0: none).")
-@click.option("--samples", type=int, default=150_000, help="Training samples in all (fresh from the generator).")
-@click.option("--pr-share", type=float, default=0.4, help="Share of the budget in stage 1 (PR only).")
-@click.option("--val-data", default=None, type=PATH, help="Dataset whose val split scores the run [first with one].")
-@click.option("--listing", default=None, help="all | nearest-N for generated hints [val data's].")
-@click.option("--eval-every", type=int, default=12_800, help="Samples between val evaluations and checkpoints.")
-@click.option("--hard-negatives/--no-hard-negatives", default=True, help="Near and look-alike.")
-@click.option("--symmetries/--no-symmetries", default=True, help="The 8 symmetries of the square.")
-@click.option("--from-queries", default=False, is_flag=True, help="Train on the fixed query files (epochs).")
-@click.option("--config", default="tiny", help="Backbone config: tiny, clip-b32, clip-b16, siglip-b16-224.")
-@click.option("--epochs-pr", type=int, default=20, help="--from-queries: stage 1 epochs (PR only).")
-@click.option("--epochs-joint", type=int, default=20, help="--from-queries: stage 2 epochs (PR + PE).")
-@click.option("--steps-per-epoch", type=int, default=0, help="--from-queries: step cap an epoch (0: all).")
-@click.option("--pretrained", default=None, type=PATH, help="--from-queries: local open_clip checkpoint.")
-@click.option("--pe-head", default=None, help="toa | mlp | none [config's: toa].")
-@click.option("--pe-readout", default=None, help="TOA readout: heatmap | flatten [heatmap].")
-@click.option("--pooling", default=None, help="direction | global [direction].")
-@click.option("--text-fusion", default=None, help="hints | paragraph [hints].")
-@click.option("--batch-size", type=int, default=64, help="Queries per batch (a multiple of 4).")
-@click.option("--lr", type=float, default=5e-4, help="Peak Adam learning rate (1e-5 for pretrained backbones).")
-@click.option("--warmup-steps", type=int, default=100, help="Linear warmup steps at the start of each stage.")
-@click.option("--epsilon-m", type=float, default=25.0, help="Validity threshold on the top-1 tile (L1, m).")
-@click.option("--val-queries", type=int, default=1000, help="Fixed val subset scored at every evaluation.")
-@click.option("--init-from", default=None, type=PATH, help="Start from a checkpoint's weights and config.")
-@click.option("--seed", type=int, default=0, help="Seed of initialization and sampling.")
-@click.option("--threads", type=int, default=2, help="torch intra-op threads.")
-@click.option("--resume", default=False, is_flag=True, help="Continue from OUT/last.pt.")
 def train(
-    data: tuple[Path, ...],
-    out: Path,
-    minutes: float,
-    samples: int,
-    pr_share: float,
-    val_data: Path | None,
-    listing: str | None,
-    eval_every: int,
-    hard_negatives: bool,
-    symmetries: bool,
-    from_queries: bool,
-    config: str,
-    epochs_pr: int,
-    epochs_joint: int,
-    steps_per_epoch: int,
-    pretrained: Path | None,
-    pe_head: str | None,
-    pe_readout: str | None,
-    pooling: str | None,
-    text_fusion: str | None,
-    batch_size: int,
-    lr: float,
-    warmup_steps: int,
-    epsilon_m: float,
-    val_queries: int,
-    init_from: Path | None,
-    seed: int,
-    threads: int,
-    resume: bool,
+    data: list[Path] = typer.Option(..., "--data", help="Dataset folder(s) to train on; repeat for more cities."),
+    out: Path = typer.Option(..., "--out", help="Run folder: last.pt, best.pt, curve.jsonl, run.json."),
+    minutes: float = typer.Option(0.0, "--minutes", help="Wall-clock budget; stops cleanly with best.pt (0: none)."),
+    samples: int = typer.Option(150_000, "--samples", help="Training samples in all (fresh from the generator)."),
+    pr_share: float = typer.Option(0.4, "--pr-share", help="Share of the budget in stage 1 (PR only)."),
+    val_data: Path = typer.Option(None, "--val-data", help="Dataset whose val split scores the run [first with one]."),
+    listing: str = typer.Option(None, "--listing", help="all | nearest-N for generated hints [val data's]."),
+    eval_every: int = typer.Option(12_800, "--eval-every", help="Samples between val evaluations and checkpoints."),
+    hard_negatives: bool = typer.Option(True, "--hard-negatives/--no-hard-negatives", help="Near and look-alike."),
+    symmetries: bool = typer.Option(True, "--symmetries/--no-symmetries", help="The 8 symmetries of the square."),
+    from_queries: bool = typer.Option(False, "--from-queries", help="Train on the fixed query files (epochs)."),
+    config: str = typer.Option("tiny", help="Backbone config: tiny, clip-b32, clip-b16, siglip-b16-224."),
+    epochs_pr: int = typer.Option(20, "--epochs-pr", help="--from-queries: stage 1 epochs (PR only)."),
+    epochs_joint: int = typer.Option(20, "--epochs-joint", help="--from-queries: stage 2 epochs (PR + PE)."),
+    steps_per_epoch: int = typer.Option(0, "--steps-per-epoch", help="--from-queries: step cap an epoch (0: all)."),
+    pretrained: Path = typer.Option(None, "--pretrained", help="--from-queries: local open_clip checkpoint."),
+    pe_head: str = typer.Option(None, "--pe-head", help="toa | mlp | none [config's: toa]."),
+    pe_readout: str = typer.Option(None, "--pe-readout", help="TOA readout: heatmap | flatten [heatmap]."),
+    pooling: str = typer.Option(None, "--pooling", help="direction | global [direction]."),
+    text_fusion: str = typer.Option(None, "--text-fusion", help="hints | paragraph [hints]."),
+    batch_size: int = typer.Option(64, "--batch-size", help="Queries per batch (a multiple of 4)."),
+    lr: float = typer.Option(5e-4, "--lr", help="Peak Adam learning rate (1e-5 for pretrained backbones)."),
+    warmup_steps: int = typer.Option(100, "--warmup-steps", help="Linear warmup steps at the start of each stage."),
+    epsilon_m: float = typer.Option(25.0, "--epsilon-m", help="Validity threshold on the top-1 tile (L1, m)."),
+    val_queries: int = typer.Option(1000, "--val-queries", help="Fixed val subset scored at every evaluation."),
+    init_from: Path = typer.Option(None, "--init-from", help="Start from a checkpoint's weights and config."),
+    seed: int = typer.Option(0, "--seed", help="Seed of initialization and sampling."),
+    threads: int = typer.Option(2, "--threads", help="torch intra-op threads."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last.pt."),
 ) -> None:
     """Train TOLoc in two stages on fresh generator samples; one JSON line per evaluation on stdout."""
     for folder in data:
@@ -140,45 +107,27 @@ def train(
             listing=listing, hard_negatives=hard_negatives, symmetries=symmetries, seed=seed, threads=threads,
             resume=resume, init_from=init_from,
         )  # fmt: skip
-        checkpoint = gen.train_generator(options, _emit, lambda line: click.echo(line, err=True))
+        checkpoint = gen.train_generator(options, _emit, lambda line: typer.echo(line, err=True))
     seconds = time.perf_counter() - started
-    click.echo(f"trained in {seconds:.1f} s, peak memory {_peak_rss_mib():.0f} MiB -> {checkpoint}", err=True)
+    typer.echo(f"trained in {seconds:.1f} s, peak memory {_peak_rss_mib():.0f} MiB -> {checkpoint}", err=True)
     _emit({"checkpoint": str(checkpoint), "wall_seconds": seconds, "peak_rss_mib": _peak_rss_mib()})
 
 
-@click.command("evaluate")
-@click.argument(
-    "checkpoint", type=PATH, required=False, help="Checkpoint written by toloc-edge train (or give --bundle)."
-)
-@click.option("--data", type=PATH, required=True, help="Dataset folder.")
-@click.option("--split", default="val", help="Split to evaluate: all its tiles are the database.")
-@click.option("--pe-as-center", default=False, is_flag=True, help="PR only: predict the top-1 tile centre.")
-@click.option("--with-pr-only", default=False, is_flag=True, help="Add the PR-only row (same database).")
-@click.option(
-    "--max-queries",
-    type=int,
-    default=0,
-    help="A subsample of the queries (0: all): seeded (checkpoint), evenly spaced (--bundle).",
-)
-@click.option("--json", "as_json", default=False, is_flag=True, help="One JSON object on stdout.")
-@click.option("--out", default=None, type=PATH, help="Also write the JSON report to this file.")
-@click.option("--threads", type=int, default=1, help="torch intra-op threads.")
-@runtime_cmd.EVAL_BUNDLE_OPT
-@runtime_cmd.EVAL_METHOD_OPT
-@PER_QUERY_OPT
 def evaluate(
-    checkpoint: Path | None,
-    data: Path,
-    split: str,
-    pe_as_center: bool,
-    with_pr_only: bool,
-    max_queries: int,
-    as_json: bool,
-    out: Path | None,
-    threads: int,
-    bundle: Path | None,
-    method: str,
-    per_query: bool,
+    checkpoint: Path = typer.Argument(None, help="Checkpoint written by toloc-edge train (or give --bundle)."),
+    data: Path = typer.Option(..., "--data", help="Dataset folder."),
+    split: str = typer.Option("val", "--split", help="Split to evaluate: all its tiles are the database."),
+    pe_as_center: bool = typer.Option(False, "--pe-as-center", help="PR only: predict the top-1 tile centre."),
+    with_pr_only: bool = typer.Option(False, "--with-pr-only", help="Add the PR-only row (same database)."),
+    max_queries: int = typer.Option(
+        0, "--max-queries", help="A subsample of the queries (0: all): seeded (checkpoint), evenly spaced (--bundle)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object on stdout."),
+    out: Path = typer.Option(None, "--out", help="Also write the JSON report to this file."),
+    threads: int = typer.Option(1, "--threads", help="torch intra-op threads."),
+    bundle: Path = runtime_cmd.EVAL_BUNDLE_OPT,
+    method: str = runtime_cmd.EVAL_METHOD_OPT,
+    per_query: bool = PER_QUERY_OPT,
 ) -> None:
     """Recall@{1,5,10} at eta 10/25 m, SR@{5,10,25} m, LE percentiles, Z and query count."""
     if bundle is not None or checkpoint is None:
