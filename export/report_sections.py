@@ -123,8 +123,9 @@ def calibration_section(results_dir: Path) -> list[str]:
             lines = [
                 "## Confidence",
                 "",
-                "P(answer within 10 m), fitted on Helsinki train-region queries only (`toloc-edge bundle "
-                "calibrate`), measured on:",
+                "P(answer within 10 m), fitted on Helsinki train-region queries (`toloc-edge bundle calibrate "
+                "--split train --select-split val`: the weights on train, the prior's temperature, off included, "
+                "chosen on 2,000 Helsinki val queries), measured on:",
                 "",
             ]
         lines += [f"**{label}**: expected calibration error {cal['ece']:.3f} over {cal['queries']} queries.", ""]
@@ -267,8 +268,9 @@ def model_size_table(results_dir: Path) -> list[str]:
         "## Model size against latency",
         "",
         f"`{record['command']}`: onnxruntime p50 at batch 1 on {record['queries']} Helsinki val queries, "
-        f"{machine['cpu']}, load average {record['load_average_1m_at_end']}. Only the shipped size was trained; "
-        "the rows price the alternatives, they do not score them.",
+        f"{machine['cpu']}, load average {record['load_average_1m_at_end']} (a training run shared the cores: "
+        "compare rows, not with the runtime table). Only the shipped size was trained; the rows price the "
+        "alternatives, they do not score them.",
         "",
         "| variant | parameters | text graph ms | TOA graph ms | both ms | PE memory values per tile |",
         "|---|---|---|---|---|---|",
