@@ -36,7 +36,8 @@ REASONS = {
     "packaging": "required by onnxruntime's metadata",
     "typer-slim": "the CLI (typer without rich): verbs, options, help",
     "click": "required by typer-slim; usage errors (exit 2)",
-    "typing_extensions": "required by typer-slim",
+    "annotated-doc": "required by typer-slim 0.21",
+    "typing_extensions": "required by typer-slim 0.20",
     "flatbuffers": "required by onnxruntime's metadata",
 }
 
