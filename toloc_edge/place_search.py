@@ -47,6 +47,7 @@ class SearchResult:
     places: tuple[Place, ...]  # best first; the answer is places[0]
     place_count: int
     spread_m: float  # diagonal of the box holding every tied cell
+    picked_by: str = "only place"  # what chose places[0] among equals: "only place", "learned prior" or "size"
 
 
 @dataclass(frozen=True)
@@ -301,8 +302,15 @@ def search(
         for i in order[:max_places]
     )
     span = xy.max(axis=0) - xy.min(axis=0)
+    picked_by = "only place" if len(roots) == 1 else ("learned prior" if prior is not None else "size")
     return SearchResult(
-        (places[0].x_m, places[0].y_m), best, len(xy), places, len(roots), float(np.hypot(span[0], span[1]))
+        (places[0].x_m, places[0].y_m),
+        best,
+        len(xy),
+        places,
+        len(roots),
+        float(np.hypot(span[0], span[1])),
+        picked_by,
     )
 
 

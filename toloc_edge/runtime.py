@@ -408,6 +408,7 @@ def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
             "places_fitting_equally": found.place_count,
             "positions_fitting_equally": found.tied_cells,
             "spread_m": round(found.spread_m, 1),
+            "picked_by": found.picked_by,
             "confidence_10m": None if answer.confidence_10m is None else round(answer.confidence_10m, 4),
             "places": [
                 {

@@ -75,6 +75,7 @@ def test_the_model_runs_only_for_ties_and_the_answers_equal_those_with_it_always
             tied = lazy.search.place_count > 1
             ties += tied
             assert (lazy.timings_ms["text_graph"] > 0) == tied and lazy.candidates == ()
+            assert lazy.search.picked_by == ("learned prior" if tied else "only place")
     assert 0 < ties < len(queries)
 
 
@@ -85,8 +86,9 @@ def test_a_prior_fitted_off_never_runs_the_model_and_the_largest_tied_place_wins
         localizer.prior_temperature = PRIOR_OFF_TEMPERATURE
         for q in queries:
             answer = localizer.localize(" ".join(q.hints))
-            assert answer.timings_ms["text_graph"] == 0.0
+            assert answer.timings_ms["text_graph"] == 0.0 and answer.search is not None
             assert answer.search == localizer.find(localizer.reader.read(" ".join(q.hints)), None)
+            assert answer.search.picked_by == ("size" if answer.search.place_count > 1 else "only place")
 
 
 def test_cli_says_which_answered_and_how_ambiguous_and_method_toa_is_the_papers_path(exported: dict) -> None:

@@ -28,6 +28,9 @@ def _queries(text: str) -> Iterator[str]:
         yield line.rstrip("\r\n")
 
 
+_PICKED = {"learned prior": "the learned prior picked this one", "size": "this one covers the most positions"}
+
+
 def _ambiguity_line(found: dict[str, Any]) -> str:
     """One line on how many places fit the description as well as the answer, and how sure it is."""
     confidence = found.get("confidence_10m")
@@ -36,7 +39,7 @@ def _ambiguity_line(found: dict[str, Any]) -> str:
         return f"1 place fits this description best ({found['positions_fitting_equally']} grid positions){sure}"
     return (
         f"{found['places_fitting_equally']} places fit this description equally well, spread over "
-        f"{found['spread_m']:.0f} m; the learned prior picked this one{sure}"
+        f"{found['spread_m']:.0f} m; {_PICKED[found['picked_by']]}{sure}"
     )
 
 
