@@ -20,7 +20,9 @@ $T train $CITIES --out runs/train_cont2 --init-from runs/train_cont/best.pt --pr
     --minutes 30 --samples 1000000 --eval-every 6400 --seed 2
 $T model package runs/train_cont2/best.pt --out export/models/default
 # Deployment: the torch-free build with the shipped package (25 m grid, 2 m description grid, PQ memory), then
-# the prior's temperature and the 10 m confidence fitted on Helsinki train-region queries.
+# the 10 m confidence fitted on Helsinki train-region queries, the prior's temperature (off included) chosen on
+# Helsinki val queries.
 $T bundle build maps/data/helsinki.osm.pbf --model export/models/default --out runs/default_raw.tolb --quantize pq
-$T bundle calibrate runs/default_raw.tolb --data runs/data/helsinki --split train --out toloc_edge/data/default.tolb
+$T bundle calibrate runs/default_raw.tolb --data runs/data/helsinki --split train --select-split val \
+    --out toloc_edge/data/default.tolb
 $T bundle verify toloc_edge/data/default.tolb
