@@ -335,14 +335,13 @@ class NearestTile:
         order = np.argsort(flat, kind="stable")
         rank = np.arange(len(flat)) - np.concatenate([[0], np.cumsum(counts)])[flat[order]]
         self.members[flat[order], rank] = order
+        self._neighbours = np.array([[dx, dy] for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
 
     def __call__(self, points_xy: np.ndarray) -> np.ndarray:
         """[n] indices of the nearest tile centre to each of points_xy [n, 2] (exact)."""
         points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
         key = np.floor((points - self.origin) / self.bucket_m).astype(np.int64)
-        near = np.stack(
-            [key + np.array([dx, dy]) for dx in (-1, 0, 1) for dy in (-1, 0, 1)], axis=1
-        )  # [n, 9, 2] neighbouring buckets
+        near = key[:, None, :] + self._neighbours  # [n, 9, 2] neighbouring buckets
         inside = np.all((near >= 0) & (near < self.shape), axis=-1)
         bucket = np.where(inside, near[..., 1] * self.shape[0] + near[..., 0], 0)
         cand = np.where(inside[..., None], self.members[bucket], -1).reshape(len(points), -1)

@@ -238,16 +238,19 @@ class Localizer:
             clock.lap(None)
             row = int(idx[0, 0])
             offset = self.offsets(d_t, hint_tokens, idx[:, 0])[0]
-        else:
-            row = int(self.nearest_tile(np.asarray([found.position_xy]))[0])
+        else:  # the answer is places[0]: one nearest-tile lookup serves every place
+            place_rows, place_latlon = self.places_geo(found)
+            row = place_rows[0]
             offset = np.asarray(found.position_xy) - self.centres_xy_m[row]
         clock.lap("toa")
         candidates = learned.candidates(top_k_tiles) if top_k_tiles > 0 else ()
         clock.lap(None)
         xy = self.centres_xy_m[row] + offset
-        lat, lon = self.geo.latlon(int(self._tile_ids[row]), offset)
-        confidence = self.confidence(found) if found is not None else None
-        place_latlon = self.places_latlon(found) if found is not None else ()
+        if found is None:
+            lat, lon = self.geo.latlon(int(self._tile_ids[row]), offset)
+            place_latlon, confidence = (), None
+        else:
+            (lat, lon), confidence = place_latlon[0], self.confidence(found)
         clock.lap(None)
         return Answer(
             lat_deg=float(lat),
@@ -269,15 +272,15 @@ class Localizer:
         """localize() of each text, in order; refuses (UsageError) at the first text without a hint."""
         return [self.localize(text, top_k_tiles, method) for text in texts]
 
-    def places_latlon(self, found: SearchResult) -> tuple[tuple[float, float], ...]:
-        """(lat, lon) of each place of a search result, by the expansion around its nearest tile."""
+    def places_geo(self, found: SearchResult) -> tuple[list[int], tuple[tuple[float, float], ...]]:
+        """Each place's nearest tile (database row) and its (lat, lon) by the expansion around that tile."""
         centroids = np.array([[p.x_m, p.y_m] for p in found.places])
-        rows = self.nearest_tile(centroids)
+        rows = self.nearest_tile(centroids).tolist()
         out = []
-        for row, xy in zip(rows.tolist(), centroids, strict=True):
+        for row, xy in zip(rows, centroids, strict=True):
             lat, lon = self.geo.latlon(int(self._tile_ids[row]), xy - self.centres_xy_m[row])
             out.append((float(lat), float(lon)))
-        return tuple(out)
+        return rows, tuple(out)
 
     def predict_batch(
         self, sentence_sets: Sequence[Sequence[str]], k: int, method: str = "toa"
