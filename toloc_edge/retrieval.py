@@ -1,11 +1,13 @@
 """Cosine top-K of text descriptors over tile descriptors d_O: one matrix product, then np.argpartition.
 
-Large databases are scanned in contiguous row blocks on several threads (numpy releases the GIL in einsum and
-argpartition); each block keeps its own top-K and the blocks are merged, which gives exactly the one-thread
-answer. Below PARALLEL_MIN_ELEMENTS the hand-off to threads costs more than it saves.
+The runtime scans d_O in onnxruntime (DescriptorScan): below INT8_MIN_ROWS tiles one fp32 MatMul over rows
+prepacked at session creation (Fp32Scan: 2x numpy's einsum loop at the default bundle's size, measured here);
+from INT8_MIN_ROWS an int8 copy (Int8Scan: a quarter of the bytes, int32 accumulation in MatMulInteger) for a
+short list, which is then re-scored exactly in fp32.
 
-From INT8_MIN_ROWS tiles the runtime scans an int8 copy instead (Int8Scan: a quarter of the bytes, int32
-accumulation in onnxruntime's MatMulInteger) for a short list, then re-scores the short list exactly in fp32.
+`top_k` is the numpy reference scan: contiguous row blocks on several threads (numpy releases the GIL in einsum
+and argpartition), each keeping its own top-K, merged to exactly the one-thread answer; below
+PARALLEL_MIN_ELEMENTS the hand-off to threads costs more than it saves.
 """
 
 from __future__ import annotations
@@ -13,11 +15,15 @@ from __future__ import annotations
 import itertools
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from toloc_edge.scan_graph import DB_NAME, QUERY_ZERO_POINT, int8_scan_model
+from toloc_edge.scan_graph import DB_NAME, QUERY_ZERO_POINT, fp32_scan_model, int8_scan_model
 from toloc_edge.sessions import make_options
+
+if TYPE_CHECKING:
+    import onnxruntime as ort
 
 # Rows are re-normalized at load only when a stored row is off unit length by more than this (fp16 rounding of
 # a unit vector stays well inside it).
@@ -30,6 +36,10 @@ INT8_MIN_ROWS = 20_000
 # The int8 short list re-scored in fp32: max(SHORTLIST_MIN, SHORTLIST_FACTOR * k) rows.
 SHORTLIST_MIN = 64
 SHORTLIST_FACTOR = 4
+# The int8 rows use 7 bits: on x86 CPUs without VNNI, MatMulInteger's u8 x s8 kernel sums pairs of products in
+# int16 with saturation (vpmaddubsw), so 255 * 127 * 2 overflows; 255 * 63 * 2 does not (measured on a 2-core AMD
+# EPYC with AVX2 only: 8-bit rows gave 2 wrong scores in 1,500, 7-bit rows none).
+DB_LEVELS = 63
 
 _pools: dict[int, ThreadPoolExecutor] = {}
 _pools_lock = threading.Lock()
@@ -48,6 +58,8 @@ def order_top_k(scores: np.ndarray, k: int) -> np.ndarray:
     """Indices of the k best scores of each row, best first; ties go to the lower tile index."""
     n = scores.shape[-1]
     k = min(k, n)
+    if k == 1:  # argmax returns the first of tied maxima, the lowest tile index
+        return np.argmax(scores, axis=-1).astype(np.int64)[:, None]
     part = np.argpartition(scores, n - k, axis=-1)[..., n - k :] if k < n else None
     out = np.empty((scores.shape[0], k), dtype=np.int64)
     for row in range(scores.shape[0]):
@@ -106,10 +118,11 @@ def top_k(
 
 
 def quantize_db_int8(d_o: np.ndarray) -> tuple[np.ndarray, float]:
-    """d_O as int8 with one scale for the whole matrix (so int32 scores compare across rows): (q [Z, D], scale)."""
+    """d_O as int8 in [-DB_LEVELS, DB_LEVELS] with one scale for the whole matrix (so int32 scores compare across
+    rows): (q [Z, D], scale)."""
     mat = np.asarray(d_o, dtype=np.float32)
-    scale = max(float(np.max(np.abs(mat))) if mat.size else 0.0, 1e-12) / 127.0
-    return np.clip(np.rint(mat / scale), -127, 127).astype(np.int8), scale
+    scale = max(float(np.max(np.abs(mat))) if mat.size else 0.0, 1e-12) / DB_LEVELS
+    return np.clip(np.rint(mat / scale), -DB_LEVELS, DB_LEVELS).astype(np.int8), scale
 
 
 def quantize_query_u8(d_t: np.ndarray) -> np.ndarray:
@@ -117,6 +130,35 @@ def quantize_query_u8(d_t: np.ndarray) -> np.ndarray:
     mat = np.asarray(d_t, dtype=np.float32)
     scale = np.maximum(np.max(np.abs(mat), axis=1, keepdims=True), 1e-12) / 127.0
     return (np.clip(np.rint(mat / scale), -127, 127) + QUERY_ZERO_POINT).astype(np.uint8)
+
+
+def _prepacked_session(model: bytes, db_t: np.ndarray, threads: int) -> tuple[ort.InferenceSession, ort.OrtValue]:
+    """(session, OrtValue) of a one-node scan graph whose database `db_t` [D, Z] enters as an external
+    initializer; the caller keeps both (and db_t) referenced for the session's lifetime."""
+    import onnxruntime as ort
+
+    opts = make_options(threads)
+    value = ort.OrtValue.ortvalue_from_numpy(db_t)
+    opts.add_external_initializers([DB_NAME], [value])
+    return ort.InferenceSession(model, sess_options=opts, providers=["CPUExecutionProvider"]), value
+
+
+class Fp32Scan:
+    """Top-K over d_O in one onnxruntime MatMul, the rows prepacked once at session creation."""
+
+    def __init__(self, d_o: np.ndarray, threads: int) -> None:
+        self.d_o = d_o
+        self._db_t = np.ascontiguousarray(d_o.T)
+        self._session, self._db_value = _prepacked_session(
+            fp32_scan_model(d_o.shape[1], d_o.shape[0]), self._db_t, threads
+        )
+
+    def top_k(self, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(indices [B, k], cosine scores [B, k]) of the best tiles for d_t [B, D]."""
+        query = np.ascontiguousarray(d_t, dtype=np.float32)
+        (scores,) = self._session.run(["scores"], {"query": query})
+        idx = order_top_k(scores, k)
+        return idx, np.take_along_axis(scores, idx, axis=-1)
 
 
 class Int8Scan:
@@ -127,18 +169,11 @@ class Int8Scan:
     """
 
     def __init__(self, d_o: np.ndarray, threads: int) -> None:
-        import onnxruntime as ort
-
         self.d_o = d_o
         q, _ = quantize_db_int8(d_o)
         self._db_t = np.ascontiguousarray(q.T)
-        opts = make_options(threads)
-        self._db_value = ort.OrtValue.ortvalue_from_numpy(self._db_t)
-        opts.add_external_initializers([DB_NAME], [self._db_value])
-        model = int8_scan_model(d_o.shape[1], d_o.shape[0])
-        # The session reads the rows through _db_value: both stay referenced for the session's lifetime.
-        self._session: ort.InferenceSession = ort.InferenceSession(
-            model, sess_options=opts, providers=["CPUExecutionProvider"]
+        self._session, self._db_value = _prepacked_session(
+            int8_scan_model(d_o.shape[1], d_o.shape[0]), self._db_t, threads
         )
 
     def top_k(self, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -160,23 +195,32 @@ class Int8Scan:
 
 
 class DescriptorScan:
-    """The runtime's scan of d_O: fp32 row blocks on `workers` threads, or Int8Scan from int8_min_rows tiles.
+    """The runtime's scan of d_O: Fp32Scan, or Int8Scan from int8_min_rows tiles, on `workers` intra-op threads.
 
-    The int8 session is built on the first scan that needs it (thread-safe), so opening a bundle stays fast.
+    The session is built on the first scan (thread-safe), so opening a bundle stays fast and a query that never
+    scans (the default path) never pays for it.
     """
 
     def __init__(self, d_o: np.ndarray, workers: int, int8_min_rows: int = INT8_MIN_ROWS) -> None:
         self.d_o = d_o
         self.workers = workers
         self.uses_int8 = d_o.shape[0] >= int8_min_rows
-        self._int8: Int8Scan | None = None
+        self._scan: Fp32Scan | Int8Scan | None = None
         self._lock = threading.Lock()
 
     def top_k(self, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(indices [B, k], cosine scores [B, k]) of the best tiles for unit text descriptors d_t [B, D]."""
-        if not self.uses_int8:
-            return top_k(self.d_o, d_t, k, workers=self.workers)
-        with self._lock:
-            if self._int8 is None:
-                self._int8 = Int8Scan(self.d_o, self.workers)
-        return self._int8.top_k(d_t, k)
+        scan = self._scan
+        if scan is None:
+            with self._lock:
+                if self._scan is None:
+                    self._scan = (Int8Scan if self.uses_int8 else Fp32Scan)(self.d_o, self._threads())
+                scan = self._scan
+        return scan.top_k(d_t, k)
+
+    def _threads(self) -> int:
+        """Intra-op threads of the scan: every worker for an int8 scan, one for an fp32 scan below
+        PARALLEL_MIN_ELEMENTS values (threads cost more than they save there)."""
+        if self.uses_int8 or self.d_o.size >= PARALLEL_MIN_ELEMENTS:
+            return self.workers
+        return 1

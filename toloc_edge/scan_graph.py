@@ -1,12 +1,13 @@
-"""The int8 descriptor scan as a one-node ONNX graph (MatMulInteger), written as protobuf bytes without `onnx`.
+"""The descriptor scans as one-node ONNX graphs (MatMul, MatMulInteger), written as protobuf bytes without `onnx`.
 
-The database enters as an external initializer backed by the runtime's own int8 array, so onnxruntime prepacks
-it once at session creation and each query only streams the packed rows: scores int32 [B, Z] =
-(u8 query - 128) . int8 rows. Only the handful of protobuf fields this graph needs are encoded here.
+The database enters as an external initializer backed by the runtime's own array, so onnxruntime prepacks it once
+at session creation and each query only streams the packed rows: scores float32 [B, Z] = query . rows, or int32
+(u8 query - 128) . int8 rows. Only the handful of protobuf fields these graphs need are encoded here.
 """
 
 from __future__ import annotations
 
+FLOAT = 1
 UINT8 = 2
 INT8 = 3
 INT32 = 6
@@ -51,17 +52,33 @@ def _external_tensor(name: str, elem_type: int, dims: list[int]) -> bytes:
     return b"".join(_int(1, d) for d in dims) + _int(2, elem_type) + _msg(8, name) + external + _int(14, _EXTERNAL)
 
 
+def _scan_model(op: str, inputs: tuple[str, ...], initializers: bytes, query: bytes, scores: bytes) -> bytes:
+    """ModelProto bytes of the one-node graph `op`(inputs) -> `scores`, opset 13."""
+    node = b"".join(_msg(1, n) for n in inputs) + _msg(2, "scores")
+    graph = _msg(1, node + _msg(4, op)) + _msg(2, "scan") + initializers + _msg(11, query) + _msg(12, scores)
+    opset = _msg(1, "") + _int(2, 13)
+    return _int(1, 8) + _msg(7, graph) + _msg(8, opset)
+
+
 def int8_scan_model(dim: int, rows: int) -> bytes:
     """ModelProto bytes: input `query_u8` uint8 [B, dim] -> `scores` int32 [B, rows] against int8 `db_t` [dim, rows]."""
     zero_point = _int(2, UINT8) + _msg(8, "query_zero_point") + _msg(9, bytes([QUERY_ZERO_POINT]))
-    node = b"".join(_msg(1, n) for n in ("query_u8", DB_NAME, "query_zero_point")) + _msg(2, "scores")
-    graph = (
-        _msg(1, node + _msg(4, "MatMulInteger"))
-        + _msg(2, "int8_scan")
-        + _msg(5, zero_point)
-        + _msg(5, _external_tensor(DB_NAME, INT8, [dim, rows]))
-        + _msg(11, _value_info("query_u8", UINT8, ["batch", dim]))
-        + _msg(12, _value_info("scores", INT32, ["batch", rows]))
+    initializers = _msg(5, zero_point) + _msg(5, _external_tensor(DB_NAME, INT8, [dim, rows]))
+    return _scan_model(
+        "MatMulInteger",
+        ("query_u8", DB_NAME, "query_zero_point"),
+        initializers,
+        _value_info("query_u8", UINT8, ["batch", dim]),
+        _value_info("scores", INT32, ["batch", rows]),
     )
-    opset = _msg(1, "") + _int(2, 13)
-    return _int(1, 8) + _msg(7, graph) + _msg(8, opset)
+
+
+def fp32_scan_model(dim: int, rows: int) -> bytes:
+    """ModelProto bytes: input `query` float32 [B, dim] -> `scores` float32 [B, rows] against float32 `db_t`."""
+    return _scan_model(
+        "MatMul",
+        ("query", DB_NAME),
+        _msg(5, _external_tensor(DB_NAME, FLOAT, [dim, rows])),
+        _value_info("query", FLOAT, ["batch", dim]),
+        _value_info("scores", FLOAT, ["batch", rows]),
+    )

@@ -77,3 +77,19 @@ def test_small_databases_keep_the_fp32_scan() -> None:
     scan = DescriptorScan(d_o, workers=1)
     idx, _ = scan.top_k(d_o[3:4], 2)
     assert not scan.uses_int8 and idx[0, 0] == 3
+
+
+@pytest.mark.parametrize("k", [1, 3, 10])
+def test_fp32_scan_gives_the_reference_top_k_with_ties(k: int) -> None:
+    rng = np.random.default_rng(k)
+    # eighths: every dot product is exact in float32 whatever the summation order, so ties stay ties
+    d_o = rng.integers(-4, 5, size=(700, 16)).astype(np.float32) / 8
+    d_o[::7] = d_o[3]
+    d_t = rng.integers(-4, 5, size=(5, 16)).astype(np.float32) / 8
+    d_t[2] = d_o[3]
+    scan = DescriptorScan(d_o, workers=1)
+    got_idx, got_scores = scan.top_k(d_t, k)
+    want_idx, want_scores = top_k(d_o, d_t, k)
+    assert not scan.uses_int8
+    np.testing.assert_array_equal(got_idx, want_idx)
+    np.testing.assert_array_equal(got_scores, want_scores)
