@@ -29,6 +29,7 @@ from export.model.text import N_HINTS
 from export.model.text_inference import InferenceTextEncoder
 from export.onnx_fp16 import store_fp16
 from export.tower_input import histogram_batch
+from toloc_edge.bundle.schema import BATCH_AXIS
 
 OPSET = 17
 EXAMPLE_BATCH = 2
@@ -133,7 +134,7 @@ def example_toa_inputs(
 def _export(
     module: nn.Module, args: tuple, inputs: list[str], outputs: list[str], extra_axes: dict | None = None
 ) -> bytes:
-    axes: dict[str, dict[int, str]] = {name: {0: "batch"} for name in [*inputs, *outputs]}
+    axes: dict[str, dict[int, str]] = {name: {0: BATCH_AXIS} for name in [*inputs, *outputs]}
     for name, more in (extra_axes or {}).items():
         axes[name].update(more)
     buffer = io.BytesIO()

@@ -114,14 +114,23 @@ class Localizer:
         fitted = self._confidence.get("prior_temperature") if isinstance(self._confidence, dict) else None
         self.prior_temperature = float(fitted) if fitted is not None else PRIOR_TEMPERATURE
         self._graph_dims: dict[str, int] = {}
-        self.text_session = self._session(schema.TEXT_GRAPH)
-        self.toa_session = self._session(schema.TOA_GRAPH)
+        # One session per graph for batches, and one with the batch axis fixed to 1 for single queries: fixed, the
+        # optimizer folds the graph's shape arithmetic (about 40 % fewer nodes).
+        self.text_session = self._session(schema.TEXT_GRAPH, None)
+        self.toa_session = self._session(schema.TOA_GRAPH, None)
+        self.text_session_1 = self._session(schema.TEXT_GRAPH, 1)
+        self.toa_session_1 = self._session(schema.TOA_GRAPH, 1)
 
-    def _session(self, name: str) -> LazySession:
-        """A lazy session for one graph, its signature checked against the bundle when it is created."""
+    def _session(self, name: str, batch: int | None) -> LazySession:
+        """A lazy session for one graph (its batch axis fixed to `batch` unless None), its signature checked
+        against the bundle when it is created."""
         bound = self._graph_dims
         return LazySession(
-            lambda: self.bundle.blob(name), self.threads, name, lambda s: check_graph(self.bundle, name, s, bound)
+            lambda: self.bundle.blob(name),
+            self.threads,
+            name,
+            lambda s: check_graph(self.bundle, name, s, bound, batch),
+            fixed_dims=None if batch is None else {schema.BATCH_AXIS: batch},
         )
 
     @classmethod
@@ -138,9 +147,10 @@ class Localizer:
         self.nearest_tile = NearestTile(self.centres_xy_m)
 
     def warm_up(self) -> None:
-        """Create both sessions, the per-tile geo terms and the description grid now (else the first query pays)."""
-        self.text_session.get()
-        self.toa_session.get()
+        """Create the single-query sessions, the per-tile geo terms and the description grid now (else the first
+        query pays)."""
+        self.text_session_1.get()
+        self.toa_session_1.get()
         self.geo.precompute()
         if self.can_search:
             self.index()
@@ -193,7 +203,7 @@ class Localizer:
         """
         if not self.tokenizer.starts_with_prefix(token_ids):
             raise ValueError("token ids do not start with the bundle's fixed hint prefix: pass canonical sentences")
-        session = self.text_session.get()
+        session = (self.text_session_1 if token_ids.shape[0] == 1 else self.text_session).get()
         if isinstance(session.get_inputs()[0].shape[2], str):
             token_ids = self.trim_padding(token_ids)
         d_t, hint_tokens = session.run(["d_T", "hint_tokens"], {"token_ids": token_ids})
@@ -210,7 +220,8 @@ class Localizer:
         """TOA graph on each query's tile (database rows `tiles` [B]) -> offset_m float64 [B, 2] (E, N)."""
         memory = self.bundle.memory_f32(self._tile_ids[tiles])
         feeds = {"d_T": d_t, "hint_tokens": hint_tokens, "memory": memory}
-        (offset,) = self.toa_session.get().run(["offset_m"], feeds)
+        session = self.toa_session_1 if len(tiles) == 1 else self.toa_session
+        (offset,) = session.get().run(["offset_m"], feeds)
         return np.asarray(offset, dtype=np.float64)
 
     def localize(self, text: str, top_k_tiles: int = 0, method: str = "search") -> Answer:

@@ -6,7 +6,7 @@ import contextlib
 import io
 import os
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
 from toloc_edge.errors import BundleError
@@ -27,8 +27,9 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def make_options(threads: int) -> ort.SessionOptions:
-    """CPU session options (ORT_ENABLE_ALL) with `threads` intra-op threads that sleep, not spin, between runs.
+def make_options(threads: int, fixed_dims: Mapping[str, int] | None = None) -> ort.SessionOptions:
+    """CPU session options (ORT_ENABLE_ALL) with `threads` intra-op threads that sleep, not spin, between runs,
+    and the named symbolic dims fixed (`fixed_dims`), so the optimizer folds the shape arithmetic around them.
 
     Spinning pool threads would take a core from the Python stages between the two graphs on 2-core machines.
     onnxruntime is imported here, not at module level, so `--help` and `--version` answer without it.
@@ -41,14 +42,19 @@ def make_options(threads: int) -> ort.SessionOptions:
     opts.inter_op_num_threads = 1
     opts.log_severity_level = 3
     opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    for dim_name, size in (fixed_dims or {}).items():
+        opts.add_free_dimension_override_by_name(dim_name, size)
     return opts
 
 
-def make_session(model_bytes: bytes, threads: int, name: str) -> ort.InferenceSession:
-    """One CPU session of make_options(threads) over `model_bytes`; a graph that does not load is a BundleError."""
+def make_session(
+    model_bytes: bytes, threads: int, name: str, fixed_dims: Mapping[str, int] | None = None
+) -> ort.InferenceSession:
+    """One CPU session of make_options(threads, fixed_dims) over `model_bytes`; a graph that does not load is a
+    BundleError."""
     import onnxruntime as ort
 
-    opts = make_options(threads)
+    opts = make_options(threads, fixed_dims)
     try:
         with contextlib.redirect_stdout(io.StringIO()):
             return ort.InferenceSession(model_bytes, sess_options=opts, providers=["CPUExecutionProvider"])
@@ -60,7 +66,8 @@ def make_session(model_bytes: bytes, threads: int, name: str) -> ort.InferenceSe
 class LazySession:
     """A session built on first use from a bytes factory; later callers from any thread share it.
 
-    `check`, if given, sees the new session before anyone uses it and may refuse it (BundleError).
+    `check`, if given, sees the new session before anyone uses it and may refuse it (BundleError);
+    `fixed_dims` as in make_options.
     """
 
     def __init__(
@@ -69,10 +76,12 @@ class LazySession:
         threads: int,
         name: str,
         check: Callable[[ort.InferenceSession], None] | None = None,
+        fixed_dims: Mapping[str, int] | None = None,
     ) -> None:
         self._load_bytes = load_bytes
         self._threads = threads
         self._check = check
+        self._fixed_dims = dict(fixed_dims or {})
         self.name = name
         self._session: ort.InferenceSession | None = None
         self._lock = threading.Lock()
@@ -83,7 +92,7 @@ class LazySession:
         if session is None:
             with self._lock:
                 if self._session is None:
-                    created = make_session(self._load_bytes(), self._threads, self.name)
+                    created = make_session(self._load_bytes(), self._threads, self.name, self._fixed_dims)
                     if self._check is not None:
                         self._check(created)
                     self._session = created

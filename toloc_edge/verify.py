@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import os
 
+from toloc_edge.bundle.graphs import check_graphs
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.runtime import Localizer
 
 
 def verify_bundle(path: str | os.PathLike[str]) -> int:
-    """Load and warm up the bundle at `path` as the runtime would; returns its payload count (BundleError if not)."""
+    """Load and warm up the bundle at `path` as the runtime would, and check that both graphs also take batches;
+    returns its payload count (BundleError if not)."""
     with open_bundle(path) as bundle:
         Localizer(bundle).warm_up()
+        check_graphs(bundle)
         return len(bundle.names())

@@ -6,6 +6,8 @@ import json
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 from maps.templates import template_manifest
 from tests.runtime.conftest import QUERY, run_cli
 from toloc_edge.bench import synthetic_texts
@@ -37,3 +39,18 @@ def test_same_text_gives_bitwise_identical_json_across_processes(bundle_path: Pa
 
 def test_json_without_profile_has_no_timing_fields(localizer: Localizer) -> None:
     assert "timing" not in _json(localizer, QUERY)
+
+
+def test_single_query_sessions_agree_with_the_batch_sessions(localizer: Localizer) -> None:
+    texts = synthetic_texts(template_manifest(), 6, seed=5)
+    ids = localizer.tokenizer.encode([localizer.reader.read(t).sentences for t in texts])
+    d_t, hint_tokens = localizer.encode(ids)
+    tiles = np.arange(len(texts)) % localizer.d_o.shape[0]
+    offsets = localizer.offsets(d_t, hint_tokens, tiles)
+    for q in range(len(texts)):
+        one_d_t, one_hints = localizer.encode(ids[q : q + 1])
+        np.testing.assert_allclose(one_d_t, d_t[q : q + 1], atol=1e-5)
+        np.testing.assert_allclose(one_hints, hint_tokens[q : q + 1], atol=1e-5)
+        one_offset = localizer.offsets(one_d_t, one_hints, tiles[q : q + 1])
+        np.testing.assert_allclose(one_offset, offsets[q : q + 1], atol=1e-4)
+    assert localizer.text_session_1.get().get_inputs()[0].shape[0] == 1

@@ -53,7 +53,9 @@ def _read_args(session: ort.InferenceSession, name: str) -> tuple[list[Arg], lis
     return inputs, outputs
 
 
-def _check_args(name: str, role: str, args: list[Arg], expected: Signature, bound: dict[str, int]) -> None:
+def _check_args(
+    name: str, role: str, args: list[Arg], expected: Signature, bound: dict[str, int], batch: int | None
+) -> None:
     got = {arg[0]: arg for arg in args}
     if len(got) != len(args) or set(got) != set(expected):
         raise BundleError(f"bundle graph {name!r} has {role}s {sorted(got)}, expected {sorted(expected)}")
@@ -66,7 +68,7 @@ def _check_args(name: str, role: str, args: list[Arg], expected: Signature, boun
             )
         for axis, (have, want) in enumerate(zip(shape, dims, strict=True)):
             if want == "B":
-                if isinstance(have, int):
+                if isinstance(have, int) and have != batch:
                     raise BundleError(f"bundle graph {name!r} {role} {arg_name!r} has a fixed batch axis ({have})")
                 continue
             if isinstance(want, str):
@@ -77,13 +79,16 @@ def _check_args(name: str, role: str, args: list[Arg], expected: Signature, boun
                 )
 
 
-def check_graph(bundle: Bundle, name: str, session: ort.InferenceSession, bound: dict[str, int]) -> None:
+def check_graph(
+    bundle: Bundle, name: str, session: ort.InferenceSession, bound: dict[str, int], batch: int | None = None
+) -> None:
     """Check one graph's session: input/output names, ranks, dtypes and dims; `bound` carries the dims (H)
-    both graphs must share, so pass the same dict for both."""
+    both graphs must share, so pass the same dict for both. `batch`: the size a session fixed the batch axis to
+    (make_options' fixed_dims), else the axis must be dynamic."""
     inputs, outputs = expected_signatures(bundle)[name]
     graph_inputs, graph_outputs = _read_args(session, name)
-    _check_args(name, "input", graph_inputs, inputs, bound)
-    _check_args(name, "output", graph_outputs, outputs, bound)
+    _check_args(name, "input", graph_inputs, inputs, bound, batch)
+    _check_args(name, "output", graph_outputs, outputs, bound, batch)
 
 
 def check_graphs(bundle: Bundle) -> None:

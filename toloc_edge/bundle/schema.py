@@ -50,6 +50,8 @@ PAYLOAD_KEYS = frozenset({"name", "kind", "dtype", "shape", "offset", "length", 
 TOKENIZER = "tokenizer.json"
 TEXT_GRAPH = "text.onnx"
 TOA_GRAPH = "toa.onnx"
+# The graphs' dynamic batch axis: the runtime fixes it to 1 in its one-query sessions.
+BATCH_AXIS = "batch"
 D_O = "d_O"
 PE_MEMORY = "pe_memory"  # [Z, M, C]: TOLocModel.pe_memory(F_O) of every tile
 PE_MEMORY_SCALE = "pe_memory_scale"
