@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from export.checkpoint import read_checkpoint
 from maps.build import BuildOptions, build_dataset
 from maps.dataset import load_dataset
 from toloc_edge.cli import build_app
@@ -112,11 +113,20 @@ def test_generator_training_writes_the_curve_and_best_checkpoint_that_evaluate_r
 def test_minutes_budget_stops_before_the_sample_count_with_a_checkpoint(crop_dir: Path, tmp_path: Path) -> None:
     run = tmp_path / "budget"
     args = ["train", "--data", str(crop_dir), "--out", str(run), "--batch-size", "16", "--val-queries", "16",
-            "--eval-every", "64", "--threads", "1", "--samples", "10000000", "--minutes", "0.05"]  # fmt: skip
+            "--eval-every", "64", "--threads", "1", "--samples", "10000000", "--minutes", "0.05",
+            "--text-layers", "1"]  # fmt: skip
     trained = CliRunner().invoke(build_app(), args)
     assert trained.exit_code == 0, trained.output
     curve = [json.loads(line) for line in (run / "curve.jsonl").read_text().splitlines()]
     assert curve[-1]["samples_seen"] < 10_000_000 and (run / "last.pt").is_file()
+    assert read_checkpoint(run / "last.pt")["config"]["text_layers"] == 1
+
+
+def test_train_refuses_a_text_tower_without_layers(crop_dir: Path, tmp_path: Path) -> None:
+    result = CliRunner().invoke(
+        build_app(), ["train", "--data", str(crop_dir), "--out", str(tmp_path), "--text-layers", "0"]
+    )
+    assert result.exit_code != 0 and "--text-layers" in result.output + str(result.exception)
 
 
 def test_generator_refuses_a_batch_that_is_not_whole_groups(crop_dir: Path, tmp_path: Path) -> None:

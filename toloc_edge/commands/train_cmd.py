@@ -47,6 +47,7 @@ def train(
     pe_readout: str = typer.Option(None, "--pe-readout", help="TOA readout: heatmap | flatten [heatmap]."),
     pooling: str = typer.Option(None, "--pooling", help="direction | global [direction]."),
     text_fusion: str = typer.Option(None, "--text-fusion", help="hints | paragraph [hints]."),
+    text_layers: int = typer.Option(None, "--text-layers", help="Text tower layers [config's: 2]."),
     batch_size: int = typer.Option(64, "--batch-size", help="Queries per batch (a multiple of 4)."),
     lr: float = typer.Option(5e-4, "--lr", help="Peak Adam learning rate (1e-5 for pretrained backbones)."),
     warmup_steps: int = typer.Option(100, "--warmup-steps", help="Linear warmup steps at the start of each stage."),
@@ -75,7 +76,9 @@ def train(
     configs = import_build_module("export.configs", "train")
     if config not in configs.REGISTRY:
         raise UsageError(f"unknown --config {config!r}; known: {', '.join(configs.REGISTRY)}")
-    overrides = {name: value for name, (value, _) in choices.items()}
+    if text_layers is not None and text_layers < 1:
+        raise UsageError("--text-layers must be at least 1")
+    overrides = {name: value for name, (value, _) in choices.items()} | {"text_layers": text_layers}
     started = time.perf_counter()
     if from_queries:
         if len(data) != 1:
