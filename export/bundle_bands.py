@@ -127,16 +127,18 @@ class GridMerger:
     x_min_m: float
     y_max_m: float
     grid_m: float
+    stride_m: float
     flat: list[np.ndarray] = field(default_factory=list)
     keys: list[np.ndarray] = field(default_factory=list)
     lists: list[np.ndarray] = field(default_factory=list)
 
     @classmethod
-    def over(cls, grid: RasterGrid, grid_m: float) -> GridMerger:
-        """An empty merger for the cells of the whole raster grid (as build_description_grid lays them)."""
+    def over(cls, grid: RasterGrid, grid_m: float, stride_m: float = DEFAULT_GRID_STRIDE_M) -> GridMerger:
+        """An empty merger for the cells of the whole raster grid (as build_description_grid lays them), for bands
+        of tile rows stride_m apart."""
         cols = int(np.ceil(grid.cols / grid.px_per_m / grid_m))
         rows = int(np.ceil(grid.rows / grid.px_per_m / grid_m))
-        return cls(rows, cols, grid.x_min_m, grid.y_max_m, grid_m)
+        return cls(rows, cols, grid.x_min_m, grid.y_max_m, grid_m, stride_m)
 
     def add_band(self, town: TownMap, band: Band, window_centres_xy: np.ndarray) -> None:
         """Describe the band's block and keep the cells whose centre lies in the band's own rows."""
@@ -146,8 +148,8 @@ class GridMerger:
         i, j = np.nonzero(grid.cells >= 0)
         gi, gj = i + row_off, j + col_off
         centre_from_top_m = (gi + 0.5) * self.grid_m
-        own = centre_from_top_m >= band.row0 * DEFAULT_GRID_STRIDE_M
-        own &= (centre_from_top_m < band.row1 * DEFAULT_GRID_STRIDE_M) & (gi < self.rows) & (gj < self.cols)
+        own = centre_from_top_m >= band.row0 * self.stride_m
+        own &= (centre_from_top_m < band.row1 * self.stride_m) & (gi < self.rows) & (gj < self.cols)
         band_keys = list_keys(grid.lists)
         self.flat.append(gi[own] * self.cols + gj[own])
         self.keys.append(band_keys[grid.descriptions[grid.cells[i[own], j[own]]]])

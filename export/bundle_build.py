@@ -20,7 +20,14 @@ import numpy as np
 
 from export.bundle_bands import GridMerger, TownMap, draw_band, encode, kept_tiles
 from export.bundle_payload import EncodedTiles, manifest_fields, write_tile_bundle
-from export.bundle_plan import BAND_BUDGET_BYTES, Plan, available_memory_bytes, check_fits, element_extents, plan_build
+from export.bundle_plan import (
+    BAND_BUDGET_BYTES,
+    Plan,
+    available_memory_bytes,
+    check_fits,
+    element_extents,
+    plan_build,
+)
 from export.package_reader import DEFAULT_PACKAGE_DIR, MAP_TOWER_GRAPH, TEXT_GRAPH, TOA_GRAPH, read_model_package
 from export.text_prefix import fixed_prefix_ids
 from export.tokenizer import HintTokenizer
@@ -45,7 +52,7 @@ def build_bands(osm: OsmMap, plan: Plan, graph: bytes, pool_px: int, grid_m: flo
     """(EncodedTiles, description payload or None): every band drawn, its tiles encoded, its cells described."""
     session = make_session(graph, available_cores(), MAP_TOWER_GRAPH)
     extents = element_extents(osm.elements)
-    merger = GridMerger.over(plan.grid, grid_m) if grid_m > 0 else None
+    merger = GridMerger.over(plan.grid, grid_m, plan.stride_m) if grid_m > 0 else None
     ids, d_os, memories = [], [], []
     total = int(plan.candidates.sum())
     rows = plan.tile_rows()
@@ -79,8 +86,10 @@ def build_town_bundle(
     progress: Progress = _no_progress,
     announce: Callable[[str], None] = _silent,
     band_budget_bytes: int = BAND_BUDGET_BYTES,
+    stride_m: float = DEFAULT_GRID_STRIDE_M,
 ) -> dict[str, Any]:
-    """Build a bundle for one extract with a model package; returns timings, counts and the plan's estimate."""
+    """Build a bundle for one extract with a model package, its tiles every stride_m; returns timings, counts and
+    the plan's estimate."""
     t0 = time.perf_counter()
     package = read_model_package(package_dir)
     cfg = package.model_config
@@ -95,7 +104,7 @@ def build_town_bundle(
             f"no element of {osm_path} matches the taxonomy ({osm.untyped_count} untyped): nothing to localize on"
         )
     tile_bytes = 4 * (cfg.embed_dim + cfg.f_o_grid**2 * max(cfg.toa_width, cfg.map_token_dim))
-    plan = plan_build(osm, rerank_grid_m, tile_bytes, band_budget_bytes)
+    plan = plan_build(osm, rerank_grid_m, tile_bytes, band_budget_bytes, stride_m)
     announce(plan.describe())
     check_fits(plan, available_memory_bytes() if memory_limit_bytes is None else memory_limit_bytes)
     read_s = time.perf_counter() - t0
@@ -111,7 +120,7 @@ def build_town_bundle(
         "builder": "bundle build",
         "features": quantize,
         "graphs": "fp32",
-        "tile_layout": {"kind": "grid", "stride_m": DEFAULT_GRID_STRIDE_M, "tiles": len(plan.centres_xy)},
+        "tile_layout": {"kind": "grid", "stride_m": plan.stride_m, "tiles": len(plan.centres_xy)},
         "skipped_tiles": len(plan.centres_xy) - len(tiles.tile_ids),
         "source": {"file": osm_path.name},
     }
@@ -124,7 +133,7 @@ def build_town_bundle(
         "tiles_kept": len(tiles.tile_ids),
         "bands": len(plan.bands),
         "box_km2": round(plan.box_km2, 4),
-        "mapped_km2": round(len(tiles.tile_ids) * (DEFAULT_GRID_STRIDE_M / 1000.0) ** 2, 4),
+        "mapped_km2": round(len(tiles.tile_ids) * (plan.stride_m / 1000.0) ** 2, 4),
         "estimate": {"seconds": round(plan.seconds, 1), "peak_bytes": plan.peak_bytes, "cells": plan.cells},
         "seconds": {
             "read_and_plan_s": round(read_s, 2),

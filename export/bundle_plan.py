@@ -1,8 +1,9 @@
 """The plan of a `bundle build`, made from the elements' extents before any raster is drawn.
 
-Tiles lie on the 25 m deployment grid over the extract's raster grid; a tile is a candidate when some element's
-extent reaches its 50 m window. The map is built in bands of tile rows, each band's raster covering only its
-candidates' columns (plus margins), so neither time nor memory follows the extract's empty bounding box.
+Tiles lie on the deployment grid (every 25 m, or a stride of GRID_STRIDES_M) over the extract's raster grid;
+a tile is a candidate when some element's extent reaches its 50 m window. The map is built in bands of tile
+rows, each band's raster covering only its candidates' columns (plus margins), so neither time nor memory follows
+the extract's empty bounding box.
 """
 
 from __future__ import annotations
@@ -20,9 +21,10 @@ from maps.visibility import RADIUS_M
 from toloc_edge.errors import InputFileError
 from toloc_edge.geo import RasterGrid
 
-# A band's raster reaches this far above and below its own rows: the windows of the neighbouring tile rows
-# (1.5 strides) and the visibility radius of its own description cells both fit.
-Y_MARGIN_M = 1.5 * DEFAULT_GRID_STRIDE_M + 1.0
+# Deployment grid strides a build may use: each puts a whole number of strides in half a window, so the windows
+# tile the quarter-window blocks the cost model counts, and lies on the raster's quarter-metre pixels. Below 5 m the
+# tile count (16x the default's at 6.25 m) outgrows what the learned path gains.
+GRID_STRIDES_M = (25.0, 12.5, 6.25, 5.0)
 # ...and this far beside its candidates' centres: half a window, then the visibility radius.
 X_MARGIN_M = TILE_SIZE_M / 2.0 + RADIUS_M + 1.0
 BAND_BUDGET_BYTES = 512 * 1024 * 1024
@@ -51,6 +53,7 @@ class Plan:
     """The tile layout, its candidates, the bands and the estimated cost."""
 
     grid: RasterGrid
+    stride_m: float
     centres_xy: np.ndarray  # every tile centre of the layout, row-major; tile ids index it
     layout_cols: int
     candidates: np.ndarray  # bool per tile: some element's extent reaches its window
@@ -109,18 +112,19 @@ def windows_touched(xs: np.ndarray, ys: np.ndarray, boxes: np.ndarray) -> np.nda
     return marks.cumsum(axis=0).cumsum(axis=1)[: len(ys), : len(xs)] > 0
 
 
-def covered_cells(touched: np.ndarray, grid_m: float) -> int:
-    """Description cells inside the union of the touched tiles' windows (counted on quarter-window blocks)."""
+def covered_cells(touched: np.ndarray, grid_m: float, stride_m: float = DEFAULT_GRID_STRIDE_M) -> int:
+    """Description cells inside the union of the touched tiles' windows (counted on half-stride blocks)."""
     rows, cols = touched.shape
-    blocks = np.zeros((2 * rows + 2, 2 * cols + 2), dtype=bool)
-    for di in range(4):
-        for dj in range(4):
+    span = round(2 * TILE_SIZE_M / stride_m)  # half-stride blocks across one window
+    blocks = np.zeros((2 * rows + span - 2, 2 * cols + span - 2), dtype=bool)
+    for di in range(span):
+        for dj in range(span):
             blocks[di : di + 2 * rows : 2, dj : dj + 2 * cols : 2] |= touched
-    block_m = TILE_SIZE_M / 4.0
+    block_m = stride_m / 2.0
     return int(blocks.sum() * (block_m / grid_m) ** 2)
 
 
-def alignment_m(grid_m: float) -> tuple[float, int] | None:
+def alignment_m(grid_m: float, stride_m: float = DEFAULT_GRID_STRIDE_M) -> tuple[float, int] | None:
     """(metres every band edge is a multiple of, tile rows a band height is a multiple of), or None when the
     description grid cannot be cut into bands that line up with it (its spacing is not a quarter metre)."""
     if grid_m <= 0:
@@ -128,15 +132,18 @@ def alignment_m(grid_m: float) -> tuple[float, int] | None:
     if abs(grid_m * PX_PER_M - round(grid_m * PX_PER_M)) > 1e-9:
         return None
     for rows in range(1, 401):
-        if abs(rows * DEFAULT_GRID_STRIDE_M / grid_m - round(rows * DEFAULT_GRID_STRIDE_M / grid_m)) < 1e-9:
+        if abs(rows * stride_m / grid_m - round(rows * stride_m / grid_m)) < 1e-9:
             return grid_m, rows
     return None
 
 
-def _band_grid(grid: RasterGrid, row0: int, row1: int, xs: np.ndarray, align_m: float) -> RasterGrid:
-    """The block of `grid` a band draws: its rows plus the Y margin, the given centres' columns plus X margin."""
-    stride = DEFAULT_GRID_STRIDE_M
-    margin = math.ceil(Y_MARGIN_M / align_m) * align_m
+def _band_grid(grid: RasterGrid, row0: int, row1: int, xs: np.ndarray, align_m: float, stride: float) -> RasterGrid:
+    """The block of `grid` a band draws: its rows plus the Y margin, the given centres' columns plus X margin.
+
+    The Y margin reaches across the windows of the neighbouring tile rows (centres half a stride outside the band)
+    and the visibility radius of the band's own description cells."""
+    y_margin_m = max(stride / 2.0 + TILE_SIZE_M / 2.0, RADIUS_M) + 1.0
+    margin = math.ceil(y_margin_m / align_m) * align_m
     y_min = grid.y_max_m - grid.rows / grid.px_per_m
     x_max = grid.x_min_m + grid.cols / grid.px_per_m
     y1 = min(grid.y_max_m, grid.y_max_m - row0 * stride + margin)
@@ -150,17 +157,22 @@ def _band_grid(grid: RasterGrid, row0: int, row1: int, xs: np.ndarray, align_m: 
 
 
 def plan_bands(
-    grid: RasterGrid, centres: np.ndarray, touched: np.ndarray, grid_m: float, budget_bytes: int
+    grid: RasterGrid,
+    centres: np.ndarray,
+    touched: np.ndarray,
+    grid_m: float,
+    budget_bytes: int,
+    stride_m: float = DEFAULT_GRID_STRIDE_M,
 ) -> tuple[Band, ...]:
     """Bands of tile rows, each as tall as the budget allows for its width; rows with no candidate near are
     never drawn. One band (the whole map) when the description grid cannot be cut."""
     n_rows, n_cols = touched.shape
-    align = alignment_m(grid_m)
+    align = alignment_m(grid_m, stride_m)
     if align is None:
         return (Band(0, n_rows, grid),)
     align_m, multiple = align
     xs = centres.reshape(n_rows, n_cols, 2)[0, :, 0]
-    row_px = DEFAULT_GRID_STRIDE_M * grid.px_per_m
+    row_px = stride_m * grid.px_per_m
     bands: list[Band] = []
     row0 = 0
     while row0 < n_rows:
@@ -168,26 +180,38 @@ def plan_bands(
         row1 = min(row0 + height, n_rows)
         cols = np.flatnonzero(touched[max(row0 - 1, 0) : min(row1 + 1, n_rows)].any(axis=0))
         if len(cols):
-            bands.append(Band(row0, row1, _band_grid(grid, row0, row1, xs[cols], align_m)))
+            bands.append(Band(row0, row1, _band_grid(grid, row0, row1, xs[cols], align_m, stride_m)))
         row0 = row1
     return tuple(bands)
 
 
-def plan_build(osm: OsmMap, rerank_grid_m: float, tile_bytes: int, budget_bytes: int = BAND_BUDGET_BYTES) -> Plan:
-    """The tile layout over the extract, its candidates, bands and estimated cost; `tile_bytes` is what one
-    encoded tile keeps in memory until the bundle is written."""
-    stride_m = DEFAULT_GRID_STRIDE_M
+def check_stride(stride_m: float) -> None:
+    """ValueError naming the strides a build may use, unless stride_m is one of GRID_STRIDES_M."""
+    if not any(abs(stride_m - allowed) < 1e-9 for allowed in GRID_STRIDES_M):
+        raise ValueError(f"the grid stride must be one of {', '.join(f'{v:g}' for v in GRID_STRIDES_M)} m")
+
+
+def plan_build(
+    osm: OsmMap,
+    rerank_grid_m: float,
+    tile_bytes: int,
+    budget_bytes: int = BAND_BUDGET_BYTES,
+    stride_m: float = DEFAULT_GRID_STRIDE_M,
+) -> Plan:
+    """The tile layout every stride_m over the extract, its candidates, bands and estimated cost; `tile_bytes` is
+    what one encoded tile keeps in memory until the bundle is written."""
+    check_stride(stride_m)
     grid = grid_for_bounds(osm.bounds_xy, PX_PER_M)
     centres = grid_centres(grid, stride_m)
     xs, ys = np.unique(centres[:, 0]), np.unique(centres[:, 1])[::-1]
     touched = windows_touched(xs, ys, element_extents(osm.elements))
-    bands = plan_bands(grid, centres, touched, rerank_grid_m, budget_bytes)
-    cells = covered_cells(touched, rerank_grid_m) if rerank_grid_m > 0 else 0
+    bands = plan_bands(grid, centres, touched, rerank_grid_m, budget_bytes, stride_m)
+    cells = covered_cells(touched, rerank_grid_m, stride_m) if rerank_grid_m > 0 else 0
     pixels = [b.grid.rows * b.grid.cols for b in bands]
     kept = int(touched.sum())
     seconds = sum(pixels) / 1e6 * SECONDS_PER_MPX + kept * SECONDS_PER_TILE + cells * SECONDS_PER_CELL
     peak = int(max(pixels, default=0) * PEAK_BYTES_PER_PX + kept * tile_bytes + cells * CELL_BYTES + FIXED_BYTES)
-    return Plan(grid, centres, len(xs), touched.ravel(), bands, cells, peak, seconds)
+    return Plan(grid, stride_m, centres, len(xs), touched.ravel(), bands, cells, peak, seconds)
 
 
 def check_fits(plan: Plan, limit_bytes: int) -> None:

@@ -110,6 +110,28 @@ def test_empty_windows_are_skipped_and_counted(built: dict) -> None:
     assert report["bands"] == 1
 
 
+def test_a_denser_grid_equals_the_torch_export_of_the_same_layout(built: dict, tmp_path: Path) -> None:
+    build_dataset(CROP, tmp_path / "grid12", BuildOptions(layout="grid", stride_m=12.5, split="whole"))
+    build_bundle(built["package"], tmp_path / "grid12", tmp_path / "torch12.tolb", quantize="none", rerank_grid_m=0)
+    report = build_town_bundle(
+        CROP, tmp_path / "ort12.tolb", built["package"], quantize="none", rerank_grid_m=0, stride_m=12.5
+    )
+    assert report["tiles_kept"] > 3 * built["report"]["tiles_kept"]
+    with open_bundle(tmp_path / "torch12.tolb") as ref, open_bundle(tmp_path / "ort12.tolb") as got:
+        assert got.manifest["export"]["tile_layout"]["stride_m"] == 12.5
+        centres = got.array(s.TILE_CENTRES)
+        assert np.isclose(np.diff(np.unique(centres[:, 0])), 12.5).all()
+        rows = _rows_by_centre(ref.array(s.TILE_CENTRES))
+        mine = [rows[key] for key in _rows_by_centre(centres)]
+        np.testing.assert_allclose(got.array(s.D_O), ref.array(s.D_O)[mine], atol=1e-4, rtol=0)
+        np.testing.assert_allclose(got.array(s.PE_MEMORY), ref.array(s.PE_MEMORY)[mine], atol=1e-4, rtol=0)
+
+
+def test_a_stride_that_does_not_divide_the_window_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    done = _cli_without_torch("bundle", "build", str(CROP), "--out", str(tmp_path / "x.tolb"), "--grid-stride-m", "10")
+    assert done.returncode == 2 and "--grid-stride-m" in done.stderr and done.stderr.strip().count("\n") == 0
+
+
 def test_export_without_a_checkpoint_uses_the_shipped_package(built: dict, tmp_path: Path) -> None:
     build_bundle(None, built["root"] / "grid", tmp_path / "shipped.tolb", rerank_grid_m=0.0)
     with open_bundle(tmp_path / "shipped.tolb") as bundle:
@@ -180,14 +202,15 @@ def test_a_build_beyond_the_memory_limit_is_refused_with_its_size(built: dict, t
     assert not (tmp_path / "x.tolb").exists()
 
 
-def test_bands_merge_into_the_one_piece_tiles_and_description_grid() -> None:
+@pytest.mark.parametrize(("stride_m", "bands"), [(25.0, 4), (12.5, 4)])
+def test_bands_merge_into_the_one_piece_tiles_and_description_grid(stride_m: float, bands: int) -> None:
     osm = read_osm(CROP)
-    plan = plan_build(osm, GRID_M, tile_bytes=30_000, budget_bytes=BAND_BUDGET)
-    assert len(plan.bands) == 4
+    plan = plan_build(osm, GRID_M, tile_bytes=30_000, budget_bytes=BAND_BUDGET, stride_m=stride_m)
+    assert len(plan.bands) == bands
     whole = TownMap(rasterize(osm.elements, plan.grid), plan.grid, osm.frame)
     kept = kept_tiles(whole, plan, 0, len(plan.centres_xy))
     want = description_grid_payload(whole, GRID_M, plan.centres_xy[kept])
-    merger, own = GridMerger.over(plan.grid, GRID_M), []
+    merger, own = GridMerger.over(plan.grid, GRID_M, stride_m), []
     for band in plan.bands:
         row0 = round((plan.grid.y_max_m - band.grid.y_max_m) * plan.grid.px_per_m)
         col0 = round((band.grid.x_min_m - plan.grid.x_min_m) * plan.grid.px_per_m)

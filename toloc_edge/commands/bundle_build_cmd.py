@@ -21,6 +21,9 @@ def build(
     max_memory_gb: float | None = typer.Option(
         None, "--max-memory-gb", min=0.1, help="Refuse builds estimated above this [the memory available now]."
     ),
+    grid_stride_m: float = typer.Option(
+        25.0, "--grid-stride-m", help="Tile grid stride: 25, 12.5, 6.25 or 5 m (denser: more tiles, better TOA)."
+    ),
 ) -> None:
     """Build a bundle for any town from its OSM extract with the shipped model: no torch, no training."""
     from toloc_edge.commands.lazy import import_build_module
@@ -30,6 +33,10 @@ def build(
     if quantize not in ("none", "fp16", "int8", "pq"):
         raise UsageError("--quantize must be one of none, fp16, int8, pq")
     builder = import_build_module("export.bundle_build", "maps")
+    try:
+        import_build_module("export.bundle_plan", "maps").check_stride(grid_stride_m)
+    except ValueError as exc:
+        raise UsageError(f"--grid-stride-m: {exc}") from None
     progress = StageProgress()
     try:
         report = builder.build_town_bundle(
@@ -41,6 +48,7 @@ def build(
             memory_limit_bytes=None if max_memory_gb is None else int(max_memory_gb * 2**30),
             progress=progress,
             announce=progress.say,
+            stride_m=grid_stride_m,
         )
     except BaseException:
         progress.close(finished=False)
