@@ -16,11 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from export.bundle_payload import PQ_SUBSPACES
 from toloc_edge.retrieval import INT8_MIN_ROWS, Int8Scan, top_k
 from toloc_edge.runtime import Localizer
 
-# export.bundle_payload.PQ_SUBSPACES (the build side; not imported by the runtime)
-PQ_SUBSPACES = 16
 SIZES = (10_000, 100_000, 1_000_000)
 REPEATS = 15
 AGREEMENT_QUERIES = 200
@@ -84,20 +83,22 @@ def scale_one(z: int, dim: int, rng: np.random.Generator) -> dict[str, Any]:
 
 
 def bytes_per_tile(localizer: Localizer) -> dict[str, Any]:
-    """Bundle bytes per tile (d_O fp16 + PE memory + centre) for fp32, fp16, int8 and PQ memory at this Z."""
+    """Bundle bytes per tile of the tile arrays for fp32, fp16 and int8 PE memory (d_O fp16, centre float64) and
+    for `--quantize pq` as written (d_O int8, centre float32, id int32, float16 codebooks) at this Z."""
     cells, channels = localizer.bundle.memory_dims()
     dim = localizer.d_o.shape[1]
     fixed = dim * 2 + 2 * 8
-    codebooks = PQ_SUBSPACES * 256 * (channels // PQ_SUBSPACES) * 4
+    codebooks = PQ_SUBSPACES * 256 * (channels // PQ_SUBSPACES) * 2
     return {
         "pe_memory_shape_per_tile": [cells, channels],
         "D": dim,
         "fp32": fixed + cells * channels * 4,
         "fp16": fixed + cells * channels * 2,
         "int8": fixed + cells * channels + 4,
-        "pq": round(fixed + cells * PQ_SUBSPACES + codebooks / localizer.bundle.num_tiles, 1),
-        "note": "d_O stored fp16 (D * 2 bytes), centre float64 x 2, int8 adds a float32 scale per tile, pq "
-        f"{PQ_SUBSPACES} one-byte codes per token plus its codebooks over Z; tile ids (8 bytes) not counted",
+        "pq": round(dim + 2 * 4 + 4 + cells * PQ_SUBSPACES + codebooks / localizer.bundle.num_tiles, 1),
+        "note": "fp32/fp16/int8: d_O fp16 (D * 2 bytes), centre float64 x 2, int8 adds a float32 scale per tile, "
+        f"tile ids not counted; pq: d_O int8, centre float32 x 2, id int32, {PQ_SUBSPACES} one-byte codes per "
+        "token plus the float16 codebooks over Z; graphs and description grid in none (bundle info: all-in)",
     }
 
 
