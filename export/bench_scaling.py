@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from export.bundle_payload import PQ_SUBSPACES
+from toloc_edge.bundle.schema import PQ_CODES_PER_TOKEN
 from toloc_edge.retrieval import INT8_MIN_ROWS, Int8Scan, top_k
 from toloc_edge.runtime import Localizer
 
@@ -88,16 +88,17 @@ def bytes_per_tile(localizer: Localizer) -> dict[str, Any]:
     cells, channels = localizer.bundle.memory_dims()
     dim = localizer.d_o.shape[1]
     fixed = dim * 2 + 2 * 8
-    codebooks = PQ_SUBSPACES * 256 * (channels // PQ_SUBSPACES) * 2
+    codes = PQ_CODES_PER_TOKEN["pq"]
+    codebooks = codes * 256 * (channels // codes) * 2
     return {
         "pe_memory_shape_per_tile": [cells, channels],
         "D": dim,
         "fp32": fixed + cells * channels * 4,
         "fp16": fixed + cells * channels * 2,
         "int8": fixed + cells * channels + 4,
-        "pq": round(dim + 2 * 4 + 4 + cells * PQ_SUBSPACES + codebooks / localizer.bundle.num_tiles, 1),
+        "pq": round(dim + 2 * 4 + 4 + cells * codes + codebooks / localizer.bundle.num_tiles, 1),
         "note": "fp32/fp16/int8: d_O fp16 (D * 2 bytes), centre float64 x 2, int8 adds a float32 scale per tile, "
-        f"tile ids not counted; pq: d_O int8, centre float32 x 2, id int32, {PQ_SUBSPACES} one-byte codes per "
+        f"tile ids not counted; pq: d_O int8, centre float32 x 2, id int32, {codes} one-byte codes per "
         "token plus the float16 codebooks over Z; graphs and description grid in none (bundle info: all-in)",
     }
 

@@ -23,19 +23,19 @@ from maps.templates import TEMPLATES_VERSION, template_manifest
 from toloc_edge.bundle import schema as s
 from toloc_edge.grid_payload import GRID_BLOB, pack_grid
 
-FEATURE_STORAGE = ("none", "fp16", "int8", "pq")
 # "pq": the 2 KB-a-tile storage, all-in. Memory tokens as 8 one-byte product-quantization codes (8 values each,
 # float16 codebooks) and d_O as int8 rows. Helsinki's bundle build (2,482 tiles, fp16-stored graphs, grid format 3):
 # 2,045 B a tile all-in, against 2,998 with 16 codes, float32 books and fp16 d_O; TOA path R@10 67.26 vs 67.45,
 # SR@10 18.11 vs 18.48 (16 -> 8 codes 0.28 point, d_O int8 0.07, float16 books 0); search path SR@10 91.57 vs 91.78.
-PQ_SUBSPACES = 8
+# "pq4": 4 codes a token (16 values each), for dense grids: on the 12.5 m grid (9,752 tiles) TOA SR@10 23.88 vs
+# 24.06 with 8 codes, 400 B a tile less.
 
 
 def feature_arrays(memory: np.ndarray, quantize: str) -> dict[str, np.ndarray]:
     """The memory as stored: float32 ("none"), float16, per-tile symmetric int8 with its float32 scales, or
     product-quantization codes with their codebooks ("pq", export.memory_pq)."""
-    if quantize == "pq":
-        codes, books = fit_encode(memory, PQ_SUBSPACES)
+    if quantize in s.PQ_CODES_PER_TOKEN:
+        codes, books = fit_encode(memory, s.PQ_CODES_PER_TOKEN[quantize])
         return {s.PE_MEMORY: codes, s.PE_MEMORY_CODEBOOK: books}
     if quantize == "int8":
         q, scale = quantize_features(memory)
@@ -111,10 +111,12 @@ def write_tile_bundle(
     description: tuple[bytes, dict[str, Any]] | None,
 ) -> dict[str, Any]:
     """Store the encoded tiles (memory as `quantize` says), graphs, tokenizer and description grid; the manifest."""
-    if quantize not in FEATURE_STORAGE:
-        raise ValueError(f"quantize must be one of {FEATURE_STORAGE}, not {quantize!r}")
+    if quantize not in s.MEMORY_STORAGE:
+        raise ValueError(f"quantize must be one of {s.MEMORY_STORAGE}, not {quantize!r}")
     arrays = {
-        s.D_O: descriptors_int8(tiles.d_o) if quantize == "pq" else np.asarray(tiles.d_o, dtype=np.float32),
+        s.D_O: descriptors_int8(tiles.d_o)
+        if quantize in s.PQ_CODES_PER_TOKEN
+        else np.asarray(tiles.d_o, dtype=np.float32),
         s.TILE_CENTRES: narrowest(np.asarray(tiles.centres_xy, dtype=np.float64), np.float32),
         s.TILE_IDS: narrowest(np.asarray(tiles.tile_ids, dtype=np.int64), np.int32),
         **feature_arrays(np.asarray(tiles.memory, dtype=np.float32), quantize),

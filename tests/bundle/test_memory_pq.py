@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from export.bundle_payload import feature_arrays
 from export.bundle_writer import write_bundle
 from export.memory_pq import fit_encode
 from toloc_edge.bundle import schema as s
@@ -52,3 +53,13 @@ def test_codes_without_codebooks_are_refused(tmp_path: Path) -> None:
     arrays[s.PE_MEMORY], _ = fit_encode(arrays[s.PE_MEMORY], 2)
     with pytest.raises(BundleError, match="pe_memory_codebook"):
         write_bundle(tmp_path / "bad.tolb", fields, arrays, blobs)
+
+
+@pytest.mark.parametrize(("storage", "codes_per_token"), [("pq", 8), ("pq4", 4)])
+def test_each_pq_storage_writes_its_codes_per_token(storage: str, codes_per_token: int) -> None:
+    memory = _few_valued_memory(30, 9, 16, codes_per_token)
+    arrays = feature_arrays(memory, storage)
+    assert arrays[s.PE_MEMORY].shape == (30, 9, codes_per_token)
+    books = arrays[s.PE_MEMORY_CODEBOOK]
+    decoded = books[np.arange(codes_per_token), arrays[s.PE_MEMORY]].reshape(memory.shape)
+    np.testing.assert_array_equal(decoded, memory.astype(np.float16))

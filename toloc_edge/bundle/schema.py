@@ -57,6 +57,9 @@ PE_MEMORY = "pe_memory"  # [Z, M, C]: TOLocModel.pe_memory(F_O) of every tile
 PE_MEMORY_SCALE = "pe_memory_scale"
 # [S, 256, C / S] float32: product-quantization codebooks, present exactly when pe_memory is uint8 codes [Z, M, S]
 PE_MEMORY_CODEBOOK = "pe_memory_codebook"
+# How a writer may store the PE memory (`--quantize`), and the product-quantization codes per token of the PQ ones.
+MEMORY_STORAGE = ("none", "fp16", "int8", "pq", "pq4")
+PQ_CODES_PER_TOKEN = {"pq": 8, "pq4": 4}
 TILE_CENTRES = "tile_centres_xy"
 TILE_IDS = "tile_ids"  # optional: each bundle tile's id in the dataset it was exported from
 

@@ -13,7 +13,9 @@ def build(
     out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
     model: Path | None = typer.Option(None, "--model", help="Model package folder [the shipped default model]."),
     quantize: str = typer.Option(
-        "int8", "--quantize", help="Per-tile PE memory storage: none (fp32) | fp16 | int8 | pq (~2 KB a tile)."
+        "int8",
+        "--quantize",
+        help="PE memory storage: none (fp32) | fp16 | int8 | pq (8 codes a token) | pq4 (4 codes).",
     ),
     rerank_grid_m: float = typer.Option(
         2.0, "--rerank-grid-m", min=0.0, help="Description grid spacing for the place search, metres (0: none)."
@@ -26,12 +28,13 @@ def build(
     ),
 ) -> None:
     """Build a bundle for any town from its OSM extract with the shipped model: no torch, no training."""
+    from toloc_edge.bundle.schema import MEMORY_STORAGE
     from toloc_edge.commands.lazy import import_build_module
     from toloc_edge.commands.progress import StageProgress
     from toloc_edge.errors import UsageError
 
-    if quantize not in ("none", "fp16", "int8", "pq"):
-        raise UsageError("--quantize must be one of none, fp16, int8, pq")
+    if quantize not in MEMORY_STORAGE:
+        raise UsageError(f"--quantize must be one of {', '.join(MEMORY_STORAGE)}")
     builder = import_build_module("export.bundle_build", "maps")
     try:
         import_build_module("export.bundle_plan", "maps").check_stride(grid_stride_m)

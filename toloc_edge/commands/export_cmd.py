@@ -6,12 +6,11 @@ from pathlib import Path
 
 import typer
 
+from toloc_edge.bundle.schema import MEMORY_STORAGE
 from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
 from toloc_edge.commands.output import json_line
 from toloc_edge.errors import InputFileError, UsageError
-
-QUANTIZE_CHOICES = ("none", "fp16", "int8", "pq")
 
 
 def export(
@@ -21,7 +20,9 @@ def export(
     data: Path = typer.Option(..., "--data", help="Dataset folder (toloc-edge maps build)."),
     out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
     quantize: str = typer.Option(
-        "none", "--quantize", help="Per-tile PE memory storage: none (fp32) | fp16 | int8 | pq (~2 KB a tile)."
+        "none",
+        "--quantize",
+        help="PE memory storage: none (fp32) | fp16 | int8 | pq (8 codes a token) | pq4 (4 codes).",
     ),
     split: str = typer.Option("all", "--split", help="Database tiles: all, or one split (train, val, test)."),
     quantize_graphs: bool = typer.Option(
@@ -33,8 +34,8 @@ def export(
     ),
 ) -> None:
     """Encode the database tiles with the torch map encoder, export and check both graphs, write a bundle."""
-    if quantize not in QUANTIZE_CHOICES:
-        raise UsageError(f"--quantize must be one of {', '.join(QUANTIZE_CHOICES)}")
+    if quantize not in MEMORY_STORAGE:
+        raise UsageError(f"--quantize must be one of {', '.join(MEMORY_STORAGE)}")
     if checkpoint is not None and not checkpoint.exists():
         raise InputFileError(f"no checkpoint at {checkpoint}")
     if not (data / "meta.json").is_file():
