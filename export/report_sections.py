@@ -211,10 +211,12 @@ def ablation_table(results_dir: Path) -> list[str]:
     if not rows:
         return []
     minutes = rows[0][3]["options"]["minutes"]
+    layers = rows[0][3].get("config", {}).get("text_layers", "?")
     lines = [
         "## Training cities",
         "",
-        f"Each row: the tiny model trained from scratch for the same {minutes:g}-minute budget on these 2 cores "
+        f"Each row: the tiny model ({layers}-layer text tower) trained from scratch for the same {minutes:g}-minute "
+        "budget on these 2 cores "
         "(`toloc-edge train --minutes`, same seed), then `toloc-edge evaluate` (torch) on Helsinki val (Z = its "
         f"{rows[0][1]['Z']:,} trajectory tiles) and on Monaco (Z {rows[0][2]['Z']:,}, "
         f"{rows[0][2]['queries']:,} queries). The budget is short of the shipped model's: compare rows, not "
