@@ -260,19 +260,28 @@ def nearest3_table(results_dir: Path) -> list[str]:
     return [*lines, ""]
 
 
+# The sizes that were trained by the same recipe, scored through the runtime on the val trajectory tiles.
+TRAINED_SIZES = (
+    ("eval_valtiles_2layer_helsinki_val_toa.json", "text 2 layers (the previous shipped model, commit d9d073f)"),
+    ("eval_valtiles_helsinki_val_toa.json", "text 1 layer (the shipped model)"),
+)
+
+
 def model_size_table(results_dir: Path) -> list[str]:
-    """Per-query graph latency of untrained variants of the shipped config (tools/model_size_latency.py)."""
+    """Per-query graph latency of untrained variants of the shipped config (tools/model_size_latency.py), then
+    the accuracy of the sizes that were trained."""
     record = _load(results_dir / "model_size_latency.json")
     if not record:
         return []
     machine = record["machine"]
+    load = record["load_average_1m_at_end"]
     lines = [
         "## Model size against latency",
         "",
         f"`{record['command']}`: onnxruntime p50 at batch 1 on {record['queries']} Helsinki val queries, "
-        f"{machine['cpu']}, load average {record['load_average_1m_at_end']} (a training run shared the cores: "
-        "compare rows, not with the runtime table). Only the shipped size was trained; the rows price the "
-        "alternatives, they do not score them.",
+        f"{machine['cpu']}, load average {load}"
+        + (" (other work shared the cores: compare rows, not with the runtime table)" if load > 1.5 else "")
+        + ". The variants are untrained: the rows price them, they do not score them.",
         "",
         "| variant | parameters | text graph ms | TOA graph ms | both ms | PE memory values per tile |",
         "|---|---|---|---|---|---|",
@@ -282,4 +291,18 @@ def model_size_table(results_dir: Path) -> list[str]:
             f"| {v['variant']} | {v['parameters']:,} | {v['text_graph_p50_ms']:.3f} | {v['toa_graph_p50_ms']:.3f} | "
             f"{v['graphs_p50_ms']:.3f} | {v['pe_memory_values_per_tile']:,} |"
         )
+    trained = [(label, _load(results_dir / name)) for name, label in TRAINED_SIZES]
+    trained = [(label, r) for label, r in trained if r]
+    if trained:
+        lines += [
+            "",
+            "Trained by the same recipe (`tools/make_default_bundle.sh`), through the runtime on the "
+            f"{trained[0][1]['Z']:,} Helsinki val trajectory tiles (`evaluate --bundle --method toa`):",
+            "",
+            "| trained size | R@1 (25 m) | R@10 (25 m) | SR@10 m |",
+            "|---|---|---|---|",
+        ]
+        for label, r in trained:
+            m = r["metrics"]
+            lines.append(f"| {label} | {m['R@1_eta25m']:.2f} | {m['R@10_eta25m']:.2f} | {m['SR@10m']:.2f} |")
     return [*lines, ""]

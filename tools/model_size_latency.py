@@ -2,8 +2,8 @@
 
 The sizing half of issue 13's "size the model by measurement": each variant of the shipped config is built
 untrained (latency does not depend on the weights), exported exactly as `model package` exports the shipped
-model (fixed hint prefix, dynamic L) and timed on real Helsinki val hints. Only the shipped size was trained
-on these 2 cores; the accuracy of the others is not measured here.
+model (fixed hint prefix, dynamic L) and timed on real Helsinki val hints. Accuracy is measured only for the
+sizes that were trained (docs/RESULTS.md), not here.
 
     python -m tools.model_size_latency --data runs/data/helsinki --out docs/results/model_size_latency.json
 """
@@ -30,10 +30,11 @@ from export.tokenizer import HintTokenizer, special_ids
 from toloc_edge.bench import machine_info
 
 SHIPPED = Path("export/models/default")
-# (name, overrides of the tiny config): the shipped size first, then one axis changed at a time.
+# (name, overrides of the shipped config), one axis changed at a time; a variant the shipped config already is
+# is left out.
 VARIANTS: list[tuple[str, dict[str, Any]]] = [
-    ("shipped (text 128 x 2, TOA 64)", {}),
     ("text 1 layer", {"text_layers": 1}),
+    ("text 2 layers", {"text_layers": 2}),
     ("text 4 layers", {"text_layers": 4}),
     ("text width 64", {"text_width": 64, "hint_dim": 64}),
     ("text width 256", {"text_width": 256, "hint_dim": 256}),
@@ -106,8 +107,14 @@ def main() -> None:
         ids = tokenizer.encode([list(sentences)])
         used = int(np.max(np.count_nonzero(ids != pad_id, axis=-1)))
         token_ids.append(np.ascontiguousarray(ids[..., :used]))
+    shipped = f"shipped (text {base.text_width} x {base.text_layers}, TOA {base.toa_width})"
+    variants = [(shipped, {})] + [
+        (name, overrides)
+        for name, overrides in VARIANTS
+        if any(getattr(base, key) != value for key, value in overrides.items())
+    ]
     rows = []
-    for name, overrides in VARIANTS:
+    for name, overrides in variants:
         rows.append(measure(name, base, overrides, token_ids, tokenizer_json))
         print(json.dumps(rows[-1]), flush=True)
     report = {
