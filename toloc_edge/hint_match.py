@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -36,6 +37,8 @@ def class_masks(codes: np.ndarray) -> np.ndarray:
     """Set bitmasks of descriptions: [..., S] uint8 codes -> [...] uint64 (bit c = class c named).
 
     A table of the 256 possible codes' bits, OR-ed slot by slot: no [..., S] uint64 temporaries."""
+    if codes.ndim == 1:  # one list (a query's direction): one reduction, no per-slot loop
+        return np.asarray(np.bitwise_or.reduce(_CODE_BITS[codes]), dtype=np.uint64)
     out = np.zeros(codes.shape[:-1], dtype=np.uint64)
     for s in range(_used_width(codes)):
         out |= _CODE_BITS[codes[..., s]]
@@ -138,16 +141,27 @@ class ListTable:
         """Among the entries whose class set is the query's (`same_set` over `entries`: a handful, the orders of
         one set), the one listing them in the order of `codes` [S], or None."""
         named = codes[codes > 0]
-        for e in np.flatnonzero(same_set) + entries.start:
-            listed = self.codes[self.starts[e] : self.starts[e + 1]]
-            if len(listed) == len(named) and np.array_equal(listed, named):
-                return int(e)
-        return None
+        cand = np.flatnonzero(same_set) + entries.start
+        cand = cand[self.starts[cand + 1] - self.starts[cand] == len(named)]
+        if len(cand) == 0:
+            return None
+        # every candidate of the query's length and class set, compared in one gather
+        listed = self.codes[self.starts[cand][:, None] + np.arange(len(named))]
+        hit = np.flatnonzero((listed == named).all(axis=1))
+        return int(cand[hit[0]]) if len(hit) else None
 
     def direction_entries(self, direction: int) -> slice:
         """The entries of one direction (they are contiguous, in direction order)."""
-        start, stop = np.searchsorted(self.entry_direction, [direction, direction + 1])
-        return slice(int(start), int(stop))
+        bounds = self._direction_bounds
+        if direction + 1 >= len(bounds):
+            return slice(len(self.entry_direction), len(self.entry_direction))
+        return slice(int(bounds[direction]), int(bounds[direction + 1]))
+
+    @cached_property
+    def _direction_bounds(self) -> np.ndarray:
+        """[directions + 1] the first entry of each direction, then the end (entry_direction is sorted)."""
+        last = int(self.entry_direction[-1]) if len(self.entry_direction) else -1
+        return np.searchsorted(self.entry_direction, np.arange(last + 2))
 
 
 def score(query_codes: np.ndarray, candidate_codes: np.ndarray) -> np.ndarray:
