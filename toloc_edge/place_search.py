@@ -136,7 +136,7 @@ class DescriptionIndex:
         """[D] float32 agreement of every distinct description with the query (directions summed in order)."""
         out = np.zeros(self.descriptions, dtype=np.float32)
         for d in range(self.local_ids.shape[0]):
-            out += self.table.one_direction_table(query_codes, d)[self.local_ids[d]]
+            out += np.take(self.table.one_direction_table(query_codes, d), self.local_ids[d])
         return out
 
     def best(self, query_codes: np.ndarray) -> tuple[float, np.ndarray]:
@@ -153,7 +153,8 @@ class DescriptionIndex:
         values = [table.one_direction_table(query_codes, d) for d in range(directions)]
         local = self.local_ids
         order = self.gather_order
-        part = values[order[0]][local[order[0]]] + values[order[1]][local[order[1]]]
+        # np.take, not v[ids]: fancy indexing first widens the uint16 ids to intp (twice the time at 160K)
+        part = np.take(values[order[0]], local[order[0]]) + np.take(values[order[1]], local[order[1]])
         leader = int(np.argmax(part))
         lower = float(sum(values[d][local[d][leader]] for d in range(directions)))
         most = 1.0 / directions + EXACT_BONUS
