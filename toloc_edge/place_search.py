@@ -161,12 +161,12 @@ class DescriptionIndex:
         cand = np.flatnonzero(part >= np.float32(lower - (directions - 2) * most - 2 * TIE_TOLERANCE))
         part = part[cand]
         for step, d in enumerate(order[2:], start=3):
-            part = part + values[d][local[d][cand]]
+            part = part + np.take(values[d], local[d][cand])
             keep = part >= np.float32(lower - (directions - step) * most - 2 * TIE_TOLERANCE)
             cand, part = cand[keep], part[keep]
         s = np.zeros(len(cand), dtype=np.float32)
         for d in range(directions):
-            s += values[d][local[d][cand]]
+            s += np.take(values[d], local[d][cand])
         best = float(s.max())
         return best, cand[s >= best - TIE_TOLERANCE]
 
