@@ -1,23 +1,29 @@
 #!/usr/bin/env bash
-# The recipe of toloc_edge/data/default.tolb and export/models/default, end to end on a 2-core CPU: datasets
-# (about 10 minutes), training in three wall-clock-budgeted runs (50 + 14 + 30 minutes: one from scratch, two
-# restarts of the learning-rate schedule from the best checkpoint so far), then packaging, the torch-free bundle
-# build and calibration (about 5 minutes): about 1 h 50 min in all, by the stage times of the shipped model's own
-# runs (runs/train_*/run.json). Helsinki (train/val bands), Kotka and Borås (whole maps) -> tiny TOLoc trained
-# on the generator over Helsinki train + Kotka + Borås (stage 1 PR, stage 2 PR + TOA, best val SR@10
-# checkpoint) -> bundle.
+# The recipe of toloc_edge/data/default.tolb and export/models/default, end to end on a 2-core CPU: datasets,
+# training in three wall-clock-budgeted runs (50 + 14 + 30 minutes: one from scratch with a 1-layer text tower,
+# two restarts of the learning-rate schedule from the best checkpoint so far), then packaging, the torch-free
+# bundle build and calibration. Helsinki (train/val bands), Kotka and Borås (whole maps) -> tiny TOLoc trained on
+# the generator over Helsinki train + Kotka + Borås (stage 1 PR, stage 2 PR + TOA, best val SR@10 checkpoint)
+# -> bundle. Run as a whole here (`nohup bash tools/make_default_bundle.sh > recipe.log 2>&1 &`, 2-core AMD EPYC,
+# other light work beside it): 5,924 s, 1 h 39 min (datasets 67 s, training 5,731 s, packaging, bundle build and
+# calibration 126 s); it made the shipped model and bundle.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+stage() { echo "[$(date -u +%H:%M:%S)] $*" >&2; }
+trap 'stage "recipe ended with status $? after $SECONDS s"' EXIT
 T="${TOLOC_EDGE:-.venv/bin/toloc-edge}"
+stage datasets
 $T maps build maps/data/helsinki.osm.pbf --out runs/data/helsinki
 $T maps build maps/data/kotka.osm.pbf --split whole --out runs/data/kotka
 $T maps build maps/data/boras.osm.pbf --split whole --out runs/data/boras
 CITIES="--data runs/data/helsinki --data runs/data/kotka --data runs/data/boras"
-$T train $CITIES --out runs/train_main --minutes 50 --samples 1000000 --eval-every 6400 --seed 0
+stage "training (50 + 14 + 30 min)"
+$T train $CITIES --out runs/train_main --text-layers 1 --minutes 50 --samples 1000000 --eval-every 6400 --seed 0
 $T train $CITIES --out runs/train_cont --init-from runs/train_main/best.pt --pr-share 0 --lr 1.5e-4 \
     --warmup-steps 20 --minutes 14 --samples 1000000 --eval-every 6400 --seed 1
 $T train $CITIES --out runs/train_cont2 --init-from runs/train_cont/best.pt --pr-share 0 --lr 1e-4 \
     --minutes 30 --samples 1000000 --eval-every 6400 --seed 2
+stage "packaging, bundle build, calibration"
 $T model package runs/train_cont2/best.pt --out export/models/default
 # Deployment: the torch-free build with the shipped package (25 m grid, 2 m description grid, PQ memory), then
 # the 10 m confidence fitted on Helsinki train-region queries, the prior's temperature (off included) chosen on
