@@ -172,4 +172,14 @@ def score(query_codes: np.ndarray, candidate_codes: np.ndarray) -> np.ndarray:
     union = np.bitwise_count(c_mask | q_mask).astype(np.float32)
     jaccard = np.where(union > 0, inter / np.maximum(union, 1.0), 1.0)
     same = list_keys(candidate_codes) == list_keys(query_codes)
-    return (jaccard / np.float32(len(query_codes)) + np.float32(EXACT_BONUS) * same).sum(axis=-1, dtype=np.float32)
+    return _combine(jaccard, same, len(query_codes))
+
+
+def identical_score(directions: int) -> float:
+    """score() of a description identical to the query: every direction agrees fully and in the same order."""
+    return float(_combine(np.ones(directions, np.float32), np.ones(directions, bool), directions))
+
+
+def _combine(jaccard: np.ndarray, same: np.ndarray, directions: int) -> np.ndarray:
+    """The score from per-direction Jaccard values and identical-order flags [..., directions]."""
+    return (jaccard / np.float32(directions) + np.float32(EXACT_BONUS) * same).sum(axis=-1, dtype=np.float32)

@@ -16,7 +16,7 @@ from functools import cached_property
 
 import numpy as np
 
-from toloc_edge.hint_match import EXACT_BONUS, TIE_TOLERANCE, ListTable, distinct_lists, score
+from toloc_edge.hint_match import EXACT_BONUS, TIE_TOLERANCE, ListTable, distinct_lists, identical_score, score
 
 CLUSTER_LINK_M = 6.0
 MAX_PLACE_BUCKETS = 4096
@@ -281,7 +281,7 @@ def search(
         return None
     exact = index.exact(query_codes)
     if exact is not None:  # the identical description is the unique best: nothing needs scoring
-        best = float(index.scores_of(query_codes, np.array([exact]))[0])
+        best = identical_score(len(query_codes))
         xy = index.cells_of(np.array([exact]))
     else:
         best, tied = index.best(query_codes)
