@@ -130,7 +130,7 @@ class ListTable:
         identical = self._identical(query_codes[direction], entries, union == inter)
         if identical is not None:
             same[identical - entries.start] = True
-        return (jaccard / np.float32(len(query_codes)) + np.float32(EXACT_BONUS) * same).astype(np.float32)
+        return _direction_terms(jaccard, same, len(query_codes))
 
     def entry_of(self, codes: np.ndarray, direction: int) -> int | None:
         """The entry of `direction` that lists exactly the classes of `codes` [S], in their order, or None."""
@@ -172,14 +172,16 @@ def score(query_codes: np.ndarray, candidate_codes: np.ndarray) -> np.ndarray:
     union = np.bitwise_count(c_mask | q_mask).astype(np.float32)
     jaccard = np.where(union > 0, inter / np.maximum(union, 1.0), 1.0)
     same = list_keys(candidate_codes) == list_keys(query_codes)
-    return _combine(jaccard, same, len(query_codes))
+    return _direction_terms(jaccard, same, len(query_codes)).sum(axis=-1, dtype=np.float32)
 
 
 def identical_score(directions: int) -> float:
     """score() of a description identical to the query: every direction agrees fully and in the same order."""
-    return float(_combine(np.ones(directions, np.float32), np.ones(directions, bool), directions))
+    terms = _direction_terms(np.ones(directions, np.float32), np.ones(directions, bool), directions)
+    return float(terms.sum(dtype=np.float32))
 
 
-def _combine(jaccard: np.ndarray, same: np.ndarray, directions: int) -> np.ndarray:
-    """The score from per-direction Jaccard values and identical-order flags [..., directions]."""
-    return (jaccard / np.float32(directions) + np.float32(EXACT_BONUS) * same).sum(axis=-1, dtype=np.float32)
+def _direction_terms(jaccard: np.ndarray, same: np.ndarray, directions: int) -> np.ndarray:
+    """Each direction's share of the score (float32): its Jaccard value over the directions, plus the bonus where
+    its ordered list is identical; a score is their sum in direction order."""
+    return (jaccard / np.float32(directions) + np.float32(EXACT_BONUS) * same).astype(np.float32)
