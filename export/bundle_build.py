@@ -20,14 +20,7 @@ import numpy as np
 
 from export.bundle_bands import GridMerger, TownMap, draw_band, encode, kept_tiles
 from export.bundle_payload import EncodedTiles, manifest_fields, write_tile_bundle
-from export.bundle_plan import (
-    BAND_BUDGET_BYTES,
-    Plan,
-    available_memory_bytes,
-    check_fits,
-    element_extents,
-    plan_build,
-)
+from export.bundle_plan import BAND_BUDGET_BYTES, Plan, available_memory_bytes, check_fits, element_extents, plan_build
 from export.package_reader import DEFAULT_PACKAGE_DIR, MAP_TOWER_GRAPH, TEXT_GRAPH, TOA_GRAPH, read_model_package
 from export.text_prefix import fixed_prefix_ids
 from export.tokenizer import HintTokenizer
