@@ -2,7 +2,7 @@
 # Every accuracy figure of the shipped model and default bundle that README and docs/RESULTS.md show, re-measured
 # into docs/results/ (then `toloc-edge report --results docs/results --out docs/RESULTS.md`). Needs the datasets
 # runs/data/{helsinki,helsinki_n3,monaco} (README, "Training a model") and the torch checkpoint the shipped
-# package was made from. About 25 minutes on 2 cores. Runtime timings are tools/bench_sitting.sh's job.
+# package was made from. 8 minutes on 2 cores here. Runtime timings are tools/bench_sitting.sh's job.
 #
 #   bash tools/measure_shipped.sh runs/train_cont2/best.pt runs/final
 #
