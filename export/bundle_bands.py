@@ -14,14 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from export.bundle_plan import Band, Plan
+from export.bundle_plan import Band, Plan, row_shift_m
 from export.tower_input import histogram_batch
 from maps.description_grid import build_description_grid
 from maps.osm_reader import Element
 from maps.queries import standable_mask
 from maps.raster import rasterize
 from maps.templates import DEFAULT_LISTING
-from maps.tiles import DEFAULT_GRID_STRIDE_M, TILE_SIZE_M, crop, tile_size_px
+from maps.tiles import TILE_SIZE_M, crop, tile_size_px
 from toloc_edge.geo import LocalFrame, RasterGrid
 from toloc_edge.grid_payload import pack_grid
 from toloc_edge.hint_match import list_keys
@@ -107,6 +107,13 @@ def kept_tiles(town: TownMap, plan: Plan, row0: int, row1: int) -> np.ndarray:
     return np.array([t for t in ids if town.keeps(tuple(plan.centres_xy[t]))], dtype=np.int64)
 
 
+def covering_tiles(town: TownMap, plan: Plan, band: Band) -> np.ndarray:
+    """Ids of the kept 25 m grid tiles whose windows reach the band's rows: the windows its description cells
+    must lie in."""
+    near = kept_tiles(town, plan, band.row0 - plan.reach_rows, band.row1 + plan.reach_rows)
+    return near[plan.covering[near]]
+
+
 def encode(town: TownMap, centres_xy: np.ndarray, session: Any, pool_px: int) -> tuple[np.ndarray, np.ndarray]:
     """(d_O [n, D], PE memory [n, M, C]) of the tiles at these centres, through the map tower graph."""
     d_os, memories = [], []
@@ -128,28 +135,34 @@ class GridMerger:
     y_max_m: float
     grid_m: float
     stride_m: float
+    layout_rows: int
     flat: list[np.ndarray] = field(default_factory=list)
     keys: list[np.ndarray] = field(default_factory=list)
     lists: list[np.ndarray] = field(default_factory=list)
 
     @classmethod
-    def over(cls, grid: RasterGrid, grid_m: float, stride_m: float = DEFAULT_GRID_STRIDE_M) -> GridMerger:
-        """An empty merger for the cells of the whole raster grid (as build_description_grid lays them), for bands
-        of tile rows stride_m apart."""
+    def over(cls, grid: RasterGrid, grid_m: float, plan: Plan) -> GridMerger:
+        """An empty merger for the cells of the whole raster grid (as build_description_grid lays them), for the
+        bands of the plan's layout."""
         cols = int(np.ceil(grid.cols / grid.px_per_m / grid_m))
         rows = int(np.ceil(grid.rows / grid.px_per_m / grid_m))
-        return cls(rows, cols, grid.x_min_m, grid.y_max_m, grid_m, stride_m)
+        layout_rows = len(plan.centres_xy) // plan.layout_cols
+        return cls(rows, cols, grid.x_min_m, grid.y_max_m, grid_m, plan.stride_m, layout_rows)
 
     def add_band(self, town: TownMap, band: Band, window_centres_xy: np.ndarray) -> None:
-        """Describe the band's block and keep the cells whose centre lies in the band's own rows."""
+        """Describe the band's block and keep the cells whose centre lies in the band's strip (the first band's
+        reaches up to the map's edge, the last one's down to it)."""
         grid = build_description_grid(town, self.grid_m, window_centres_xy)
         row_off = round((self.y_max_m - grid.y_max_m) / self.grid_m)
         col_off = round((grid.x_min_m - self.x_min_m) / self.grid_m)
         i, j = np.nonzero(grid.cells >= 0)
         gi, gj = i + row_off, j + col_off
-        centre_from_top_m = (gi + 0.5) * self.grid_m
-        own = centre_from_top_m >= band.row0 * self.stride_m
-        own &= (centre_from_top_m < band.row1 * self.stride_m) & (gi < self.rows) & (gj < self.cols)
+        centre_from_top_m = (gi + 0.5) * self.grid_m - row_shift_m(self.stride_m)
+        own = (gi < self.rows) & (gj < self.cols)
+        if band.row0 > 0:
+            own &= centre_from_top_m >= band.row0 * self.stride_m
+        if band.row1 < self.layout_rows:
+            own &= centre_from_top_m < band.row1 * self.stride_m
         band_keys = list_keys(grid.lists)
         self.flat.append(gi[own] * self.cols + gj[own])
         self.keys.append(band_keys[grid.descriptions[grid.cells[i[own], j[own]]]])

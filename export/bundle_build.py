@@ -4,8 +4,9 @@ OSM -> raster -> deployment tiles (a 25 m grid, so every position lies in the ce
 -> map tower (onnxruntime, the package's map_tower.onnx) -> d_O and PE memory -> description grid -> bundle.
 Cost follows what is mapped: tiles whose 50 m window holds no mapped pixel, or whose central square no query
 could stand in, are skipped (their places can only be answered as "nothing mapped here"), and so are the
-description cells no kept tile covers; the raster is drawn band by band, each band only as wide as what is
-mapped in it (export.bundle_plan), never whole. The plan (tiles, cells, seconds, memory) is printed first.
+description cells no kept tile of the 25 m grid covers (at any stride, so the search answers alike); the raster
+is drawn band by band, each band only as wide as what is mapped in it (export.bundle_plan), never whole. The
+plan (tiles, cells, seconds, memory) is printed first.
 numpy, onnxruntime, tokenizers and maps/ only (the [maps] extra): never torch.
 """
 
@@ -18,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from export.bundle_bands import GridMerger, TownMap, draw_band, encode, kept_tiles
+from export.bundle_bands import GridMerger, TownMap, covering_tiles, draw_band, encode, kept_tiles
 from export.bundle_payload import EncodedTiles, manifest_fields, write_tile_bundle
 from export.bundle_plan import BAND_BUDGET_BYTES, Plan, available_memory_bytes, check_fits, element_extents, plan_build
 from export.package_reader import DEFAULT_PACKAGE_DIR, MAP_TOWER_GRAPH, TEXT_GRAPH, TOA_GRAPH, read_model_package
@@ -45,7 +46,7 @@ def build_bands(osm: OsmMap, plan: Plan, graph: bytes, pool_px: int, grid_m: flo
     """(EncodedTiles, description payload or None): every band drawn, its tiles encoded, its cells described."""
     session = make_session(graph, available_cores(), MAP_TOWER_GRAPH)
     extents = element_extents(osm.elements)
-    merger = GridMerger.over(plan.grid, grid_m, plan.stride_m) if grid_m > 0 else None
+    merger = GridMerger.over(plan.grid, grid_m, plan) if grid_m > 0 else None
     ids, d_os, memories = [], [], []
     total = int(plan.candidates.sum())
     rows = plan.tile_rows()
@@ -59,8 +60,7 @@ def build_bands(osm: OsmMap, plan: Plan, graph: bytes, pool_px: int, grid_m: flo
             d_os.append(d_o)
             memories.append(memory)
         if merger is not None:
-            near = kept_tiles(town, plan, band.row0 - 1, band.row1 + 1)
-            merger.add_band(town, band, plan.centres_xy[near])
+            merger.add_band(town, band, plan.centres_xy[covering_tiles(town, plan, band)])
         progress("bands", int((plan.candidates & (rows < band.row1)).sum()), total)
     if not ids:
         raise InputFileError("no tile of this extract holds a mapped pixel a query could see: nothing to localize on")

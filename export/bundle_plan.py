@@ -1,7 +1,9 @@
 """The plan of a `bundle build`, made from the elements' extents before any raster is drawn.
 
-Tiles lie on the deployment grid (every 25 m, or a stride of GRID_STRIDES_M) over the extract's raster grid;
-a tile is a candidate when some element's extent reaches its 50 m window. The map is built in bands of tile
+Tiles lie on the deployment grid (every 25 m, or a stride of GRID_STRIDES_M, whose lattice holds the 25 m one)
+over the extract's raster grid; a tile is a candidate when some element's extent reaches its 50 m window. The
+description grid covers the windows of the 25 m grid's tiles whatever the stride, so the place search answers
+the same on every layout. The map is built in bands of tile
 rows, each band's raster covering only its candidates' columns (plus margins), so neither time nor memory follows
 the extract's empty bounding box.
 """
@@ -16,7 +18,7 @@ import numpy as np
 from maps.osm_reader import Element, OsmMap
 from maps.raster import PX_PER_M, grid_for_bounds
 from maps.taxonomy import NODE_RADIUS_M
-from maps.tiles import DEFAULT_GRID_STRIDE_M, TILE_SIZE_M, grid_centres
+from maps.tiles import DEFAULT_GRID_STRIDE_M, TILE_SIZE_M, grid_centres, grid_first_centre_m, on_default_grid
 from maps.visibility import RADIUS_M
 from toloc_edge.errors import InputFileError
 from toloc_edge.geo import RasterGrid
@@ -57,6 +59,7 @@ class Plan:
     centres_xy: np.ndarray  # every tile centre of the layout, row-major; tile ids index it
     layout_cols: int
     candidates: np.ndarray  # bool per tile: some element's extent reaches its window
+    covering: np.ndarray  # bool per tile: on the 25 m grid, whose windows the description grid covers
     bands: tuple[Band, ...]
     cells: int
     peak_bytes: int
@@ -69,6 +72,11 @@ class Plan:
     def tile_rows(self) -> np.ndarray:
         """Layout row of every tile."""
         return np.arange(len(self.centres_xy)) // self.layout_cols
+
+    @property
+    def reach_rows(self) -> int:
+        """Tile rows beside a band whose windows reach into it."""
+        return reach_rows(self.stride_m)
 
     def describe(self) -> str:
         """One line for stderr."""
@@ -112,9 +120,22 @@ def windows_touched(xs: np.ndarray, ys: np.ndarray, boxes: np.ndarray) -> np.nda
     return marks.cumsum(axis=0).cumsum(axis=1)[: len(ys), : len(xs)] > 0
 
 
-def covered_cells(touched: np.ndarray, grid_m: float, stride_m: float = DEFAULT_GRID_STRIDE_M) -> int:
-    """Description cells inside the union of the touched tiles' windows (counted on half-stride blocks)."""
+def row_shift_m(stride_m: float) -> float:
+    """How far below `row * stride_m` from the top the strip of layout row `row` starts (0 at 25 m): each row
+    owns the strip one stride tall around its centres."""
+    return grid_first_centre_m(stride_m) - stride_m / 2.0
+
+
+def reach_rows(stride_m: float) -> int:
+    """Tile rows, stride_m apart, on each side of a row that a tile's window reaches into."""
+    return math.ceil(TILE_SIZE_M / 2.0 / stride_m - 1e-9)
+
+
+def covered_cells(touched: np.ndarray, grid_m: float) -> int:
+    """Description cells inside the union of the touched windows of a 25 m layout (counted on half-stride
+    blocks)."""
     rows, cols = touched.shape
+    stride_m = DEFAULT_GRID_STRIDE_M
     span = round(2 * TILE_SIZE_M / stride_m)  # half-stride blocks across one window
     blocks = np.zeros((2 * rows + span - 2, 2 * cols + span - 2), dtype=bool)
     for di in range(span):
@@ -140,9 +161,11 @@ def alignment_m(grid_m: float, stride_m: float = DEFAULT_GRID_STRIDE_M) -> tuple
 def _band_grid(grid: RasterGrid, row0: int, row1: int, xs: np.ndarray, align_m: float, stride: float) -> RasterGrid:
     """The block of `grid` a band draws: its rows plus the Y margin, the given centres' columns plus X margin.
 
-    The Y margin reaches across the windows of the neighbouring tile rows (centres half a stride outside the band)
-    and the visibility radius of the band's own description cells."""
-    y_margin_m = max(stride / 2.0 + TILE_SIZE_M / 2.0, RADIUS_M) + 1.0
+    The Y margin reaches past the band's strip (row_shift_m below its rows) across the windows of the tile rows
+    whose windows reach the strip (reach_rows, the farthest centred that many rows less half a stride outside
+    it) and the visibility radius of the strip's description cells."""
+    reach_m = max((reach_rows(stride) - 0.5) * stride + TILE_SIZE_M / 2.0, RADIUS_M)
+    y_margin_m = row_shift_m(stride) + reach_m + 1.0
     margin = math.ceil(y_margin_m / align_m) * align_m
     y_min = grid.y_max_m - grid.rows / grid.px_per_m
     x_max = grid.x_min_m + grid.cols / grid.px_per_m
@@ -178,7 +201,8 @@ def plan_bands(
     while row0 < n_rows:
         height = max(multiple, int(budget_bytes / PEAK_BYTES_PER_PX / grid.cols / row_px) // multiple * multiple)
         row1 = min(row0 + height, n_rows)
-        cols = np.flatnonzero(touched[max(row0 - 1, 0) : min(row1 + 1, n_rows)].any(axis=0))
+        reach = reach_rows(stride_m)
+        cols = np.flatnonzero(touched[max(row0 - reach, 0) : min(row1 + reach, n_rows)].any(axis=0))
         if len(cols):
             bands.append(Band(row0, row1, _band_grid(grid, row0, row1, xs[cols], align_m, stride_m)))
         row0 = row1
@@ -206,12 +230,14 @@ def plan_build(
     xs, ys = np.unique(centres[:, 0]), np.unique(centres[:, 1])[::-1]
     touched = windows_touched(xs, ys, element_extents(osm.elements))
     bands = plan_bands(grid, centres, touched, rerank_grid_m, budget_bytes, stride_m)
-    cells = covered_cells(touched, rerank_grid_m, stride_m) if rerank_grid_m > 0 else 0
+    covering = on_default_grid(grid, centres)
+    on_rows, on_cols = covering.reshape(touched.shape).any(axis=1), covering.reshape(touched.shape).any(axis=0)
+    cells = covered_cells(touched[np.ix_(on_rows, on_cols)], rerank_grid_m) if rerank_grid_m > 0 else 0
     pixels = [b.grid.rows * b.grid.cols for b in bands]
     kept = int(touched.sum())
     seconds = sum(pixels) / 1e6 * SECONDS_PER_MPX + kept * SECONDS_PER_TILE + cells * SECONDS_PER_CELL
     peak = int(max(pixels, default=0) * PEAK_BYTES_PER_PX + kept * tile_bytes + cells * CELL_BYTES + FIXED_BYTES)
-    return Plan(grid, stride_m, centres, len(xs), touched.ravel(), bands, cells, peak, seconds)
+    return Plan(grid, stride_m, centres, len(xs), touched.ravel(), covering, bands, cells, peak, seconds)
 
 
 def check_fits(plan: Plan, limit_bytes: int) -> None:

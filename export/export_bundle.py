@@ -25,6 +25,7 @@ from export.text_prefix import fixed_prefix_ids
 from export.tokenizer import special_ids
 from export.train_data import TileInputs
 from maps.dataset import load_dataset
+from maps.tiles import on_default_grid
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.bundle.summary import summarize
 
@@ -104,7 +105,10 @@ def write(
     }
     description = None
     if rerank_grid_m > 0:
-        description = description_grid_payload(encoded.dataset, rerank_grid_m, encoded.database.centres_xy)
+        covering = encoded.database.centres_xy
+        if encoded.dataset.meta.get("layout") == "grid":  # as bundle build: the 25 m grid's windows at any stride
+            covering = covering[on_default_grid(encoded.dataset.grid, covering)]
+        description = description_grid_payload(encoded.dataset, rerank_grid_m, covering)
     write_tile_bundle(out, fields, tiles, graphs, encoded.tokenizer.json, quantize, prefix, description)
     with open_bundle(out) as bundle:
         summary = summarize(bundle)

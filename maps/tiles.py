@@ -58,14 +58,30 @@ def trajectory_centres(lines: list[np.ndarray], grid: RasterGrid, stride_m: floa
     return xy[np.sort(first)], length_m / 1000.0
 
 
+def grid_first_centre_m(stride_m: float) -> float:
+    """Metres from the raster's west (and north) edge to the first column (row) of a grid layout's centres."""
+    return (DEFAULT_GRID_STRIDE_M / 2.0) % stride_m or stride_m
+
+
 def grid_centres(grid: RasterGrid, stride_m: float) -> np.ndarray:
-    """Tile centres every stride_m over the raster, starting half a stride in from its north-west corner."""
+    """Tile centres every stride_m over the raster, on a lattice through the point half a default stride in
+    from its north-west corner: a stride that divides the default one nests the default layout's centres."""
     width_m = grid.cols / grid.px_per_m
     height_m = grid.rows / grid.px_per_m
-    xs = grid.x_min_m + np.arange(stride_m / 2.0, width_m, stride_m)
-    ys = grid.y_max_m - np.arange(stride_m / 2.0, height_m, stride_m)
+    first_m = grid_first_centre_m(stride_m)
+    xs = grid.x_min_m + np.arange(first_m, width_m, stride_m)
+    ys = grid.y_max_m - np.arange(first_m, height_m, stride_m)
     gx, gy = np.meshgrid(xs, ys)
     return snap_to_corner(grid, np.stack([gx.ravel(), gy.ravel()], axis=1))
+
+
+def on_default_grid(grid: RasterGrid, centres_xy: np.ndarray) -> np.ndarray:
+    """[n] bool: which centres lie on the default (25 m) grid layout.
+
+    A grid bundle's description grid covers only these tiles' windows, so a denser layout adds tiles to the
+    learned path without changing the cells the place search can answer with."""
+    steps = (np.asarray(centres_xy) - [grid.x_min_m, grid.y_max_m]) * [1.0, -1.0] / DEFAULT_GRID_STRIDE_M - 0.5
+    return (np.abs(steps - np.round(steps)) < 1e-6).all(axis=1)
 
 
 def crop(raster: np.ndarray, grid: RasterGrid, centre_xy: tuple[float, float], size_px: int) -> np.ndarray:

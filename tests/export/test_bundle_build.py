@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from export.bundle_bands import GridMerger, TownMap, kept_tiles
+from export.bundle_bands import GridMerger, TownMap, covering_tiles, kept_tiles
 from export.bundle_build import build_town_bundle
 from export.bundle_payload import description_grid_payload
 from export.bundle_plan import plan_build
@@ -127,6 +127,18 @@ def test_a_denser_grid_equals_the_torch_export_of_the_same_layout(built: dict, t
         np.testing.assert_allclose(got.array(s.PE_MEMORY), ref.array(s.PE_MEMORY)[mine], atol=1e-4, rtol=0)
 
 
+def test_a_denser_grid_keeps_the_default_tiles_and_the_search_cells(built: dict, tmp_path: Path) -> None:
+    build_town_bundle(
+        CROP, tmp_path / "ort12.tolb", built["package"], quantize="none", rerank_grid_m=GRID_M, stride_m=12.5
+    )
+    with open_bundle(built["root"] / "ort.tolb") as default, open_bundle(tmp_path / "ort12.tolb") as dense:
+        assert dense.blob(GRID_BLOB) == default.blob(GRID_BLOB)
+        assert dense.manifest["description_grid"] == default.manifest["description_grid"]
+        rows = _rows_by_centre(dense.array(s.TILE_CENTRES))
+        mine = [rows[key] for key in _rows_by_centre(default.array(s.TILE_CENTRES))]
+        np.testing.assert_array_equal(dense.array(s.D_O)[mine], default.array(s.D_O))
+
+
 def test_a_stride_that_does_not_divide_the_window_is_one_line_and_exit_2(tmp_path: Path) -> None:
     done = _cli_without_torch("bundle", "build", str(CROP), "--out", str(tmp_path / "x.tolb"), "--grid-stride-m", "10")
     assert done.returncode == 2 and "--grid-stride-m" in done.stderr and done.stderr.strip().count("\n") == 0
@@ -209,15 +221,15 @@ def test_bands_merge_into_the_one_piece_tiles_and_description_grid(stride_m: flo
     assert len(plan.bands) == bands
     whole = TownMap(rasterize(osm.elements, plan.grid), plan.grid, osm.frame)
     kept = kept_tiles(whole, plan, 0, len(plan.centres_xy))
-    want = description_grid_payload(whole, GRID_M, plan.centres_xy[kept])
-    merger, own = GridMerger.over(plan.grid, GRID_M, stride_m), []
+    want = description_grid_payload(whole, GRID_M, plan.centres_xy[kept[plan.covering[kept]]])
+    merger, own = GridMerger.over(plan.grid, GRID_M, plan), []
     for band in plan.bands:
         row0 = round((plan.grid.y_max_m - band.grid.y_max_m) * plan.grid.px_per_m)
         col0 = round((band.grid.x_min_m - plan.grid.x_min_m) * plan.grid.px_per_m)
         block = whole.raster[:, row0 : row0 + band.grid.rows, col0 : col0 + band.grid.cols]
         town = TownMap(np.ascontiguousarray(block), band.grid, osm.frame)
         own.append(kept_tiles(town, plan, band.row0, band.row1))
-        merger.add_band(town, band, plan.centres_xy[kept_tiles(town, plan, band.row0 - 1, band.row1 + 1)])
+        merger.add_band(town, band, plan.centres_xy[covering_tiles(town, plan, band)])
     np.testing.assert_array_equal(np.concatenate(own), kept)
     assert merger.payload() == want
 
