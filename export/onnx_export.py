@@ -4,8 +4,9 @@ TorchScript exporter (dynamo=False) with the fused MHA fast path off, an example
 freeze the batch axis), and every graph compared with the training-form torch model at batch 1, 3 and 8 (max
 abs diff < 1e-4). What is exported is the inference form (export.model.text_inference): the text tower runs
 its last block on the pooled row only and, given the template's fixed prefix ids, skips the prefix rows; the
-TOA graph is the per-query part of the head (`pe_decode`) over the per-tile `pe_memory` that the bundle
-stores. The parity check runs the whole TOA chain against `model.toa` on F_O. The map tower graph
+TOA graph is the per-query part of the head (`pe_decode`, the text folded into the cross-attention weights:
+export.model.toa_inference) over the per-tile `pe_memory` that the bundle stores. The parity check runs the
+whole TOA chain against `model.toa` on F_O. The map tower graph
 (`export_map_tower`, shipped with the model for the torch-free `bundle build`) maps the histogram tower input
 (export.tower_input, numpy) to d_O and the per-tile PE memory, checked against torch from the uint8 tiles.
 Every graph is then stored with its float16-exact weights as float16 (export.onnx_fp16), refused unless it
@@ -27,6 +28,7 @@ from export.configs import CHANNEL_CLASS_COUNTS
 from export.model import TOLocModel
 from export.model.text import N_HINTS
 from export.model.text_inference import InferenceTextEncoder
+from export.model.toa_inference import FoldedToaDecode
 from export.onnx_fp16 import store_fp16
 from export.tower_input import histogram_batch
 from toloc_edge.bundle.schema import BATCH_AXIS
@@ -45,8 +47,11 @@ class _ToaGraph(nn.Module):
     def __init__(self, model: TOLocModel) -> None:
         super().__init__()
         self.model = model
+        self.folded = None if model.toa_head is None else FoldedToaDecode(model.toa_head)
 
     def forward(self, d_t: torch.Tensor, hint_tokens: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+        if self.folded is not None:
+            return self.folded(d_t, hint_tokens, memory)
         return self.model.pe_decode(d_t, hint_tokens, memory)
 
 

@@ -77,12 +77,19 @@ class TOAHead(nn.Module):
 
     def decode(self, d_t: torch.Tensor, hint_tokens: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
         """(d_T, hint_tokens, memory of the tile) -> offset_m [B, 2]: cross-attention to the text, readout."""
-        text = torch.cat([self.hint_proj(hint_tokens), self.desc_proj(d_t).unsqueeze(1)], dim=1) + self.text_slot
-        x = self.norm_out(self.cross_attn(memory, text))
+        return self.offset(self.cross_attn(memory, self.text_tokens(d_t, hint_tokens)))
+
+    def text_tokens(self, d_t: torch.Tensor, hint_tokens: torch.Tensor) -> torch.Tensor:
+        """The six text tokens the map tokens attend to [B, 6, W]: MLP_T of each hint feature and of d_T, slotted."""
+        return torch.cat([self.hint_proj(hint_tokens), self.desc_proj(d_t).unsqueeze(1)], dim=1) + self.text_slot
+
+    def offset(self, x: torch.Tensor) -> torch.Tensor:
+        """Map tokens after cross-attention [B, Q*Q, W] -> offset_m [B, 2] (the readout)."""
+        x = self.norm_out(x)
         if self.readout == "heatmap":
             weights = torch.softmax(self.score(x).squeeze(-1), dim=-1)
             centre = weights @ self.patch_centres_m
-            pooled = (weights.unsqueeze(-1) * x).sum(dim=1)
+            pooled = (weights.unsqueeze(1) @ x).squeeze(1)
             return centre + torch.tanh(self.residual(pooled)) * self.half_patch_m
         return torch.tanh(self.regress(x.flatten(1))) * self.max_offset_m
 

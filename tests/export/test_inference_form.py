@@ -15,6 +15,7 @@ from export.model.text_inference import (
     PrefixCachedTower,
     pools_one_causal_row,
 )
+from export.model.toa_inference import FoldedToaDecode
 from export.onnx_export import example_token_ids
 from export.text_prefix import fixed_prefix_ids
 from export.tokenizer import HintTokenizer, special_ids, train_wordlevel
@@ -111,3 +112,19 @@ def test_prefix_cached_text_encoder_matches_the_open_clip_tower(tokenizer_json: 
             want, got = model.encode_text(ids[..., :length]), inference(ids[..., :length])
         for w, g in zip(want, got, strict=True):
             assert float((w - g).abs().max()) < TOLERANCE
+
+
+@pytest.mark.parametrize(("readout", "heads"), [("heatmap", 4), ("flatten", 2), ("heatmap", 1)])
+def test_folded_toa_decode_matches_the_cross_attention_head(tokenizer_json: str, readout: str, heads: int) -> None:
+    torch.manual_seed(1)
+    model = build_model(TINY.with_overrides(pe_readout=readout, toa_heads=heads), tokenizer_json).eval()
+    head = model.toa_head
+    folded = FoldedToaDecode(head).eval()
+    cfg = model.cfg
+    d_t = torch.nn.functional.normalize(torch.randn(5, cfg.embed_dim), dim=-1)
+    hint_tokens = torch.randn(5, 5, cfg.hint_dim)
+    with torch.no_grad():
+        memory = head.memory(3.0 * torch.randn(5, cfg.f_o_grid**2, cfg.map_token_dim))
+        want, got = head.decode(d_t, hint_tokens, memory), folded(d_t, hint_tokens, memory)
+    assert got.shape == (5, 2) and float((want - got).abs().max()) < 1e-4
+    assert float(want.abs().max()) > 0.1
