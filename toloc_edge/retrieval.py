@@ -158,6 +158,8 @@ class Fp32Scan:
         query = np.ascontiguousarray(d_t, dtype=np.float32)
         (scores,) = self._session.run(["scores"], {"query": query})
         idx = order_top_k(scores, k)
+        if idx.shape == (1, 1):  # a single query's best tile: one lookup, not take_along_axis's index arrays
+            return idx, scores[:, idx[0]]
         return idx, np.take_along_axis(scores, idx, axis=-1)
 
 

@@ -104,6 +104,7 @@ class Localizer:
         self._tile_ids = np.arange(self.d_o.shape[0])
         self.scan = DescriptorScan(self.d_o, self.scan_workers)
         self._trim_padding = _padding_is_inert(manifest.get("model_config", {}))
+        self._text_length_is_free: bool | None = None
         self._index: DescriptionIndex | None = None
         # whether the bundle carries the description grid that the place search needs
         self.can_search = GRID_BLOB in bundle.names() and "description_grid" in manifest
@@ -204,7 +205,9 @@ class Localizer:
         if not self.tokenizer.starts_with_prefix(token_ids):
             raise ValueError("token ids do not start with the bundle's fixed hint prefix: pass canonical sentences")
         session = (self.text_session_1 if token_ids.shape[0] == 1 else self.text_session).get()
-        if isinstance(session.get_inputs()[0].shape[2], str):
+        if self._text_length_is_free is None:  # a property of the graph, read once (get_inputs() builds objects)
+            self._text_length_is_free = isinstance(session.get_inputs()[0].shape[2], str)
+        if self._text_length_is_free:
             token_ids = self.trim_padding(token_ids)
         d_t, hint_tokens = session.run(["d_T", "hint_tokens"], {"token_ids": token_ids})
         return d_t, hint_tokens

@@ -63,6 +63,7 @@ class Bundle:
         self._mm: mmap.mmap | None = mm
         self._specs = specs
         self._arrays: dict[str, np.ndarray] = {}
+        self._codebooks: tuple[np.ndarray, np.ndarray] | None = None
 
     def _map(self) -> mmap.mmap:
         if self._mm is None:
@@ -125,16 +126,23 @@ class Bundle:
         if idx.size and (idx.min() < 0 or idx.max() >= self.num_tiles):
             raise IndexError(f"tile index out of range [0, {self.num_tiles})")
         if s.PE_MEMORY_CODEBOOK in self._specs:
-            books = self.array(s.PE_MEMORY_CODEBOOK)
+            books, book_starts = self._stacked_codebooks()
             codes = self.array(s.PE_MEMORY)[idx]
             # One take over the stacked codebooks (row j * 256 + code): 5x faster than a two-axis gather.
-            rows = codes.astype(np.intp) + np.arange(books.shape[0]) * books.shape[1]
-            tokens = books.reshape(-1, books.shape[2]).take(rows, axis=0).reshape(*codes.shape[:2], -1)
-            return tokens.astype(np.float32, copy=False)
+            return books.take(codes.astype(np.intp) + book_starts, axis=0).reshape(*codes.shape[:2], -1)
         features = self.array(s.PE_MEMORY)[idx].astype(np.float32)
         if s.PE_MEMORY_SCALE in self._specs:
             features *= self.array(s.PE_MEMORY_SCALE)[idx][:, None, None]
         return features
+
+    def _stacked_codebooks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(every codebook's rows stacked, float32 [J * 256, C / J]; the first row of each codebook [J]), made on
+        the first decode and kept: a query then gathers float32 rows directly."""
+        if self._codebooks is None:
+            books = self.array(s.PE_MEMORY_CODEBOOK)
+            stacked = np.ascontiguousarray(books.reshape(-1, books.shape[2]), dtype=np.float32)
+            self._codebooks = (stacked, np.arange(books.shape[0], dtype=np.intp) * books.shape[1])
+        return self._codebooks
 
     def close(self) -> None:
         """Release the mapping; views handed out earlier keep it alive until they are dropped."""
