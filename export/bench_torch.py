@@ -3,7 +3,8 @@
 Build side (needs the [train] extra): the CLI imports it only for that flag. Both sides read the same hints
 (the runtime's reader), retrieve over the same bundle d_O and run the same algorithm: the exported inference
 form of the text encoder (last block on the pooled row, the bundle's fixed prefix skipped, ids cut to the
-longest hint) and the PE head's per-query part on the bundle's per-tile memory, so the per-stage ratio is
+longest hint) and the PE head's per-query part on the bundle's per-tile memory (with the text folded into the
+TOA's cross-attention, export.model.toa_inference, as the exported graph does), so the per-stage ratio is
 onnxruntime against torch eager on equal work, not against the training-form model.
 Each side is measured at every requested thread count; the ratio is taken between each side's best setting.
 """
@@ -20,13 +21,14 @@ import torch
 
 from export.checkpoint import load_model
 from export.model.text_inference import InferenceTextEncoder
+from export.model.toa_inference import FoldedToaDecode
 from toloc_edge.bench import WARMUP_QUERIES, bench_threads, percentiles_ms
 from toloc_edge.runtime import Localizer
 
 TORCH_STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
 
 
-def _torch_one(torch: Any, model: Any, text_encoder: Any, tokenizer: Any, loc: Localizer, d_o: Any, text: str
+def _torch_one(torch: Any, decode: Any, text_encoder: Any, tokenizer: Any, loc: Localizer, d_o: Any, text: str
                ) -> dict[str, float]:  # fmt: skip
     """One query through torch eager; wall ms per stage."""
     t0 = time.perf_counter_ns()
@@ -39,7 +41,7 @@ def _torch_one(torch: Any, model: Any, text_encoder: Any, tokenizer: Any, loc: L
     top = torch.topk(d_t @ d_o.T, k=min(5, d_o.shape[0]), dim=1).indices
     t4 = time.perf_counter_ns()
     memory = torch.from_numpy(loc.bundle.memory_f32(top[:, 0].numpy()))
-    model.pe_decode(d_t, hint_tokens, memory)
+    decode(d_t, hint_tokens, memory)
     t5 = time.perf_counter_ns()
     stamps = (t0, t1, t2, t3, t4, t5)
     laps = {s: (stamps[i + 1] - stamps[i]) / 1e6 for i, s in enumerate(TORCH_STAGES[:-1])}
@@ -55,14 +57,15 @@ def torch_threads(checkpoint: Path, bundle: Path, texts: list[str], threads: int
     loc = Localizer.open(bundle)
     prefix = loc.tokenizer.fixed_prefix
     text_encoder = InferenceTextEncoder(model.text, None if prefix is None else torch.from_numpy(prefix))
+    decode = model.pe_decode if model.toa_head is None else FoldedToaDecode(model.toa_head)
     d_o = torch.from_numpy(np.array(loc.d_o, dtype=np.float32))
     stage_ms: dict[str, list[float]] = {s: [] for s in TORCH_STAGES}
     with torch.inference_mode():
         for text in texts[:WARMUP_QUERIES]:
-            _torch_one(torch, model, text_encoder, tokenizer, loc, d_o, text)
+            _torch_one(torch, decode, text_encoder, tokenizer, loc, d_o, text)
         t0 = time.perf_counter()
         for text in texts:
-            for stage, ms in _torch_one(torch, model, text_encoder, tokenizer, loc, d_o, text).items():
+            for stage, ms in _torch_one(torch, decode, text_encoder, tokenizer, loc, d_o, text).items():
                 stage_ms[stage].append(ms)
         wall_s = time.perf_counter() - t0
     return {
