@@ -6,7 +6,8 @@
 # the generator over Helsinki train + Kotka + Borås (stage 1 PR, stage 2 PR + TOA, best val SR@10 checkpoint)
 # -> bundle. Run as a whole here (`nohup bash tools/make_default_bundle.sh > recipe.log 2>&1 &`, 2-core AMD EPYC,
 # other light work beside it): 5,924 s, 1 h 39 min (datasets 67 s, training 5,731 s, packaging, bundle build and
-# calibration 126 s); it made the shipped model and bundle.
+# calibration 126 s); it made the shipped model. The last stage was re-run alone when the default bundle moved to
+# the 12.5 m grid (same model, 2026-12-17): 142 s for build, calibration and verify.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 stage() { echo "[$(date -u +%H:%M:%S)] $*" >&2; }
@@ -25,10 +26,12 @@ $T train $CITIES --out runs/train_cont2 --init-from runs/train_cont/best.pt --pr
     --minutes 30 --samples 1000000 --eval-every 6400 --seed 2
 stage "packaging, bundle build, calibration"
 $T model package runs/train_cont2/best.pt --out export/models/default
-# Deployment: the torch-free build with the shipped package (25 m grid, 2 m description grid, PQ memory), then
-# the 10 m confidence fitted on Helsinki train-region queries, the prior's temperature (off included) chosen on
-# Helsinki val queries.
-$T bundle build maps/data/helsinki.osm.pbf --model export/models/default --out runs/default_raw.tolb --quantize pq
+# Deployment: the torch-free build with the shipped package (12.5 m grid, so a position is at most 6.25 m from its
+# nearest tile centre in each axis; 2 m description grid over the 25 m grid's windows; PQ memory of 4 codes a
+# token), then the 10 m confidence fitted on Helsinki train-region queries, the prior's temperature (off included)
+# chosen on Helsinki val queries.
+$T bundle build maps/data/helsinki.osm.pbf --model export/models/default --out runs/default_raw.tolb \
+    --grid-stride-m 12.5 --quantize pq4
 $T bundle calibrate runs/default_raw.tolb --data runs/data/helsinki --split train --select-split val \
     --out toloc_edge/data/default.tolb
 $T bundle verify toloc_edge/data/default.tolb

@@ -8,7 +8,7 @@
 #
 # LAYOUT: the `bundle build` options of Monaco's bundle, as the default bundle's recipe builds Helsinki's.
 set -euo pipefail
-LAYOUT=${LAYOUT:---quantize pq}
+LAYOUT=${LAYOUT:---grid-stride-m 12.5 --quantize pq4}
 CHECKPOINT=$1 WORK=$2
 cd "$(dirname "$0")/.."
 T="${TOLOC_EDGE:-.venv/bin/toloc-edge}"
