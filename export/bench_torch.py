@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from export.checkpoint import load_model
 from export.model.text_inference import InferenceTextEncoder
 from export.model.toa_inference import FoldedToaDecode
+from export.model_package import load_any_model
 from toloc_edge.bench import WARMUP_QUERIES, bench_threads, percentiles_ms
 from toloc_edge.runtime import Localizer
 
@@ -52,7 +52,7 @@ def _torch_one(torch: Any, decode: Any, text_encoder: Any, tokenizer: Any, loc: 
 def torch_threads(checkpoint: Path, bundle: Path, texts: list[str], threads: int) -> dict[str, Any]:
     """Warm per-stage latency of torch eager at one intra-op thread count."""
     torch.set_num_threads(threads)
-    model, tokenizer, _ = load_model(checkpoint)
+    model, tokenizer, _ = load_any_model(checkpoint)
     model.eval()
     loc = Localizer.open(bundle)
     prefix = loc.tokenizer.fixed_prefix
@@ -83,7 +83,7 @@ def _best(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 def parity(checkpoint: Path, bundle: Path, texts: list[str]) -> dict[str, Any]:
     """Max |d_T| difference and top-1 tile agreement between torch eager and the shipped graphs."""
-    model, tokenizer, _ = load_model(checkpoint)
+    model, tokenizer, _ = load_any_model(checkpoint)
     model.eval()
     loc = Localizer.open(bundle)
     sentences = [loc.reader.read(t).sentences for t in texts]

@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from export.checkpoint import load_model
 from export.evaluate import encode_database, evaluate
+from export.model_package import load_any_model
 from export.train_data import QuerySet, TileInputs, load_queries
 from maps.dataset import load_dataset
 
@@ -37,7 +37,7 @@ def evaluate_checkpoint(
     max_queries > 0 scores a seeded subsample of the queries (the database stays the whole split).
     """
     torch.set_num_threads(threads)
-    model, tokenizer, payload = load_model(checkpoint)
+    model, tokenizer, payload = load_any_model(checkpoint)
     dataset = load_dataset(data_dir)
     queries = _subsample(load_queries(dataset, split, tokenizer), max_queries, seed)
     tile_ids = dataset.tile_ids(split)
@@ -53,8 +53,8 @@ def evaluate_checkpoint(
         "pe_head": cfg.pe_head,
         "pooling": cfg.pooling,
         "text_fusion": cfg.text_fusion,
-        "epochs": payload["epoch_done"],
-        "train_seconds": payload["train_seconds"],
+        "epochs": payload.get("epoch_done"),
+        "train_seconds": payload.get("train_seconds"),
         "query_subsample_seed": seed if max_queries > 0 else None,
         **evaluate(model, database, queries, pe_as_centre=pr_only),
     }

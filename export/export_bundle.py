@@ -15,10 +15,9 @@ import numpy as np
 import torch
 
 from export.bundle_payload import EncodedTiles, description_grid_payload, manifest_fields, write_tile_bundle
-from export.checkpoint import load_model
 from export.evaluate import Database, encode_database
 from export.model.text_inference import pools_one_causal_row
-from export.model_package import last_metrics, load_package_model
+from export.model_package import last_metrics, load_any_model
 from export.onnx_export import export_graphs
 from export.onnx_quantize import quantize_graph
 from export.text_prefix import fixed_prefix_ids
@@ -56,16 +55,6 @@ class Encoded:
     tile_ids: np.ndarray
     database: Database
     metrics: dict[str, float]
-
-
-def load_any_model(source: Path | None) -> tuple[Any, Any, dict[str, Any]]:
-    """(model, tokenizer, checkpoint-like dict) from a checkpoint file, a model package folder, or (None) the
-    shipped package."""
-    if source is None:
-        return load_package_model()
-    if source.is_dir():
-        return load_package_model(source)
-    return load_model(source)
 
 
 def encode(checkpoint: Path | None, data_dir: Path, split: str = "all", threads: int = 1) -> Encoded:

@@ -166,3 +166,13 @@ def load_package_model(root: Path = p.DEFAULT_PACKAGE_DIR) -> tuple[TOLocModel, 
     paragraph = package.model_config.text_fusion == "paragraph"
     payload = {"history": [package.metrics] if package.metrics else [], "config": package.config}
     return model, HintTokenizer(package.tokenizer_json, paragraph=paragraph), payload
+
+
+def load_any_model(source: Path | None) -> tuple[TOLocModel, HintTokenizer, dict[str, Any]]:
+    """(model, tokenizer, checkpoint-like dict) from a checkpoint file, a model package folder, or (None) the
+    shipped package."""
+    if source is None:
+        return load_package_model()
+    if source.is_dir():
+        return load_package_model(source)
+    return load_model(source)

@@ -2,7 +2,8 @@
 # Every accuracy figure of the shipped model and default bundle that README and docs/RESULTS.md show, re-measured
 # into docs/results/ (then `toloc-edge report --results docs/results --out docs/RESULTS.md`). Needs the datasets
 # runs/data/{helsinki,helsinki_n3,monaco} (README, "Training a model") and the torch checkpoint the shipped
-# package was made from. 8 minutes on 2 cores here. Runtime timings are tools/bench_sitting.sh's job.
+# package was made from (or the package folder itself, export/models/default: its float16-rounded weights).
+# 8 minutes on 2 cores here. Runtime timings are tools/bench_pair.py's and `toloc-edge bench`'s job.
 #
 #   bash tools/measure_shipped.sh runs/train_cont2/best.pt runs/final
 #

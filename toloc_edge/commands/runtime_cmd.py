@@ -157,7 +157,9 @@ def bench(
     data: Path | None = typer.Option(None, "--data", help="Dataset folder to draw real queries from."),
     split: str = typer.Option("val", "--split", help="Split of --data."),
     scaling: bool = typer.Option(False, "--scaling", help="Also time retrieval over synthetic 10K-1M tiles."),
-    vs_torch: Path | None = typer.Option(None, "--vs-torch", help="Checkpoint: compare with torch eager."),
+    vs_torch: Path | None = typer.Option(
+        None, "--vs-torch", help="Checkpoint or model package folder: compare with torch eager."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
     out: Path | None = typer.Option(None, "--out", help="Also save the JSON report here."),
 ) -> None:

@@ -117,7 +117,9 @@ def train(
 
 
 def evaluate(
-    checkpoint: Path = typer.Argument(None, help="Checkpoint written by toloc-edge train (or give --bundle)."),
+    checkpoint: Path = typer.Argument(
+        None, help="Checkpoint of toloc-edge train or a model package folder (or give --bundle)."
+    ),
     data: Path = typer.Option(..., "--data", help="Dataset folder."),
     split: str = typer.Option("val", "--split", help="Split to evaluate: all its tiles are the database."),
     pe_as_center: bool = typer.Option(False, "--pe-as-center", help="PR only: predict the top-1 tile centre."),
