@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -137,6 +137,18 @@ class ListTable:
         entries = self.direction_entries(direction)
         return self._identical(codes, entries, self.masks[entries] == class_masks(codes))
 
+    def matching(self, codes: np.ndarray, entries: np.ndarray) -> np.ndarray:
+        """[m] bool: which of the entries [m] list exactly the classes of `codes` [S], in their order."""
+        named = codes[codes > 0]
+        entries = np.asarray(entries, dtype=np.int64)
+        lengths = self.starts[entries + 1] - self.starts[entries]
+        ok = (self.masks[entries] == class_masks(codes)) & (lengths == len(named))
+        cand = np.flatnonzero(ok)
+        if len(cand):
+            listed = self.codes[self.starts[entries[cand]][:, None] + np.arange(len(named))]
+            ok[cand] = (listed == named).all(axis=1)
+        return ok
+
     def _identical(self, codes: np.ndarray, entries: slice, same_set: np.ndarray) -> int | None:
         """Among the entries whose class set is the query's (`same_set` over `entries`: a handful, the orders of
         one set), the one listing them in the order of `codes` [S], or None."""
@@ -175,6 +187,7 @@ def score(query_codes: np.ndarray, candidate_codes: np.ndarray) -> np.ndarray:
     return _direction_terms(jaccard, same, len(query_codes)).sum(axis=-1, dtype=np.float32)
 
 
+@lru_cache(maxsize=8)
 def identical_score(directions: int) -> float:
     """score() of a description identical to the query: every direction agrees fully and in the same order."""
     terms = _direction_terms(np.ones(directions, np.float32), np.ones(directions, bool), directions)

@@ -119,18 +119,32 @@ class DescriptionIndex:
         return len(self.starts) - 1
 
     def exact(self, query_codes: np.ndarray) -> int | None:
-        """The description identical to the query's, or None: per direction the entry listing the query's
-        classes in its order (lists are distinct within a direction), then the one description made of those."""
-        rows: np.ndarray | None = None
-        for d in self.gather_order:
-            entry = self.table.entry_of(query_codes[d], d)
-            if entry is None:
-                return None
-            ids, local = self.local_ids[d], entry - self.table.direction_entries(d).start
-            rows = np.flatnonzero(ids == local) if rows is None else rows[ids[rows] == local]
+        """The description identical to the query's, or None: the entry of the most selective direction that
+        lists the query's classes in its order (lists are distinct within a direction), then, among the
+        descriptions using it, the one whose other directions list the query's too (descriptions are distinct)."""
+        first = self.gather_order[0]
+        entry = self.table.entry_of(query_codes[first], first)
+        if entry is None:
+            return None
+        order, bounds = self._by_first_entry
+        local = entry - self.table.direction_entries(first).start
+        rows = order[bounds[local] : bounds[local + 1]]
+        for d in self.gather_order[1:]:
+            entries = self.local_ids[d][rows].astype(np.int64) + self.table.direction_entries(d).start
+            rows = rows[self.table.matching(query_codes[d], entries)]
             if len(rows) == 0:
                 return None
-        return None if rows is None else int(rows[0])
+        return int(rows[0])
+
+    @cached_property
+    def _by_first_entry(self) -> tuple[np.ndarray, np.ndarray]:
+        """(descriptions sorted by their entry in the most selective direction, where each entry's run starts):
+        the exact lookup reads one run instead of comparing every description."""
+        first = self.gather_order[0]
+        ids = self.local_ids[first]
+        entries = self.table.direction_entries(first)
+        counts = np.bincount(ids, minlength=entries.stop - entries.start)
+        return np.argsort(ids, kind="stable"), np.concatenate([[0], np.cumsum(counts)])
 
     def scores(self, query_codes: np.ndarray) -> np.ndarray:
         """[D] float32 agreement of every distinct description with the query (directions summed in order)."""
