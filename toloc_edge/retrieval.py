@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import itertools
 import threading
-from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -23,6 +22,8 @@ from toloc_edge.scan_graph import DB_NAME, QUERY_ZERO_POINT, fp32_scan_model, in
 from toloc_edge.sessions import make_options
 
 if TYPE_CHECKING:
+    from concurrent.futures import ThreadPoolExecutor
+
     import onnxruntime as ort
 
 # Rows are re-normalized at load only when a stored row is off unit length by more than this (fp16 rounding of
@@ -91,6 +92,9 @@ def _block_top_k(d_o: np.ndarray, d_t: np.ndarray, k: int) -> tuple[np.ndarray, 
 
 
 def _pool(workers: int) -> ThreadPoolExecutor:
+    """A shared pool of `workers` threads (concurrent.futures is imported here: 3 ms a fresh `localize` skips)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     with _pools_lock:
         if workers not in _pools:
             _pools[workers] = ThreadPoolExecutor(workers, thread_name_prefix="toloc-scan")

@@ -97,12 +97,15 @@ class Localizer:
         empty = [self.reader.sentence(direction, ()) for direction in self.reader.directions]
         if not self.tokenizer.starts_with_prefix(self.tokenizer.encode([empty])):
             raise BundleError("bundle text graph was exported for hint prefixes its own tokenizer does not produce")
-        self.d_o = widen_descriptors(bundle.array(schema.D_O))
         self.centres_xy_m = np.asarray(bundle.array(schema.TILE_CENTRES), dtype=np.float64)
         self.frame = bundle.frame
         self.geo = TileGeo(self.frame, self.centres_xy_m)
-        self._tile_ids = np.arange(self.d_o.shape[0])
-        self.scan = DescriptorScan(self.d_o, self.scan_workers)
+        self._tile_ids = np.arange(len(self.centres_xy_m))
+        # d_O widened to float32 and its scan, on first use: the default search without a prior never reads them
+        # (10 ms of a fresh `localize` at 10K tiles)
+        self._d_o: np.ndarray | None = None
+        self._scan: DescriptorScan | None = None
+        self._descriptor_lock = threading.Lock()
         self._trim_padding = _padding_is_inert(manifest.get("model_config", {}))
         self._text_length_is_free: bool | None = None
         self._index: DescriptionIndex | None = None
@@ -139,19 +142,37 @@ class Localizer:
         """Open and verify the bundle at `path` (None: the one shipped in the package), then build a Localizer."""
         return cls(open_bundle(resolve_bundle(path)), threads=threads)
 
+    @property
+    def d_o(self) -> np.ndarray:
+        """[Z, D] float32 unit tile descriptors of the database (widened from the bundle once, on first use)."""
+        with self._descriptor_lock:
+            if self._d_o is None:
+                self._d_o = widen_descriptors(self.bundle.array(schema.D_O))
+            return self._d_o
+
+    @property
+    def scan(self) -> DescriptorScan:
+        """The top-k scan over d_O, built on first use."""
+        d_o = self.d_o
+        with self._descriptor_lock:
+            if self._scan is None:
+                self._scan = DescriptorScan(d_o, self.scan_workers)
+            return self._scan
+
     def restrict_database(self, mask: np.ndarray) -> None:
         """Retrieve only among tiles where `mask` [Z] is true (one split, for evaluation); not thread-safe."""
         self._tile_ids = np.flatnonzero(mask)
-        self.d_o = np.ascontiguousarray(self.d_o[self._tile_ids])
-        self.scan = DescriptorScan(self.d_o, self.scan_workers)
+        self._d_o = np.ascontiguousarray(self.d_o[self._tile_ids])
+        self._scan = DescriptorScan(self._d_o, self.scan_workers)
         self.centres_xy_m = self.centres_xy_m[self._tile_ids]
         self.nearest_tile = NearestTile(self.centres_xy_m)
 
     def warm_up(self) -> None:
-        """Create the single-query sessions, the per-tile geo terms and the description grid now (else the first
-        query pays)."""
+        """Create the single-query sessions, the widened descriptors, the per-tile geo terms and the description
+        grid now (else the first query pays)."""
         self.text_session_1.get()
         self.toa_session_1.get()
+        _ = self.scan
         self.geo.precompute()
         if self.can_search:
             self.index()
