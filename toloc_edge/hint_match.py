@@ -71,7 +71,7 @@ def distinct_lists(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return codes.reshape(-1, codes.shape[-1])[first], inverse.reshape(keys.shape)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)  # holds arrays: == would be elementwise, repr megabytes
 class ListTable:
     """The class lists each direction uses, with their masks, sizes and order keys, for scoring many at once.
 

@@ -67,7 +67,7 @@ class GridGeometry:
         return np.stack([self.x_min_m + (jj + 0.5) * self.grid_m, self.y_max_m - (ii + 0.5) * self.grid_m], axis=1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)  # holds arrays: == would be elementwise, repr megabytes
 class DescriptionIndex:
     """Candidate cells grouped by description: description k owns cells[starts[k]:starts[k + 1]], and its list in
     direction d is entry local_ids[d, k] of that direction's part of the table."""
