@@ -3,7 +3,7 @@
     python -m tools.bench_pair --baseline-tree /work/c611e70 --queries runs/speed/data/helsinki \
         --rounds 40 --out docs/results/bench_pair.json
 
-A shared host's speed drifts by tens of percent within a minute, so one long run per tree (tools/bench_sitting.sh)
+A shared host's speed drifts by tens of percent within a minute, so one long run per tree in turn
 compares different minutes. Here each tree runs in its own long-lived worker process (its default bundle, one
 intra-op thread, warmed up), and the two answer the same small batches of queries in turn, ABBA within each round.
 Per path (the paper's retrieval + TOA path, and the default `localize` path of each tree) it reports the pooled
