@@ -20,7 +20,7 @@ CALIBRATED = (
 )
 CROSS_CITY = (
     ("eval_monacotiles_test_toa.json", "TOLoc tiny + TOA over the trajectory tiles (Z 40,038)"),
-    ("eval_monaco_test_toa.json", "TOLoc tiny + TOA, city bundle (25 m grid, Z 4,211)"),
+    ("eval_monaco_test_toa.json", "TOLoc tiny + TOA, city bundle (Z {bundle_tiles:,})"),
     ("eval_monaco_test_search.json", "TOLoc tiny + search (the default)"),
     ("eval_monaco_test_hints.json", "search without prior (the bundle's limit)"),
 )
@@ -155,7 +155,8 @@ def cross_city_table(results_dir: Path) -> list[str]:
     ]
     for label, r in ours:
         m = r["metrics"]
-        lines.append(f"| {label} | {m['R@1_eta25m']:.2f} | {m['SR@10m']:.2f} |" + " - |" * len(seqs))
+        name = label.format(bundle_tiles=r.get("bundle_tiles", 0))
+        lines.append(f"| {name} | {m['R@1_eta25m']:.2f} | {m['SR@10m']:.2f} |" + " - |" * len(seqs))
     for label, values in paper.CROSS_CITY_R1:
         lines.append(f"| {label} (paper), R@1 | - | - | " + " | ".join(f"{v:.2f}" for v in values) + " |")
     for label, values in paper.CROSS_CITY_SR10:
