@@ -139,28 +139,28 @@ class ListTable:
 
     def matching(self, codes: np.ndarray, entries: np.ndarray) -> np.ndarray:
         """[m] bool: which of the entries [m] list exactly the classes of `codes` [S], in their order."""
-        named = codes[codes > 0]
         entries = np.asarray(entries, dtype=np.int64)
-        lengths = self.starts[entries + 1] - self.starts[entries]
-        ok = (self.masks[entries] == class_masks(codes)) & (lengths == len(named))
+        ok = self.masks[entries] == class_masks(codes)
         cand = np.flatnonzero(ok)
-        if len(cand):
-            listed = self.codes[self.starts[entries[cand]][:, None] + np.arange(len(named))]
-            ok[cand] = (listed == named).all(axis=1)
+        ok[cand] = self._in_order(codes[codes > 0], entries[cand])
         return ok
 
     def _identical(self, codes: np.ndarray, entries: slice, same_set: np.ndarray) -> int | None:
         """Among the entries whose class set is the query's (`same_set` over `entries`: a handful, the orders of
         one set), the one listing them in the order of `codes` [S], or None."""
-        named = codes[codes > 0]
         cand = np.flatnonzero(same_set) + entries.start
-        cand = cand[self.starts[cand + 1] - self.starts[cand] == len(named)]
-        if len(cand) == 0:
-            return None
-        # every candidate of the query's length and class set, compared in one gather
-        listed = self.codes[self.starts[cand][:, None] + np.arange(len(named))]
-        hit = np.flatnonzero((listed == named).all(axis=1))
-        return int(cand[hit[0]]) if len(hit) else None
+        hit = cand[self._in_order(codes[codes > 0], cand)]
+        return int(hit[0]) if len(hit) else None
+
+    def _in_order(self, named: np.ndarray, cand: np.ndarray) -> np.ndarray:
+        """[k] bool: which candidate entries (each naming the query's class set) list `named` in its order."""
+        same_length = self.starts[cand + 1] - self.starts[cand] == len(named)
+        out = np.zeros(len(cand), dtype=bool)
+        kept = cand[same_length]
+        if len(kept):  # every candidate of the query's length, compared in one gather
+            listed = self.codes[self.starts[kept][:, None] + np.arange(len(named))]
+            out[same_length] = (listed == named).all(axis=1)
+        return out
 
     def direction_entries(self, direction: int) -> slice:
         """The entries of one direction (they are contiguous, in direction order)."""

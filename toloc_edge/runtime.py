@@ -142,28 +142,31 @@ class Localizer:
         """Open and verify the bundle at `path` (None: the one shipped in the package), then build a Localizer."""
         return cls(open_bundle(resolve_bundle(path)), threads=threads)
 
+    def _descriptors(self) -> tuple[np.ndarray, DescriptorScan]:
+        """(d_O widened to float32, its scan), built together once on first use; no lock once built."""
+        if self._scan is None:
+            with self._descriptor_lock:
+                if self._scan is None:
+                    self._d_o = widen_descriptors(self.bundle.array(schema.D_O))
+                    self._scan = DescriptorScan(self._d_o, self.scan_workers)
+        assert self._d_o is not None
+        return self._d_o, self._scan
+
     @property
     def d_o(self) -> np.ndarray:
-        """[Z, D] float32 unit tile descriptors of the database (widened from the bundle once, on first use)."""
-        with self._descriptor_lock:
-            if self._d_o is None:
-                self._d_o = widen_descriptors(self.bundle.array(schema.D_O))
-            return self._d_o
+        """[Z, D] float32 unit tile descriptors of the database."""
+        return self._descriptors()[0]
 
     @property
     def scan(self) -> DescriptorScan:
-        """The top-k scan over d_O, built on first use."""
-        d_o = self.d_o
-        with self._descriptor_lock:
-            if self._scan is None:
-                self._scan = DescriptorScan(d_o, self.scan_workers)
-            return self._scan
+        """The top-k scan over d_O."""
+        return self._descriptors()[1]
 
     def restrict_database(self, mask: np.ndarray) -> None:
         """Retrieve only among tiles where `mask` [Z] is true (one split, for evaluation); not thread-safe."""
         self._tile_ids = np.flatnonzero(mask)
-        self._d_o = np.ascontiguousarray(self.d_o[self._tile_ids])
-        self._scan = DescriptorScan(self._d_o, self.scan_workers)
+        d_o = np.ascontiguousarray(self.d_o[self._tile_ids])
+        self._d_o, self._scan = d_o, DescriptorScan(d_o, self.scan_workers)
         self.centres_xy_m = self.centres_xy_m[self._tile_ids]
         self.nearest_tile = NearestTile(self.centres_xy_m)
 

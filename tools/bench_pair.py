@@ -78,7 +78,7 @@ class _Worker:
         env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1"}
         cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(data), "--split", split]
         self.proc = subprocess.Popen(cmd, cwd=tree, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-        self.ready = self._read()
+        self._read()  # the worker's "ready" line, once it is warmed up
 
     def _read(self) -> Any:
         assert self.proc.stdout is not None
