@@ -21,6 +21,8 @@ import numpy as np
 EXACT_BONUS = 0.01
 TIE_TOLERANCE = 1e-6
 _ORDER_PRIME = np.uint64(0x100000001B3)
+# up to this many candidate entries are checked for order one by one (cheaper than the gather below it)
+_FEW_CANDIDATES = 8
 _CODE_BITS = np.array([0] + [1 << (c - 1) if c <= 64 else 0 for c in range(1, 256)], dtype=np.uint64)
 
 
@@ -154,6 +156,10 @@ class ListTable:
 
     def _in_order(self, named: np.ndarray, cand: np.ndarray) -> np.ndarray:
         """[k] bool: which candidate entries (each naming the query's class set) list `named` in its order."""
+        if len(cand) <= _FEW_CANDIDATES:  # a handful (the orders of one set): compared as bytes, no array temporaries
+            want, bounds = named.tobytes(), self.starts
+            ends = [(int(bounds[e]), int(bounds[e + 1])) for e in cand.tolist()]
+            return np.array([self.codes[a:b].tobytes() == want for a, b in ends], dtype=bool)
         same_length = self.starts[cand + 1] - self.starts[cand] == len(named)
         out = np.zeros(len(cand), dtype=bool)
         kept = cand[same_length]

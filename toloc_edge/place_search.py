@@ -251,6 +251,8 @@ def distinct_descriptions(list_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 def _bucket_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
     """Place label of each cell: cells in 8-neighbouring buckets of side link_m are joined (union-find)."""
+    if len(xy) and np.all(np.ptp(xy, axis=0) < link_m):  # every bucket touches every other: one place
+        return np.zeros(len(xy), dtype=np.int64)
     while True:
         buckets = np.floor(xy / link_m).astype(np.int64)
         keys = buckets[:, 0] * (1 << 32) + buckets[:, 1]  # one integer per bucket: a 1-D unique, not a row sort
@@ -334,11 +336,63 @@ def grid_cell_centres_xy(rows: int, cols: int, x_min_m: float, y_max_m: float, g
     return GridGeometry(rows, cols, x_min_m, y_max_m, grid_m).centres_xy(np.arange(rows * cols))
 
 
+class _Lattice:
+    """Tile centres that all sit on one rectangular lattice (a bundle's tile grid): the nearest node of a point is
+    its coordinates rounded, so where that node holds a tile, it is the nearest tile (two array lookups)."""
+
+    def __init__(self, centres: np.ndarray, origin: np.ndarray, step_m: np.ndarray) -> None:
+        self.origin, self.step_m = origin, step_m
+        nodes = np.rint((centres - origin) / step_m).astype(np.int64)
+        self.shape = nodes.max(axis=0) + 1
+        self.tiles = np.full((int(self.shape[1]), int(self.shape[0])), -1, dtype=np.int64)  # [row = y, col = x]
+        self.tiles[nodes[::-1, 1], nodes[::-1, 0]] = np.arange(len(centres))[::-1]  # the lowest index of a node
+
+    @classmethod
+    def of(cls, centres: np.ndarray) -> _Lattice | None:
+        """The lattice of the centres, or None when they do not sit on one (or it would be mostly empty)."""
+        if len(centres) < 2:
+            return None
+        origin = centres.min(axis=0)
+        steps = []
+        for axis in range(2):
+            gaps = np.diff(np.unique(centres[:, axis]))
+            steps.append(float(gaps.min()) if len(gaps) else 1.0)
+        step_m = np.array(steps)
+        if not np.all(step_m > 0):
+            return None
+        scaled = (centres - origin) / step_m
+        if np.max(np.abs(scaled - np.rint(scaled))) > _LATTICE_TOLERANCE:
+            return None
+        extent = np.rint(scaled.max(axis=0)) + 1
+        if float(extent[0] * extent[1]) > _LATTICE_MAX_NODES_PER_TILE * len(centres):
+            return None
+        return cls(centres, origin, step_m)
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """[n] the tile at each point's nearest node, -1 where that node holds none, lies outside, or where the
+        point is (within rounding) as near to a second node."""
+        scaled = (points - self.origin) / self.step_m
+        nodes = np.rint(scaled)
+        clear = np.all(np.abs(np.abs(scaled - nodes) - 0.5) > _LATTICE_TOLERANCE, axis=1)
+        nodes = nodes.astype(np.int64)
+        inside = clear & np.all((nodes >= 0) & (nodes < self.shape), axis=1)
+        out = np.full(len(points), -1, dtype=np.int64)
+        out[inside] = self.tiles[nodes[inside, 1], nodes[inside, 0]]
+        return out
+
+
+# centres within this many lattice steps of a node are on it; a lattice with more nodes per tile is not used
+_LATTICE_TOLERANCE = 1e-6
+_LATTICE_MAX_NODES_PER_TILE = 16
+
+
 class NearestTile:
-    """Nearest tile centre of many points, through square buckets of the tiles' spacing (no O(points x tiles))."""
+    """Nearest tile centre of many points: by rounding where the tiles sit on a lattice (a bundle's tile grid),
+    else through square buckets of the tiles' spacing (no O(points x tiles))."""
 
     def __init__(self, centres_xy: np.ndarray, bucket_m: float = 25.0) -> None:
         self.centres = np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2)
+        self._lattice = _Lattice.of(self.centres)
         self.bucket_m = bucket_m
         self.origin = self.centres.min(axis=0) if len(self.centres) else np.zeros(2)
         keys = np.floor((self.centres - self.origin) / bucket_m).astype(np.int64)
@@ -355,6 +409,16 @@ class NearestTile:
     def __call__(self, points_xy: np.ndarray) -> np.ndarray:
         """[n] indices of the nearest tile centre to each of points_xy [n, 2] (exact)."""
         points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+        if self._lattice is None:
+            return self._by_buckets(points)
+        out = self._lattice(points)
+        missed = np.flatnonzero(out < 0)
+        if len(missed):
+            out[missed] = self._by_buckets(points[missed])
+        return out
+
+    def _by_buckets(self, points: np.ndarray) -> np.ndarray:
+        """[n] nearest tile of each point [n, 2], among the tiles of the 3 x 3 buckets around it."""
         key = np.floor((points - self.origin) / self.bucket_m).astype(np.int64)
         near = key[:, None, :] + self._neighbours  # [n, 9, 2] neighbouring buckets
         inside = np.all((near >= 0) & (near < self.shape), axis=-1)

@@ -313,12 +313,9 @@ class Localizer:
     def places_geo(self, found: SearchResult) -> tuple[list[int], tuple[tuple[float, float], ...]]:
         """Each place's nearest tile (database row) and its (lat, lon) by the expansion around that tile."""
         centroids = np.array([[p.x_m, p.y_m] for p in found.places])
-        rows = self.nearest_tile(centroids).tolist()
-        out = []
-        for row, xy in zip(rows, centroids, strict=True):
-            lat, lon = self.geo.latlon(int(self._tile_ids[row]), xy - self.centres_xy_m[row])
-            out.append((float(lat), float(lon)))
-        return rows, tuple(out)
+        rows = self.nearest_tile(centroids)
+        latlon = self.geo.latlon_many(self._tile_ids[rows].tolist(), centroids - self.centres_xy_m[rows])
+        return rows.tolist(), tuple(latlon)
 
     def predict_batch(
         self, sentence_sets: Sequence[Sequence[str]], k: int, method: str = "toa"

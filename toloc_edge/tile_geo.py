@@ -37,11 +37,21 @@ class TileGeo:
             tiles = np.arange(len(self._centres))
             self._terms.update(zip(tiles.tolist(), self._compute(tiles), strict=True))
 
-    def latlon(self, tile: int, offset_m: np.ndarray) -> tuple[float, float]:
-        """(lat, lon) degrees of the tile's centre moved by offset_m (east, north)."""
+    def _terms_of(self, tile: int) -> np.ndarray:
         terms = self._terms.get(tile)
         if terms is None:
             terms = self._compute(np.array([tile]))[0]
             self._terms[tile] = terms
+        return terms
+
+    def latlon(self, tile: int, offset_m: np.ndarray) -> tuple[float, float]:
+        """(lat, lon) degrees of the tile's centre moved by offset_m (east, north)."""
+        terms = self._terms_of(tile)
         lat_lon = terms[0] + offset_m[0] * terms[1] + offset_m[1] * terms[2]
         return float(lat_lon[0]), float(lat_lon[1])
+
+    def latlon_many(self, tiles: list[int], offsets_m: np.ndarray) -> list[tuple[float, float]]:
+        """latlon() of each tile [n] moved by its offset [n, 2], in one set of array operations."""
+        terms = np.stack([self._terms_of(tile) for tile in tiles])  # [n, 3, 2]
+        lat_lon = terms[:, 0] + offsets_m[:, :1] * terms[:, 1] + offsets_m[:, 1:] * terms[:, 2]
+        return [(float(lat), float(lon)) for lat, lon in lat_lon.tolist()]

@@ -92,6 +92,30 @@ def test_nearest_tile_equals_brute_force(seed: int) -> None:
     np.testing.assert_allclose(d_got, d_ref)
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_nearest_tile_on_a_tile_grid_with_gaps_equals_brute_force(seed: int) -> None:
+    """A bundle's tiles sit on a lattice: rounding answers there, the buckets where the node is empty or a point
+    is half-way between two nodes; both must give a nearest centre."""
+    rng = np.random.default_rng(seed)
+    step_m = (12.5, float(rng.choice([12.5, 25.0])))
+    nodes = np.stack(np.meshgrid(np.arange(20), np.arange(15)), axis=-1).reshape(-1, 2)
+    kept = nodes[rng.random(len(nodes)) < 0.6]
+    centres = np.array([-400.0, 300.0]) + kept * np.array(step_m)
+    points = np.concatenate(
+        [
+            rng.uniform(centres.min(axis=0) - 40, centres.max(axis=0) + 40, size=(300, 2)),
+            centres[:50] + np.array(step_m) / 2,  # half-way between nodes: ties
+        ]
+    )
+    nearest = NearestTile(centres)
+    assert nearest._lattice is not None
+    got = nearest(points)
+    d_got = np.hypot(*(centres[got] - points).T)
+    d_ref = np.sqrt(((centres[None] - points[:, None]) ** 2).sum(-1)).min(axis=1)
+    np.testing.assert_allclose(d_got, d_ref)
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 10_000), st.sampled_from([3, 12, 49]))
 def test_list_table_scores_equal_the_direct_score_bit_for_bit(seed: int, slots: int) -> None:
