@@ -340,12 +340,13 @@ class _Lattice:
     """Tile centres that all sit on one rectangular lattice (a bundle's tile grid): the nearest node of a point is
     its coordinates rounded, so where that node holds a tile, it is the nearest tile (two array lookups)."""
 
-    def __init__(self, centres: np.ndarray, origin: np.ndarray, step_m: np.ndarray) -> None:
+    def __init__(self, nodes: np.ndarray, origin: np.ndarray, step_m: np.ndarray) -> None:
+        """From each tile's node [Z, 2] (column, row numbers), the lattice's first node and its steps (metres)."""
         self.origin, self.step_m = origin, step_m
-        nodes = np.rint((centres - origin) / step_m).astype(np.int64)
         self.shape = nodes.max(axis=0) + 1
-        self.tiles = np.full((int(self.shape[1]), int(self.shape[0])), -1, dtype=np.int64)  # [row = y, col = x]
-        self.tiles[nodes[::-1, 1], nodes[::-1, 0]] = np.arange(len(centres))[::-1]  # the lowest index of a node
+        self.tiles = np.full(int(self.shape[0] * self.shape[1]), -1, dtype=np.int64)
+        flat = nodes[:, 1] * self.shape[0] + nodes[:, 0]
+        self.tiles[flat[::-1]] = np.arange(len(nodes) - 1, -1, -1)  # a node's lowest tile index wins
 
     @classmethod
     def of(cls, centres: np.ndarray) -> _Lattice | None:
@@ -354,19 +355,19 @@ class _Lattice:
             return None
         origin = centres.min(axis=0)
         steps = []
-        for axis in range(2):
-            gaps = np.diff(np.unique(centres[:, axis]))
+        for axis in range(2):  # a sort, not np.unique: its plain form imports numpy.ma (10 ms of a fresh process)
+            gaps = np.diff(np.sort(centres[:, axis]))
+            gaps = gaps[gaps > _LATTICE_TOLERANCE]
             steps.append(float(gaps.min()) if len(gaps) else 1.0)
         step_m = np.array(steps)
-        if not np.all(step_m > 0):
-            return None
         scaled = (centres - origin) / step_m
-        if np.max(np.abs(scaled - np.rint(scaled))) > _LATTICE_TOLERANCE:
+        nodes = np.rint(scaled)
+        if np.max(np.abs(scaled - nodes)) > _LATTICE_TOLERANCE:
             return None
-        extent = np.rint(scaled.max(axis=0)) + 1
+        extent = nodes.max(axis=0) + 1
         if float(extent[0] * extent[1]) > _LATTICE_MAX_NODES_PER_TILE * len(centres):
             return None
-        return cls(centres, origin, step_m)
+        return cls(nodes.astype(np.int64), origin, step_m)
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """[n] the tile at each point's nearest node, -1 where that node holds none, lies outside, or where the
@@ -377,7 +378,7 @@ class _Lattice:
         nodes = nodes.astype(np.int64)
         inside = clear & np.all((nodes >= 0) & (nodes < self.shape), axis=1)
         out = np.full(len(points), -1, dtype=np.int64)
-        out[inside] = self.tiles[nodes[inside, 1], nodes[inside, 0]]
+        out[inside] = self.tiles[nodes[inside, 1] * self.shape[0] + nodes[inside, 0]]
         return out
 
 
@@ -386,16 +387,13 @@ _LATTICE_TOLERANCE = 1e-6
 _LATTICE_MAX_NODES_PER_TILE = 16
 
 
-class NearestTile:
-    """Nearest tile centre of many points: by rounding where the tiles sit on a lattice (a bundle's tile grid),
-    else through square buckets of the tiles' spacing (no O(points x tiles))."""
+class _Buckets:
+    """Tile centres in square buckets of side bucket_m: a point's nearest centre is among its 3 x 3 buckets'."""
 
-    def __init__(self, centres_xy: np.ndarray, bucket_m: float = 25.0) -> None:
-        self.centres = np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2)
-        self._lattice = _Lattice.of(self.centres)
-        self.bucket_m = bucket_m
-        self.origin = self.centres.min(axis=0) if len(self.centres) else np.zeros(2)
-        keys = np.floor((self.centres - self.origin) / bucket_m).astype(np.int64)
+    def __init__(self, centres: np.ndarray, bucket_m: float) -> None:
+        self.centres, self.bucket_m = centres, bucket_m
+        self.origin = centres.min(axis=0) if len(centres) else np.zeros(2)
+        keys = np.floor((centres - self.origin) / bucket_m).astype(np.int64)
         self.shape = keys.max(axis=0) + 1 if len(keys) else np.ones(2, dtype=np.int64)
         flat = keys[:, 1] * self.shape[0] + keys[:, 0]
         counts = np.bincount(flat, minlength=int(self.shape[0] * self.shape[1]))
@@ -406,19 +404,8 @@ class NearestTile:
         self.members[flat[order], rank] = order
         self._neighbours = np.array([[dx, dy] for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
 
-    def __call__(self, points_xy: np.ndarray) -> np.ndarray:
-        """[n] indices of the nearest tile centre to each of points_xy [n, 2] (exact)."""
-        points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
-        if self._lattice is None:
-            return self._by_buckets(points)
-        out = self._lattice(points)
-        missed = np.flatnonzero(out < 0)
-        if len(missed):
-            out[missed] = self._by_buckets(points[missed])
-        return out
-
-    def _by_buckets(self, points: np.ndarray) -> np.ndarray:
-        """[n] nearest tile of each point [n, 2], among the tiles of the 3 x 3 buckets around it."""
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """[n] nearest tile of each point [n, 2] (exact)."""
         key = np.floor((points - self.origin) / self.bucket_m).astype(np.int64)
         near = key[:, None, :] + self._neighbours  # [n, 9, 2] neighbouring buckets
         inside = np.all((near >= 0) & (near < self.shape), axis=-1)
@@ -431,4 +418,29 @@ class NearestTile:
         unsure = ~(np.sqrt(d2[np.arange(len(points)), best]) <= self.bucket_m)
         for i in np.flatnonzero(unsure):
             out[i] = int(np.argmin(((self.centres - points[i]) ** 2).sum(axis=1)))
+        return out
+
+
+class NearestTile:
+    """Nearest tile centre of many points: by rounding where the tiles sit on a lattice (a bundle's tile grid),
+    else through square buckets of the tiles' spacing (built on first need: no O(points x tiles))."""
+
+    def __init__(self, centres_xy: np.ndarray, bucket_m: float = 25.0) -> None:
+        self.centres = np.asarray(centres_xy, dtype=np.float64).reshape(-1, 2)
+        self.bucket_m = bucket_m
+        self._lattice = _Lattice.of(self.centres)
+
+    @cached_property
+    def _buckets(self) -> _Buckets:
+        return _Buckets(self.centres, self.bucket_m)
+
+    def __call__(self, points_xy: np.ndarray) -> np.ndarray:
+        """[n] indices of the nearest tile centre to each of points_xy [n, 2] (exact)."""
+        points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+        if self._lattice is None:
+            return self._buckets(points)
+        out = self._lattice(points)
+        missed = np.flatnonzero(out < 0)
+        if len(missed):
+            out[missed] = self._buckets(points[missed])
         return out
