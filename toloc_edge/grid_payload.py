@@ -1,22 +1,23 @@
-"""The description grid as a bundle stores it (format 3): the search index's own arrays, zlib-compressed.
+"""The description grid as a bundle stores it (format 4): the search index's own arrays, stored as they are.
 
 The runtime's place search (place_search.DescriptionIndex over a grid) is stored as the arrays it searches, so
-loading it is one inflate, a few range checks and segment sums: no sort, no hashing, no padded table.
-    firsts  uint8 [ceil(n / 8)]   bits, most significant first: grouped cell i is the first of its description
-    steps   int32 [n]             the cell numbers, grouped by description, each as its step from the previous
-    ids     uint16 | uint32 [5, D] each description's entry in each direction (place_search.entry_id_dtype)
-    sizes   uint8 [E]             codes of each entry (entries grouped by direction, `entries` per direction)
-    codes   uint8 [C]             the entries' class codes (class index + 1, nearest first), concatenated
-little-endian, in that order, as one zlib stream. DescriptionIndex.build numbers descriptions by first cell and
-entries by first description, so neighbouring cells hold alike numbers: Helsinki's 2 m grid (281,730 cells,
-159,547 descriptions) takes 1.19 MB, where format 2 (zlib of the raw list, description and cell tables, sorted
-and hashed at load) took 2.54 MB. LZMA would take 0.93 MB but inflates 3.5x slower (50 against 14 ms here),
-and the load is on every fresh `localize`.
+loading it is a few range checks over views of the payload: no inflate, no sort, no hashing, no table to build.
+Little-endian, in this order, each starting at a multiple of 8 bytes (zero padding between):
+    starts        int32 [D + 1]           description k owns grouped cells starts[k]:starts[k + 1]
+    cells         int32 [n]               the cell numbers, grouped by description
+    ids           uint16 | uint32 [5, D]  each description's entry in each direction (place_search.entry_id_dtype)
+    entry_starts  int32 [E + 1]           entry e's codes are codes[entry_starts[e]:entry_starts[e + 1]] (entries
+                                          grouped by direction, `entries` per direction)
+    masks         uint64 [E]              each entry's class bitmask (hint_match.class_masks)
+    codes         uint8 [C]               the entries' class codes (class index + 1, nearest first), concatenated
+DescriptionIndex.build numbers descriptions by first cell and entries by first description. Helsinki's 2 m grid
+(281,730 cells, 159,547 descriptions) takes 5.5 MB; format 3 (description bits, cell steps and entry sizes as one
+zlib stream, the masks rebuilt at load) took 1.19 MB but cost a fresh `localize` about 30 ms to inflate and
+rebuild, on every run.
 """
 
 from __future__ import annotations
 
-import zlib
 from typing import Any
 
 import numpy as np
@@ -25,10 +26,11 @@ from toloc_edge.bundle.schema import DESCRIPTION_GRID, MAX_CLASSES, NUM_DIRECTIO
 from toloc_edge.hint_match import ListTable
 from toloc_edge.place_search import DescriptionIndex, GridGeometry, entry_id_dtype
 
-GRID_FORMAT = 3
+GRID_FORMAT = 4
+_PART_ALIGN = 8
 GRID_BLOB = DESCRIPTION_GRID  # the payload name lives in the bundle schema's registry
 MAX_GRID_BYTES = 512 * 1024 * 1024
-MAX_GRID_CELLS = (1 << 31) - 1  # cell numbers and their steps are int32
+MAX_GRID_CELLS = (1 << 31) - 1  # cell numbers and description starts are int32
 GRID_M_RANGE = (0.01, 1000.0)
 MAX_GRID_CORNER_M = 1e6  # 1000 km: a town's grid lies far inside; beyond, cell arithmetic loses its metres
 _INT_KEYS = ("format", "rows", "cols", "descriptions", "cells", "codes", "slots")
@@ -45,13 +47,12 @@ def pack_grid(
     index = DescriptionIndex.build(lists, descriptions, cells.ravel(), np.arange(rows * cols), grid)
     table = index.table
     entries = np.bincount(table.entry_direction, minlength=NUM_DIRECTIONS).tolist()
-    firsts = np.zeros(len(index.cells), dtype=bool)
-    firsts[index.starts[:-1]] = True
     parts = (
-        np.packbits(firsts),
-        np.diff(index.cells, prepend=0).astype("<i4"),
+        index.starts.astype("<i4"),
+        np.asarray(index.cells).astype("<i4"),
         index.local_ids.astype(entry_id_dtype(entries).newbyteorder("<")),
-        np.diff(table.starts).astype(np.uint8),
+        table.starts.astype("<i4"),
+        table.masks.astype("<u8"),
         table.codes.astype(np.uint8),
     )
     spec = {
@@ -67,8 +68,11 @@ def pack_grid(
         "x_min_m": float(x_min_m),
         "y_max_m": float(y_max_m),
     }
-    raw = b"".join(np.ascontiguousarray(a).tobytes() for a in parts)
-    return zlib.compress(raw, 9), spec
+    return b"".join(_padded(np.ascontiguousarray(a).tobytes()) for a in parts), spec
+
+
+def _padded(part: bytes) -> bytes:
+    return part + bytes(-len(part) % _PART_ALIGN)
 
 
 def grid_spec_problem(spec: Any) -> str | None:
@@ -96,62 +100,61 @@ def grid_spec_problem(spec: Any) -> str | None:
     if max(abs(spec["x_min_m"]), abs(spec["y_max_m"])) > MAX_GRID_CORNER_M:
         return f"description grid corner more than {MAX_GRID_CORNER_M / 1000:.0f} km from the origin"
     if _grid_bytes(spec) > MAX_GRID_BYTES:
-        return f"description grid over {MAX_GRID_BYTES >> 20} MiB inflated"
+        return f"description grid over {MAX_GRID_BYTES >> 20} MiB"
     return None
 
 
+def _part_sizes(spec: dict[str, Any]) -> list[tuple[np.dtype, int]]:
+    """(dtype, count) of each stored part, in order."""
+    d, entries = spec["descriptions"], spec["entries"]
+    e = sum(entries)
+    return [
+        (np.dtype("<i4"), d + 1),
+        (np.dtype("<i4"), spec["cells"]),
+        (entry_id_dtype(entries).newbyteorder("<"), NUM_DIRECTIONS * d),
+        (np.dtype("<i4"), e + 1),
+        (np.dtype("<u8"), e),
+        (np.dtype("|u1"), spec["codes"]),
+    ]
+
+
+def _part_bytes(dtype: np.dtype, count: int) -> int:
+    return -(-dtype.itemsize * count // _PART_ALIGN) * _PART_ALIGN
+
+
 def _grid_bytes(spec: dict[str, Any]) -> int:
-    ids = entry_id_dtype(spec["entries"]).itemsize
-    return (
-        -(-spec["cells"] // 8)
-        + 4 * spec["cells"]
-        + ids * NUM_DIRECTIONS * spec["descriptions"]
-        + (sum(spec["entries"]) + spec["codes"])
-    )
+    return sum(_part_bytes(dtype, count) for dtype, count in _part_sizes(spec))
 
 
-def _inflate(blob: bytes, expected: int) -> bytes:
-    inflater = zlib.decompressobj()
-    try:
-        raw = inflater.decompress(blob, expected + 1)
-    except zlib.error as exc:
-        raise ValueError(f"description grid: corrupt zlib stream ({exc})") from None
-    if len(raw) != expected or inflater.unconsumed_tail or not inflater.eof or inflater.unused_data:
-        raise ValueError(f"description grid: {len(raw)} bytes inflated, manifest says {expected}")
-    return raw
-
-
-def index_of_grid(blob: bytes, spec: Any) -> DescriptionIndex:
-    """The search index of a bundle's description grid payload; ValueError for anything inconsistent."""
+def index_of_grid(blob: bytes | memoryview, spec: Any) -> DescriptionIndex:
+    """The search index of a bundle's description grid payload (its arrays are read-only views of `blob`);
+    ValueError for anything inconsistent."""
     problem = grid_spec_problem(spec)
     if problem is not None:
         raise ValueError(problem)
-    raw = _inflate(blob, _grid_bytes(spec))
-    d, n, entries = spec["descriptions"], spec["cells"], spec["entries"]
-    ids_dtype = entry_id_dtype(entries).newbyteorder("<")
-    at = 0
-
-    def take(dtype: np.dtype | str, count: int) -> np.ndarray:
-        nonlocal at
-        out = np.frombuffer(raw, dtype=dtype, count=count, offset=at)
-        at += out.nbytes
-        return out
-
-    firsts, steps = take("|u1", -(-n // 8)), take("<i4", n)
-    local = take(ids_dtype, NUM_DIRECTIONS * d).reshape(NUM_DIRECTIONS, d)
-    sizes, codes = take("|u1", sum(entries)), take("|u1", spec["codes"])
-    starts = np.append(np.flatnonzero(np.unpackbits(firsts, count=n)), n)
-    if len(starts) != d + 1 or starts[0] != 0:
+    if len(blob) != _grid_bytes(spec):
+        raise ValueError(f"description grid: {len(blob)} bytes, manifest says {_grid_bytes(spec)}")
+    views, at = [], 0
+    for dtype, count in _part_sizes(spec):
+        views.append(np.frombuffer(blob, dtype=dtype, count=count, offset=at))
+        at += _part_bytes(dtype, count)
+    starts, cells, local, entry_starts, masks, codes = views
+    n, entries, slots = spec["cells"], spec["entries"], spec["slots"]
+    local = local.reshape(NUM_DIRECTIONS, spec["descriptions"])
+    if starts[0] != 0 or starts[-1] != n or np.any(np.diff(starts) <= 0):
         raise ValueError("description grid: its cells do not start the manifest's number of descriptions")
-    cells = np.cumsum(steps, dtype=np.int64)
     if cells.min() < 0 or cells.max() >= spec["rows"] * spec["cols"]:
         raise ValueError("description grid: a cell lies outside the grid")
     if any(int(local[k].max()) >= entries[k] for k in range(NUM_DIRECTIONS)):
         raise ValueError("description grid: a description names an entry outside its direction")
-    if int(sizes.max()) > spec["slots"] or int(sizes.sum(dtype=np.int64)) != len(codes):
+    lengths = np.diff(entry_starts)
+    if entry_starts[0] != 0 or entry_starts[-1] != len(codes) or lengths.min() < 0 or lengths.max() > slots:
         raise ValueError("description grid: entry sizes do not add up to the manifest's codes")
     if len(codes) and not (int(codes.min()) >= 1 and int(codes.max()) <= MAX_CLASSES):
         raise ValueError(f"description grid: a class code outside 1..{MAX_CLASSES}")
-    table = ListTable.of_codes(codes, sizes, spec["slots"], np.repeat(np.arange(NUM_DIRECTIONS), entries))
+    sizes = np.bitwise_count(masks)
+    if np.any(sizes > lengths):
+        raise ValueError("description grid: an entry's class mask names more classes than it lists")
+    table = ListTable(codes, entry_starts, slots, masks, sizes, np.repeat(np.arange(NUM_DIRECTIONS), entries))
     grid = GridGeometry(spec["rows"], spec["cols"], float(spec["x_min_m"]), float(spec["y_max_m"]), spec["grid_m"])
     return DescriptionIndex(table, local, starts, cells, grid)

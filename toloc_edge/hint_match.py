@@ -83,7 +83,7 @@ class ListTable:
     """
 
     codes: np.ndarray  # [C] uint8 class codes of every entry, concatenated
-    starts: np.ndarray  # [E + 1] int64
+    starts: np.ndarray  # [E + 1] int32 or int64
     slots: int  # S, the width padded() gives
     masks: np.ndarray  # [E] class bitmasks
     sizes: np.ndarray  # [E] classes named

@@ -74,7 +74,7 @@ class DescriptionIndex:
 
     table: ListTable  # the distinct lists of each direction, grouped by direction
     local_ids: np.ndarray  # [5, D] unsigned: each description's entry within each direction
-    starts: np.ndarray  # [D + 1] int64
+    starts: np.ndarray  # [D + 1] int32 or int64
     cells: np.ndarray  # grouped by description: [n] cell numbers of `grid`, or [n, 2] metres when grid is None
     grid: GridGeometry | None = None
 

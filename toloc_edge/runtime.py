@@ -187,7 +187,8 @@ class Localizer:
                 if not self.can_search:
                     raise BundleError("this bundle carries no description grid; build it with --rerank-grid-m > 0")
                 try:
-                    self._index = index_of_grid(self.bundle.blob(GRID_BLOB), self.bundle.manifest["description_grid"])
+                    grid = self.bundle.blob_view(GRID_BLOB)
+                    self._index = index_of_grid(grid, self.bundle.manifest["description_grid"])
                 except ValueError as exc:
                     raise BundleError(str(exc)) from exc
             return self._index

@@ -2,7 +2,7 @@
 
 Opening runs the manifest contract (toloc_edge.bundle.contract) and every checksum; building the Localizer
 reads the templates and the tokenizer and checks its fixed prefix; warming it up creates both graph sessions
-(signatures checked) and inflates the description grid. So verify passes exactly when localize can load.
+(signatures checked) and reads the description grid as an index. So verify passes exactly when localize can load.
 """
 
 from __future__ import annotations

@@ -1,8 +1,7 @@
-"""A description grid the runtime cannot use is refused with one line, before or while it is inflated."""
+"""A description grid the runtime cannot use is refused with one line, before any of it is read as an index."""
 
 from __future__ import annotations
 
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +9,7 @@ import pytest
 
 from export.bundle_writer import write_bundle
 from toloc_edge.errors import BundleError
-from toloc_edge.grid_payload import GRID_BLOB, MAX_GRID_BYTES
+from toloc_edge.grid_payload import GRID_BLOB, MAX_GRID_BYTES, index_of_grid
 from toloc_edge.runtime import Localizer
 from toloc_edge.verify import verify_bundle
 from tools.bundle_fixture import fixture_payloads
@@ -36,26 +35,33 @@ def _refused(path: Path, match: str) -> None:
         localizer.index()
 
 
-def _raw(spec: dict, edit: str) -> bytes:
-    """A grid stream of the fixture's sizes with one part out of range."""
-    d, n, entries = spec["descriptions"], spec["cells"], spec["entries"]
-    firsts = np.zeros(n, dtype=bool)
-    firsts[:d] = True
-    steps = np.zeros(n, "<i4")
-    ids = np.zeros((5, d), "<u2")
-    full, rest = divmod(spec["codes"], spec["slots"])
-    sizes = np.zeros(sum(entries), np.uint8)
-    sizes[:full], sizes[full] = spec["slots"], rest
-    codes = np.ones(spec["codes"], np.uint8)
+def _edited(edit: str) -> bytes:
+    """The fixture's grid payload with one stored part out of range (the checksum is then written honestly)."""
+    fields, _, blobs = fixture_payloads(**GRID)  # type: ignore[arg-type]
+    index = index_of_grid(blobs[GRID_BLOB], fields["description_grid"])
+    spec = fields["description_grid"]
+    raw = bytearray(blobs[GRID_BLOB])
+    table = index.table
+
+    def put(array: np.ndarray, position: int, value: int) -> None:
+        """Write `value` at element `position` of a stored part, found by its offset inside the payload."""
+        base = np.frombuffer(blobs[GRID_BLOB], np.uint8).__array_interface__["data"][0]
+        offset = array.__array_interface__["data"][0] - base
+        raw[offset + position * array.itemsize : offset + (position + 1) * array.itemsize] = np.array(
+            [value], dtype=array.dtype
+        ).tobytes()
+
     if edit == "ids":
-        ids[2, -1] = entries[2]
+        put(index.local_ids.ravel(), 2 * spec["descriptions"] + spec["descriptions"] - 1, spec["entries"][2])
     elif edit == "cells":
-        steps[-1] = spec["rows"] * spec["cols"]
+        put(index.cells, len(index.cells) - 1, spec["rows"] * spec["cols"])
     elif edit == "codes":
-        codes[-1] = 200
-    if edit == "firsts":
-        firsts[0] = False
-    return b"".join(a.tobytes() for a in (np.packbits(firsts), steps, ids, sizes, codes))
+        put(table.codes, len(table.codes) - 1, 200)
+    elif edit == "starts":
+        put(index.starts, 1, 0)
+    elif edit == "masks":
+        put(table.masks, 0, (1 << 64) - 1)  # every class, more than any list of the fixture names
+    return bytes(raw)
 
 
 @pytest.mark.parametrize(
@@ -64,35 +70,32 @@ def _raw(spec: dict, edit: str) -> bytes:
         ("ids", "outside its direction"),
         ("cells", "outside the grid"),
         ("codes", "class code"),
-        ("firsts", "number of descriptions"),
+        ("starts", "number of descriptions"),
+        ("masks", "mask names more classes"),
     ],
 )
 def test_an_index_out_of_range_behind_an_honest_checksum_is_refused(tmp_path: Path, edit: str, match: str) -> None:
-    spec = fixture_payloads(**GRID)[0]["description_grid"]  # type: ignore[arg-type]
-    _refused(_written(tmp_path, zlib.compress(_raw(spec, edit)), {}), match)
+    _refused(_written(tmp_path, _edited(edit), {}), match)
 
 
-def test_a_corrupt_stream_is_refused(tmp_path: Path) -> None:
-    blob = bytearray(fixture_payloads(**GRID)[2][GRID_BLOB])  # type: ignore[arg-type]
-    blob[len(blob) // 2 :] = bytes(len(blob) - len(blob) // 2)
-    _refused(_written(tmp_path, bytes(blob), {}), "description grid")
-
-
-def test_a_stream_inflating_past_its_manifest_stops_at_the_manifest_size(tmp_path: Path) -> None:
-    _refused(_written(tmp_path, zlib.compress(bytes(64 << 20)), {}), "inflated, manifest says")
+def test_a_payload_of_another_size_than_its_manifest_is_refused(tmp_path: Path) -> None:
+    blob = fixture_payloads(**GRID)[2][GRID_BLOB]  # type: ignore[arg-type]
+    _refused(_written(tmp_path, blob[:-8], {}), "bytes, manifest says")
+    _refused(_written(tmp_path, blob + bytes(8), {}), "bytes, manifest says")
 
 
 def test_a_grid_declared_larger_than_the_limit_is_refused_before_anything_is_inflated(tmp_path: Path) -> None:
     fields, arrays, blobs = fixture_payloads(**GRID)  # type: ignore[arg-type]
     big = MAX_GRID_BYTES // 8 + 1
     fields["description_grid"] = {**fields["description_grid"], "rows": big, "cols": 8, "cells": big * 8}
-    with pytest.raises(BundleError, match="MiB inflated"):
+    with pytest.raises(BundleError, match="over 512 MiB"):
         write_bundle(tmp_path / "x.tolb", fields, arrays, blobs)
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_format_2_grid_asks_for_a_rebuild(tmp_path: Path) -> None:
+@pytest.mark.parametrize("old_format", [2, 3])
+def test_an_older_grid_format_asks_for_a_rebuild(tmp_path: Path, old_format: int) -> None:
     fields, arrays, blobs = fixture_payloads(**GRID)  # type: ignore[arg-type]
-    fields["description_grid"] = {**fields["description_grid"], "format": 2}
-    with pytest.raises(BundleError, match=r"format 2 .*rebuild the bundle"):
+    fields["description_grid"] = {**fields["description_grid"], "format": old_format}
+    with pytest.raises(BundleError, match=rf"format {old_format} .*rebuild the bundle"):
         write_bundle(tmp_path / "x.tolb", fields, arrays, blobs)

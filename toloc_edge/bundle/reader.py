@@ -101,6 +101,11 @@ class Bundle:
         spec = self._spec(name, s.KIND_BLOB)
         return self._map()[spec.offset : spec.offset + spec.length]
 
+    def blob_view(self, name: str) -> memoryview:
+        """One blob payload without a copy: a read-only view of the mapped file, valid while the bundle is open."""
+        spec = self._spec(name, s.KIND_BLOB)
+        return memoryview(self._map())[spec.offset : spec.offset + spec.length]
+
     @property
     def frame(self) -> LocalFrame:
         """The local ENU frame the tile centres are expressed in."""

@@ -63,7 +63,7 @@ PQ_CODES_PER_TOKEN = {"pq": 8, "pq4": 4}
 TILE_CENTRES = "tile_centres_xy"
 TILE_IDS = "tile_ids"  # optional: each bundle tile's id in the dataset it was exported from
 
-DESCRIPTION_GRID = "description_grid.zlib"  # optional: the place search's grid, with "description_grid"
+DESCRIPTION_GRID = "description_grid.bin"  # optional: the place search's grid, with "description_grid"
 
 
 @dataclass(frozen=True)
