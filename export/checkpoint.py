@@ -72,9 +72,15 @@ def load_model(path: Path) -> tuple[TOLocModel, HintTokenizer, dict[str, Any]]:
 
 
 def model_from_checkpoint(path: Path, overrides: dict[str, Any] | None = None) -> tuple[TOLocModel, str]:
-    """A model for further training: the checkpoint's config (with overrides), its tokenizer, and every weight
-    whose shape still fits (the rest keep their fresh initialization)."""
-    source = read_checkpoint(path)
+    """A model for further training: the checkpoint's (or model package folder's) config with overrides, its
+    tokenizer, and every weight whose shape still fits (the rest keep their fresh initialization)."""
+    if path.is_dir():  # a model package: its float16-rounded weights, as shipped
+        from export.model_package import load_package_model
+
+        packaged, tokenizer, _ = load_package_model(path)
+        source = {"config": packaged.cfg.to_dict(), "tokenizer_json": tokenizer.json, "model": packaged.state_dict()}
+    else:
+        source = read_checkpoint(path)
     cfg = ModelConfig.from_dict(source["config"]).with_overrides(**(overrides or {}))
     tokenizer_json = source["tokenizer_json"]
     model = build_model(cfg, tokenizer_json)

@@ -95,6 +95,10 @@ def training_lineage(checkpoint: Path) -> list[dict[str, Any]]:
         runs.append({"checkpoint": str(current), **{k: options.get(k) for k in ("minutes", "lr", "seed", "pr_share")}})
         init = options.get("init_from")
         current = Path(init) if init else None
+        if current is not None and current.is_dir():  # started from a model package: its own recorded lineage
+            recorded = p.read_model_package(current).config.get("training", {}).get("lineage", [])
+            runs.extend(recorded[: MAX_LINEAGE - len(runs)])
+            break
     return runs
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from export.bundle_bands import GridMerger, TownMap, covering_tiles, kept_tiles
 from export.bundle_build import build_town_bundle
@@ -142,6 +143,16 @@ def test_a_denser_grid_keeps_the_default_tiles_and_the_search_cells(built: dict,
 def test_a_stride_that_does_not_divide_the_window_is_one_line_and_exit_2(tmp_path: Path) -> None:
     done = _cli_without_torch("bundle", "build", str(CROP), "--out", str(tmp_path / "x.tolb"), "--grid-stride-m", "10")
     assert done.returncode == 2 and "--grid-stride-m" in done.stderr and done.stderr.strip().count("\n") == 0
+
+
+def test_training_can_start_from_a_model_package_with_its_weights(built: dict) -> None:
+    from export.checkpoint import model_from_checkpoint
+
+    model, tokenizer_json = model_from_checkpoint(built["package"])
+    packaged, tokenizer, _ = load_package_model(built["package"])
+    assert tokenizer_json == tokenizer.json
+    for name, tensor in packaged.state_dict().items():
+        assert torch.equal(model.state_dict()[name], tensor), name
 
 
 def test_export_without_a_checkpoint_uses_the_shipped_package(built: dict, tmp_path: Path) -> None:

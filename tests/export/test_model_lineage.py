@@ -30,3 +30,12 @@ def test_lineage_follows_init_from_newest_first_and_stops_where_no_run_json_is(t
 def test_a_single_run_needs_no_lineage_sentence(tmp_path: Path) -> None:
     only = _run(tmp_path / "main", 50.0, 5e-4, None)
     assert len(training_lineage(only)) == 1 and lineage_sentence({"lineage": training_lineage(only)}) == ""
+
+
+def test_a_run_started_from_a_model_package_continues_with_the_packages_own_lineage(tmp_path: Path) -> None:
+    from export.package_reader import DEFAULT_PACKAGE_DIR, read_model_package
+
+    recorded = read_model_package(DEFAULT_PACKAGE_DIR).config["training"]["lineage"]
+    cont = _run(tmp_path / "cont3", 15.0, 5e-5, DEFAULT_PACKAGE_DIR)
+    runs = training_lineage(cont)
+    assert runs[0]["checkpoint"] == str(cont) and runs[1:] == recorded and len(recorded) >= 1
