@@ -125,14 +125,20 @@ class ListTable:
         q_mask = class_masks(query_codes[direction])
         q_size = np.bitwise_count(q_mask)
         inter = np.bitwise_count(self.masks[entries] & q_mask).astype(np.float32)
-        union = self.sizes[entries].astype(np.float32) + np.float32(q_size) - inter
-        # a None query agrees only with None lists (1); otherwise the union is never empty
-        jaccard = (union == 0).astype(np.float32) if q_size == 0 else inter / union
-        same = np.zeros(entries.stop - entries.start, dtype=bool)
+        union = self._sizes_f32[entries] + np.float32(q_size)
+        union -= inter
         identical = self._identical(query_codes[direction], entries, union == inter)
+        # a None query agrees only with None lists (1); otherwise the union is never empty
+        terms = (union == 0).astype(np.float32) if q_size == 0 else np.divide(inter, union, out=inter)
+        # _direction_terms' values, in place: Jaccard over the directions, the bonus added where identical
+        terms /= np.float32(len(query_codes))
         if identical is not None:
-            same[identical - entries.start] = True
-        return _direction_terms(jaccard, same, len(query_codes))
+            terms[identical - entries.start] += np.float32(EXACT_BONUS)
+        return terms
+
+    @cached_property
+    def _sizes_f32(self) -> np.ndarray:
+        return self.sizes.astype(np.float32)
 
     def entry_of(self, codes: np.ndarray, direction: int) -> int | None:
         """The entry of `direction` that lists exactly the classes of `codes` [S], in their order, or None."""

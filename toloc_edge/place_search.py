@@ -167,8 +167,9 @@ class DescriptionIndex:
         values = [table.one_direction_table(query_codes, d) for d in range(directions)]
         local = self.local_ids
         order = self.gather_order
-        # np.take, not v[ids]: fancy indexing first widens the uint16 ids to intp (twice the time at 160K)
-        part = np.take(values[order[0]], local[order[0]]) + np.take(values[order[1]], local[order[1]])
+        first, second = self._full_gather_ids
+        part = np.take(values[order[0]], first)
+        part += np.take(values[order[1]], second)
         leader = int(np.argmax(part))
         lower = float(sum(values[d][local[d][leader]] for d in range(directions)))
         most = 1.0 / directions + EXACT_BONUS
@@ -183,6 +184,13 @@ class DescriptionIndex:
             s += np.take(values[d], local[d][cand])
         best = float(s.max())
         return best, cand[s >= best - TIE_TOLERANCE]
+
+    @cached_property
+    def _full_gather_ids(self) -> tuple[np.ndarray, np.ndarray]:
+        """The ids of the two directions best() gathers for every description, widened to intp once (np.take
+        widens uint16 ids on every call otherwise: 150 against 115 us at 160K here)."""
+        order = self.gather_order
+        return self.local_ids[order[0]].astype(np.intp), self.local_ids[order[1]].astype(np.intp)
 
     @cached_property
     def gather_order(self) -> list[int]:
