@@ -33,7 +33,16 @@ def lineage_sentence(training: dict[str, Any]) -> str:
     runs = training.get("lineage") or []
     if len(runs) < 2:
         return ""
-    steps = [f"`{r['checkpoint']}` ({r['minutes']:g} min at peak lr {r['lr']:g})" for r in runs]
+    steps = [
+        f"`{r['checkpoint']}` ({r['minutes']:g} min at peak lr {r['lr']:g}"
+        + (
+            f"; started from the package `{r['init_from_package']}`, its float16-rounded weights"
+            if "init_from_package" in r
+            else ""
+        )
+        + ")"
+        for r in runs
+    ]
     return (
         " Trained in "
         + f"{len(runs)} runs, each from the best checkpoint of the one before: "

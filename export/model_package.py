@@ -76,10 +76,15 @@ def training_run(checkpoint: Path) -> dict[str, Any]:
         run = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         return {}
-    return {k: run[k] for k in ("cities", "listing", "val_data", "options") if k in run}
+    return {k: run[k] for k in ("cities", "listing", "val_data", "options", "init_package_lineage") if k in run}
 
 
 MAX_LINEAGE = 16
+
+
+def init_package_lineage(package: Path) -> list[dict[str, Any]]:
+    """The training runs a model package records (newest first): what a run started from it continues."""
+    return list(p.read_model_package(package).config.get("training", {}).get("lineage", []))
 
 
 def training_lineage(checkpoint: Path) -> list[dict[str, Any]]:
@@ -95,9 +100,10 @@ def training_lineage(checkpoint: Path) -> list[dict[str, Any]]:
         runs.append({"checkpoint": str(current), **{k: options.get(k) for k in ("minutes", "lr", "seed", "pr_share")}})
         init = options.get("init_from")
         current = Path(init) if init else None
-        if current is not None and current.is_dir():  # started from a model package: its own recorded lineage
-            recorded = p.read_model_package(current).config.get("training", {}).get("lineage", [])
-            runs.extend(recorded[: MAX_LINEAGE - len(runs)])
+        if current is not None and current.is_dir():  # started from a model package: its lineage at that time
+            runs[-1]["init_from_package"] = str(current)
+            recorded = run.get("init_package_lineage")
+            runs.extend((init_package_lineage(current) if recorded is None else recorded)[: MAX_LINEAGE - len(runs)])
             break
     return runs
 
@@ -109,6 +115,7 @@ def write_model_package(checkpoint: Path, out: Path) -> dict[str, Any]:
     round_weights(model, WEIGHT_DTYPE)
     vocab, pad_id, eos_id = special_ids(tokenizer.json)
     prefix = fixed_prefix_ids(tokenizer) if pools_one_causal_row(model.text.tower) else None
+    lineage = training_lineage(checkpoint)  # before writing: the run may have started from the package at `out`
     graphs, parity = export_graphs(model, vocab, pad_id, eos_id, prefix_ids=prefix)
     graphs[p.MAP_TOWER_GRAPH], parity[p.MAP_TOWER_GRAPH] = export_map_tower(model)
     out.mkdir(parents=True, exist_ok=True)
@@ -132,7 +139,7 @@ def write_model_package(checkpoint: Path, out: Path) -> dict[str, Any]:
             "checkpoint": checkpoint.name,
             "checkpoint_sha256": _sha256(checkpoint),
             "run": training_run(checkpoint),
-            "lineage": training_lineage(checkpoint),
+            "lineage": lineage,
         },
         "parity_max_abs_diff": {name: {str(b): d for b, d in per.items()} for name, per in parity.items()},
         "versions": {

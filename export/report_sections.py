@@ -13,7 +13,12 @@ from typing import Any
 from export import paper_reference as paper
 
 # The shipped model's training runs in order: each later run starts from the previous run's best checkpoint.
-CURVE_FILES = ("train_main_curve.jsonl", "train_cont_curve.jsonl", "train_cont2_curve.jsonl")
+CURVE_FILES = (
+    "train_main_curve.jsonl",
+    "train_cont_curve.jsonl",
+    "train_cont2_curve.jsonl",
+    "train_cont3_curve.jsonl",
+)
 CALIBRATED = (
     ("eval_default_helsinki_val_search.json", "Helsinki val, default bundle"),
     ("eval_monaco_test_search.json", "Monaco (unseen), its bundle with the Helsinki fit"),

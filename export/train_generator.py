@@ -27,6 +27,7 @@ from export.checkpoint import build_model, model_from_checkpoint, read_checkpoin
 from export.configs import ModelConfig, get_config
 from export.evaluate import encode_database, evaluate
 from export.model import TOLocModel
+from export.model_package import init_package_lineage
 from export.symmetry import IDENTITY, SYMMETRIES
 from export.tokenizer import HintTokenizer, train_wordlevel
 from export.train import pe_loss
@@ -223,6 +224,8 @@ def train_generator(
         "data_dirs": [str(d) for d in options.data_dirs],
         "config": cfg.to_dict(),
     }
+    if options.init_from is not None and options.init_from.is_dir():  # a package may be replaced by this run's own
+        run_info["init_package_lineage"] = init_package_lineage(options.init_from)
     (options.out_dir / "run.json").write_text(json.dumps(run_info, indent=2, sort_keys=True, default=str) + "\n")
     estimate_s = options.samples * SECONDS_PER_SAMPLE_2_CORES
     if options.minutes > 0:

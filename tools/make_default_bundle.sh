@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # The recipe of toloc_edge/data/default.tolb and export/models/default, end to end on a 2-core CPU: datasets,
-# training in three wall-clock-budgeted runs (50 + 14 + 30 minutes: one from scratch with a 1-layer text tower,
-# two restarts of the learning-rate schedule from the best checkpoint so far), then packaging, the torch-free
-# bundle build and calibration. Helsinki (train/val bands), Kotka and Borås (whole maps) -> tiny TOLoc trained on
-# the generator over Helsinki train + Kotka + Borås (stage 1 PR, stage 2 PR + TOA, best val SR@10 checkpoint)
-# -> bundle. Run as a whole here (`nohup bash tools/make_default_bundle.sh > recipe.log 2>&1 &`, 2-core AMD EPYC,
-# other light work beside it): 5,924 s, 1 h 39 min (datasets 67 s, training 5,731 s, packaging, bundle build and
-# calibration 126 s); it made the shipped model. The last stage was re-run alone when the default bundle moved to
-# the 12.5 m grid (same model, 2026-12-17): 142 s for build, calibration and verify.
+# training in four wall-clock-budgeted runs (50 + 14 + 30 + 15 minutes: one from scratch with a 1-layer text tower,
+# then three restarts of the learning-rate schedule from the best checkpoint so far, the last at batch 128), then
+# packaging, the torch-free bundle build and calibration. Helsinki (train/val bands), Kotka and Borås (whole maps)
+# -> tiny TOLoc trained on the generator over Helsinki train + Kotka + Borås (stage 1 PR, stage 2 PR + TOA, best val
+# SR@10 checkpoint) -> bundle. Run in the background (`nohup bash tools/make_default_bundle.sh > recipe.log 2>&1 &`,
+# 2-core AMD EPYC). Wall time: the recipe up to the third run, run as a whole, took 5,924 s (datasets 67 s,
+# training 5,731 s, packaging, bundle build and calibration 126 s); the fourth run took 927 s; the last stage
+# (package, build, calibrate, verify), re-run alone for the shipped bundle, about 150 s: about 6,870 s, 1 h 55 min,
+# in all. Not re-run end to end since the fourth run was added (2026-12-18): that run started from the model
+# package of the third run's best checkpoint (its float16-rounded weights; the checkpoint itself was lost with an
+# earlier machine), where this script starts it from the checkpoint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 stage() { echo "[$(date -u +%H:%M:%S)] $*" >&2; }
@@ -18,14 +21,16 @@ $T maps build maps/data/helsinki.osm.pbf --out runs/data/helsinki
 $T maps build maps/data/kotka.osm.pbf --split whole --out runs/data/kotka
 $T maps build maps/data/boras.osm.pbf --split whole --out runs/data/boras
 CITIES="--data runs/data/helsinki --data runs/data/kotka --data runs/data/boras"
-stage "training (50 + 14 + 30 min)"
+stage "training (50 + 14 + 30 + 15 min)"
 $T train $CITIES --out runs/train_main --text-layers 1 --minutes 50 --samples 1000000 --eval-every 6400 --seed 0
 $T train $CITIES --out runs/train_cont --init-from runs/train_main/best.pt --pr-share 0 --lr 1.5e-4 \
     --warmup-steps 20 --minutes 14 --samples 1000000 --eval-every 6400 --seed 1
 $T train $CITIES --out runs/train_cont2 --init-from runs/train_cont/best.pt --pr-share 0 --lr 1e-4 \
     --minutes 30 --samples 1000000 --eval-every 6400 --seed 2
+$T train $CITIES --out runs/train_cont3 --init-from runs/train_cont2/best.pt --pr-share 0 --lr 5e-5 \
+    --warmup-steps 20 --batch-size 128 --minutes 15 --samples 1000000 --eval-every 6400 --seed 3
 stage "packaging, bundle build, calibration"
-$T model package runs/train_cont2/best.pt --out export/models/default
+$T model package runs/train_cont3/best.pt --out export/models/default
 # Deployment: the torch-free build with the shipped package (12.5 m grid, so a position is at most 6.25 m from its
 # nearest tile centre in each axis; 2 m description grid over the 25 m grid's windows; PQ memory of 4 codes a
 # token), then the 10 m confidence fitted on Helsinki train-region queries, the prior's temperature (off included)

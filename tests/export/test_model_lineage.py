@@ -39,3 +39,16 @@ def test_a_run_started_from_a_model_package_continues_with_the_packages_own_line
     cont = _run(tmp_path / "cont3", 15.0, 5e-5, DEFAULT_PACKAGE_DIR)
     runs = training_lineage(cont)
     assert runs[0]["checkpoint"] == str(cont) and runs[1:] == recorded and len(recorded) >= 1
+    assert runs[0]["init_from_package"] == str(DEFAULT_PACKAGE_DIR)
+    assert "started from the package" in lineage_sentence({"lineage": runs})
+
+
+def test_the_lineage_recorded_when_a_run_started_from_a_package_wins_over_the_package_today(tmp_path: Path) -> None:
+    """`model package` may overwrite the very package a run started from: the run's record says what it was."""
+    from export.package_reader import DEFAULT_PACKAGE_DIR
+
+    cont = _run(tmp_path / "cont3", 15.0, 5e-5, DEFAULT_PACKAGE_DIR)
+    run = json.loads((cont.parent / "run.json").read_text())
+    earlier = [{"checkpoint": "runs/cont2/best.pt", "minutes": 30.0, "lr": 1e-4}]
+    (cont.parent / "run.json").write_text(json.dumps({**run, "init_package_lineage": earlier}))
+    assert training_lineage(cont)[1:] == earlier
