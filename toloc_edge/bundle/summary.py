@@ -74,5 +74,5 @@ def describe(summary: dict) -> list[str]:
     lines.append("payloads:")
     for p in summary["payloads"]:
         what = f"{p['dtype']} {p['shape']}" if p["kind"] == s.KIND_ARRAY else "blob"
-        lines.append(f"  {p['name']:<16} {what:<28} {p['bytes']:>12,} bytes")
+        lines.append(f"  {p['name']:<20} {what:<28} {p['bytes']:>12,} bytes")
     return lines
