@@ -118,21 +118,31 @@ def bench_threads(bundle: Path, texts: list[str], threads: int, method: str = "t
 
 
 def _wall_s(cmd: list[str]) -> tuple[float, str | None]:
-    """Wall seconds of one fresh process running `cmd`, and the last stderr line if it failed."""
+    """Wall seconds of one fresh process running `cmd`, and the last stderr line if it failed.
+
+    The child keeps bytecode caches as an installed package does (pip compiles them; an editable install writes
+    them on first use): PYTHONDONTWRITEBYTECODE is dropped, else a checkout would be compiled on every run while
+    numpy and onnxruntime load compiled.
+    """
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     t0 = time.perf_counter()
-    done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    done = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
     wall = time.perf_counter() - t0
     return wall, (done.stderr.strip().splitlines() or [""])[-1] if done.returncode != 0 else None
 
 
 def cold_cli_seconds(bundle: Path, text: str) -> dict[str, Any]:
     """A fresh `toloc-edge localize --json` process (interpreter start to answer) beside a fresh process that
-    only imports numpy and onnxruntime, the floor any answer pays: COLD_RUNS of each, alternated, medians and
-    their ratio."""
+    only imports numpy and onnxruntime, the floor any answer pays: one unmeasured run of each, then COLD_RUNS of
+    each, alternated, medians and their ratio."""
     cli = [sys.executable, "-c", "from toloc_edge.cli import main; main()", "localize", text]
     cli += ["--bundle", str(bundle), "--json"]
     floor = [sys.executable, "-c", "import numpy, onnxruntime"]
     walls: dict[str, list[float]] = {"cli": [], "floor": []}
+    for cmd in (floor, cli):  # one unmeasured run each: bytecode caches written, files in the page cache
+        _, error = _wall_s(cmd)
+        if error is not None:
+            return {"error": error}
     for _ in range(COLD_RUNS):
         for key, cmd in (("floor", floor), ("cli", cli)):
             wall, error = _wall_s(cmd)
