@@ -7,7 +7,7 @@
 # SR@10 checkpoint) -> bundle. Run in the background (`nohup bash tools/make_default_bundle.sh > recipe.log 2>&1 &`,
 # 2-core AMD EPYC). Wall time: the recipe up to the third run, run as a whole, took 5,924 s (datasets 67 s,
 # training 5,731 s, packaging, bundle build and calibration 126 s); the fourth run took 927 s; the last stage
-# (package, build, calibrate, verify), re-run alone for the shipped bundle, about 150 s: about 6,870 s, 1 h 55 min,
+# (package 7 s; build, calibrate and verify 120 s), re-run alone for the shipped bundle: about 6,850 s, 1 h 54 min,
 # in all. Not re-run end to end since the fourth run was added (2026-12-18): that run started from the model
 # package of the third run's best checkpoint (its float16-rounded weights; the checkpoint itself was lost with an
 # earlier machine), where this script starts it from the checkpoint.
