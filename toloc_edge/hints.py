@@ -72,13 +72,19 @@ class HintReader:
         self._last_sep: str = templates["list_last_separator"]
         self._max_classes: int | None = templates.get("max_classes_per_hint")
         self.class_names: tuple[str, ...] = tuple(templates["classes"])
-        self._by_words = {tuple(n.casefold().split()): n for n in self.class_names}
-        self._longest = max(len(k) for k in self._by_words)
+        # class names by their first word, longest first: the greedy longest match tries only names that can fit
+        self._by_first_word: dict[str, list[tuple[tuple[str, ...], str]]] = {}
+        for name in self.class_names:
+            words = tuple(name.casefold().split())
+            self._by_first_word.setdefault(words[0], []).append((words, name))
+        for candidates in self._by_first_word.values():
+            candidates.sort(key=lambda entry: -len(entry[0]))
         self._joiners = {w.casefold() for w in (self._sep + " " + self._last_sep).replace(",", " ").split()}
         opening = self._top_template.split("{semantic}")[0].split()[:3]
         self._opening_re = re.compile(r"(?=\b" + r"\s+".join(re.escape(w.casefold()) for w in opening) + r"\b)")
-        self._top_re = re.compile(r"^(?:.*?\s)?" + _phrase_regex(self._top_template) + r"\s*:?(?P<rest>.*)$")
-        self._dir_re = re.compile(r"^(?:.*?\s)?" + _phrase_regex(self._dir_template) + r"\s*:?(?P<rest>.*)$")
+        # one pass per sentence: the top template's words, else the direction template's
+        top, direction = _phrase_regex(self._top_template), _phrase_regex(self._dir_template)
+        self._hint_re = re.compile(r"^(?:.*?\s)?(?:(?P<top>" + top + r")|" + direction + r")\s*:?(?P<rest>.*)$")
 
     def _words_to_classes(self, rest: str, unknown: list[str]) -> list[str]:
         """Greedy longest match of class names over the words of a class list."""
@@ -86,11 +92,10 @@ class HintReader:
         found: list[str] = []
         i = 0
         while i < len(words):
-            for n in range(min(self._longest, len(words) - i), 0, -1):
-                name = self._by_words.get(tuple(words[i : i + n]))
-                if name is not None:
+            for name_words, name in self._by_first_word.get(words[i], ()):
+                if len(name_words) == 1 or tuple(words[i : i + len(name_words)]) == name_words:
                     found.append(name)
-                    i += n
+                    i += len(name_words)
                     break
             else:
                 word = words[i]
@@ -101,13 +106,13 @@ class HintReader:
 
     def _match(self, sentence: str) -> tuple[str, str] | None:
         """(direction, class list text) of one normalized sentence, or None when it is not a hint."""
-        m = self._top_re.match(sentence)
-        if m is not None:
+        m = self._hint_re.match(sentence)
+        if m is None:
+            return None
+        if m.group("top") is not None:
             return self._top, m.group("rest")
-        m = self._dir_re.match(sentence)
-        if m is not None and m.group("direction") in self.directions[1:]:
-            return m.group("direction"), m.group("rest")
-        return None
+        direction = m.group("direction")
+        return (direction, m.group("rest")) if direction in self.directions[1:] else None
 
     def sentence(self, direction: str, classes: Sequence[str]) -> str:
         """The canonical template sentence for a direction and its classes (None when empty)."""
