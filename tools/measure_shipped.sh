@@ -5,7 +5,7 @@
 # package was made from (or the package folder itself, export/models/default: its float16-rounded weights).
 # 8 minutes on 2 cores here. Runtime timings are tools/bench_pair.py's and `toloc-edge bench`'s job.
 #
-#   bash tools/measure_shipped.sh runs/train_cont2/best.pt runs/final
+#   bash tools/measure_shipped.sh runs/train_cont3/best.pt runs/final
 #
 # LAYOUT: the `bundle build` options of Monaco's bundle, as the default bundle's recipe builds Helsinki's.
 set -euo pipefail
