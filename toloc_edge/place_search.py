@@ -352,6 +352,7 @@ class _Lattice:
         """From each tile's node [Z, 2] (column, row numbers), the lattice's first node and its steps (metres)."""
         self.origin, self.step_m = origin, step_m
         self.shape = nodes.max(axis=0) + 1
+        self._origin, self._step, self._shape = origin.tolist(), step_m.tolist(), self.shape.tolist()
         self.tiles = np.full(int(self.shape[0] * self.shape[1]), -1, dtype=np.int64)
         flat = nodes[:, 1] * self.shape[0] + nodes[:, 0]
         self.tiles[flat[::-1]] = np.arange(len(nodes) - 1, -1, -1)  # a node's lowest tile index wins
@@ -377,6 +378,17 @@ class _Lattice:
             return None
         return cls(nodes.astype(np.int64), origin, step_m)
 
+    def one(self, x_m: float, y_m: float) -> int:
+        """__call__ for one point in Python floats: the same arithmetic, without array set-up (a query's few
+        places)."""
+        col, row = (x_m - self._origin[0]) / self._step[0], (y_m - self._origin[1]) / self._step[1]
+        node_col, node_row = round(col), round(row)  # half to even, as np.rint
+        if abs(abs(col - node_col) - 0.5) <= _LATTICE_TOLERANCE or abs(abs(row - node_row) - 0.5) <= _LATTICE_TOLERANCE:
+            return -1
+        if not (0 <= node_col < self._shape[0] and 0 <= node_row < self._shape[1]):
+            return -1
+        return int(self.tiles[node_row * self._shape[0] + node_col])
+
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """[n] the tile at each point's nearest node, -1 where that node holds none, lies outside, or where the
         point is (within rounding) as near to a second node."""
@@ -393,6 +405,8 @@ class _Lattice:
 # centres within this many lattice steps of a node are on it; a lattice with more nodes per tile is not used
 _LATTICE_TOLERANCE = 1e-6
 _LATTICE_MAX_NODES_PER_TILE = 16
+# up to this many points (a query's places) are rounded one by one in Python: array set-up costs more
+_FEW_POINTS = 8
 
 
 class _Buckets:
@@ -447,7 +461,10 @@ class NearestTile:
         points = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
         if self._lattice is None:
             return self._buckets(points)
-        out = self._lattice(points)
+        if len(points) <= _FEW_POINTS:
+            out = np.array([self._lattice.one(x, y) for x, y in points.tolist()], dtype=np.int64)
+        else:
+            out = self._lattice(points)
         missed = np.flatnonzero(out < 0)
         if len(missed):
             out[missed] = self._buckets(points[missed])

@@ -13,6 +13,7 @@ import numpy as np
 from toloc_edge.geo import LocalFrame
 
 EAGER_MAX_TILES = 20_000
+_FEW_TILES = 8
 
 
 class TileGeo:
@@ -52,6 +53,12 @@ class TileGeo:
 
     def latlon_many(self, tiles: list[int], offsets_m: np.ndarray) -> list[tuple[float, float]]:
         """latlon() of each tile [n] moved by its offset [n, 2], in one set of array operations."""
+        if len(tiles) <= _FEW_TILES:  # a query's places: the same arithmetic in Python floats
+            out = []
+            for tile, (dx, dy) in zip(tiles, offsets_m.tolist(), strict=True):
+                (lat0, lon0), (lat_x, lon_x), (lat_y, lon_y) = self._terms_of(tile).tolist()
+                out.append((lat0 + dx * lat_x + dy * lat_y, lon0 + dx * lon_x + dy * lon_y))
+            return out
         terms = np.stack([self._terms_of(tile) for tile in tiles])  # [n, 3, 2]
         lat_lon = terms[:, 0] + offsets_m[:, :1] * terms[:, 1] + offsets_m[:, 1:] * terms[:, 2]
         return [(float(lat), float(lon)) for lat, lon in lat_lon.tolist()]

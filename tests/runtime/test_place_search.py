@@ -114,6 +114,8 @@ def test_nearest_tile_on_a_tile_grid_with_gaps_equals_brute_force(seed: int) -> 
     d_got = np.hypot(*(centres[got] - points).T)
     d_ref = np.sqrt(((centres[None] - points[:, None]) ** 2).sum(-1)).min(axis=1)
     np.testing.assert_allclose(d_got, d_ref)
+    few = np.concatenate([nearest(points[i : i + 3]) for i in range(0, len(points), 3)])  # a query's few places
+    np.testing.assert_array_equal(few, got)
 
 
 @settings(max_examples=40, deadline=None)

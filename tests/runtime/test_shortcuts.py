@@ -28,6 +28,10 @@ def test_tile_expansion_of_lat_lon_stays_within_a_millimetre_of_the_exact_projec
         lat, lon = geo.latlon(tile, offset)
         exact_xy = centres[tile] + offset
         assert np.allclose(frame.to_xy(lat, lon), exact_xy, atol=1e-3)
+    tiles, offsets = list(range(20)), rng.uniform(-30, 30, size=(20, 2))
+    many = geo.latlon_many(tiles, offsets)  # one array step
+    few = [p for i in range(0, 20, 4) for p in geo.latlon_many(tiles[i : i + 4], offsets[i : i + 4])]  # Python floats
+    assert few == many and many[3] == geo.latlon(3, offsets[3])
 
 
 def test_padding_is_trimmed_only_for_causal_towers_pooled_before_it() -> None:
