@@ -129,12 +129,9 @@ class ListTable:
         union -= inter
         identical = self._identical(query_codes[direction], entries, union == inter)
         # a None query agrees only with None lists (1); otherwise the union is never empty
-        terms = (union == 0).astype(np.float32) if q_size == 0 else np.divide(inter, union, out=inter)
-        # _direction_terms' values, in place: Jaccard over the directions, the bonus added where identical
-        terms /= np.float32(len(query_codes))
-        if identical is not None:
-            terms[identical - entries.start] += np.float32(EXACT_BONUS)
-        return terms
+        jaccard = (union == 0).astype(np.float32) if q_size == 0 else np.divide(inter, union, out=inter)
+        same = slice(0) if identical is None else identical - entries.start
+        return _direction_terms(jaccard, same, len(query_codes))
 
     @cached_property
     def _sizes_f32(self) -> np.ndarray:
@@ -206,7 +203,10 @@ def identical_score(directions: int) -> float:
     return float(terms.sum(dtype=np.float32))
 
 
-def _direction_terms(jaccard: np.ndarray, same: np.ndarray, directions: int) -> np.ndarray:
+def _direction_terms(jaccard: np.ndarray, same: np.ndarray | int | slice, directions: int) -> np.ndarray:
     """Each direction's share of the score (float32): its Jaccard value over the directions, plus the bonus where
-    its ordered list is identical; a score is their sum in direction order."""
-    return (jaccard / np.float32(directions) + np.float32(EXACT_BONUS) * same).astype(np.float32)
+    its ordered list is identical (`same`: a mask or the indices of those); a score is their sum in direction
+    order. Computed in place in `jaccard`, a float32 array the caller hands over."""
+    jaccard /= np.float32(directions)
+    jaccard[same] += np.float32(EXACT_BONUS)
+    return jaccard

@@ -47,9 +47,7 @@ class TileGeo:
 
     def latlon(self, tile: int, offset_m: np.ndarray) -> tuple[float, float]:
         """(lat, lon) degrees of the tile's centre moved by offset_m (east, north)."""
-        terms = self._terms_of(tile)
-        lat_lon = terms[0] + offset_m[0] * terms[1] + offset_m[1] * terms[2]
-        return float(lat_lon[0]), float(lat_lon[1])
+        return self.latlon_many([tile], np.asarray(offset_m, dtype=np.float64).reshape(1, 2))[0]
 
     def latlon_many(self, tiles: list[int], offsets_m: np.ndarray) -> list[tuple[float, float]]:
         """latlon() of each tile [n] moved by its offset [n, 2], in one set of array operations."""
