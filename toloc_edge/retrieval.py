@@ -19,12 +19,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from toloc_edge.scan_graph import DB_NAME, QUERY_ZERO_POINT, fp32_scan_model, int8_scan_model
-from toloc_edge.sessions import make_options
+from toloc_edge.sessions import make_session
 
 if TYPE_CHECKING:
     from concurrent.futures import ThreadPoolExecutor
-
-    import onnxruntime as ort
 
 # Rows are re-normalized at load only when a stored row is off unit length by more than this (fp16 rounding of
 # a unit vector stays well inside it).
@@ -136,25 +134,14 @@ def quantize_query_u8(d_t: np.ndarray) -> np.ndarray:
     return (np.clip(np.rint(mat / scale), -127, 127) + QUERY_ZERO_POINT).astype(np.uint8)
 
 
-def _prepacked_session(model: bytes, db_t: np.ndarray, threads: int) -> tuple[ort.InferenceSession, ort.OrtValue]:
-    """(session, OrtValue) of a one-node scan graph whose database `db_t` [D, Z] enters as an external
-    initializer; the caller keeps both (and db_t) referenced for the session's lifetime."""
-    import onnxruntime as ort
-
-    opts = make_options(threads)
-    value = ort.OrtValue.ortvalue_from_numpy(db_t)
-    opts.add_external_initializers([DB_NAME], [value])
-    return ort.InferenceSession(model, sess_options=opts, providers=["CPUExecutionProvider"]), value
-
-
 class Fp32Scan:
     """Top-K over d_O in one onnxruntime MatMul, the rows prepacked once at session creation."""
 
     def __init__(self, d_o: np.ndarray, threads: int) -> None:
         self.d_o = d_o
         self._db_t = np.ascontiguousarray(d_o.T)
-        self._session, self._db_value = _prepacked_session(
-            fp32_scan_model(d_o.shape[1], d_o.shape[0]), self._db_t, threads
+        self._session = make_session(
+            fp32_scan_model(d_o.shape[1], d_o.shape[0]), threads, "fp32 scan", external={DB_NAME: self._db_t}
         )
 
     def top_k(self, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -178,8 +165,8 @@ class Int8Scan:
         self.d_o = d_o
         q, _ = quantize_db_int8(d_o)
         self._db_t = np.ascontiguousarray(q.T)
-        self._session, self._db_value = _prepacked_session(
-            int8_scan_model(d_o.shape[1], d_o.shape[0]), self._db_t, threads
+        self._session = make_session(
+            int8_scan_model(d_o.shape[1], d_o.shape[0]), threads, "int8 scan", external={DB_NAME: self._db_t}
         )
 
     def top_k(self, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -198,6 +185,12 @@ class Int8Scan:
             out_idx[row] = ids[best]
             out_scores[row] = exact[0, best]
         return out_idx, out_scores
+
+
+def scans_on_one_thread_fp32(rows: int, dim: int) -> bool:
+    """Whether DescriptorScan answers a d_O of this size by the fp32 scan on one thread: below INT8_MIN_ROWS
+    rows and PARALLEL_MIN_ELEMENTS values (the scan the joined paper's-path graph may hold, toloc_edge.runtime)."""
+    return rows < INT8_MIN_ROWS and rows * dim < PARALLEL_MIN_ELEMENTS
 
 
 class DescriptorScan:

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 from toloc_edge.errors import BundleError
 
 if TYPE_CHECKING:
+    import numpy as np
     import onnxruntime as ort
 
 # Measured on the 2-core build machines (docs/RUNTIME.md): at batch 1, one intra-op thread was faster and
@@ -48,26 +49,39 @@ def make_options(threads: int, fixed_dims: Mapping[str, int] | None = None) -> o
 
 
 def make_session(
-    model_bytes: bytes, threads: int, name: str, fixed_dims: Mapping[str, int] | None = None
+    model_bytes: bytes,
+    threads: int,
+    name: str,
+    fixed_dims: Mapping[str, int] | None = None,
+    external: Mapping[str, np.ndarray] | None = None,
 ) -> ort.InferenceSession:
     """One CPU session of make_options(threads, fixed_dims) over `model_bytes`; a graph that does not load is a
-    BundleError."""
+    BundleError.
+
+    `external` backs the graph's external initializers of those names with the caller's arrays (no copy; the
+    session keeps them referenced, as onnxruntime needs them for its lifetime).
+    """
     import onnxruntime as ort
 
     opts = make_options(threads, fixed_dims)
+    values = {key: ort.OrtValue.ortvalue_from_numpy(array) for key, array in (external or {}).items()}
+    if values:
+        opts.add_external_initializers(list(values), list(values.values()))
     try:
         with contextlib.redirect_stdout(io.StringIO()):
-            return ort.InferenceSession(model_bytes, sess_options=opts, providers=["CPUExecutionProvider"])
+            session = ort.InferenceSession(model_bytes, sess_options=opts, providers=["CPUExecutionProvider"])
     except Exception as exc:
         first = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
         raise BundleError(f"bundle graph {name!r} does not load in onnxruntime: {first}") from None
+    session.external_arrays = (values, external)
+    return session
 
 
 class LazySession:
     """A session built on first use from a bytes factory; later callers from any thread share it.
 
     `check`, if given, sees the new session before anyone uses it and may refuse it (BundleError);
-    `fixed_dims` as in make_options.
+    `fixed_dims` as in make_options; `external`, if given, makes the arrays of make_session's `external`.
     """
 
     def __init__(
@@ -77,8 +91,10 @@ class LazySession:
         name: str,
         check: Callable[[ort.InferenceSession], None] | None = None,
         fixed_dims: Mapping[str, int] | None = None,
+        external: Callable[[], Mapping[str, np.ndarray]] | None = None,
     ) -> None:
         self._load_bytes = load_bytes
+        self._external = external
         self._threads = threads
         self._check = check
         self._fixed_dims = dict(fixed_dims or {})
@@ -92,7 +108,8 @@ class LazySession:
         if session is None:
             with self._lock:
                 if self._session is None:
-                    created = make_session(self._load_bytes(), self._threads, self.name, self._fixed_dims)
+                    arrays = None if self._external is None else self._external()
+                    created = make_session(self._load_bytes(), self._threads, self.name, self._fixed_dims, arrays)
                     if self._check is not None:
                         self._check(created)
                     self._session = created

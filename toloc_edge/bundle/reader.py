@@ -131,7 +131,7 @@ class Bundle:
         if idx.size and (idx.min() < 0 or idx.max() >= self.num_tiles):
             raise IndexError(f"tile index out of range [0, {self.num_tiles})")
         if s.PE_MEMORY_CODEBOOK in self._specs:
-            books, book_starts = self._stacked_codebooks()
+            books, book_starts = self.stacked_codebooks()
             codes = self.array(s.PE_MEMORY)[idx]
             # One take over the stacked codebooks (row j * 256 + code): 5x faster than a two-axis gather.
             return books.take(codes.astype(np.intp) + book_starts, axis=0).reshape(*codes.shape[:2], -1)
@@ -140,7 +140,7 @@ class Bundle:
             features *= self.array(s.PE_MEMORY_SCALE)[idx][:, None, None]
         return features
 
-    def _stacked_codebooks(self) -> tuple[np.ndarray, np.ndarray]:
+    def stacked_codebooks(self) -> tuple[np.ndarray, np.ndarray]:
         """(every codebook's rows stacked, float32 [J * 256, C / J]; the first row of each codebook [J]), made on
         the first decode and kept: a query then gathers float32 rows directly."""
         if self._codebooks is None:
