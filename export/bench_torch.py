@@ -7,6 +7,8 @@ longest hint) and the PE head's per-query part on the bundle's per-tile memory (
 TOA's cross-attention, export.model.toa_inference, as the exported graph does), so the per-stage ratio is
 onnxruntime against torch eager on equal work, not against the training-form model.
 Each side is measured at every requested thread count; the ratio is taken between each side's best setting.
+Where the runtime answers through its joined session (text graph, retrieval and TOA in one call), its stages
+compare as `learned`: the three stages' sum on each side.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import torch
 from export.model.text_inference import InferenceTextEncoder
 from export.model.toa_inference import FoldedToaDecode
 from export.model_package import load_any_model
-from toloc_edge.bench import WARMUP_QUERIES, bench_threads, percentiles_ms
+from toloc_edge.bench import LEARNED, WARMUP_QUERIES, bench_threads, percentiles_ms
 from toloc_edge.runtime import Localizer
 
 TORCH_STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
@@ -45,6 +47,7 @@ def _torch_one(torch: Any, decode: Any, text_encoder: Any, tokenizer: Any, loc: 
     t5 = time.perf_counter_ns()
     stamps = (t0, t1, t2, t3, t4, t5)
     laps = {s: (stamps[i + 1] - stamps[i]) / 1e6 for i, s in enumerate(TORCH_STAGES[:-1])}
+    laps[LEARNED] = (t5 - t2) / 1e6
     laps["total"] = (t5 - t0) / 1e6
     return laps
 
@@ -59,7 +62,7 @@ def torch_threads(checkpoint: Path, bundle: Path, texts: list[str], threads: int
     text_encoder = InferenceTextEncoder(model.text, None if prefix is None else torch.from_numpy(prefix))
     decode = model.pe_decode if model.toa_head is None else FoldedToaDecode(model.toa_head)
     d_o = torch.from_numpy(np.array(loc.d_o, dtype=np.float32))
-    stage_ms: dict[str, list[float]] = {s: [] for s in TORCH_STAGES}
+    stage_ms: dict[str, list[float]] = {s: [] for s in (*TORCH_STAGES, LEARNED)}
     with torch.inference_mode():
         for text in texts[:WARMUP_QUERIES]:
             _torch_one(torch, decode, text_encoder, tokenizer, loc, d_o, text)
@@ -102,8 +105,12 @@ def torch_comparison(bundle: Path, checkpoint: Path, texts: list[str], threads: 
     ort_runs = [bench_threads(bundle, texts, t) for t in threads]
     torch_runs = [torch_threads(checkpoint, bundle, texts, t) for t in threads]
     best_ort, best_torch = _best(ort_runs), _best(torch_runs)
+    # Stages the runtime ran apart; where it joined text graph, retrieval and TOA into one session, those three
+    # compare only as LEARNED (their sum on each side).
     ratios = {
-        s: round(best_torch["warm_ms"][s]["p50"] / max(best_ort["warm_ms"][s]["p50"], 1e-6), 2) for s in TORCH_STAGES
+        s: round(best_torch["warm_ms"][s]["p50"] / best_ort["warm_ms"][s]["p50"], 2)
+        for s in (*TORCH_STAGES, LEARNED)
+        if best_ort["warm_ms"][s]["p50"] > 0
     }
     return {
         "checkpoint": str(checkpoint),

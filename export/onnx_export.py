@@ -10,7 +10,9 @@ whole TOA chain against `model.toa` on F_O. The map tower graph
 (`export_map_tower`, shipped with the model for the torch-free `bundle build`) maps the histogram tower input
 (export.tower_input, numpy) to d_O and the per-tile PE memory, checked against torch from the uint8 tiles.
 Every graph is then stored with its float16-exact weights as float16 (export.onnx_fp16), refused unless it
-answers the parity inputs bit-identically to the float32 graph.
+answers the parity inputs bit-identically to the float32 graph. The text and TOA graphs name everything inside
+them under their own prefix (GRAPH_NAMESPACES) and keep only their inputs and outputs unprefixed, so the runtime
+can join them into one session for the paper's path (export.onnx_namespace).
 """
 
 from __future__ import annotations
@@ -30,8 +32,9 @@ from export.model.text import N_HINTS
 from export.model.text_inference import InferenceTextEncoder
 from export.model.toa_inference import FoldedToaDecode
 from export.onnx_fp16 import store_fp16
+from export.onnx_namespace import namespaced
 from export.tower_input import histogram_batch
-from toloc_edge.bundle.schema import BATCH_AXIS
+from toloc_edge.bundle.schema import BATCH_AXIS, GRAPH_NAMESPACES, TEXT_GRAPH, TOA_GRAPH
 
 OPSET = 17
 EXAMPLE_BATCH = 2
@@ -247,7 +250,7 @@ def export_graphs(
         memory = model.pe_memory(f_o).numpy()
     toa_feeds = {"d_T": d_t.numpy(), "hint_tokens": hint_tokens.numpy(), "memory": memory}
     graphs = {
-        "text.onnx": narrowed(text, "text.onnx", {"token_ids": ids.numpy()}),
-        "toa.onnx": narrowed(toa, "toa.onnx", toa_feeds),
+        TEXT_GRAPH: narrowed(text, TEXT_GRAPH, {"token_ids": ids.numpy()}),
+        TOA_GRAPH: narrowed(toa, TOA_GRAPH, toa_feeds),
     }
-    return graphs, diffs
+    return {name: namespaced(graph, GRAPH_NAMESPACES[name]) for name, graph in graphs.items()}, diffs

@@ -177,9 +177,18 @@ def runtime_table(bench: dict[str, Any]) -> str:
             "",
             f"Torch eager on the same queries and the same algorithm (`--vs-torch`), at its best setting "
             f"({torch_best['threads']} thread(s)): total p50 {torch_best['warm_ms']['total']['p50']:.3f} ms; "
-            f"torch / runtime p50: total {ratios['total']}x, text {ratios['text_graph']}x, PE {ratios['toa']}x.",
+            f"torch / runtime p50: total {ratios['total']}x, "
+            + ", ".join(f"{label} {ratios[key]}x" for key, label in _TORCH_RATIO_LABELS if key in ratios)
+            + ".",
         ]
     return "\n".join(lines)
+
+
+_TORCH_RATIO_LABELS = (
+    ("learned", "learned stages (text, retrieval, TOA)"),
+    ("text_graph", "text"),
+    ("toa", "PE"),
+)
 
 
 def render_examples(rows: list[dict[str, Any]], figures_dir: Path, per_row: int = 2) -> list[Path]:

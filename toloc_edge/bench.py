@@ -22,6 +22,10 @@ import onnxruntime
 from toloc_edge.runtime import STAGES, Localizer
 from toloc_edge.sessions import available_cores
 
+# The learned half of a query, whether it ran as three sessions or as the joined one: what `--vs-torch` compares.
+LEARNED_STAGES = ("text_graph", "retrieval", "toa", "joined_graph")
+LEARNED = "learned"
+
 WARMUP_QUERIES = 30
 COLD_RUNS = 5
 
@@ -97,13 +101,13 @@ def bench_threads(bundle: Path, texts: list[str], threads: int, method: str = "t
     localizer.warm_up()
     for text in texts[:WARMUP_QUERIES]:
         localizer.localize(text, method=method)
-    stages = STAGES
-    stage_ms: dict[str, list[float]] = {s: [] for s in stages}
+    stage_ms: dict[str, list[float]] = {s: [] for s in (*STAGES, LEARNED)}
     t0 = time.perf_counter()
     for text in texts:
         timings = localizer.localize(text, method=method).timings_ms
-        for stage in stages:
+        for stage in STAGES:
             stage_ms[stage].append(timings[stage])
+        stage_ms[LEARNED].append(sum(timings[stage] for stage in LEARNED_STAGES))
     wall_s = time.perf_counter() - t0
     return {
         "threads": threads,

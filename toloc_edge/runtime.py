@@ -11,7 +11,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +22,8 @@ from toloc_edge.errors import BundleError
 from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
 from toloc_edge.hint_match import encode
 from toloc_edge.hints import HintReader, Hints
+from toloc_edge.joined_graph import NAME as JOINED_NAME
+from toloc_edge.joined_graph import TILE, joined_model
 from toloc_edge.place_search import (
     PRIOR_OFF_TEMPERATURE,
     PRIOR_TEMPERATURE,
@@ -30,13 +32,18 @@ from toloc_edge.place_search import (
     SearchResult,
     search,
 )
-from toloc_edge.retrieval import DescriptorScan, widen_descriptors
+from toloc_edge.retrieval import DescriptorScan, scans_on_one_thread_fp32, widen_descriptors
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession, available_cores
 from toloc_edge.shipped import resolve_bundle
 from toloc_edge.tile_geo import TileGeo
 from toloc_edge.token_ids import BundleTokenizer
 
-STAGES = ("hints", "tokenize", "text_graph", "retrieval", "search", "toa", "total")
+if TYPE_CHECKING:
+    import onnxruntime as ort
+
+# joined_graph: text graph, retrieval and TOA in one session (the paper's path where the bundle allows it,
+# toloc_edge.joined_graph); text_graph, retrieval and toa are then 0, and the other way round.
+STAGES = ("hints", "tokenize", "text_graph", "retrieval", "search", "toa", "joined_graph", "total")
 METHODS = ("search", "toa")
 
 
@@ -124,6 +131,7 @@ class Localizer:
         self.toa_session = self._session(schema.TOA_GRAPH, None)
         self.text_session_1 = self._session(schema.TEXT_GRAPH, 1)
         self.toa_session_1 = self._session(schema.TOA_GRAPH, 1)
+        self.joined_session_1 = self._joined_session()
 
     def _session(self, name: str, batch: int | None) -> LazySession:
         """A lazy session for one graph (its batch axis fixed to `batch` unless None), its signature checked
@@ -136,6 +144,53 @@ class Localizer:
             lambda s: check_graph(self.bundle, name, s, bound, batch),
             fixed_dims=None if batch is None else {schema.BATCH_AXIS: batch},
         )
+
+    def _joined_session(self) -> LazySession | None:
+        """The paper's path of one query in one session (toloc_edge.joined_graph), or None where the bundle's
+        graphs predate schema 2.4 (their names may clash) or the scan is not a one-thread fp32 scan (large d_O:
+        the int8 and parallel scans stay outside any graph)."""
+        minor = self.bundle.manifest["schema_version"][1]
+        rows, dim = len(self._tile_ids), self.bundle.payload(schema.D_O).shape[1]
+        if minor < 4 or not scans_on_one_thread_fp32(rows, dim):
+            return None
+        bound = self._graph_dims
+        parts: list[tuple[bytes, dict[str, np.ndarray]]] = []
+
+        def build() -> tuple[bytes, dict[str, np.ndarray]]:
+            if not parts:
+                parts.append(self._joined_parts())
+            return parts[0]
+
+        return LazySession(
+            lambda: build()[0],
+            self.threads,
+            JOINED_NAME,
+            lambda s: check_graph(self.bundle, JOINED_NAME, s, bound, 1),
+            fixed_dims={schema.BATCH_AXIS: 1},
+            external=lambda: build()[1],
+        )
+
+    def _joined_parts(self) -> tuple[bytes, dict[str, np.ndarray]]:
+        """The joined graph over this localizer's database rows, and the arrays behind it."""
+        bundle, rows = self.bundle, self._tile_ids
+        whole = len(rows) == bundle.num_tiles
+        memory = bundle.array(schema.PE_MEMORY)
+        scale = bundle.array(schema.PE_MEMORY_SCALE) if schema.PE_MEMORY_SCALE in bundle.names() else None
+        books = bundle.stacked_codebooks()[0] if schema.PE_MEMORY_CODEBOOK in bundle.names() else None
+        if not whole:
+            memory = np.ascontiguousarray(memory[rows])
+            scale = None if scale is None else np.ascontiguousarray(scale[rows])
+        try:
+            return joined_model(
+                bundle.blob(schema.TEXT_GRAPH),
+                bundle.blob(schema.TOA_GRAPH),
+                np.ascontiguousarray(self.d_o.T),
+                memory,
+                scale,
+                books,
+            )
+        except ValueError as exc:
+            raise BundleError(f"bundle graphs cannot be joined: {exc}") from None
 
     @classmethod
     def open(cls, path: str | Path | None = None, threads: int = DEFAULT_THREADS) -> Localizer:
@@ -169,12 +224,15 @@ class Localizer:
         self._d_o, self._scan = d_o, DescriptorScan(d_o, self.scan_workers)
         self.centres_xy_m = self.centres_xy_m[self._tile_ids]
         self.nearest_tile = NearestTile(self.centres_xy_m)
+        self.joined_session_1 = self._joined_session()
 
     def warm_up(self) -> None:
         """Create the single-query sessions, the widened descriptors, the per-tile geo terms and the description
         grid now (else the first query pays)."""
         self.text_session_1.get()
         self.toa_session_1.get()
+        if self.joined_session_1 is not None:
+            self.joined_session_1.get()
         _ = self.scan
         self.geo.precompute()
         if self.can_search:
@@ -230,15 +288,31 @@ class Localizer:
         if not self.tokenizer.starts_with_prefix(token_ids):
             raise ValueError("token ids do not start with the bundle's fixed hint prefix: pass canonical sentences")
         session = (self.text_session_1 if token_ids.shape[0] == 1 else self.text_session).get()
-        if self._text_length_is_free is None:  # a property of the graph, read once (get_inputs() builds objects)
-            self._text_length_is_free = isinstance(session.get_inputs()[0].shape[2], str)
-        if self._text_length_is_free:
-            token_ids = self.trim_padding(token_ids)
+        if token_ids.shape[2] == self.tokenizer.context_length and self._pads_to_longest(session):
+            token_ids = self.trim_padding(token_ids)  # ids made elsewhere, padded to L
         d_t, hint_tokens = session.run(["d_T", "hint_tokens"], {"token_ids": token_ids})
         return d_t, hint_tokens
 
+    def _pads_to_longest(self, session: ort.InferenceSession) -> bool:
+        """Whether ids for this session over the text graph may stop at the batch's longest hint: its L axis is
+        free and the tower ignores trailing padding (read once: get_inputs() builds objects)."""
+        if self._text_length_is_free is None:
+            self._text_length_is_free = isinstance(session.get_inputs()[0].shape[2], str)
+        return self._text_length_is_free and self._trim_padding
+
+    def token_ids(self, hint_sets: Sequence[Sequence[str]], session: ort.InferenceSession) -> np.ndarray:
+        """The ids of canonical hint sentences as `session` (over the text graph) takes them."""
+        return self.tokenizer.encode(hint_sets, pad_to_longest=self._pads_to_longest(session))
+
+    def joined_answer(self, session: ort.InferenceSession, token_ids: np.ndarray) -> tuple[int, np.ndarray]:
+        """(database row of the top-1 tile, offset_m float64 [2]) of one query through the joined session (the
+        paper's path in one call), its ids [1, 5, L] made by token_ids for that session."""
+        tile, offset = session.run([TILE, "offset_m"], {"token_ids": token_ids})
+        return int(tile[0]), np.asarray(offset[0], dtype=np.float64)
+
     def trim_padding(self, token_ids: np.ndarray) -> np.ndarray:
-        """Ids cut to the batch's longest hint when padding cannot change the features, else unchanged."""
+        """Ids cut to the batch's longest hint when padding cannot change the features, else unchanged (for ids
+        made elsewhere; the runtime's own come from token_ids already cut)."""
         if not self._trim_padding:
             return token_ids
         used = int(np.max(np.count_nonzero(token_ids != self.tokenizer.pad_id, axis=-1)))
@@ -271,17 +345,26 @@ class Localizer:
             else None
         )
         clock.lap("search")
-        if found is None:
+        clock.zero("joined_graph")
+        clock.zero("toa")
+        if found is None and top_k_tiles == 0 and self.joined_session_1 is not None:
+            joined = self.joined_session_1.get()
+            token_ids = self.token_ids([hints.sentences], joined)
+            clock.lap("tokenize")
+            row, offset = self.joined_answer(joined, token_ids)
+            clock.lap("joined_graph")
+        elif found is None:
             d_t, hint_tokens = learned.text()
             idx, _ = learned.top(max(1, top_k_tiles))
             clock.lap(None)
             row = int(idx[0, 0])
             offset = self.offsets(d_t, hint_tokens, idx[:, 0])[0]
+            clock.lap("toa")
         else:  # the answer is places[0]: one nearest-tile lookup serves every place
             place_rows, place_latlon = self.places_geo(found)
             row = place_rows[0]
             offset = np.asarray(found.position_xy) - self.centres_xy_m[row]
-        clock.lap("toa")
+            clock.lap("toa")
         candidates = learned.candidates(top_k_tiles) if top_k_tiles > 0 else ()
         clock.lap(None)
         xy = self.centres_xy_m[row] + offset
@@ -323,7 +406,7 @@ class Localizer:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[SearchResult | None]]:
         """Batched pipeline for evaluation: (top-k indices [B, k], scores [B, k], predicted xy [B, 2], the
         search result of each query under methods "search" and "hints" (None where TOA answered))."""
-        d_t, hint_tokens = self.encode(self.tokenizer.encode(sentence_sets))
+        d_t, hint_tokens = self.encode(self.token_ids(sentence_sets, self.text_session.get()))
         idx, scores = self.scan.top_k(d_t, k)
         xy = self.centres_xy_m[idx[:, 0]] + self.offsets(d_t, hint_tokens, idx[:, 0])
         found: list[SearchResult | None] = [None] * len(sentence_sets)
@@ -354,7 +437,7 @@ class _LearnedStages:
         """(d_T [1, D], hint_tokens [1, 5, H]) of the query; the time so far counts to the stage `during`."""
         if self._text is None:
             self._clock.lap(during)
-            token_ids = self._loc.tokenizer.encode([self._hints.sentences])
+            token_ids = self._loc.token_ids([self._hints.sentences], self._loc.text_session_1.get())
             self._clock.lap("tokenize")
             self._text = self._loc.encode(token_ids)
             self._clock.lap("text_graph")

@@ -65,8 +65,10 @@ class BundleTokenizer:
         width = self.fixed_prefix.shape[1]
         return bool((token_ids[..., :width] == self.fixed_prefix).all())
 
-    def encode(self, hint_sets: Sequence[Sequence[str]]) -> np.ndarray:
-        """B sets of 5 sentences -> int64 [B, 5, L], each row truncated to L and padded with pad_id."""
+    def encode(self, hint_sets: Sequence[Sequence[str]], pad_to_longest: bool = False) -> np.ndarray:
+        """B sets of 5 sentences -> int64 [B, 5, L], each row truncated to L and padded with pad_id; with
+        `pad_to_longest`, L is the batch's longest row instead (`tokenizers`' "longest" padding): the ids a
+        causal tower pooled before its padding reads, without the tail (toloc_edge.runtime)."""
         flat = [" ".join(s.split()) for hints in hint_sets for s in hints]
         if self._lowercase:
             flat = [s.lower() for s in flat]
@@ -77,12 +79,15 @@ class BundleTokenizer:
             # One query's five sentences encode faster one by one than through the parallel batch path.
             sequential = len(flat) <= _SEQUENTIAL_MAX
             encodings = [tok.encode(s) for s in flat] if sequential else tok.encode_batch(flat)
-            rows = [e.ids for e in encodings]
-        ids = np.array(rows, dtype=np.int64)
-        return ids.reshape(len(hint_sets), per_set, self.context_length)
+            rows = [e.ids[: sum(e.attention_mask)] for e in encodings]
+        width = max((len(row) for row in rows), default=1) if pad_to_longest else self.context_length
+        ids = np.full((len(rows), max(width, 1)), self.pad_id, dtype=np.int64)
+        for i, row in enumerate(rows):
+            ids[i, : len(row)] = row
+        return ids.reshape(len(hint_sets), per_set, ids.shape[1])
 
     def _word_rows(self, flat: list[str]) -> list[list[int]] | None:
-        """Padded id rows from the word-level fast path, truncated as `tokenizers` does; None if it declines."""
+        """Unpadded id rows from the word-level fast path, truncated as `tokenizers` does; None if it declines."""
         if self._words is None:
             return None
         suffix = self._words.suffix_ids
@@ -92,8 +97,7 @@ class BundleTokenizer:
             words = self._words.ids(sentence)
             if words is None or keep < 0:
                 return None
-            row = words[:keep] + suffix
-            rows.append(row + [self.pad_id] * (self.context_length - len(row)))
+            rows.append(words[:keep] + suffix)
         return rows
 
 

@@ -16,9 +16,10 @@ from onnx import TensorProto, helper, numpy_helper
 from tokenizers import Tokenizer, models, normalizers, pre_tokenizers
 
 from export.bundle_writer import quantize_features, write_bundle
+from export.onnx_namespace import namespaced
 from maps.taxonomy import TAXONOMY_VERSION
 from maps.templates import TEMPLATES_VERSION, Listing, template_manifest
-from toloc_edge.bundle.schema import DESCRIPTION_GRID
+from toloc_edge.bundle.schema import DESCRIPTION_GRID, GRAPH_NAMESPACES, TEXT_GRAPH, TOA_GRAPH
 from toloc_edge.grid_payload import pack_grid
 
 _OPSET = 17
@@ -37,12 +38,13 @@ def tiny_tokenizer() -> Tokenizer:
     return tok
 
 
-def _model(nodes: list, inputs: list, outputs: list, inits: list) -> bytes:
+def _model(nodes: list, inputs: list, outputs: list, inits: list, graph_name: str) -> bytes:
+    """The model's bytes, its inner names under the bundle's namespace for `graph_name`, as the exporter's."""
     graph = helper.make_graph(nodes, "g", inputs, outputs, initializer=inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", _OPSET)])
     model.ir_version = _IR_VERSION
     onnx.checker.check_model(model)
-    return model.SerializeToString()
+    return namespaced(model.SerializeToString(), GRAPH_NAMESPACES[graph_name])
 
 
 def text_graph(vocab: int, context: int, dim: int, hidden: int, seed: int = 0) -> bytes:
@@ -63,7 +65,7 @@ def text_graph(vocab: int, context: int, dim: int, hidden: int, seed: int = 0) -
         helper.make_tensor_value_info("d_T", TensorProto.FLOAT, ["batch", dim]),
         helper.make_tensor_value_info("hint_tokens", TensorProto.FLOAT, ["batch", 5, hidden]),
     ]
-    return _model(nodes, inputs, outputs, [emb, proj, flat])
+    return _model(nodes, inputs, outputs, [emb, proj, flat], TEXT_GRAPH)
 
 
 def toa_graph(dim: int, hidden: int, patches: int, channels: int, seed: int = 1) -> bytes:
@@ -88,7 +90,7 @@ def toa_graph(dim: int, hidden: int, patches: int, channels: int, seed: int = 1)
         helper.make_tensor_value_info("memory", TensorProto.FLOAT, ["batch", patches, channels]),
     ]
     outputs = [helper.make_tensor_value_info("offset_m", TensorProto.FLOAT, ["batch", 2])]
-    return _model(nodes, inputs, outputs, inits)
+    return _model(nodes, inputs, outputs, inits, TOA_GRAPH)
 
 
 def fixture_payloads(
@@ -105,7 +107,8 @@ def fixture_payloads(
 ) -> tuple[dict, dict[str, np.ndarray], dict[str, bytes]]:
     """Manifest fields, arrays and blobs of a tiny bundle: what write_bundle takes, ready to tamper with.
 
-    `listing` is the templates' listing protocol; grid_m > 0 adds a description grid of random class lists at
+    `features`: the PE memory's storage, "int8", "pq", "float16" or "float32". `listing` is the templates'
+    listing protocol; grid_m > 0 adds a description grid of random class lists at
     that spacing over the tiles (for re-ranking).
     """
     rng = np.random.default_rng(seed)
@@ -117,6 +120,9 @@ def fixture_payloads(
     arrays: dict[str, np.ndarray] = {"d_O": d_o, "tile_centres_xy": centres}
     if features == "int8":
         arrays["pe_memory"], arrays["pe_memory_scale"] = quantize_features(memory)
+    elif features == "pq":  # random codes into two random codebooks of C / 2 values
+        arrays["pe_memory"] = rng.integers(0, 256, size=(num_tiles, q * q, 2), dtype=np.uint8)
+        arrays["pe_memory_codebook"] = rng.standard_normal((2, 256, channels // 2)).astype(np.float16)
     else:
         arrays["pe_memory"] = memory.astype(np.float16 if features == "float16" else np.float32)
     blobs = {

@@ -15,7 +15,17 @@ def test_bench_report_has_load_first_query_stage_percentiles_and_machine(bundle_
     report = bench_report(bundle_path, *synthetic_queries(bundle_path, 12), [1])
     run = report["runs"][0]
     assert run["threads"] == 1 and run["queries_timed"] == 12
-    assert set(run["warm_ms"]) == {"hints", "tokenize", "text_graph", "retrieval", "search", "toa", "total"}
+    assert set(run["warm_ms"]) == {
+        "hints",
+        "tokenize",
+        "text_graph",
+        "retrieval",
+        "search",
+        "toa",
+        "joined_graph",
+        "learned",
+        "total",
+    }
     assert set(run["warm_ms"]["total"]) == {"p50", "p95", "p99", "mean"}
     assert {"cpu", "onnxruntime", "numpy", "cores_available"} <= set(report["machine"])
     assert "median_s" in report["cold_cli_first_answer"] and report["peak_rss_mib"] > 0

@@ -64,7 +64,7 @@ def test_a_missing_snapshot_fails_instead_of_being_written(monkeypatch: pytest.M
 def test_profile_adds_every_stage_time(bundle_path: Path) -> None:
     done = run_cli("localize", QUERY, "--bundle", str(bundle_path), "--json", "--profile")
     timings = json.loads(done.stdout)["timings_ms"]
-    assert set(timings) == {"hints", "tokenize", "text_graph", "retrieval", "search", "toa", "total"}
+    assert set(timings) == {"hints", "tokenize", "text_graph", "retrieval", "search", "toa", "joined_graph", "total"}
 
 
 def test_stdin_queries_are_answered_in_order_one_json_line_each(bundle_path: Path) -> None:

@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING
 from toloc_edge.bundle import schema as s
 from toloc_edge.bundle.reader import Bundle
 from toloc_edge.errors import BundleError
+from toloc_edge.joined_graph import NAME as JOINED_NAME
+from toloc_edge.joined_graph import TILE
 from toloc_edge.sessions import make_session
 
 if TYPE_CHECKING:
@@ -22,7 +24,8 @@ Arg = tuple[str, str, list]
 
 
 def expected_signatures(bundle: Bundle) -> dict[str, tuple[Signature, Signature]]:
-    """(inputs, outputs) each graph must have, from docs/INTERFACES.md and the bundle's array shapes."""
+    """(inputs, outputs) each graph must have, from docs/INTERFACES.md and the bundle's array shapes, and the
+    graph the runtime joins from the two (toloc_edge.joined_graph)."""
     f32, i64 = "tensor(float)", "tensor(int64)"
     context = bundle.manifest["tokenizer"]["context_length"]
     dim = bundle.payload(s.D_O).shape[1]
@@ -35,7 +38,12 @@ def expected_signatures(bundle: Bundle) -> dict[str, tuple[Signature, Signature]
         "memory": (f32, ("B", patches, channels)),
     }
     toa_out: Signature = {"offset_m": (f32, ("B", 2))}
-    return {s.TEXT_GRAPH: (text_in, text_out), s.TOA_GRAPH: (toa_in, toa_out)}
+    joined_out: Signature = {**text_out, TILE: (i64, ("B",)), **toa_out}
+    return {
+        s.TEXT_GRAPH: (text_in, text_out),
+        s.TOA_GRAPH: (toa_in, toa_out),
+        JOINED_NAME: (text_in, joined_out),
+    }
 
 
 def open_session(model: bytes, name: str, threads: int = 1) -> ort.InferenceSession:

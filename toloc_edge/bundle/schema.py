@@ -14,8 +14,9 @@ from dataclasses import dataclass
 FORMAT_NAME = "toloc-bundle"
 SCHEMA_MAJOR = 2  # 2: the PE head's per-tile memory replaces F_O (TOA self-attention done at export)
 # 2.1: optional tokenizer.fixed_prefix_ids (the text graph skips those rows); 2.2: PQ memory; 2.3: description
-# grid format 3 (the search index itself), int8 d_O rows, float16 PQ codebooks, float32 centres, int32 tile ids
-SCHEMA_MINOR = 3
+# grid format 3 (the search index itself), int8 d_O rows, float16 PQ codebooks, float32 centres, int32 tile ids;
+# 2.4: the two graphs name their insides apart (GRAPH_NAMESPACES), so the runtime may join them into one session
+SCHEMA_MINOR = 4
 
 MAGIC = b"TOLB\r\n\x1a\n"
 LENGTH_BYTES = 8
@@ -50,6 +51,8 @@ PAYLOAD_KEYS = frozenset({"name", "kind", "dtype", "shape", "offset", "length", 
 TOKENIZER = "tokenizer.json"
 TEXT_GRAPH = "text.onnx"
 TOA_GRAPH = "toa.onnx"
+# The prefix of every node, initializer and inner value name of each graph (inputs and outputs keep theirs)
+GRAPH_NAMESPACES = {TEXT_GRAPH: "text/", TOA_GRAPH: "toa/"}
 # The graphs' dynamic batch axis: the runtime fixes it to 1 in its one-query sessions.
 BATCH_AXIS = "batch"
 D_O = "d_O"
