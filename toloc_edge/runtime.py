@@ -158,6 +158,10 @@ class Localizer:
 
         def build() -> tuple[bytes, dict[str, np.ndarray]]:
             if not parts:
+                # joined_model copies the graphs' nodes without parsing them: each graph must first load on its own,
+                # so this path refuses every bundle that the three sessions and `bundle verify` refuse
+                self.text_session_1.get()
+                self.toa_session_1.get()
                 parts.append(self._joined_parts())
             return parts[0]
 

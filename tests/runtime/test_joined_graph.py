@@ -100,3 +100,19 @@ def test_protobuf_fields_reassemble_the_message_and_refuse_truncation() -> None:
     assert [number for number, _, _ in parts].count(onnx_proto.MODEL_GRAPH) == 1
     with pytest.raises(ValueError, match="truncated"):
         list(onnx_proto.fields(graph[:-3]))
+
+
+def test_a_graph_that_does_not_load_on_its_own_is_refused_on_the_joined_path(tmp_path: Path) -> None:
+    from export.bundle_writer import write_bundle
+
+    fields, arrays, blobs = fixture_payloads(features="pq")
+    toa = onnx.load_from_string(blobs[schema.TOA_GRAPH])
+    memory = next(i for i in toa.graph.input if i.name == "memory")
+    memory.name = "memory_renamed"  # its nodes still read "memory": the graph alone is invalid, the joined one not
+    blobs[schema.TOA_GRAPH] = toa.SerializeToString()
+    path = tmp_path / "b.tolb"
+    write_bundle(path, fields, arrays, blobs, load_check=False)
+    localizer = Localizer.open(path)
+    for top_k_tiles in (0, 1):  # the joined session, then the three sessions
+        with pytest.raises(BundleError, match=r"toa\.onnx"):
+            localizer.localize(QUERY, method="toa", top_k_tiles=top_k_tiles)
