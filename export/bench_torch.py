@@ -6,7 +6,8 @@ form of the text encoder (last block on the pooled row, the bundle's fixed prefi
 longest hint) and the PE head's per-query part on the bundle's per-tile memory (with the text folded into the
 TOA's cross-attention, export.model.toa_inference, as the exported graph does), so the per-stage ratio is
 onnxruntime against torch eager on equal work, not against the training-form model.
-Each side is measured at every requested thread count; the ratio is taken between each side's best setting.
+Each side is measured at every requested thread count, all of them taking turns on the same blocks of queries (a
+shared host drifts by tens of percent within a minute); the ratio is taken between each side's best setting.
 Where the runtime answers through its joined session (text graph, retrieval and TOA in one call), its stages
 compare as `learned`: the three stages' sum on each side.
 """
@@ -14,6 +15,7 @@ compare as `learned`: the three stages' sum on each side.
 from __future__ import annotations
 
 import os
+import statistics
 import time
 from pathlib import Path
 from typing import Any
@@ -24,10 +26,11 @@ import torch
 from export.model.text_inference import InferenceTextEncoder
 from export.model.toa_inference import FoldedToaDecode
 from export.model_package import load_any_model
-from toloc_edge.bench import LEARNED, WARMUP_QUERIES, bench_threads, percentiles_ms
-from toloc_edge.runtime import Localizer
+from toloc_edge.bench import LEARNED, LEARNED_STAGES, WARMUP_QUERIES, percentiles_ms
+from toloc_edge.runtime import STAGES, Localizer
 
 TORCH_STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
+ROUND_QUERIES = 25
 
 
 def _torch_one(torch: Any, decode: Any, text_encoder: Any, tokenizer: Any, loc: Localizer, d_o: Any, text: str
@@ -52,30 +55,67 @@ def _torch_one(torch: Any, decode: Any, text_encoder: Any, tokenizer: Any, loc: 
     return laps
 
 
-def torch_threads(checkpoint: Path, bundle: Path, texts: list[str], threads: int) -> dict[str, Any]:
-    """Warm per-stage latency of torch eager at one intra-op thread count."""
-    torch.set_num_threads(threads)
-    model, tokenizer, _ = load_any_model(checkpoint)
-    model.eval()
-    loc = Localizer.open(bundle)
-    prefix = loc.tokenizer.fixed_prefix
-    text_encoder = InferenceTextEncoder(model.text, None if prefix is None else torch.from_numpy(prefix))
-    decode = model.pe_decode if model.toa_head is None else FoldedToaDecode(model.toa_head)
-    d_o = torch.from_numpy(np.array(loc.d_o, dtype=np.float32))
-    stage_ms: dict[str, list[float]] = {s: [] for s in (*TORCH_STAGES, LEARNED)}
-    with torch.inference_mode():
-        for text in texts[:WARMUP_QUERIES]:
-            _torch_one(torch, decode, text_encoder, tokenizer, loc, d_o, text)
-        t0 = time.perf_counter()
+class _TorchSide:
+    """Torch eager at one intra-op thread count: the shipped model's inference forms over the bundle's d_O."""
+
+    def __init__(self, checkpoint: Path, bundle: Path, threads: int) -> None:
+        model, self.tokenizer, _ = load_any_model(checkpoint)
+        model.eval()
+        self.threads = threads
+        self.loc = Localizer.open(bundle)
+        prefix = self.loc.tokenizer.fixed_prefix
+        self.text_encoder = InferenceTextEncoder(model.text, None if prefix is None else torch.from_numpy(prefix))
+        self.decode = model.pe_decode if model.toa_head is None else FoldedToaDecode(model.toa_head)
+        self.d_o = torch.from_numpy(np.array(self.loc.d_o, dtype=np.float32))
+
+    def laps(self, texts: list[str]) -> list[dict[str, float]]:
+        """Per-stage wall ms of each text, at this side's thread count (set before each block: it is global)."""
+        torch.set_num_threads(self.threads)
+        with torch.inference_mode():
+            return [
+                _torch_one(torch, self.decode, self.text_encoder, self.tokenizer, self.loc, self.d_o, t) for t in texts
+            ]
+
+
+class _RuntimeSide:
+    """The runtime at one intra-op thread count on the paper's path, as `bench` times it."""
+
+    def __init__(self, bundle: Path, threads: int) -> None:
+        self.threads = threads
+        self.loc = Localizer.open(bundle, threads=threads)
+        self.loc.warm_up()
+
+    def laps(self, texts: list[str]) -> list[dict[str, float]]:
+        out = []
         for text in texts:
-            for stage, ms in _torch_one(torch, decode, text_encoder, tokenizer, loc, d_o, text).items():
-                stage_ms[stage].append(ms)
-        wall_s = time.perf_counter() - t0
+            timings = dict(self.loc.localize(text, method="toa").timings_ms)
+            timings[LEARNED] = sum(timings[stage] for stage in LEARNED_STAGES)
+            out.append(timings)
+        return out
+
+
+def _interleaved(sides: list[Any], texts: list[str]) -> tuple[list[list[dict[str, float]]], list[list[float]]]:
+    """Every side answers the same block of queries in turn, the order reversed every other round, so a shared
+    host's drift falls on all sides alike; per side, the laps of every query and each round's p50 total."""
+    for side in sides:
+        side.laps(texts[:WARMUP_QUERIES])
+    laps: list[list[dict[str, float]]] = [[] for _ in sides]
+    round_p50: list[list[float]] = [[] for _ in sides]
+    for r, start in enumerate(range(0, len(texts), ROUND_QUERIES)):
+        block = texts[start : start + ROUND_QUERIES]
+        order = range(len(sides)) if r % 2 == 0 else reversed(range(len(sides)))
+        for i in order:
+            got = sides[i].laps(block)
+            laps[i] += got
+            round_p50[i].append(statistics.median(lap["total"] for lap in got))
+    return laps, round_p50
+
+
+def _run_record(side: Any, laps: list[dict[str, float]], stages: tuple[str, ...]) -> dict[str, Any]:
     return {
-        "threads": threads,
-        "warm_ms": {s: percentiles_ms(v) for s, v in stage_ms.items()},
-        "queries_per_s": round(len(texts) / wall_s, 1),
-        "torch": torch.__version__,
+        "threads": side.threads,
+        "warm_ms": {s: percentiles_ms([lap[s] for lap in laps]) for s in stages},
+        "queries_timed": len(laps),
         "load_average_1m_after": round(os.getloadavg()[0], 2),
     }
 
@@ -101,9 +141,15 @@ def parity(checkpoint: Path, bundle: Path, texts: list[str]) -> dict[str, Any]:
 
 
 def torch_comparison(bundle: Path, checkpoint: Path, texts: list[str], threads: list[int]) -> dict[str, Any]:
-    """Runtime and torch eager at each thread count, and the per-stage p50 ratio of the best of each."""
-    ort_runs = [bench_threads(bundle, texts, t) for t in threads]
-    torch_runs = [torch_threads(checkpoint, bundle, texts, t) for t in threads]
+    """Runtime and torch eager at each thread count, taking turns on the same query blocks, and the per-stage p50
+    ratio of each side's best setting, with the median over rounds of the two best settings' paired ratio."""
+    runtime = [_RuntimeSide(bundle, t) for t in threads]
+    torch_sides = [_TorchSide(checkpoint, bundle, t) for t in threads]
+    laps, round_p50 = _interleaved([*runtime, *torch_sides], texts)
+    ort_runs = [_run_record(side, laps[i], (*STAGES, LEARNED)) for i, side in enumerate(runtime)]
+    torch_runs = [
+        _run_record(side, laps[len(runtime) + i], (*TORCH_STAGES, LEARNED)) for i, side in enumerate(torch_sides)
+    ]
     best_ort, best_torch = _best(ort_runs), _best(torch_runs)
     # Stages the runtime ran apart; where it joined text graph, retrieval and TOA into one session, those three
     # compare only as LEARNED (their sum on each side).
@@ -112,13 +158,26 @@ def torch_comparison(bundle: Path, checkpoint: Path, texts: list[str], threads: 
         for s in (*TORCH_STAGES, LEARNED)
         if best_ort["warm_ms"][s]["p50"] > 0
     }
+    paired = [
+        t / o
+        for t, o in zip(
+            round_p50[len(runtime) + torch_runs.index(best_torch)], round_p50[ort_runs.index(best_ort)], strict=True
+        )
+    ]
     return {
         "checkpoint": str(checkpoint),
+        "protocol": f"each side at each thread count answers the same {ROUND_QUERIES}-query blocks in turn, "
+        f"the order reversed every other round, after {WARMUP_QUERIES} warm-up queries",
         "runtime_runs": ort_runs,
         "torch_runs": torch_runs,
         "best_runtime_threads": best_ort["threads"],
         "best_torch_threads": best_torch["threads"],
         "torch_over_runtime_p50": ratios,
+        "torch_over_runtime_total_paired_rounds": {
+            "median": round(statistics.median(paired), 3),
+            "iqr": [round(float(np.percentile(paired, q)), 3) for q in (25, 75)],
+            "rounds": len(paired),
+        },
         "parity": parity(checkpoint, bundle, texts[:64]),
         "note": "torch eager at batch 1 with 2 threads was seen to fall into a ~100x slower mode on these "
         "2-core machines; compare p95 as well as p50",

@@ -179,9 +179,19 @@ def runtime_table(bench: dict[str, Any]) -> str:
             f"({torch_best['threads']} thread(s)): total p50 {torch_best['warm_ms']['total']['p50']:.3f} ms; "
             f"torch / runtime p50: total {ratios['total']}x, "
             + ", ".join(f"{label} {ratios[key]}x" for key, label in _TORCH_RATIO_LABELS if key in ratios)
-            + ".",
+            + "."
+            + _paired_note(versus),
         ]
     return "\n".join(lines)
+
+
+def _paired_note(versus: dict[str, Any]) -> str:
+    """The median over rounds of the paired total ratio, where the comparison took turns on the same queries."""
+    paired = versus.get("torch_over_runtime_total_paired_rounds")
+    if not paired:
+        return ""
+    low, high = paired["iqr"]
+    return f" Paired by round ({paired['rounds']} rounds): total {paired['median']}x (IQR {low}-{high})."
 
 
 _TORCH_RATIO_LABELS = (
