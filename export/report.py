@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from export import paper_reference as paper
+from toloc_edge.bench import LEARNED
 
 PR_KEYS = ("R@1_eta25m", "R@5_eta25m", "R@10_eta25m", "R@1_eta10m", "R@5_eta10m", "R@10_eta10m")
 LOC_KEYS = ("SR@5m", "SR@10m", "SR@25m", "LE@5%", "LE@10%", "LE@25%")
@@ -157,9 +158,16 @@ def runtime_table(bench: dict[str, Any]) -> str:
         "| stage | ours p50 (ms) | ours p95 (ms) | paper TOLoc-C-B32, RTX 4090 (ms) |",
         "|---|---|---|---|",
     ]
-    paper_of = {"text_graph": paper.RUNTIME_MS["text encoder"], "toa": paper.RUNTIME_MS["PE (TOA)"]}
-    label_of = {"toa": "toa (per query: cross-attention + readout; the tile's self-attention is in the bundle)"}
+    text_ms, pe_ms = paper.RUNTIME_MS["text encoder"], paper.RUNTIME_MS["PE (TOA)"]
+    paper_of = {"text_graph": text_ms, "toa": pe_ms, "joined_graph": f"{text_ms} + {pe_ms} (text encoder + PE)"}
+    label_of = {
+        "toa": "toa (per query: cross-attention + readout; the tile's self-attention is in the bundle)",
+        "joined_graph": "joined graph (text encoder, retrieval and TOA in one session)",
+    }
     for stage, figures in best["warm_ms"].items():
+        # stages this path did not run (0 ms throughout), and `learned`, the sum of those it ran, stay out
+        if stage == LEARNED or figures["p95"] == 0:
+            continue
         ref = paper_of.get(stage, "-")
         lines.append(f"| {label_of.get(stage, stage)} | {figures['p50']:.3f} | {figures['p95']:.3f} | {ref} |")
     searched = [run for run in bench.get("search_runs", []) if run["threads"] == best["threads"]]
