@@ -26,33 +26,11 @@ import torch
 from export.model.text_inference import InferenceTextEncoder
 from export.model.toa_inference import FoldedToaDecode
 from export.model_package import load_any_model
-from toloc_edge.bench import LEARNED, LEARNED_STAGES, WARMUP_QUERIES, percentiles_ms
+from toloc_edge.bench import LEARNED, WARMUP_QUERIES, percentiles_ms, with_learned
 from toloc_edge.runtime import STAGES, Localizer
 
 TORCH_STAGES = ("hints", "tokenize", "text_graph", "retrieval", "toa", "total")
 ROUND_QUERIES = 25
-
-
-def _torch_one(torch: Any, decode: Any, text_encoder: Any, tokenizer: Any, loc: Localizer, d_o: Any, text: str
-               ) -> dict[str, float]:  # fmt: skip
-    """One query through torch eager; wall ms per stage."""
-    t0 = time.perf_counter_ns()
-    hints = loc.reader.read(text)
-    t1 = time.perf_counter_ns()
-    ids = torch.from_numpy(loc.trim_padding(tokenizer.encode([hints.sentences])))
-    t2 = time.perf_counter_ns()
-    d_t, hint_tokens = text_encoder(ids)
-    t3 = time.perf_counter_ns()
-    top = torch.topk(d_t @ d_o.T, k=min(5, d_o.shape[0]), dim=1).indices
-    t4 = time.perf_counter_ns()
-    memory = torch.from_numpy(loc.bundle.memory_f32(top[:, 0].numpy()))
-    decode(d_t, hint_tokens, memory)
-    t5 = time.perf_counter_ns()
-    stamps = (t0, t1, t2, t3, t4, t5)
-    laps = {s: (stamps[i + 1] - stamps[i]) / 1e6 for i, s in enumerate(TORCH_STAGES[:-1])}
-    laps[LEARNED] = (t5 - t2) / 1e6
-    laps["total"] = (t5 - t0) / 1e6
-    return laps
 
 
 class _TorchSide:
@@ -72,9 +50,28 @@ class _TorchSide:
         """Per-stage wall ms of each text, at this side's thread count (set before each block: it is global)."""
         torch.set_num_threads(self.threads)
         with torch.inference_mode():
-            return [
-                _torch_one(torch, self.decode, self.text_encoder, self.tokenizer, self.loc, self.d_o, t) for t in texts
-            ]
+            return [self._one(text) for text in texts]
+
+    def _one(self, text: str) -> dict[str, float]:
+        """One query through torch eager; wall ms per stage."""
+        loc = self.loc
+        t0 = time.perf_counter_ns()
+        hints = loc.reader.read(text)
+        t1 = time.perf_counter_ns()
+        ids = torch.from_numpy(loc.trim_padding(self.tokenizer.encode([hints.sentences])))
+        t2 = time.perf_counter_ns()
+        d_t, hint_tokens = self.text_encoder(ids)
+        t3 = time.perf_counter_ns()
+        top = torch.topk(d_t @ self.d_o.T, k=min(5, self.d_o.shape[0]), dim=1).indices
+        t4 = time.perf_counter_ns()
+        memory = torch.from_numpy(loc.bundle.memory_f32(top[:, 0].numpy()))
+        self.decode(d_t, hint_tokens, memory)
+        t5 = time.perf_counter_ns()
+        stamps = (t0, t1, t2, t3, t4, t5)
+        laps = {s: (stamps[i + 1] - stamps[i]) / 1e6 for i, s in enumerate(TORCH_STAGES[:-1])}
+        laps[LEARNED] = (t5 - t2) / 1e6
+        laps["total"] = (t5 - t0) / 1e6
+        return laps
 
 
 class _RuntimeSide:
@@ -86,12 +83,7 @@ class _RuntimeSide:
         self.loc.warm_up()
 
     def laps(self, texts: list[str]) -> list[dict[str, float]]:
-        out = []
-        for text in texts:
-            timings = dict(self.loc.localize(text, method="toa").timings_ms)
-            timings[LEARNED] = sum(timings[stage] for stage in LEARNED_STAGES)
-            out.append(timings)
-        return out
+        return [with_learned(self.loc.localize(text, method="toa").timings_ms) for text in texts]
 
 
 def _interleaved(sides: list[Any], texts: list[str]) -> tuple[list[list[dict[str, float]]], list[list[float]]]:

@@ -90,6 +90,11 @@ def percentiles_ms(values: list[float]) -> dict[str, float]:
     }
 
 
+def with_learned(timings_ms: dict[str, float]) -> dict[str, float]:
+    """One query's stage laps (Answer.timings_ms) with LEARNED added: the learned stages' sum, however they ran."""
+    return {**timings_ms, LEARNED: sum(timings_ms[stage] for stage in LEARNED_STAGES)}
+
+
 def bench_threads(bundle: Path, texts: list[str], threads: int, method: str = "toa") -> dict[str, Any]:
     """Load, first query and warm latency per stage at one intra-op thread count, for one localize method."""
     t0 = time.perf_counter()
@@ -104,10 +109,8 @@ def bench_threads(bundle: Path, texts: list[str], threads: int, method: str = "t
     stage_ms: dict[str, list[float]] = {s: [] for s in (*STAGES, LEARNED)}
     t0 = time.perf_counter()
     for text in texts:
-        timings = localizer.localize(text, method=method).timings_ms
-        for stage in STAGES:
-            stage_ms[stage].append(timings[stage])
-        stage_ms[LEARNED].append(sum(timings[stage] for stage in LEARNED_STAGES))
+        for stage, ms in with_learned(localizer.localize(text, method=method).timings_ms).items():
+            stage_ms[stage].append(ms)
     wall_s = time.perf_counter() - t0
     return {
         "threads": threads,

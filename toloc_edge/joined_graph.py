@@ -20,7 +20,7 @@ TILE = "tile"  # output: the top-1 database row of each query [B] int64 (ties: t
 NAME = "joined text + TOA graph"
 _MEMORY = "memory"  # the TOA graph's input, made by the decode nodes
 _DROP_FROM_TEXT = (pb.GRAPH_OUTPUT, pb.GRAPH_NAME, pb.GRAPH_DOC)
-_KEEP_FROM_TOA = (pb.GRAPH_NODE, pb.GRAPH_INITIALIZER, 13, 15)  # nodes, initializers, value_info, sparse inits
+_KEEP_FROM_TOA = (pb.GRAPH_NODE, pb.GRAPH_INITIALIZER, pb.GRAPH_VALUE_INFO, pb.GRAPH_SPARSE_INITIALIZER)
 _ELEMENT_TYPES = {np.dtype(np.float32): pb.FLOAT, np.dtype(np.uint8): pb.UINT8, np.dtype(np.int8): pb.INT8,
                   np.dtype(np.float16): pb.FLOAT16}  # fmt: skip
 
