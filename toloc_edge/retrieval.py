@@ -187,10 +187,10 @@ class Int8Scan:
         return out_idx, out_scores
 
 
-def scans_on_one_thread_fp32(rows: int, dim: int) -> bool:
-    """Whether DescriptorScan answers a d_O of this size by the fp32 scan on one thread: below INT8_MIN_ROWS
+def scans_on_one_thread_fp32(rows: int, dim: int, int8_min_rows: int = INT8_MIN_ROWS) -> bool:
+    """Whether DescriptorScan answers a d_O of this size by the fp32 scan on one thread: below `int8_min_rows`
     rows and PARALLEL_MIN_ELEMENTS values (the scan the joined paper's-path graph may hold, toloc_edge.runtime)."""
-    return rows < INT8_MIN_ROWS and rows * dim < PARALLEL_MIN_ELEMENTS
+    return rows < int8_min_rows and rows * dim < PARALLEL_MIN_ELEMENTS
 
 
 class DescriptorScan:
@@ -204,6 +204,7 @@ class DescriptorScan:
         self.d_o = d_o
         self.workers = workers
         self.uses_int8 = d_o.shape[0] >= int8_min_rows
+        self._one_thread = scans_on_one_thread_fp32(d_o.shape[0], d_o.shape[1], int8_min_rows)
         self._scan: Fp32Scan | Int8Scan | None = None
         self._lock = threading.Lock()
 
@@ -213,13 +214,8 @@ class DescriptorScan:
         if scan is None:
             with self._lock:
                 if self._scan is None:
-                    self._scan = (Int8Scan if self.uses_int8 else Fp32Scan)(self.d_o, self._threads())
+                    # one intra-op thread for a small fp32 scan (threads cost more than they save there)
+                    threads = 1 if self._one_thread else self.workers
+                    self._scan = (Int8Scan if self.uses_int8 else Fp32Scan)(self.d_o, threads)
                 scan = self._scan
         return scan.top_k(d_t, k)
-
-    def _threads(self) -> int:
-        """Intra-op threads of the scan: every worker for an int8 scan, one for an fp32 scan below
-        PARALLEL_MIN_ELEMENTS values (threads cost more than they save there)."""
-        if self.uses_int8 or self.d_o.size >= PARALLEL_MIN_ELEMENTS:
-            return self.workers
-        return 1
