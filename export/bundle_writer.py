@@ -127,8 +127,8 @@ def write_bundle(
         if load_check:
             verify_bundle(tmp)
         else:
-            with open_bundle(tmp):
-                pass
+            with open_bundle(tmp) as written:
+                written.verify_payloads()
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -1,8 +1,9 @@
 """`bundle verify`, and the writer's last check: load a bundle exactly as `localize` does, and stop there.
 
-Opening runs the manifest contract (toloc_edge.bundle.contract) and every checksum; building the Localizer
-reads the templates and the tokenizer and checks its fixed prefix; warming it up creates both graph sessions
-(signatures checked) and reads the description grid as an index. So verify passes exactly when localize can load.
+Opening runs the manifest contract (toloc_edge.bundle.contract); then every payload's checksum is checked;
+building the Localizer reads the templates and the tokenizer and checks its fixed prefix; warming it up creates both
+graph sessions (signatures checked) and reads the description grid as an index. So verify passes exactly when
+localize can load.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ def verify_bundle(path: str | os.PathLike[str]) -> int:
     """Load and warm up the bundle at `path` as the runtime would, and check that both graphs also take batches;
     returns its payload count (BundleError if not)."""
     with open_bundle(path) as bundle:
+        bundle.verify_payloads()
         Localizer(bundle).warm_up()
         check_graphs(bundle)
         return len(bundle.names())

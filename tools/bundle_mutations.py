@@ -176,7 +176,7 @@ def graph_swaps(data: bytes, rng: np.random.Generator) -> Mutation:
 
 
 def verify_mutated(path: Path) -> tuple[str, Bundle | None]:
-    """Open and graph-check a bundle: (REFUSED, None), or (LOADED or WARNED, the open bundle)."""
+    """Open, checksum and graph-check a bundle: (REFUSED, None), or (LOADED or WARNED, the open bundle)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -184,6 +184,7 @@ def verify_mutated(path: Path) -> tuple[str, Bundle | None]:
         except BundleError:
             return REFUSED, None
         try:
+            bundle.verify_payloads()
             check_graphs(bundle)
         except BundleError:
             bundle.close()

@@ -65,8 +65,8 @@ def test_writer_refuses_a_bad_geo_reference(tmp_path: Path, payloads: Payloads) 
 def _refused(tmp_path: Path, data: bytes, match: str) -> None:
     path = tmp_path / "bad.tolb"
     path.write_bytes(data)
-    with pytest.raises(BundleError, match=match) as caught:
-        open_bundle(path)
+    with pytest.raises(BundleError, match=match) as caught, open_bundle(path) as bundle:
+        bundle.verify_payloads()
     assert "\n" not in str(caught.value)
 
 

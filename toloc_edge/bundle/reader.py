@@ -1,4 +1,10 @@
-"""Reader of .tolb bundles: checks header, limits, checksums and shapes, then maps arrays without copying."""
+"""Reader of .tolb bundles: checks header, limits and shapes on open, then maps arrays without copying.
+
+Opening reads the prefix and the manifest only, so it costs the same at 1K tiles as at 1M. Each payload's sha256
+(and, for float arrays, finiteness) is checked on its first use, before any byte of it is handed out, and
+`Bundle.verify_payloads` checks them all at once (`bundle verify`, the writer): a corrupt payload is refused
+before use with the same one-line BundleError either way.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +13,7 @@ import hashlib
 import mmap
 import os
 import struct
+import threading
 from pathlib import Path
 from types import TracebackType
 
@@ -20,6 +27,8 @@ from toloc_edge.geo import LocalFrame
 
 # Tiles per finiteness check, so the check's scratch memory stays small beside the mapped file.
 _FINITE_CHUNK = 256
+# The float arrays whose values must be finite (int8 and uint8 arrays are finite by construction).
+_FINITE_ARRAYS = (s.D_O, s.PE_MEMORY_SCALE, s.PE_MEMORY_CODEBOOK, s.TILE_CENTRES, s.PE_MEMORY)
 
 
 def _refuse_ext(code: int, data: bytes) -> object:
@@ -55,7 +64,8 @@ def decode_manifest(raw: bytes) -> object:
 
 
 class Bundle:
-    """An open, verified bundle: its manifest, read-only array views into the mapped file, and its blobs."""
+    """An open bundle whose manifest passed the contract: read-only array views into the mapped file and its blobs,
+    each payload checked (sha256, finite values) on its first use."""
 
     def __init__(self, path: Path, mm: mmap.mmap, manifest: dict, specs: dict[str, PayloadSpec]) -> None:
         self.path = path
@@ -64,6 +74,9 @@ class Bundle:
         self._specs = specs
         self._arrays: dict[str, np.ndarray] = {}
         self._codebooks: tuple[np.ndarray, np.ndarray] | None = None
+        self._checked: set[str] = set()
+        # one thread checks a payload while the others wait: a Localizer serves many threads
+        self._check_lock = threading.Lock()
 
     def _map(self) -> mmap.mmap:
         if self._mm is None:
@@ -71,17 +84,28 @@ class Bundle:
         return self._mm
 
     def _spec(self, name: str, kind: str) -> PayloadSpec:
+        """The entry of payload `name` of this kind, its bytes checked once before the first use."""
         spec = self._specs.get(name)
         if spec is None or spec.kind != kind:
             raise BundleError(f"bundle has no {kind} named {name!r}")
+        if name not in self._checked:
+            with self._check_lock:
+                if name not in self._checked:
+                    _check_payload(self._map(), spec)
+                    self._checked.add(name)
         return spec
+
+    def verify_payloads(self) -> None:
+        """Check every payload's sha256 and values now, in file order (what `bundle verify` and the writer run)."""
+        for name in self.names():
+            self._spec(name, self._specs[name].kind)
 
     def names(self) -> list[str]:
         """Names of every payload, in file order."""
         return [p.name for p in sorted(self._specs.values(), key=lambda p: p.offset)]
 
     def payload(self, name: str) -> PayloadSpec:
-        """The manifest entry of one payload."""
+        """The manifest entry of one payload (its bytes are not read)."""
         spec = self._specs.get(name)
         if spec is None:
             raise BundleError(f"bundle has no payload named {name!r}")
@@ -182,31 +206,30 @@ def _read_header(mm: mmap.mmap, size: int) -> tuple[dict, int]:
     return manifest, manifest_len
 
 
-def _verify_payloads(mm: mmap.mmap, specs: dict[str, PayloadSpec]) -> None:
+def _check_payload(mm: mmap.mmap, spec: PayloadSpec) -> None:
+    """Refuse a payload whose bytes fail their sha256, or a float array holding NaN or infinity."""
     view = memoryview(mm)
     try:
-        for spec in specs.values():
-            digest = hashlib.sha256(view[spec.offset : spec.offset + spec.length]).hexdigest()
-            if digest != spec.sha256:
-                raise BundleError(f"bundle payload {spec.name!r} fails its sha256 check (corrupt file)")
+        digest = hashlib.sha256(view[spec.offset : spec.offset + spec.length]).hexdigest()
     finally:
         view.release()
-
-
-def _check_finite(bundle: Bundle) -> None:
-    for name in (s.D_O, s.PE_MEMORY_SCALE, s.PE_MEMORY_CODEBOOK, s.TILE_CENTRES, s.PE_MEMORY):
-        if name not in bundle._specs or bundle._specs[name].dtype in ("|i1", "|u1"):
-            continue
-        values = bundle.array(name)
-        for start in range(0, values.shape[0], _FINITE_CHUNK):
-            if not np.isfinite(values[start : start + _FINITE_CHUNK]).all():
-                raise BundleError(f"bundle array {name!r} holds NaN or infinity")
-    if s.PE_MEMORY_SCALE in bundle._specs and not (bundle.array(s.PE_MEMORY_SCALE) > 0).all():
+    if digest != spec.sha256:
+        raise BundleError(f"bundle payload {spec.name!r} fails its sha256 check (corrupt file)")
+    if spec.name not in _FINITE_ARRAYS or spec.dtype in ("|i1", "|u1"):
+        return
+    count = spec.length // np.dtype(spec.dtype).itemsize
+    values = np.frombuffer(mm, dtype=np.dtype(spec.dtype), count=count, offset=spec.offset).reshape(spec.shape)
+    for start in range(0, values.shape[0], _FINITE_CHUNK):
+        if not np.isfinite(values[start : start + _FINITE_CHUNK]).all():
+            raise BundleError(f"bundle array {spec.name!r} holds NaN or infinity")
+    if spec.name == s.PE_MEMORY_SCALE and not (values > 0).all():
         raise BundleError(f"bundle array {s.PE_MEMORY_SCALE!r} must be positive")
+    del values
 
 
 def open_bundle(path: str | os.PathLike[str]) -> Bundle:
-    """Open and fully verify a bundle (header, limits, every sha256, shapes); BundleError names any fault."""
+    """Open a bundle: header, limits, manifest sha256 and contract, payload table (no payload byte is read: each is
+    checked on first use, or all by Bundle.verify_payloads); BundleError names any fault."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:
@@ -216,17 +239,10 @@ def open_bundle(path: str | os.PathLike[str]) -> Bundle:
             mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
     except OSError as exc:
         raise BundleError(f"cannot read bundle {path}: {exc.strerror or exc}") from None
-    bundle: Bundle | None = None
     try:
         manifest, manifest_len = _read_header(mm, size)
         specs = payload_specs(manifest, data_start(manifest_len), size)
-        _verify_payloads(mm, specs)
-        bundle = Bundle(path, mm, manifest, specs)
-        _check_finite(bundle)
     except BaseException:
-        if bundle is not None:
-            bundle.close()
-        else:
-            mm.close()
+        mm.close()
         raise
-    return bundle
+    return Bundle(path, mm, manifest, specs)

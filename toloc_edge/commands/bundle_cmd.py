@@ -22,6 +22,7 @@ def info(
     from toloc_edge.bundle.summary import describe, summarize
 
     with open_bundle(path) as bundle:
+        bundle.verify_payloads()  # info describes only a bundle that localize would load
         summary = summarize(bundle)
     if as_json:
         typer.echo(json.dumps(summary, sort_keys=True))
