@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -51,7 +52,9 @@ def test_arbitrary_unicode_is_refused_or_answered(localizer: Localizer, text: st
 @SETTINGS
 @given(st.text(alphabet=st.characters(codec="utf-8", categories=["Cc", "Cf", "Zs", "Zl", "Zp"]), max_size=200))
 def test_control_and_space_characters_alone_are_refused(localizer: Localizer, text: str) -> None:
-    _check(localizer, text)
+    with pytest.raises(UsageError, match="hint") as refused:
+        localizer.localize(text)
+    assert "\n" not in str(refused.value)
 
 
 @SETTINGS
