@@ -35,7 +35,7 @@ def test_tile_expansion_of_lat_lon_stays_within_a_millimetre_of_the_exact_projec
 
 
 def test_padding_is_trimmed_only_for_causal_towers_pooled_before_it() -> None:
-    from toloc_edge.runtime import _padding_is_inert
+    from toloc_edge.learned_path import _padding_is_inert
 
     assert _padding_is_inert({"text_causal": True, "text_pool": "eos"})
     assert _padding_is_inert({"text_causal": True, "text_pool": "argmax"})

@@ -1,0 +1,116 @@
+"""The search path of a query: the bundle's description grid as an index, the place search over it with the
+learned prior between equally good places, and the calibrated confidence of its answer.
+
+It owns its state (the index, the class codes, the confidence fit, the prior temperature, the nearest-tile lookup
+over the database rows); the learned descriptors it needs for the prior come through a callable, so this module
+never imports the learned path or the façade.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+
+import numpy as np
+
+from toloc_edge.bundle.reader import Bundle
+from toloc_edge.errors import BundleError
+from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
+from toloc_edge.hint_match import encode
+from toloc_edge.hints import HintReader, Hints
+from toloc_edge.place_search import (
+    PRIOR_OFF_TEMPERATURE,
+    PRIOR_TEMPERATURE,
+    DescriptionIndex,
+    NearestTile,
+    SearchResult,
+    search,
+)
+
+
+class SearchPath:
+    """The place search of one bundle; thread-safe once built (the index is created under a lock).
+
+    `centres_xy_m` [Z, 2]: the database rows' tile centres; `tile_descriptors`: d_O [Z, D] of those rows (read
+    only when a prior is asked for).
+    """
+
+    def __init__(
+        self,
+        bundle: Bundle,
+        reader: HintReader,
+        centres_xy_m: np.ndarray,
+        tile_descriptors: Callable[[], np.ndarray],
+    ) -> None:
+        self.bundle = bundle
+        manifest = bundle.manifest
+        self._tile_descriptors = tile_descriptors
+        self._index: DescriptionIndex | None = None
+        self._index_lock = threading.Lock()
+        # whether the bundle carries the description grid that the place search needs
+        self.can_search = GRID_BLOB in bundle.names() and "description_grid" in manifest
+        self._class_index = {name: i for i, name in enumerate(reader.class_names)}
+        self.centres_xy_m = centres_xy_m
+        self.nearest_tile = NearestTile(centres_xy_m)
+        self._confidence = manifest.get("confidence")  # checked by the bundle contract on open
+        fitted = self._confidence.get("prior_temperature") if isinstance(self._confidence, dict) else None
+        self.prior_temperature = float(fitted) if fitted is not None else PRIOR_TEMPERATURE
+
+    def restrict(self, centres_xy_m: np.ndarray) -> None:
+        """Place answers on these database rows only (the learned path's restricted database); not thread-safe."""
+        self.centres_xy_m = centres_xy_m
+        self.nearest_tile = NearestTile(centres_xy_m)
+
+    def index(self) -> DescriptionIndex:
+        """The bundle's description grid as a search index, built once on first use (thread-safe)."""
+        with self._index_lock:
+            if self._index is None:
+                if not self.can_search:
+                    raise BundleError("this bundle carries no description grid; build it with --rerank-grid-m > 0")
+                try:
+                    grid = self.bundle.blob_view(GRID_BLOB)
+                    self._index = index_of_grid(grid, self.bundle.manifest["description_grid"])
+                except ValueError as exc:
+                    raise BundleError(str(exc)) from exc
+            return self._index
+
+    def query_codes(self, hints: Hints) -> np.ndarray:
+        """Codes [5, S] of a parsed query, S wide enough for every class of the manifest."""
+        per_dir = [[self._class_index[c] for c in classes] for classes in hints.classes]
+        return encode(per_dir, max(len(self._class_index), 1))
+
+    def find(self, hints: Hints, text_descriptor: Callable[[], np.ndarray] | None) -> SearchResult | None:
+        """The place search over the whole grid, the learned similarity of each place's nearest tile its prior.
+
+        `text_descriptor` gives the query's d_T [D]; it is called only when several places tie (None, or a bundle
+        whose fitted temperature is PRIOR_OFF_TEMPERATURE: no prior, the largest equally good place wins).
+        """
+
+        prior = None
+        if text_descriptor is not None and self.prior_temperature < PRIOR_OFF_TEMPERATURE:
+            descriptor = text_descriptor
+
+            def prior(centroids: np.ndarray) -> np.ndarray:
+                return self._tile_descriptors()[self.nearest_tile(centroids)] @ descriptor()
+
+        return search(self.index(), self.query_codes(hints), prior, temperature=self.prior_temperature)
+
+    def confidence(self, found: SearchResult) -> float | None:
+        """Calibrated P(within 10 m) of a search answer from the bundle's fit (None when it has none)."""
+        if not isinstance(self._confidence, dict):
+            return None
+        weights = np.asarray(self._confidence["weights"], dtype=np.float64)
+        return float(1.0 / (1.0 + np.exp(-(weights @ confidence_features(found)))))
+
+    def place_rows(self, found: SearchResult) -> tuple[np.ndarray, np.ndarray]:
+        """Each place's nearest database row [P] and the place's offset from that row's centre [P, 2] (metres)."""
+        centroids = np.array([[p.x_m, p.y_m] for p in found.places])
+        rows = self.nearest_tile(centroids)
+        return rows, centroids - self.centres_xy_m[rows]
+
+
+def confidence_features(found: SearchResult) -> np.ndarray:
+    """What the 10 m confidence is fitted on: bias, log place count, log spread, the answer's share, score."""
+    return np.array(
+        [1.0, np.log(found.place_count), np.log1p(found.spread_m), found.places[0].share, found.score], dtype=np.float64
+    )
