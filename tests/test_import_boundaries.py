@@ -4,6 +4,8 @@ a new edge fails this test until it is added below with its reason (docs/INTERFA
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -114,3 +116,66 @@ def test_the_import_scan_sees_lazy_and_helper_imports() -> None:
 
 def test_no_import_crosses_a_boundary_not_stated_here() -> None:
     assert _violations() == []
+
+
+# `toloc-edge bundle build` and `bundle calibrate` build and fit bundles with the shipped model package, no torch:
+# these modules and everything they reach, lazily or not, never import torch (README: the [maps] extra suffices).
+TORCH_FREE_BUILD = (
+    "toloc_edge.commands.bundle_build_cmd",
+    "toloc_edge.commands.calibrate_cmd",
+    "export.bundle_build",
+    "export.bundle_plan",
+    "export.bundle_bands",
+    "export.package_reader",
+    "export.calibrate",
+)
+TORCH = ("torch", "torchvision", "open_clip")
+
+
+def _reached_from(roots: tuple[str, ...]) -> dict[str, str]:
+    """Every module the roots reach through the three packages' imports (lazy ones included): module -> importer."""
+    graph: dict[str, set[str]] = {}
+    for source, target, _ in _edges():
+        graph.setdefault(source, set()).add(target)
+    reached = dict.fromkeys(roots, "(root)")
+    todo = list(roots)
+    while todo:
+        module = todo.pop()
+        parents = [".".join(module.split(".")[:i]) for i in range(1, module.count(".") + 1)]
+        for target in [*graph.get(module, ()), *parents]:
+            if target not in reached:
+                reached[target] = module
+                todo.append(target)
+    return reached
+
+
+def test_the_torch_free_build_modules_reach_no_torch_even_lazily() -> None:
+    reached = _reached_from(TORCH_FREE_BUILD)
+    assert "export.bundle_build" in reached and "maps.osm_reader" in reached  # the walk follows the build's imports
+    assert {m: by for m, by in reached.items() if _top(m) in TORCH} == {}
+
+
+def test_the_reach_walk_sees_torch_where_the_trainer_imports_it() -> None:
+    assert any(_top(m) == "torch" for m in _reached_from(("toloc_edge.commands.train_cmd",)))
+
+
+_BLOCK_TORCH = f"""
+import importlib, importlib.abc, sys
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in {TORCH!r}:
+            raise ModuleNotFoundError(f"blocked for this test: {{name}}")
+        return None
+sys.meta_path.insert(0, Block())
+for module in {TORCH_FREE_BUILD!r}:
+    importlib.import_module(module)
+print(sorted(m for m in sys.modules if m.split(".")[0] in {TORCH!r}))
+"""
+
+
+def test_the_torch_free_build_modules_import_with_torch_unimportable() -> None:
+    done = subprocess.run(
+        [sys.executable, "-c", _BLOCK_TORCH], capture_output=True, text=True, cwd=REPO, check=False, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
