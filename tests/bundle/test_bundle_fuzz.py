@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,8 @@ from tools.bundle_mutations import (
 )
 
 SEED = 20261214
-BUDGET_S = 4.0
+# A count, not a time budget, so every machine judges the same mutations (about 2 s of flips on a 2-core host).
+BIT_FLIPS = 1000
 
 
 @pytest.fixture(scope="module")
@@ -50,9 +50,7 @@ def test_truncation_at_every_section_boundary_is_refused(tmp_path: Path, seed_bu
 def test_random_bit_flips_are_refused_or_land_in_padding(tmp_path: Path, seed_bundle: tuple) -> None:
     data, original, manifest = seed_bundle
     rng = np.random.default_rng(SEED)
-    start, results = time.monotonic(), []
-    while time.monotonic() - start < BUDGET_S / 2 or len(results) < 100:
-        results.append(_judge(tmp_path, bit_flips(data, rng)[1], original, manifest))
+    results = [_judge(tmp_path, bit_flips(data, rng)[1], original, manifest) for _ in range(BIT_FLIPS)]
     assert results.count(REFUSED) > 0.9 * len(results)
 
 
