@@ -24,11 +24,13 @@ def test_pr_loss_is_symmetric_infonce_and_ignores_same_tile_negatives() -> None:
     target = torch.arange(3)
     expected = torch.nn.functional.cross_entropy(logits, target) + torch.nn.functional.cross_entropy(logits.T, target)
     assert torch.isclose(pr_loss(logits, tiles), expected)
-    # queries 0 and 2 share a tile: each other's column is no negative, so only the column of tile 1 remains
+    # queries 0 and 2 share a tile: each drops the other from its negatives, row-wise and column-wise alike
     shared = pr_loss(logits, torch.tensor([7, 1, 7]))
-    row0 = -torch.log_softmax(torch.tensor([2.0, 0.0]), 0)[0]
-    assert shared < pr_loss(logits, tiles) and shared > 0
-    assert torch.isfinite(shared) and row0 > 0
+    rows = [([2.0, 0.0], 0), ([0.5, 3.0, 0.0], 1), ([0.0, 2.5], 1)]  # logits[i] less the other query of its tile
+    cols = [([2.0, 0.5], 0), ([0.0, 3.0, 0.0], 1), ([0.0, 2.5], 1)]  # logits[:, j] likewise
+    want = sum(-torch.log_softmax(torch.tensor(v), 0)[t] for v, t in rows) / 3
+    want = want + sum(-torch.log_softmax(torch.tensor(v), 0)[t] for v, t in cols) / 3
+    assert torch.isclose(shared, want)
 
 
 class _FixedOffset(torch.nn.Module):
