@@ -4,6 +4,8 @@ Options measured per Z: d_O held as float32 (fp16 in the bundle widens to this a
 threads, the int8 scan the runtime uses from INT8_MIN_ROWS tiles (onnxruntime MatMulInteger over a prepacked
 int8 copy, a short list re-scored in fp32) on 1 and 2 threads, and a float32 batch of 64 queries (per-query cost
 when batching). The int8 answer is compared with the fp32 scan's: top-10 identical (same tiles, same order).
+From INT8_MIN_ROWS, d_O stored as int8 (as `--quantize pq` writes it) is scanned two ways: widened to a float32
+copy and re-quantized (the runtime before d_O stayed int8) and as stored (UnitRows); their top-10 must be identical.
 Bundle bytes per tile are computed for fp32, fp16 and int8 PE memory from the bundle's real M, C and D.
 """
 
@@ -16,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from export.bundle_payload import descriptors_int8
 from toloc_edge.bundle.schema import PQ_CODES_PER_TOKEN
-from toloc_edge.retrieval import INT8_MIN_ROWS, Int8Scan, top_k
+from toloc_edge.retrieval import INT8_MIN_ROWS, Int8Scan, UnitRows, top_k, widen_descriptors
 from toloc_edge.runtime import Localizer
 
 SIZES = (10_000, 100_000, 1_000_000)
@@ -47,6 +50,30 @@ def _unit_rows(rng: np.random.Generator, rows: int, dim: int) -> np.ndarray:
     mat = rng.standard_normal((rows, dim), dtype=np.float32)
     mat /= np.linalg.norm(mat, axis=1, keepdims=True)
     return mat
+
+
+def stored_int8(d_o: np.ndarray, queries: np.ndarray, workers: int = SCAN_THREADS[-1]) -> dict[str, Any]:
+    """d_O stored as int8 rows: the scan over a widened float32 copy against the scan of the stored rows (time,
+    bytes the scan's arrays hold beside the mapped file, top-10 agreement)."""
+    stored = descriptors_int8(d_o)
+    rows, dim = stored.shape
+    widened = Int8Scan(widen_descriptors(stored), workers)
+    want = widened.top_k(queries, K)
+    widened_ms = _time_ms(partial(widened.top_k, queries[:1], K))
+    del widened
+    as_stored = Int8Scan(UnitRows(stored), workers)
+    got = as_stored.top_k(queries, K)
+    return {
+        "widened_ms": widened_ms,
+        "as_stored_ms": _time_ms(partial(as_stored.top_k, queries[:1], K)),
+        "widened_held_bytes": rows * dim * 4 + rows * dim,
+        "as_stored_held_bytes": rows * 4 + rows * dim,
+        "held_bytes_note": "beside the stored int8 rows (mapped from the bundle): widened = float32 copy + int8 "
+        "copy for onnxruntime; as stored = one float32 norm per row + the int8 rows transposed for onnxruntime",
+        "top10_identical": round(float(np.mean(np.all(want[0] == got[0], axis=1))), 4),
+        "top10_scores_identical": bool(np.array_equal(want[1], got[1])),
+        "threads": workers,
+    }
 
 
 def scale_one(z: int, dim: int, rng: np.random.Generator) -> dict[str, Any]:
@@ -79,6 +106,7 @@ def scale_one(z: int, dim: int, rng: np.random.Generator) -> dict[str, Any]:
         "fp32_batch64_per_query_ms": round(batch_ms["p50"] / BATCH, 4),
         "int8_top10_identical_to_fp32": round(identical, 4),
         "agreement_queries": AGREEMENT_QUERIES,
+        **({"stored_int8_d_o": stored_int8(d_o, queries[:AGREEMENT_QUERIES])} if z >= INT8_MIN_ROWS else {}),
     }
 
 

@@ -2,8 +2,10 @@
 
 The runtime scans d_O in onnxruntime (DescriptorScan): below INT8_MIN_ROWS tiles one fp32 MatMul over rows
 prepacked at session creation (Fp32Scan: 2x numpy's einsum loop at the default bundle's size, measured here);
-from INT8_MIN_ROWS an int8 copy (Int8Scan: a quarter of the bytes, int32 accumulation in MatMulInteger) for a
-short list, which is then re-scored exactly in fp32.
+from INT8_MIN_ROWS an int8 scan (Int8Scan: a quarter of the bytes, int32 accumulation in MatMulInteger) for a
+short list, which is then re-scored exactly in fp32. Where the bundle stores d_O as int8, a large d_O stays int8 in
+memory (UnitRows: the stored rows and one norm per row; 1M tiles of D = 128: 128 MB, not a 512 MB float32 copy):
+the scan reads the stored rows with their norms, and only the short list is widened for the exact re-score.
 
 `top_k` is the numpy reference scan: contiguous row blocks on several threads (numpy releases the GIL in einsum
 and argpartition), each keeping its own top-K, merged to exactly the one-thread answer; below
@@ -27,6 +29,8 @@ if TYPE_CHECKING:
 # Rows are re-normalized at load only when a stored row is off unit length by more than this (fp16 rounding of
 # a unit vector stays well inside it).
 _UNIT_TOLERANCE = 1e-2
+# Rows per step when the norms of stored int8 rows are computed, so the float32 scratch stays at a few MB.
+_NORM_CHUNK_ROWS = 16_384
 # Z * D below which one thread scans alone: measured here, 2 threads pay off from about 30K tiles of D = 128.
 PARALLEL_MIN_ELEMENTS = 1 << 22
 # Tiles from which the int8 scan answers: measured here (toloc-edge bench --scaling), it takes 0.46x the fp32
@@ -39,6 +43,10 @@ SHORTLIST_FACTOR = 4
 # int16 with saturation (vpmaddubsw), so 255 * 127 * 2 overflows; 255 * 63 * 2 does not (measured on a 2-core AMD
 # EPYC with AVX2 only: 8-bit rows gave 2 wrong scores in 1,500, 7-bit rows none).
 DB_LEVELS = 63
+# Against the stored rows (int8 up to 127) the query takes the 7 bits instead: levels [-63, 63] around a zero point
+# of 64, so a uint8 query value is at most 127 and 127 * 127 * 2 fits the int16 pair sum.
+STORED_QUERY_LEVELS = 63
+STORED_QUERY_ZERO_POINT = 64
 
 _pools: dict[int, ThreadPoolExecutor] = {}
 _pools_lock = threading.Lock()
@@ -51,6 +59,50 @@ def widen_descriptors(d_o: np.ndarray) -> np.ndarray:
     if mat.size and np.max(np.abs(norms - 1.0)) > _UNIT_TOLERANCE:
         mat = mat / np.maximum(norms, 1e-12)[:, None]
     return mat
+
+
+class UnitRows:
+    """A stored int8 d_O [Z, D] read as float32 unit rows without a float32 copy: the int8 rows (the bundle's mapped
+    array) and one norm per row. Indexing widens only the rows asked for, to the values widen_descriptors gives
+    them bit for bit, so every score computed from them is today's."""
+
+    def __init__(self, stored: np.ndarray) -> None:
+        if stored.dtype != np.int8 or stored.ndim != 2:
+            raise ValueError("UnitRows holds an int8 [Z, D] matrix")
+        self.stored = stored
+        self.shape: tuple[int, int] = (stored.shape[0], stored.shape[1])
+        self.dtype = np.dtype(np.float32)
+        norms = np.empty(stored.shape[0], dtype=np.float32)
+        for start in range(0, stored.shape[0], _NORM_CHUNK_ROWS):
+            rows = stored[start : start + _NORM_CHUNK_ROWS].astype(np.float32)
+            norms[start : start + len(rows)] = np.linalg.norm(rows, axis=1)
+        renormalize = stored.size and np.max(np.abs(norms - 1.0)) > _UNIT_TOLERANCE
+        # None: the stored rows are unit rows already, as widen_descriptors leaves them
+        self.norms: np.ndarray | None = np.maximum(norms, 1e-12) if renormalize else None
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, rows: int | slice | np.ndarray | list[int]) -> np.ndarray:
+        """The float32 unit rows `rows` (an index, a slice or an index array), as widen_descriptors would give them."""
+        mat = self.stored[rows].astype(np.float32)
+        if self.norms is None:
+            return mat
+        norms = self.norms[rows]
+        return mat / (norms[..., None] if mat.ndim == 2 else norms)
+
+    def __array__(self, dtype: np.dtype | None = None, copy: bool | None = None) -> np.ndarray:
+        """Every row widened: the float32 copy this class exists to avoid, for callers that ask for a matrix."""
+        mat = self[:]
+        return mat if dtype is None else mat.astype(dtype)
+
+
+def unit_descriptors(d_o: np.ndarray, int8_min_rows: int = INT8_MIN_ROWS) -> np.ndarray | UnitRows:
+    """d_O as the runtime holds it: int8 rows from `int8_min_rows` tiles stay int8 (UnitRows, scanned as stored);
+    anything else widened to float32 unit rows (widen_descriptors)."""
+    if d_o.dtype == np.int8 and d_o.ndim == 2 and d_o.shape[0] >= int8_min_rows:
+        return UnitRows(d_o)
+    return widen_descriptors(d_o)
 
 
 def order_top_k(scores: np.ndarray, k: int) -> np.ndarray:
@@ -127,11 +179,12 @@ def quantize_db_int8(d_o: np.ndarray) -> tuple[np.ndarray, float]:
     return np.clip(np.rint(mat / scale), -DB_LEVELS, DB_LEVELS).astype(np.int8), scale
 
 
-def quantize_query_u8(d_t: np.ndarray) -> np.ndarray:
-    """Each query row as uint8 with zero point 128 and its own scale (a positive per-row scale keeps its order)."""
+def quantize_query_u8(d_t: np.ndarray, levels: int = 127, zero_point: int = QUERY_ZERO_POINT) -> np.ndarray:
+    """Each query row as uint8, `levels` each side of `zero_point`, with its own scale (a positive per-row scale
+    keeps its order)."""
     mat = np.asarray(d_t, dtype=np.float32)
-    scale = np.maximum(np.max(np.abs(mat), axis=1, keepdims=True), 1e-12) / 127.0
-    return (np.clip(np.rint(mat / scale), -127, 127) + QUERY_ZERO_POINT).astype(np.uint8)
+    scale = np.maximum(np.max(np.abs(mat), axis=1, keepdims=True), 1e-12) / float(levels)
+    return (np.clip(np.rint(mat / scale), -levels, levels) + zero_point).astype(np.uint8)
 
 
 class Fp32Scan:
@@ -155,18 +208,30 @@ class Fp32Scan:
 
 
 class Int8Scan:
-    """Top-K over an int8 copy of d_O in onnxruntime, the short list re-scored exactly in fp32 against d_O.
+    """Top-K over int8 rows of d_O in onnxruntime, the short list re-scored exactly in fp32 against d_O.
 
-    The answer equals top_k(d_o, ...) whenever the true top k lies in the int8 short list (measured: 100 % of
-    queries on 1M synthetic tiles, docs/results/bench_retrieval.json).
+    A float32 d_O is quantized to one int8 copy with one scale (DB_LEVELS); a UnitRows d_O is scanned as stored,
+    each row's int32 score divided by its norm. The answer equals top_k on the float32 unit rows whenever the true
+    top k lies in the int8 short list (measured: 100 % of queries on 1M synthetic tiles,
+    docs/results/bench_retrieval.json).
     """
 
-    def __init__(self, d_o: np.ndarray, threads: int) -> None:
+    def __init__(self, d_o: np.ndarray | UnitRows, threads: int) -> None:
         self.d_o = d_o
-        q, _ = quantize_db_int8(d_o)
+        self._inverse_norms: np.ndarray | None = None
+        if isinstance(d_o, UnitRows):
+            q, self._levels, zero_point = d_o.stored, STORED_QUERY_LEVELS, STORED_QUERY_ZERO_POINT
+            if d_o.norms is not None:
+                self._inverse_norms = (1.0 / d_o.norms).astype(np.float32)
+        else:
+            (q, _), self._levels, zero_point = quantize_db_int8(d_o), 127, QUERY_ZERO_POINT
+        self._zero_point = zero_point
         self._db_t = np.ascontiguousarray(q.T)
         self._session = make_session(
-            int8_scan_model(d_o.shape[1], d_o.shape[0]), threads, "int8 scan", external={DB_NAME: self._db_t}
+            int8_scan_model(d_o.shape[1], d_o.shape[0], zero_point),
+            threads,
+            "int8 scan",
+            external={DB_NAME: self._db_t},
         )
 
     def top_k(self, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -174,7 +239,10 @@ class Int8Scan:
         rows = self.d_o.shape[0]
         k = min(k, rows)
         short = min(rows, max(SHORTLIST_MIN, SHORTLIST_FACTOR * k))
-        (scores,) = self._session.run(["scores"], {"query_u8": quantize_query_u8(d_t)})
+        query = quantize_query_u8(d_t, self._levels, self._zero_point)
+        (scores,) = self._session.run(["scores"], {"query_u8": query})
+        if self._inverse_norms is not None:
+            scores = scores * self._inverse_norms
         cand = np.argpartition(scores, rows - short, axis=-1)[:, rows - short :] if short < rows else None
         out_idx = np.empty((d_t.shape[0], k), dtype=np.int64)
         out_scores = np.empty((d_t.shape[0], k), dtype=np.float32)
@@ -194,16 +262,17 @@ def scans_on_one_thread_fp32(rows: int, dim: int, int8_min_rows: int = INT8_MIN_
 
 
 class DescriptorScan:
-    """The runtime's scan of d_O: Fp32Scan, or Int8Scan from int8_min_rows tiles, on `workers` intra-op threads.
+    """The runtime's scan of d_O: Fp32Scan, or Int8Scan from int8_min_rows tiles (always for UnitRows), on
+    `workers` intra-op threads.
 
     The session is built on the first scan (thread-safe), so opening a bundle stays fast and a query that never
     scans (the default path) never pays for it.
     """
 
-    def __init__(self, d_o: np.ndarray, workers: int, int8_min_rows: int = INT8_MIN_ROWS) -> None:
+    def __init__(self, d_o: np.ndarray | UnitRows, workers: int, int8_min_rows: int = INT8_MIN_ROWS) -> None:
         self.d_o = d_o
         self.workers = workers
-        self.uses_int8 = d_o.shape[0] >= int8_min_rows
+        self.uses_int8 = d_o.shape[0] >= int8_min_rows or isinstance(d_o, UnitRows)
         self._one_thread = scans_on_one_thread_fp32(d_o.shape[0], d_o.shape[1], int8_min_rows)
         self._scan: Fp32Scan | Int8Scan | None = None
         self._lock = threading.Lock()
@@ -216,6 +285,7 @@ class DescriptorScan:
                 if self._scan is None:
                     # one intra-op thread for a small fp32 scan (threads cost more than they save there)
                     threads = 1 if self._one_thread else self.workers
-                    self._scan = (Int8Scan if self.uses_int8 else Fp32Scan)(self.d_o, threads)
+                    d_o = self.d_o
+                    self._scan = Int8Scan(d_o, threads) if self.uses_int8 else Fp32Scan(np.asarray(d_o), threads)
                 scan = self._scan
         return scan.top_k(d_t, k)

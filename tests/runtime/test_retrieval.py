@@ -8,12 +8,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from toloc_edge.retrieval import (
+    STORED_QUERY_LEVELS,
+    STORED_QUERY_ZERO_POINT,
     DescriptorScan,
     Int8Scan,
+    UnitRows,
     order_top_k,
     quantize_db_int8,
     quantize_query_u8,
     top_k,
+    unit_descriptors,
     widen_descriptors,
 )
 
@@ -93,3 +97,51 @@ def test_fp32_scan_gives_the_reference_top_k_with_ties(k: int) -> None:
     assert not scan.uses_int8
     np.testing.assert_array_equal(got_idx, want_idx)
     np.testing.assert_array_equal(got_scores, want_scores)
+
+
+def _stored_int8(rows: int, dim: int, seed: int) -> np.ndarray:
+    """d_O as `bundle build --quantize pq` stores it: int8 rows, each scaled to a peak of 127."""
+    raw = np.random.default_rng(seed).standard_normal((rows, dim)).astype(np.float32)
+    peak = np.abs(raw).max(axis=1, keepdims=True)
+    return np.rint(raw / peak * 127).astype(np.int8)
+
+
+def test_stored_int8_rows_widen_bit_for_bit_as_the_float32_copy_did() -> None:
+    stored = _stored_int8(3000, 32, 3)
+    rows = UnitRows(stored)
+    wide = widen_descriptors(stored)
+    picks = np.array([2999, 0, 17, 17])
+    np.testing.assert_array_equal(rows[picks], wide[picks])
+    np.testing.assert_array_equal(rows[5], wide[5])
+    np.testing.assert_array_equal(np.asarray(rows), wide)
+    assert rows.stored is stored and rows.shape == wide.shape
+
+
+def test_a_large_stored_int8_d_o_stays_int8_and_small_ones_widen() -> None:
+    stored = _stored_int8(300, 16, 4)
+    held = unit_descriptors(stored, int8_min_rows=300)
+    assert isinstance(held, UnitRows) and held.stored is stored
+    assert isinstance(unit_descriptors(stored, int8_min_rows=301), np.ndarray)
+    assert isinstance(unit_descriptors(stored.astype(np.float16), int8_min_rows=0), np.ndarray)
+
+
+def test_the_scan_of_stored_int8_rows_gives_the_widened_top_10_and_its_exact_scores() -> None:
+    stored = _stored_int8(3000, 32, 5)
+    d_t = widen_descriptors(np.random.default_rng(6).standard_normal((40, 32)).astype(np.float32))
+    scan = DescriptorScan(UnitRows(stored), workers=1)
+    got_idx, got_scores = scan.top_k(d_t, 10)
+    want_idx, want_scores = top_k(widen_descriptors(stored), d_t, 10)
+    assert scan.uses_int8
+    np.testing.assert_array_equal(got_idx, want_idx)
+    np.testing.assert_array_equal(got_scores, want_scores)
+
+
+def test_stored_int8_scan_accumulates_exact_int32_dot_products_of_the_stored_rows() -> None:
+    stored = _stored_int8(500, 16, 7)
+    d_t = widen_descriptors(np.random.default_rng(8).standard_normal((3, 16)).astype(np.float32))
+    scan = Int8Scan(UnitRows(stored), threads=1)
+    query_u8 = quantize_query_u8(d_t, STORED_QUERY_LEVELS, STORED_QUERY_ZERO_POINT)
+    assert query_u8.max() <= 127  # the int16 pair sums of a non-VNNI kernel cannot saturate
+    (scores,) = scan._session.run(["scores"], {"query_u8": query_u8})
+    query = query_u8.astype(np.int32) - STORED_QUERY_ZERO_POINT
+    np.testing.assert_array_equal(scores, query @ stored.astype(np.int32).T)
