@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 import shapely
 
+from maps.build import BuildOptions, build_dataset
+from maps.building_check import building_polygons, check_dataset, inside_any
 from maps.edge_areas import close_ring
 from maps.osm_reader import read_osm
 from maps.raster import rasterize_map
@@ -37,10 +39,15 @@ def _write_cut(path: Path, keep_outside_nodes: bool) -> Path:
 
 
 @pytest.fixture(scope="module")
-def cut_and_whole(tmp_path_factory: pytest.TempPathFactory) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
+def cut_files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """(the crop cut at BOX, the crop uncut with BOX as its header box: the same local frame and grid)."""
     folder = tmp_path_factory.mktemp("edge")
-    cut = read_osm(_write_cut(folder / "cut.osm.pbf", keep_outside_nodes=False))
-    whole = read_osm(_write_cut(folder / "whole.osm.pbf", keep_outside_nodes=True))
+    return _write_cut(folder / "cut.osm.pbf", False), _write_cut(folder / "whole.osm.pbf", True)
+
+
+@pytest.fixture(scope="module")
+def cut_and_whole(cut_files: tuple[Path, Path]) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
+    cut, whole = read_osm(cut_files[0]), read_osm(cut_files[1])
     return rasterize_map(cut)[0][AREA], rasterize_map(whole)[0][AREA], dict(cut.closed_at_edge)
 
 
@@ -64,6 +71,23 @@ def test_every_area_class_cut_by_the_boundary_is_drawn(cut_and_whole: tuple) -> 
     for cls in ("grass", "parking"):
         value = raster_value(cls)[1]
         assert int((cut == value).sum()) > 0.8 * int((whole == value).sum())
+
+
+def test_no_query_of_the_cut_crop_stands_inside_a_building_of_the_uncut_one(
+    cut_files: tuple[Path, Path], tmp_path: Path
+) -> None:
+    build_dataset(cut_files[0], tmp_path / "ds", BuildOptions(stride_m=5.0))
+    report = check_dataset(tmp_path / "ds", cut_files[1])
+    assert report["buildings"] > 50
+    assert sum(s["queries"] for s in report["splits"].values()) > 500
+    assert [s["inside_building"] for s in report["splits"].values()] == [0, 0]  # 9 in train when cut areas vanished
+
+
+def test_the_check_finds_a_query_inside_a_building() -> None:
+    osm = read_osm(CROP)
+    polygons = building_polygons(osm)
+    inside = shapely.point_on_surface(polygons[0])
+    assert inside_any(polygons, np.array([[inside.x, inside.y], [1e6, 1e6]])).tolist() == [True, False]
 
 
 BOX_XY = (0.0, 0.0, 100.0, 100.0)
