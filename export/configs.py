@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-TILE_SIZE_PX = 200
 TILE_SIZE_M = 50.0
 CHANNEL_CLASS_COUNTS = (8, 10, 34)  # raster values per channel (area, way, node), 0 = empty
 

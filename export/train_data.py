@@ -52,11 +52,6 @@ class QuerySet:
     def __len__(self) -> int:
         return len(self.tile_ids)
 
-    @property
-    def offsets_m(self) -> np.ndarray:
-        """Target offsets: position - tile centre."""
-        return self.positions_xy - self.tile_centres_xy
-
 
 def load_queries(dataset: object, split: str, tokenizer: HintTokenizer) -> QuerySet:
     """Tokenize every query of a split."""

@@ -42,10 +42,6 @@ class Listing:
             raise ValueError(f"unknown listing {text!r} (all or nearest-N, e.g. nearest-3)")
         return cls(text, int(m.group(1)))
 
-    def apply(self, classes: Sequence[str]) -> list[str]:
-        """The classes a hint names under this protocol, from the nearest-first list of all seen."""
-        return list(classes if self.cap is None else classes[: self.cap])
-
 
 DEFAULT_LISTING = Listing.parse("all")
 

@@ -115,10 +115,6 @@ class RasterGrid:
         y = self.y_max_m - (rc[..., 0] + 0.5) / self.px_per_m
         return np.stack([x, y], axis=-1)
 
-    def corner_xy(self, row: int, col: int) -> tuple[float, float]:
-        """Local (x, y) metres of the north-west corner of pixel (row, col)."""
-        return self.x_min_m + col / self.px_per_m, self.y_max_m - row / self.px_per_m
-
     def window(self, centre_xy_m: tuple[float, float], size_px: int) -> tuple[int, int]:
         """(row0, col0) of the size_px x size_px window whose centre is the pixel corner nearest centre_xy_m."""
         col_c = round((centre_xy_m[0] - self.x_min_m) * self.px_per_m)

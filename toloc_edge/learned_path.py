@@ -165,6 +165,15 @@ class LearnedPath:
             self.joined_session_1.get()
         _ = self.scan
 
+    def close(self) -> None:
+        """Drop the sessions and the widened descriptors (what Localizer.close releases)."""
+        for session in (self.text_session, self.toa_session, self.text_session_1, self.toa_session_1):
+            session.close()
+        if self.joined_session_1 is not None:
+            self.joined_session_1.close()
+        with self._descriptor_lock:
+            self._d_o = self._scan = None
+
     def encode(self, token_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Text graph on token ids [B, 5, L] -> (d_T [B, D], hint_tokens [B, 5, H]), float32.
 

@@ -11,14 +11,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from types import TracebackType
+from typing import TYPE_CHECKING, Literal, overload
 
 import numpy as np
 
 from toloc_edge.answer import METHODS, STAGES, Answer, Candidate, StageClock, answer_record
 from toloc_edge.bundle import schema
 from toloc_edge.bundle.reader import Bundle, open_bundle
-from toloc_edge.errors import BundleError
+from toloc_edge.errors import BundleError, UsageError
 from toloc_edge.hints import HintReader, Hints
 from toloc_edge.learned_path import LearnedPath
 from toloc_edge.place_search import DescriptionIndex, SearchResult
@@ -42,8 +43,15 @@ __all__ = [
 ]
 
 
+BATCH_ERRORS = ("raise", "return")
+
+
 class Localizer:
-    """A loaded bundle ready to localize text; build it once per process and share it between threads."""
+    """A loaded bundle ready to localize text; build it once per process and share it between threads.
+
+    `with Localizer.open(path) as localizer:` closes it at the end (or call close()): the bundle's mapping and the
+    sessions are released, and a closed Localizer refuses to localize (UsageError).
+    """
 
     def __init__(self, bundle: Bundle, threads: int = DEFAULT_THREADS) -> None:
         self.bundle = bundle
@@ -56,11 +64,27 @@ class Localizer:
         self.search_path = SearchPath(bundle, self.reader, learned.centres_xy_m, lambda: learned.d_o)
         self.frame = bundle.frame
         self.geo = TileGeo(self.frame, np.asarray(bundle.array(schema.TILE_CENTRES), dtype=np.float64))
+        self.closed = False
 
     @classmethod
     def open(cls, path: str | Path | None = None, threads: int = DEFAULT_THREADS) -> Localizer:
         """Open and verify the bundle at `path` (None: the one shipped in the package), then build a Localizer."""
         return cls(open_bundle(resolve_bundle(path)), threads=threads)
+
+    def close(self) -> None:
+        """Release the sessions, descriptors, index and the bundle's mapping; later localize calls are refused."""
+        self.closed = True
+        self.learned_path.close()
+        self.search_path.close()
+        self.bundle.close()
+
+    def __enter__(self) -> Localizer:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
 
     # What callers read of the two paths, named where they always were.
     @property
@@ -162,8 +186,10 @@ class Localizer:
         description agrees best with the query, the learned similarity deciding between equally good places
         (toloc_edge.place_search); the text graph runs only when several places tie or tiles are asked for.
         "toa": the paper's path, retrieval then TOA on the top-1 tile. `top_k_tiles`: the learned top-K tiles
-        to report in Answer.candidates (0: none).
+        to report in Answer.candidates (0: none). A text that is not a str, an unknown method or a negative
+        `top_k_tiles` is refused (UsageError), as is any call after close().
         """
+        self._check_query(text, top_k_tiles, method)
         clock = StageClock()
         hints = self.reader.read(text)
         clock.lap("hints")
@@ -210,9 +236,55 @@ class Localizer:
             place_latlon=place_latlon,
         )
 
-    def localize_batch(self, texts: Sequence[str], top_k_tiles: int = 0, method: str = "search") -> list[Answer]:
-        """localize() of each text, in order; refuses (UsageError) at the first text without a hint."""
-        return [self.localize(text, top_k_tiles, method) for text in texts]
+    def _check_query(self, text: object, top_k_tiles: object, method: object) -> None:
+        """Refuse (UsageError) what localize cannot answer, before any stage runs."""
+        if self.closed:
+            raise UsageError("this Localizer is closed; open the bundle again")
+        if not isinstance(text, str):
+            raise UsageError(f"query text must be a str, not {type(text).__name__}")
+        if method not in METHODS:
+            raise UsageError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
+        if isinstance(top_k_tiles, bool) or not isinstance(top_k_tiles, int | np.integer) or top_k_tiles < 0:
+            raise UsageError(f"top_k_tiles must be a whole number >= 0, not {top_k_tiles!r}")
+
+    @overload
+    def localize_batch(
+        self, texts: Sequence[str], top_k_tiles: int = ..., method: str = ..., errors: Literal["raise"] = ...
+    ) -> list[Answer]: ...
+
+    @overload
+    def localize_batch(
+        self, texts: Sequence[str], top_k_tiles: int = ..., method: str = ..., *, errors: Literal["return"]
+    ) -> list[Answer | UsageError]: ...
+
+    def localize_batch(
+        self,
+        texts: Sequence[str],
+        top_k_tiles: int = 0,
+        method: str = "search",
+        errors: Literal["raise", "return"] = "raise",
+    ) -> list[Answer] | list[Answer | UsageError]:
+        """localize() of each text, in order.
+
+        errors "raise": the first refused text (no hint, not a str) raises its UsageError, naming its index, and
+        no answer is returned. errors "return": a refused text's place in the list holds its UsageError instead of
+        an Answer, so one bad text does not lose the batch (`isinstance(item, Answer)` tells them apart).
+        Arguments that hold for the whole batch (method, top_k_tiles) are refused before any text either way.
+        """
+        if errors not in BATCH_ERRORS:
+            raise UsageError(f"errors must be one of {', '.join(BATCH_ERRORS)}, not {errors!r}")
+        if isinstance(texts, str):
+            raise UsageError("localize_batch takes a sequence of texts, not one str: use localize")
+        self._check_query("", top_k_tiles, method)
+        out: list[Answer | UsageError] = []
+        for i, text in enumerate(texts):
+            try:
+                out.append(self.localize(text, top_k_tiles, method))
+            except UsageError as exc:
+                if errors == "raise":
+                    raise UsageError(f"text {i}: {exc}") from exc
+                out.append(exc)
+        return out
 
     def places_geo(self, found: SearchResult) -> tuple[list[int], tuple[tuple[float, float], ...]]:
         """Each place's nearest tile (database row) and its (lat, lon) by the expansion around that tile."""

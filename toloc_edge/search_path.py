@@ -61,6 +61,11 @@ class SearchPath:
         self.centres_xy_m = centres_xy_m
         self.nearest_tile = NearestTile(centres_xy_m)
 
+    def close(self) -> None:
+        """Drop the index (what Localizer.close releases)."""
+        with self._index_lock:
+            self._index = None
+
     def index(self) -> DescriptionIndex:
         """The bundle's description grid as a search index, built once on first use (thread-safe)."""
         with self._index_lock:

@@ -9,7 +9,7 @@ import threading
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
-from toloc_edge.errors import BundleError
+from toloc_edge.errors import BundleError, UserError
 
 if TYPE_CHECKING:
     import numpy as np
@@ -72,9 +72,28 @@ def make_session(
             session = ort.InferenceSession(model_bytes, sess_options=opts, providers=["CPUExecutionProvider"])
     except Exception as exc:
         first = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
-        raise BundleError(f"bundle graph {name!r} does not load in onnxruntime: {first}") from None
+        if not _refuses_the_graph(exc):
+            raise UserError(f"onnxruntime could not create a session for graph {name!r}: {first}") from exc
+        raise BundleError(f"bundle graph {name!r} does not load in onnxruntime: {first}") from exc
     session.external_arrays = (values, external)
     return session
+
+
+def _refuses_the_graph(exc: Exception) -> bool:
+    """Whether onnxruntime refused the graph itself (a bundle fault, exit 3), not this machine (memory, a failed
+    allocation, an execution provider) or anything else, which the bundle is not blamed for."""
+    from onnxruntime.capi import onnxruntime_pybind11_state as state
+
+    graph_faults = (
+        state.Fail,
+        state.InvalidArgument,
+        state.InvalidGraph,
+        state.InvalidProtobuf,
+        state.NoModel,
+        state.NotImplemented,
+        state.RuntimeException,
+    )
+    return isinstance(exc, graph_faults) and "allocat" not in str(exc).lower()
 
 
 class LazySession:
@@ -116,7 +135,7 @@ class LazySession:
                 session = self._session
         return session
 
-    @property
-    def loaded(self) -> bool:
-        """Whether the session exists yet."""
-        return self._session is not None
+    def close(self) -> None:
+        """Drop the session (the next get() would create it again)."""
+        with self._lock:
+            self._session = None
