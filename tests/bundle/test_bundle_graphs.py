@@ -1,4 +1,9 @@
-"""`check_graphs` accepts the interface's graph signatures and names what is off in any other."""
+"""`check_graphs` names what is off in any graph signature that does not fit the manifest.
+
+Bundles here are written without the writer's load check (`load_check=False`), which runs check_graphs and the
+runtime's own session checks: each refusal below is check_graphs' own. That it accepts the interface's graphs
+every writer call checks.
+"""
 
 from __future__ import annotations
 
@@ -17,13 +22,9 @@ from tools.bundle_fixture import fixture_payloads, text_graph
 def _check(tmp_path: Path, **blobs: bytes) -> None:
     fields, arrays, base = fixture_payloads()
     base.update({k.replace("_", "."): v for k, v in blobs.items()})
-    write_bundle(tmp_path / "g.tolb", fields, arrays, base)
+    write_bundle(tmp_path / "g.tolb", fields, arrays, base, load_check=False)
     with open_bundle(tmp_path / "g.tolb") as bundle:
         check_graphs(bundle)
-
-
-def test_fixture_graphs_match_their_manifest(tmp_path: Path) -> None:
-    _check(tmp_path)
 
 
 def test_swapped_graphs_are_refused(tmp_path: Path) -> None:
