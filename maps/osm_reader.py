@@ -282,7 +282,7 @@ class _Tally:
                 continue
             channel, value = raster_value(area.cls)
             element = Element(area.osm_id, area.cls, channel, value, polygons=polygons)
-            self._keep(_Reading(element, True, hidden_by(area.tags)))
+            self._keep(_Reading(element, True, hidden_by(area.tags, "area")))
             self.closed_at_edge[area.cls] += 1
             if area.way_id is not None:
                 self.area_typed_way_ids.add(area.way_id)
@@ -302,7 +302,7 @@ class _Reading(NamedTuple):
 
 
 def _element_of(obj: Any, frame: LocalFrame) -> _Reading:
-    """Type one pyosmium object; ways and areas also get the surface rule that hides them, if any."""
+    """Type one pyosmium object, with the surface rule that hides it, if any."""
     tags = {t.k: t.v for t in obj.tags}
     if not tags:
         return _Reading(None, False)
@@ -312,7 +312,8 @@ def _element_of(obj: Any, frame: LocalFrame) -> _Reading:
             return _Reading(None, cls is not None)
         channel, value = raster_value(cls)
         xy = frame.to_xy(obj.location.lat, obj.location.lon)
-        return _Reading(Element(f"n{obj.id}", cls, channel, value, point_xy=(float(xy[0]), float(xy[1]))), True)
+        element = Element(f"n{obj.id}", cls, channel, value, point_xy=(float(xy[0]), float(xy[1])))
+        return _Reading(element, True, hidden_by(tags, "node"))
     if obj.is_area():
         cls = classify(tags, "area")
         if cls is None:
@@ -322,7 +323,9 @@ def _element_of(obj: Any, frame: LocalFrame) -> _Reading:
             holes = tuple(_ring_xy(inner, frame) for inner in obj.inner_rings(outer))
             polygons.append(Polygon(_ring_xy(outer, frame), holes))
         channel, value = raster_value(cls)
-        return _Reading(Element(f"a{obj.id}", cls, channel, value, polygons=tuple(polygons)), True, hidden_by(tags))
+        return _Reading(
+            Element(f"a{obj.id}", cls, channel, value, polygons=tuple(polygons)), True, hidden_by(tags, "area")
+        )
     if obj.is_way():
         cls = classify(tags, "way")
         if cls is None:
@@ -332,5 +335,5 @@ def _element_of(obj: Any, frame: LocalFrame) -> _Reading:
             return _Reading(None, True)
         channel, value = raster_value(cls)
         element = Element(f"w{obj.id}", cls, channel, value, line_xy=line, width_m=way_width_m(cls, tags))
-        return _Reading(element, True, hidden_by(tags))
+        return _Reading(element, True, hidden_by(tags, "way"))
     return _Reading(None, False)

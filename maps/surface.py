@@ -1,9 +1,19 @@
-"""What a person on the ground can see: the one table of rules that leaves out hidden ways and areas.
+"""What a person on the ground can see: the one table of rules that leaves out hidden elements.
 
-A typed way or area is left out of the raster when any rule below says it lies underground, indoors or in a
-tunnel; bridges stay. Nodes are kept: a point feature tagged below ground (an entrance, a sign, a hydrant) is
-marked where one can see it. Multi-valued tags ("-1;0", "-1-1") count as below ground only when every level
-they name is below 0, since an element that reaches ground level is visible there.
+A typed element is left out of the raster when a rule below that applies to its geometry says it lies
+underground, indoors, in a tunnel or under cover; bridges stay. Rules and their reasons:
+- `tunnel=*`, `location=underground|indoor`, `indoor=*`, `level` below 0: every geometry (a shop, ATM or toilet
+  tagged indoors or on level -1 is inside a building or a station, not on the street);
+- `layer` below 0: ways and areas only (a node's layer says nothing about whether it is seen), bridges excepted;
+- `covered=yes`: ways and areas. A covered way passes under a building or structure, as openstreetmap-carto reads
+  it (drawn like `tunnel=building_passage`); a covered area is buried or roofed over (a covered reservoir, an
+  underground car park). `covered=arcade|colonnade` runs along an open side and stays visible;
+- `parking=underground`: areas (the car park is below; its entrance node stays).
+An explicit surface tag (`location=surface|overground`) overrides `layer` and `level`: a surface building
+tagged layer=-1 (Monaco way 850169345) is seen. An entrance (`amenity=parking_entrance`, `entrance=*`) is where
+the street meets what lies below, so it stays whatever its level. Multi-valued tags ("-1;0", "-1-1") count as
+below ground only when every level they name is below 0, since an element that reaches ground level is visible
+there.
 """
 
 from __future__ import annotations
@@ -44,26 +54,45 @@ def _is_bridge(tags: Mapping[str, str]) -> bool:
     return _set(tags, "bridge") or tags.get("man_made") == "bridge"
 
 
+def _on_surface(tags: Mapping[str, str]) -> bool:
+    return _listed(tags, "location", frozenset({"surface", "overground"}))
+
+
+def _is_entrance(tags: Mapping[str, str]) -> bool:
+    return tags.get("amenity") == "parking_entrance" or _set(tags, "entrance")
+
+
+ALL_GEOMETRIES = frozenset({"area", "way", "node"})
+WAYS_AND_AREAS = frozenset({"area", "way"})
+
+
 @dataclass(frozen=True)
 class SurfaceRule:
-    """One reason a way or area is not visible from the ground: `hides(tags)` is True for such elements."""
+    """One reason an element is not visible from the ground: `hides(tags)` is True for such elements of the
+    geometries ("area", "way", "node") the rule applies to."""
 
     name: str
+    geometries: frozenset[str]
     hides: Callable[[Mapping[str, str]], bool]
 
 
 SURFACE_RULES: tuple[SurfaceRule, ...] = (
-    SurfaceRule("tunnel", lambda t: _set(t, "tunnel")),
-    SurfaceRule("location", lambda t: _listed(t, "location", frozenset({"underground", "indoor"}))),
-    SurfaceRule("indoor", lambda t: _set(t, "indoor")),
-    SurfaceRule("layer", lambda t: _below_ground(t, "layer") and not _is_bridge(t)),
-    SurfaceRule("level", lambda t: _below_ground(t, "level")),
+    SurfaceRule("tunnel", ALL_GEOMETRIES, lambda t: _set(t, "tunnel")),
+    SurfaceRule("location", ALL_GEOMETRIES, lambda t: _listed(t, "location", frozenset({"underground", "indoor"}))),
+    SurfaceRule("indoor", ALL_GEOMETRIES, lambda t: _set(t, "indoor")),
+    SurfaceRule("layer", WAYS_AND_AREAS, lambda t: _below_ground(t, "layer") and not (_is_bridge(t) or _on_surface(t))),
+    SurfaceRule("level", ALL_GEOMETRIES, lambda t: _below_ground(t, "level") and not _on_surface(t)),
+    SurfaceRule("covered", WAYS_AND_AREAS, lambda t: _listed(t, "covered", frozenset({"yes"}))),
+    SurfaceRule("parking", frozenset({"area"}), lambda t: _listed(t, "parking", frozenset({"underground"}))),
 )
 
 
-def hidden_by(tags: Mapping[str, str]) -> str | None:
-    """The name of the first surface rule that hides a way or area with these tags, or None if it is visible."""
+def hidden_by(tags: Mapping[str, str], geometry: str) -> str | None:
+    """The name of the first surface rule that hides an element of `geometry` (area|way|node) with these tags,
+    or None if it is visible."""
+    if geometry == "node" and _is_entrance(tags):
+        return None
     for rule in SURFACE_RULES:
-        if rule.hides(tags):
+        if geometry in rule.geometries and rule.hides(tags):
             return rule.name
     return None

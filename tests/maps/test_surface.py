@@ -19,7 +19,10 @@ RULE_EXAMPLES = {
     "indoor": [{"indoor": "yes"}, {"indoor": "corridor"}],
     "layer": [{"layer": "-1"}, {"layer": "-3"}],
     "level": [{"level": "-1"}, {"level": "-2;-1"}, {"level": "-2--1"}],
+    "covered": [{"covered": "yes"}],
+    "parking": [{"parking": "underground"}],
 }
+RULE_GEOMETRY = {rule: ("area" if rule == "parking" else "way") for rule in RULE_EXAMPLES}
 
 
 def test_every_rule_has_examples() -> None:
@@ -29,7 +32,7 @@ def test_every_rule_has_examples() -> None:
 @pytest.mark.parametrize("rule", [r.name for r in SURFACE_RULES])
 def test_each_surface_rule_hides_its_own_examples(rule: str) -> None:
     for tags in RULE_EXAMPLES[rule]:
-        assert hidden_by({"highway": "footway", **tags}) == rule, tags
+        assert hidden_by({"highway": "footway", **tags}, RULE_GEOMETRY[rule]) == rule, tags
 
 
 @pytest.mark.parametrize(
@@ -48,14 +51,64 @@ def test_each_surface_rule_hides_its_own_examples(rule: str) -> None:
         {"level": "-1;0"},
         {"level": "-1-1"},
         {"level": "basement"},
+        {"covered": "no"},
+        {"covered": "arcade"},
+        {"covered": "colonnade"},
     ],
 )
 def test_ground_level_and_bridged_elements_stay_visible(tags: dict[str, str]) -> None:
-    assert hidden_by({"highway": "primary", **tags}) is None
+    assert hidden_by({"highway": "primary", **tags}, "way") is None
 
 
 def test_a_bridge_in_a_tunnel_is_still_hidden() -> None:
-    assert hidden_by({"bridge": "yes", "tunnel": "yes", "layer": "-1"}) == "tunnel"
+    assert hidden_by({"bridge": "yes", "tunnel": "yes", "layer": "-1"}, "way") == "tunnel"
+
+
+@pytest.mark.parametrize("geometry", ["area", "way"])
+@pytest.mark.parametrize("surface", [{"location": "surface"}, {"location": "overground"}])
+def test_an_explicit_surface_tag_overrides_a_negative_layer_or_level(geometry: str, surface: dict) -> None:
+    assert hidden_by({"building": "retail", "layer": "-1", **surface}, geometry) is None
+    assert hidden_by({"building": "retail", "level": "-1", **surface}, geometry) is None
+    assert hidden_by({"building": "retail", "layer": "-1"}, geometry) == "layer"
+
+
+@pytest.mark.parametrize(
+    ("tags", "rule"),
+    [
+        ({"shop": "kiosk", "location": "underground"}, "location"),
+        ({"amenity": "toilets", "location": "indoor"}, "location"),
+        ({"amenity": "atm", "indoor": "yes"}, "indoor"),
+        ({"shop": "bakery", "level": "-1"}, "level"),
+        ({"amenity": "atm", "tunnel": "yes"}, "tunnel"),
+    ],
+)
+def test_nodes_underground_or_indoors_are_hidden(tags: dict[str, str], rule: str) -> None:
+    assert hidden_by(tags, "node") == rule
+
+
+@pytest.mark.parametrize(
+    "tags",
+    [
+        {"amenity": "parking_entrance", "level": "-1"},
+        {"amenity": "parking_entrance", "location": "underground"},
+        {"highway": "street_lamp", "layer": "-1"},
+        {"amenity": "bicycle_parking", "covered": "yes"},
+        {"shop": "bakery", "level": "-1", "location": "surface"},
+    ],
+)
+def test_entrances_and_street_level_nodes_stay_visible(tags: dict[str, str]) -> None:
+    assert hidden_by(tags, "node") is None
+
+
+def test_a_covered_way_is_hidden_as_a_building_passage_is() -> None:
+    assert hidden_by({"highway": "footway", "covered": "yes"}, "way") == "covered"
+    assert hidden_by({"highway": "footway", "tunnel": "building_passage"}, "way") == "tunnel"
+
+
+def test_a_covered_or_underground_car_park_is_hidden() -> None:
+    assert hidden_by({"amenity": "parking", "covered": "yes"}, "area") == "covered"
+    assert hidden_by({"amenity": "parking", "parking": "underground"}, "area") == "parking"
+    assert hidden_by({"amenity": "parking", "parking": "surface"}, "area") is None
 
 
 @pytest.mark.parametrize(
@@ -118,3 +171,35 @@ def test_what_the_surface_rules_leave_out_is_counted(tmp_path: Path) -> None:
     assert dict(osm.hidden_by_rule) == {"tunnel": 1}
     assert [e.cls for e in osm.elements] == ["park"]
     assert osm.hidden_way_m_by_class["road"] == pytest.approx(14 * DLON * 111_320 * np.cos(np.radians(LAT0)), rel=0.01)
+
+
+def _surface_building_and_shops_osm(path: Path) -> Path:
+    """A layer=-1 building tagged location=surface, a shop on the street and a shop indoors."""
+    corners = [(0, 0), (0, 2), (2, 2), (2, 0)]
+    nodes = "".join(
+        f'<node id="{i + 1}" version="1" lat="{LAT0 + r * DLAT:.7f}" lon="{LON0 + c * DLON:.7f}"/>\n'
+        for i, (r, c) in enumerate(corners)
+    )
+    nodes += f'<node id="5" version="1" lat="{LAT0 + 3 * DLAT:.7f}" lon="{LON0:.7f}"><tag k="shop" v="kiosk"/></node>\n'
+    nodes += (
+        f'<node id="6" version="1" lat="{LAT0 + DLAT:.7f}" lon="{LON0 + DLON:.7f}"><tag k="shop" v="kiosk"/>'
+        '<tag k="indoor" v="yes"/></node>\n'
+    )
+    xml = (
+        "<?xml version='1.0' encoding='UTF-8'?>\n<osm version=\"0.6\" generator=\"test\">\n"
+        f'<bounds minlat="{LAT0 - DLAT}" minlon="{LON0 - DLON}" '
+        f'maxlat="{LAT0 + 4 * DLAT}" maxlon="{LON0 + 3 * DLON}"/>\n'
+        + nodes
+        + '<way id="10" version="1"><nd ref="1"/><nd ref="2"/><nd ref="3"/><nd ref="4"/><nd ref="1"/>'
+        '<tag k="building" v="retail"/><tag k="layer" v="-1"/><tag k="location" v="surface"/></way>\n</osm>\n'
+    )
+    path.write_text(xml)
+    return path
+
+
+def test_a_surface_building_with_a_negative_layer_is_drawn_and_an_indoor_shop_is_not(tmp_path: Path) -> None:
+    osm = read_osm(_surface_building_and_shops_osm(tmp_path / "m.osm"))
+    assert sorted((e.cls, e.osm_id) for e in osm.elements) == [("building", "a20"), ("shop", "n5")]
+    assert dict(osm.hidden_by_rule) == {"indoor": 1}
+    raster, _ = rasterize_map(osm)
+    assert int((raster[AREA] == raster_value("building")[1]).sum()) > 1000
