@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from maps.directions import DIRECTIONS
+from maps.lexicon import lexicon_manifest
 from maps.taxonomy import ALL_CLASSES, TAXONOMY_VERSION
 
 TEMPLATES_VERSION = 2
@@ -81,7 +82,8 @@ def hint_token_count(sentence: str, splitter: Any = None) -> int:
 def template_manifest(listing: Listing = DEFAULT_LISTING) -> dict[str, object]:
     """Everything a runtime needs to read and rewrite hints, without importing maps/.
 
-    `max_classes_per_hint` is the listing's cap, or None when every class seen is named.
+    `max_classes_per_hint` is the listing's cap, or None when every class seen is named. `lexicon` is the
+    English that names each class (maps/lexicon.py), for reading free descriptions.
     """
     return {
         "version": TEMPLATES_VERSION,
@@ -95,4 +97,5 @@ def template_manifest(listing: Listing = DEFAULT_LISTING) -> dict[str, object]:
         "listing": listing.name,
         "max_classes_per_hint": listing.cap,
         "classes": list(ALL_CLASSES),
+        "lexicon": lexicon_manifest(),
     }

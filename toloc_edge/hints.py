@@ -17,6 +17,10 @@ Decisions (see docs/RUNTIME.md):
   the manifest's `max_classes_per_hint` when the bundle's listing has a cap (None: any number); classes beyond
   the cap are dropped and reported in `dropped_classes`.
 - Text over MAX_TEXT_BYTES, or with no recognisable hint, is refused with one line (UsageError, exit 2).
+- Sentences in no template form are read as free English (toloc_edge/reader/, with the manifest's lexicon when
+  the bundle has one): classes named, stated absent ("no buildings to the south": `denied`) or "nothing there".
+  Their classes follow those of the template sentences of the same direction. A direction with only denied
+  classes names nothing: it stays in `missing`, its denials in `denied`.
 """
 
 from __future__ import annotations
@@ -28,6 +32,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from toloc_edge.errors import UsageError
+from toloc_edge.reader.free_text import FreeReader
+from toloc_edge.reader.read_as import read_as_line
 
 MAX_TEXT_BYTES = 64 * 1024
 _SENTENCE_END = re.compile(r"[.!?;\n\r]+")
@@ -44,6 +50,12 @@ class Hints:
     merged: tuple[str, ...]
     unknown_words: tuple[str, ...]
     dropped_classes: tuple[str, ...]
+    denied: tuple[tuple[str, ...], ...] = ()  # per direction, classes stated absent; () when none anywhere
+    directions: tuple[str, ...] = ("top", "north", "south", "west", "east")
+
+    def read_as(self) -> str:
+        """What was understood, in one line: "read as: on top of path; north: road; west: nothing; ..."."""
+        return read_as_line(self.directions, self.classes, self.missing, self.denied)
 
 
 def _phrase_regex(template: str) -> str:
@@ -85,6 +97,7 @@ class HintReader:
         # one pass per sentence: the top template's words, else the direction template's
         top, direction = _phrase_regex(self._top_template), _phrase_regex(self._dir_template)
         self._hint_re = re.compile(r"^(?:.*?\s)?(?:(?P<top>" + top + r")|" + direction + r")\s*:?(?P<rest>.*)$")
+        self._free = FreeReader(self.class_names, templates.get("lexicon"))
 
     def _words_to_classes(self, rest: str, unknown: list[str]) -> list[str]:
         """Greedy longest match of class names over the words of a class list."""
@@ -133,9 +146,11 @@ class HintReader:
         found: dict[str, list[str]] = {}
         seen_count: dict[str, int] = {}
         unknown: list[str] = []
-        for sentence in self._sentences(text):
+        free: list[tuple[int, str]] = []
+        for index, sentence in enumerate(self._sentences(text)):
             hit = self._match(sentence.strip())
             if hit is None:
+                free.append((index, sentence))
                 continue
             direction, rest = hit
             unknown_before = len(unknown)
@@ -144,10 +159,13 @@ class HintReader:
                 continue
             seen_count[direction] = seen_count.get(direction, 0) + 1
             found.setdefault(direction, []).extend(named)
-        if not seen_count and unknown:
+        template_unknown = len(unknown)
+        denied = self._read_free(free, found, seen_count, unknown) if free else {}
+        if not seen_count and template_unknown:
             raise UsageError(f"no hint with a known class in the query text (unknown: {', '.join(unknown[:5])})")
         if not seen_count:
-            raise UsageError(f"no hint found in the query text; {_HINT_SHAPE}")
+            unread = f" (not placed: {', '.join(unknown[:5])})" if unknown else ""
+            raise UsageError(f"no hint found in the query text{unread}; {_HINT_SHAPE}")
         dropped: list[str] = []
         classes = tuple(self._canonical_classes(found.get(d, []), dropped) for d in self.directions)
         return Hints(
@@ -157,7 +175,29 @@ class HintReader:
             merged=tuple(d for d in self.directions if seen_count.get(d, 0) > 1),
             unknown_words=tuple(dict.fromkeys(unknown)),
             dropped_classes=tuple(dropped),
+            denied=tuple(tuple(dict.fromkeys(denied.get(d, []))) for d in self.directions) if denied else (),
+            directions=self.directions,
         )
+
+    def _read_free(
+        self, free: list[tuple[int, str]], found: dict[str, list[str]], seen: dict[str, int], unknown: list[str]
+    ) -> dict[str, list[str]]:
+        """Add the free-English sentences' classes to `found` and `seen`; return the denied classes."""
+        reading = self._free.read(free)
+        denied: dict[str, list[str]] = {}
+        said: set[tuple[int, str]] = set()
+        for st in reading.statements:
+            direction = self._top if st.direction == "top" else st.direction
+            if st.denied:
+                denied.setdefault(direction, []).extend(st.denied)
+            if not (st.classes or st.empty):
+                continue
+            if (st.sentence, direction) not in said:
+                said.add((st.sentence, direction))
+                seen[direction] = seen.get(direction, 0) + 1
+            found.setdefault(direction, []).extend(st.classes)
+        unknown.extend(reading.unknown_words)
+        return {d: [c for c in names if c not in found.get(d, ())] for d, names in denied.items()}
 
     def _sentences(self, text: str) -> list[str]:
         """The text's sentences: split at end marks and before every templates' opening ("the pose is")."""

@@ -23,6 +23,9 @@ from toloc_edge.errors import BundleError
 from toloc_edge.grid_payload import grid_spec_problem
 
 _PLAIN_SCALARS = (str, int, float, bool, type(None))
+# bounds of templates.lexicon: phrases per class and characters per phrase
+MAX_LEXICON_PHRASES = 256
+MAX_LEXICON_PHRASE_CHARS = 64
 
 
 @dataclass(frozen=True)
@@ -154,6 +157,26 @@ def _check_templates(templates: dict) -> None:
         raise BundleError("bundle templates.max_classes_per_hint must be null or 1..the number of classes")
     if not isinstance(templates.get("listing", ""), str):
         raise BundleError("bundle templates.listing is not a string")
+    if "lexicon" in templates:
+        _check_lexicon(templates["lexicon"], classes)
+
+
+def _check_lexicon(lexicon: object, classes: list) -> None:
+    """The optional lexicon (class -> phrases naming it): known classes, short non-empty phrases, each phrase
+    naming one class. Without it the runtime reads class names only."""
+    table = lexicon.get("classes") if isinstance(lexicon, dict) else None
+    if not (isinstance(lexicon, dict) and _is_int(lexicon.get("version")) and isinstance(table, dict)):
+        raise BundleError("bundle templates.lexicon must be a map with an integer version and a classes map")
+    seen: set[str] = set()
+    for name, phrases in table.items():
+        if name not in classes or not isinstance(phrases, list) or len(phrases) > MAX_LEXICON_PHRASES:
+            raise BundleError(f"bundle templates.lexicon names {name!r}: not a class, or not a list of phrases")
+        for phrase in phrases:
+            if not (isinstance(phrase, str) and phrase.strip() and len(phrase) <= MAX_LEXICON_PHRASE_CHARS):
+                raise BundleError(f"bundle templates.lexicon phrase for {name!r} is empty, too long or not text")
+            if phrase.casefold() in seen:
+                raise BundleError(f"bundle templates.lexicon phrase {phrase!r} names more than one class")
+            seen.add(phrase.casefold())
 
 
 def _check_template(template: object, key: str, fields: tuple[str, ...]) -> None:

@@ -1,0 +1,150 @@
+"""Which direction each class of a sentence belongs to, from where the items lie.
+
+A sentence is cut into chunks at separators (",", ":", ";", dashes) and, inside a chunk, at a joining word that
+has a direction on both sides ("a road to the north and a bench to the east"). A chunk with one direction gives
+it all its classes. A chunk with several reads in its own style: direction first ("to the north a road, to the
+south ...") gives each class the direction before it; class first ("a road to the north") the direction after
+it. A chunk without a direction continues a list: "north: road, sidewalk" gives sidewalk to the chunk before;
+"a bench, a tree and a lamp to the east" to the chunk after, when the sentence is written class first.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+from toloc_edge.reader.items import Item
+
+_SPLIT_JOINERS = frozenset({"and", "with", "but", "while", "whereas", "plus", "then", "also", "whilst"})
+_MERGE_JOINERS = frozenset({"and", "or"})
+
+
+@dataclass
+class Chunk:
+    """Items of one piece of a sentence, and the direction items among them."""
+
+    items: list[Item]
+    dirs: list[Item] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        strong = [it for it in self.items if it.kind == "D" and not it.weak]
+        self.dirs = strong or [it for it in self.items if it.kind == "D"]
+
+    @property
+    def class_first(self) -> bool:
+        """Whether a class comes before the first direction ("a road to the north")."""
+        first_dir = self.dirs[0].pos if self.dirs else 1 << 30
+        return any(it.kind in {"C", "E"} and it.pos < first_dir for it in self.items)
+
+
+def merge_directions(items: list[Item]) -> list[Item]:
+    """Join direction items with nothing between them but "and"/"or" (or commas before a colon): "north and
+    west: road". An unreadable direction next to a readable one gives way to it ("behind me to the south")."""
+    out: list[Item] = []
+    i = 0
+    while i < len(items):
+        item = items[i]
+        if item.kind != "D":
+            out.append(item)
+            i += 1
+            continue
+        group, j, commas = [item], i + 1, False
+        while j < len(items):
+            k = j
+            while k < len(items) and _between_directions(items[k]):
+                commas = commas or items[k].kind == "S"
+                k += 1
+            if k < len(items) and items[k].kind == "D" and not (group[-1].bind_after and group[-1].dirs):
+                group.append(items[k])
+                j = k + 1
+            else:
+                break
+        colon_after = j < len(items) and items[j].kind == "S" and items[j].text in {":", "-", "–", "—"}
+        if commas and not colon_after and len(group) < 3:
+            out.append(item)
+            i += 1
+            continue
+        out.append(_joined(group))
+        i = j
+    return out
+
+
+def _between_directions(item: Item) -> bool:
+    """Whether an item may stand between two directions that name one group: "and", "or", a comma."""
+    return (item.kind == "J" and item.text in _MERGE_JOINERS) or (item.kind == "S" and item.text == ",")
+
+
+def _joined(group: list[Item]) -> Item:
+    """One direction item for a group: the union of the readable directions, strong beating weak."""
+    strong = [g for g in group if not g.weak] or group
+    readable = [g for g in strong if g.dirs] or strong
+    dirs = tuple(dict.fromkeys(d for g in readable for d in g.dirs))
+    first = readable[0]
+    return Item("D", first.pos, first.text, dirs=dirs, bind_after=readable[-1].bind_after, weak=first.weak)
+
+
+def chunks(items: list[Item]) -> list[Chunk]:
+    """The sentence's chunks: cut at separators, then at joining words between two directions."""
+    pieces: list[list[Item]] = [[]]
+    for item in items:
+        if item.kind == "S":
+            if pieces[-1]:
+                pieces.append([])
+        else:
+            pieces[-1].append(item)
+    out: list[Chunk] = []
+    for piece in pieces:
+        if piece:
+            out.extend(_split_at_joiners(piece))
+    return out
+
+
+def _split_at_joiners(piece: list[Item]) -> list[Chunk]:
+    """Cut a piece at the joining word between each pair of strong directions: for a direction-first piece the
+    last joiner before the second direction, for a class-first piece the first joiner after the first."""
+    chunk = Chunk(piece)
+    strong = [it for it in chunk.dirs if not it.weak]
+    if len(strong) < 2:
+        return [chunk]
+    class_first = chunk.class_first
+    cuts: list[int] = []
+    for a, b in itertools.pairwise(strong):
+        joiners = [
+            k for k, it in enumerate(piece) if it.kind == "J" and it.text in _SPLIT_JOINERS and a.pos < it.pos < b.pos
+        ]
+        if joiners:
+            cuts.append(joiners[0] if class_first else joiners[-1])
+    out, start = [], 0
+    for cut in cuts:
+        if piece[start:cut]:
+            out.append(Chunk(piece[start:cut]))
+        start = cut + 1
+    if piece[start:]:
+        out.append(Chunk(piece[start:]))
+    return out
+
+
+def owners(chunk: Chunk) -> list[tuple[Item, Item | None]]:
+    """(item, the direction item it belongs to, or None when the chunk has no direction for it) for every class,
+    emptiness, negation and unknown word of the chunk."""
+    content = [it for it in chunk.items if it.kind in {"C", "E", "N", "X", "U"}]
+    dirs = chunk.dirs
+    if not dirs:
+        return [(it, None) for it in content]
+    if len(dirs) == 1:
+        only = dirs[0]
+        if only.bind_after:
+            return [(it, only if it.pos > only.pos else None) for it in content]
+        return [(it, only) for it in content]
+    class_first = chunk.class_first
+    out: list[tuple[Item, Item | None]] = []
+    for it in content:
+        before = [d for d in dirs if d.pos < it.pos]
+        after = [d for d in dirs if d.pos > it.pos and not d.bind_after]
+        if before and before[-1].bind_after:
+            out.append((it, before[-1]))
+        elif class_first:
+            out.append((it, after[0] if after else (before[-1] if before else None)))
+        else:
+            out.append((it, before[-1] if before else dirs[0]))
+    return out

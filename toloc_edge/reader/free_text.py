@@ -1,0 +1,144 @@
+"""Reading descriptions in free English: per sentence, what each direction names, denies or says is empty.
+
+The entry point of the free reader: toloc_edge/hints.py sends it every sentence that is not in a template form.
+Words come from the bundle's lexicon (lexicon.py), direction phrases from items.py, the grouping of classes
+under directions from clauses.py. A sentence without any direction continues the one before only when it says
+so ("There is also a bench.") or when the one before was a heading ("North:" then "- road" on the next line);
+otherwise what it names cannot be placed and is reported, never guessed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from toloc_edge.reader import words as w
+from toloc_edge.reader.clauses import Chunk, chunks, merge_directions, owners
+from toloc_edge.reader.items import ALL, REST, Item, ItemReader, facings, tokens
+from toloc_edge.reader.lexicon import Lexicon
+
+
+@dataclass
+class Statement:
+    """What one sentence says of one direction."""
+
+    sentence: int
+    direction: str
+    classes: list[str] = field(default_factory=list)
+    denied: list[str] = field(default_factory=list)
+    empty: bool = False
+
+
+@dataclass
+class FreeReading:
+    """The statements of the free sentences of a text in text order, and the words that could not be used."""
+
+    statements: list[Statement]
+    unknown_words: list[str]
+
+
+class FreeReader:
+    """Reads free English with one bundle's class names and lexicon."""
+
+    def __init__(self, class_names: Sequence[str], lexicon: Mapping[str, Any] | None) -> None:
+        self.lexicon = Lexicon(class_names, lexicon)
+        self._items = ItemReader(self.lexicon)
+
+    def read(self, sentences: Sequence[tuple[int, str]]) -> FreeReading:
+        """Statements of (index, sentence) pairs; facings ("facing north") hold across the whole text."""
+        toks = [tokens(text) for _, text in sentences]
+        offsets, total = [], 0
+        for row in toks:
+            offsets.append(total)
+            total += len(row)
+        faced = facings([t for row in toks for t in row])
+        statements: list[Statement] = []
+        unknown: list[str] = []
+        heading: Item | None = None
+        last_dir: Item | None = None
+        rest: list[tuple[int, list[Item]]] = []
+        for (index, _), row, offset in zip(sentences, toks, offsets, strict=True):
+            items = merge_directions(self._items.items(row, faced, offset))
+            if not any(it.kind in {"C", "D", "E"} for it in items):
+                continue
+            groups, unplaced = _assign(chunks(items))
+            if not any(it.kind == "D" for it in items):
+                carry = heading or (last_dir if w.CONTINUATION_WORDS.intersection(row) else None)
+                if carry is not None:
+                    groups, unplaced = [(carry, unplaced)], []
+            else:
+                heading = _heading(chunks(items))
+                last_dir = next((it for it in reversed(items) if it.kind == "D" and it.dirs), last_dir)
+            unknown.extend(it.text for it in unplaced if it.kind in {"C", "U"})
+            for target, owned in groups:
+                unknown.extend(it.text for it in owned if it.kind == "U")
+                if target.dirs == REST:
+                    rest.append((index, owned))
+                elif not target.dirs:
+                    unknown.extend(it.text for it in owned if it.kind == "C")
+                else:
+                    statements.extend(_statements(index, target.dirs, owned))
+        said = {s.direction for s in statements if s.classes or s.empty}
+        for index, owned in rest:
+            statements.extend(_statements(index, tuple(d for d in ALL if d not in said), owned))
+        return FreeReading(statements, unknown)
+
+
+def _heading(parts: list[Chunk]) -> Item | None:
+    """The direction of a sentence that ends in a bare direction ("North:"), which the next lines list under."""
+    last = parts[-1] if parts else None
+    if last is None or len(last.dirs) != 1 or not last.dirs[0].dirs:
+        return None
+    return last.dirs[0] if all(it.kind in {"D", "J"} for it in last.items) else None
+
+
+def _assign(parts: list[Chunk]) -> tuple[list[tuple[Item, list[Item]]], list[Item]]:
+    """(direction item, its items in order) for a sentence's chunks, and the items no direction could take."""
+    groups: dict[int, tuple[Item, list[Item]]] = {}
+    unplaced: list[Item] = []
+    last_chunk: dict[int, int] = {}
+    for c, chunk in enumerate(parts):
+        for item, owner in owners(chunk):
+            target = owner or _neighbour(parts, c)
+            if target is None:
+                unplaced.append(item)
+                continue
+            group = groups.setdefault(id(target), (target, []))[1]
+            if last_chunk.setdefault(id(target), c) != c:
+                group.append(Item("X", item.pos, ","))  # a negation ends with its chunk
+                last_chunk[id(target)] = c
+            group.append(item)
+    return list(groups.values()), unplaced
+
+
+def _neighbour(parts: list[Chunk], c: int) -> Item | None:
+    """The direction a chunk without one continues: the list before it, or in a class-first sentence the
+    direction after it."""
+    prev = next((parts[k] for k in range(c - 1, -1, -1) if parts[k].dirs), None)
+    nxt = next((parts[k] for k in range(c + 1, len(parts)) if parts[k].dirs), None)
+    if nxt is not None and nxt.class_first and (prev is None or prev.class_first):
+        return next((d for d in nxt.dirs if not d.bind_after), nxt.dirs[0])
+    if prev is not None:
+        return prev.dirs[-1]
+    if nxt is not None:
+        return nxt.dirs[0]
+    return None
+
+
+def _statements(index: int, dirs: tuple[str, ...], owned: list[Item]) -> list[Statement]:
+    """One statement per direction: the classes named, those negated ("no buildings"), and "nothing there"."""
+    named: list[str] = []
+    denied: list[str] = []
+    negated, empty = False, False
+    for item in owned:
+        if item.kind == "N":
+            negated = True
+        elif item.kind == "X":
+            negated = False
+        elif item.kind == "E":
+            empty = empty or not negated or item.text in {"anything", "thing", "much"}
+        elif item.kind == "C":
+            (denied if negated else named).append(item.cls)
+    denied = [c for c in dict.fromkeys(denied) if c not in named]
+    return [Statement(index, d, list(named), list(denied), empty and not named) for d in dirs]

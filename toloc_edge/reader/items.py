@@ -1,0 +1,295 @@
+"""One sentence of free English as a row of items: directions, classes, emptiness, negation, joins, unknown words.
+
+The grammar of direction phrases lives here: "to the north", "north of me", "to my north", "northwards",
+"underfoot", "I'm on / standing in / at ...", "on my left" (turned by the stated facing), "all around", "the
+rest". Whether a class belongs to a direction is decided afterwards (clauses.py), from where the items lie.
+
+Two meanings of "X of Y": "north of me" says where things lie (north); "I am north of the park" says where the
+speaker is, so the park lies south. "north of the church" with no speaker says where things lie from a landmark:
+no direction from the speaker can be read from it, and what it names is reported, not placed.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from toloc_edge.reader import words as w
+from toloc_edge.reader.lexicon import Lexicon
+
+TOP = "top"
+ALL = (w.NORTH, w.SOUTH, w.WEST, w.EAST)
+REST = ("rest",)  # the directions not said elsewhere in the text, resolved at the end
+_TOKEN = re.compile(r"[^\W_]+|[,:;()\[\]{}<>|*•–—-]|[/&+]")
+_INNER_DASH = re.compile(r"(?<=\w)[-‐‑](?=\w)")
+_APOSTROPHES = re.compile(r"['’‘`´]")
+_SEPARATORS = frozenset(",:;()[]{}<>|*•–—-")
+_AND_SIGNS = frozenset("/&+")
+_LOOKAHEAD = 3
+
+
+@dataclass
+class Item:
+    """One thing a sentence says. kind: D (direction), C (class), E (empty), N (negation), X (negation ends),
+    J (joining word), S (separator), U (unknown word)."""
+
+    kind: str
+    pos: int
+    text: str = ""
+    dirs: tuple[str, ...] = ()  # D: the directions; () = a direction that cannot be read
+    bind_after: bool = False  # D: binds only what follows ("I am north of the park", "next to a building")
+    weak: bool = False  # D: a facing ("facing north, on my left a shop"), used only when nothing else is
+    cls: str = ""  # C: the class
+
+
+def tokens(sentence: str) -> list[str]:
+    """Lower-case words and separator marks; apostrophes dropped ("i'm" -> "im"), inner dashes as spaces."""
+    text = _INNER_DASH.sub(" ", _APOSTROPHES.sub("", sentence.casefold()))
+    return _TOKEN.findall(text)
+
+
+def facings(toks: list[str]) -> list[tuple[int, str]]:
+    """(position, direction faced) of every stated facing: "facing north", "with my back to the south"."""
+    found: list[tuple[int, str]] = []
+    for i, tok in enumerate(toks):
+        if tok in w.FACING_VERBS:
+            hit = _cardinal_ahead(toks, i + 1, {"to", "towards", "toward", "the", "due", "straight", "roughly"})
+            if hit is not None and len(hit[0]) == 1:
+                found.append((i, hit[0][0]))
+        elif tok == "back" and i > 0 and toks[i - 1] in {"my", "our"}:
+            hit = _cardinal_ahead(toks, i + 1, {"to", "towards", "toward", "the", "is", "faces", "facing"})
+            if hit is not None and len(hit[0]) == 1:
+                found.append((i, w.OPPOSITE[hit[0][0]]))
+    return found
+
+
+def _cardinal_ahead(toks: list[str], start: int, skip: set[str]) -> tuple[tuple[str, ...], int] | None:
+    """(directions, index after) of a cardinal word after `start`, skipping only the words in `skip`."""
+    j = start
+    while j < len(toks) and j < start + 4:
+        dirs = cardinal(toks, j)
+        if dirs:
+            return dirs, j + 1
+        if toks[j] not in skip:
+            return None
+        j += 1
+    return None
+
+
+def cardinal(toks: list[str], i: int) -> tuple[str, ...]:
+    """The directions the token at i names: "north", "northwards", "ne", "N:"; a 5+ letter typo of one."""
+    tok = toks[i]
+    dirs = w.CARDINAL_WORDS.get(tok)
+    if dirs:
+        return dirs
+    if tok in w.LETTER_DIRECTIONS and i + 1 < len(toks) and toks[i + 1] in {":", "-", "–", "—"}:
+        return w.LETTER_DIRECTIONS[tok]
+    if len(tok) >= 5 and tok.isalpha() and tok not in w.FILLER:
+        return _cardinal_typo(tok)
+    return ()
+
+
+def _cardinal_typo(tok: str) -> tuple[str, ...]:
+    from jellyfish import damerau_levenshtein_distance
+
+    near = [d for d in w.CARDINALS if damerau_levenshtein_distance(tok, d) == 1]
+    return (near[0],) if len(near) == 1 else ()
+
+
+class ItemReader:
+    """Turns the tokens of one sentence into items, with the text's facings for left/right/ahead/behind."""
+
+    def __init__(self, lexicon: Lexicon) -> None:
+        self.lexicon = lexicon
+
+    def items(self, toks: list[str], faced: list[tuple[int, str]], offset: int) -> list[Item]:
+        """The items of one sentence; `offset` is its first token's place in the text (facings are by place)."""
+        out: list[Item] = []
+        lex = [self.lexicon.word(t)[0] if t.isalnum() else None for t in toks]
+        i, negated = 0, False
+        while i < len(toks):
+            tok = toks[i]
+            step = 1
+            if tok in _SEPARATORS:
+                out.append(Item("S", i, tok))
+                negated = False
+            elif tok in _AND_SIGNS:
+                out.append(Item("J", i, "and"))
+            elif tok in w.FACING_VERBS and (hit := _cardinal_ahead(toks, i + 1, _FACING_SKIP)) is not None:
+                out.append(Item("D", i, tok, dirs=hit[0], weak=True))
+                step = hit[1] - i
+            elif dirs := cardinal(toks, i):
+                step = self._cardinal(toks, i, dirs, out)
+            elif (rel := self._relative(toks, i, faced, offset, out)) is not None:
+                step = rel
+            elif (top := _underfoot(toks, i, out)) is not None:
+                out.append(Item("D", i, tok, dirs=(TOP,), bind_after=True))
+                step = top
+            elif (around := _around(toks, i)) is not None:
+                out.append(Item("D", i, tok, dirs=around[0], bind_after=around[0] == ALL))
+                step = around[1]
+            elif tok in w.BESIDE_WORDS and _beside_object(toks, i):
+                out.append(Item("D", i, tok, dirs=(), bind_after=True))
+            elif tok in w.EMPTY_WORDS or (negated and tok in {"anything", "thing", "much"}):
+                out.append(Item("E", i, tok))
+            elif tok in w.NEGATIONS and not (i + 1 < len(toks) and toks[i + 1] in w.NOT_NEGATED_AFTER):
+                out.append(Item("N", i, tok))
+                negated = True
+            elif (hit_cls := self.lexicon.match(lex, i)) is not None:
+                out.append(Item("C", i, " ".join(toks[i : i + hit_cls[1]]), cls=hit_cls[0]))
+                step = hit_cls[1]
+            elif tok in w.NEGATION_ENDS:
+                out.append(Item("X", i, tok))
+                negated = False
+            elif tok in w.CLAUSE_JOINERS:
+                out.append(Item("J", i, tok))
+            elif tok not in w.FILLER and tok not in w.STANDING_VERBS and not tok.isdigit():
+                out.append(Item("U", i, tok))
+            i += step
+        return out
+
+    def _cardinal(self, toks: list[str], i: int, dirs: tuple[str, ...], out: list[Item]) -> int:
+        """A cardinal word: plain, "north of me", or "I am north of X" (X lies south); returns tokens used."""
+        j = i + 1
+        if j < len(toks) and toks[j] in {"side", "part", "end", "edge", "half"}:
+            j += 1
+        if j < len(toks) and toks[j] in {"of", "from"}:
+            if j + 1 < len(toks) and toks[j + 1] in w.OF_SELF:
+                out.append(Item("D", i, toks[i], dirs=dirs))
+                return j + 2 - i
+            speaker = _speaker_before(toks, out, i)
+            flipped = tuple(w.OPPOSITE[d] for d in dirs) if speaker else ()
+            out.append(Item("D", i, toks[i], dirs=flipped, bind_after=True))
+            return j + 1 - i
+        out.append(Item("D", i, toks[i], dirs=dirs))
+        return 1
+
+    def _relative(
+        self, toks: list[str], i: int, faced: list[tuple[int, str]], offset: int, out: list[Item]
+    ) -> int | None:
+        """left/right/ahead/behind: turned by the facing nearest before (else after), or unreadable without one."""
+        tok = toks[i]
+        turn = w.RELATIVE_WORDS.get(tok)
+        if turn is None:
+            return None
+        before = toks[i - 1] if i > 0 else ""
+        after = toks[i + 1] if i + 1 < len(toks) else ""
+        if (
+            turn in {"left", "right"}
+            and before not in {"my", "the", "your", "our", "to", "on"}
+            and after
+            not in {
+                "hand",
+                "side",
+            }
+        ):
+            return None
+        if tok == "back" and before not in {"my", "the", "our", "at", "in"}:
+            return None
+        if tok == "front" and before != "in":
+            return None
+        j = i + 1
+        if j < len(toks) and toks[j] in {"hand", "side"}:
+            j += 1
+        if j < len(toks) and toks[j] == "side":
+            j += 1
+        landmark = j < len(toks) and toks[j] == "of" and not (j + 1 < len(toks) and toks[j + 1] in w.OF_SELF)
+        if turn in {"ahead", "behind"} and j < len(toks) and toks[j] in {"the", "a", "an", "that", "this"}:
+            landmark = True
+        if j < len(toks) and toks[j] == "of":
+            j += 1
+        if j < len(toks) and toks[j] in w.OF_SELF:
+            j += 1
+        if landmark:
+            out.append(Item("D", i, tok, dirs=(), bind_after=True))
+            return j - i
+        facing = _facing_at(faced, offset + i)
+        if facing is None:
+            out.append(Item("D", i, tok, dirs=()))
+        else:
+            turned = {"left": w.LEFT_OF, "right": w.RIGHT_OF, "behind": w.OPPOSITE}.get(turn)
+            out.append(Item("D", i, tok, dirs=(turned[facing] if turned else facing,)))
+        return j - i
+
+
+_FACING_SKIP = {"to", "towards", "toward", "the", "due", "straight", "roughly"}
+
+
+def _facing_at(faced: list[tuple[int, str]], pos: int) -> str | None:
+    """The facing stated last before `pos`, else the first one after it; None when the text states none."""
+    before = [d for p, d in faced if p <= pos]
+    if before:
+        return before[-1]
+    return faced[0][1] if faced else None
+
+
+def _since_content(toks: list[str], out: list[Item], i: int) -> list[str]:
+    """The words since the last separator, class, direction, emptiness or negation before i (at most 6)."""
+    last = max((item.pos for item in out if item.kind in {"S", "C", "D", "E", "N"}), default=-1)
+    return toks[max(last + 1, i - 6) : i]
+
+
+def _speaker_before(toks: list[str], out: list[Item], i: int) -> bool:
+    """Whether the clause so far has the speaker as its subject ("I'm standing just north of ...")."""
+    return any(t in w.FIRST_PERSON for t in _since_content(toks, out, i))
+
+
+_SPEAKERS = w.FIRST_PERSON | {
+    "standing",
+    "stand",
+    "stood",
+    "sitting",
+    "sit",
+    "waiting",
+    "stuck",
+    "located",
+    "positioned",
+}
+
+
+def _underfoot(toks: list[str], i: int, out: list[Item]) -> int | None:
+    """Tokens used by an underfoot phrase at i ("underfoot", "beneath my feet", "on top of", "I'm on ..."), or None."""
+    tok = toks[i]
+    nxt = toks[i + 1] if i + 1 < len(toks) else ""
+    if tok == "underfoot":
+        return 1
+    if tok in w.UNDERFOOT_WORDS and nxt in {"me", "my", "us", "our", "foot", "feet"}:
+        return 3 if i + 2 < len(toks) and toks[i + 2] in {"feet", "foot"} else 2
+    if tok == "on" and nxt == "top" and i + 2 < len(toks) and toks[i + 2] == "of":
+        return 3
+    if tok not in w.UNDERFOOT_PREPOSITIONS or not nxt or nxt in _SEPARATORS:
+        return None
+    if any(cardinal(toks, j) or toks[j] in w.RELATIVE_WORDS for j in range(i + 1, min(len(toks), i + 1 + _LOOKAHEAD))):
+        return None
+    if all(t in {"and", "but", "so"} for t in toks[:i]):
+        return 1
+    return 1 if any(t in _SPEAKERS for t in _since_content(toks, out, i)) else None
+
+
+def _around(toks: list[str], i: int) -> tuple[tuple[str, ...], int] | None:
+    """ "all around", "around me", "surrounded by", "on all sides", "everywhere" -> every direction;
+    "elsewhere", "the rest", "everything else", "other directions" -> the directions not said."""
+    tok = toks[i]
+    nxt = toks[i + 1] if i + 1 < len(toks) else ""
+    prev = toks[i - 1] if i > 0 else ""
+    if tok == "around" and (prev == "all" or nxt in {"me", "us"}):
+        return ALL, 2 if nxt in {"me", "us"} else 1
+    if tok in {"surrounded", "everywhere"}:
+        return ALL, 2 if nxt == "by" else 1
+    if tok in {"all", "every", "each", "both"} and nxt in {"sides", "side", "directions", "direction", "round"}:
+        return ALL, 2
+    if tok in {"elsewhere", "otherwise"} or (tok == "else" and prev not in {"nothing", "anything", "something"}):
+        return REST, 1
+    if tok in {"rest", "remaining", "other", "others"} and (
+        nxt in {"directions", "direction", "sides", "side", "ways", "of", ""} or tok in {"rest", "others"}
+    ):
+        return REST, 2 if nxt in {"directions", "direction", "sides", "side", "ways"} else 1
+    return None
+
+
+def _beside_object(toks: list[str], i: int) -> bool:
+    """Whether a word like "next", "near", "opposite" places an object beside something ("next to a bench")."""
+    nxt = toks[i + 1] if i + 1 < len(toks) else ""
+    if toks[i] in {"next", "close", "adjacent"}:
+        return nxt in {"to", "by"}
+    return bool(nxt) and nxt not in _SEPARATORS and nxt != "by"
