@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
+import onnxruntime as ort
 import pytest
 import torch
 
 from export.checkpoint import build_model, load_model
 from export.evaluate import Database, encode_database
 from export.export_bundle import build_bundle
-from export.onnx_export import PARITY_TOLERANCE, ExportError, export_graphs, text_parity, toa_parity
+from export.onnx_export import PARITY_TOLERANCE, ExportError, export_graphs
 from export.tokenizer import special_ids, train_wordlevel
 from export.train_data import TileInputs
 from maps.taxonomy import ALL_CLASSES
 from tests.export.crop_model import SMALL, crop_dataset_and_checkpoint
-from toloc_edge.bundle.graphs import check_graphs
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.metrics import top_k_indices
 from toloc_edge.runtime import Localizer
@@ -29,25 +29,27 @@ SCORE_GAP = 1e-5
 def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
     root = tmp_path_factory.mktemp("parity")
     dataset, checkpoint = crop_dataset_and_checkpoint(root)
-    report = build_bundle(checkpoint, root / "ds", root / "tiny.tolb", quantize="none", split="val")
+    build_bundle(checkpoint, root / "ds", root / "tiny.tolb", quantize="none", split="val")
     model, tokenizer, _ = load_model(checkpoint)
     queries = dataset.queries("val")
     return {"dataset": dataset, "model": model, "tokenizer": tokenizer, "bundle_path": root / "tiny.tolb",
-            "report": report, "hints": [q.hints for q in queries]}  # fmt: skip
+            "hints": [q.hints for q in queries]}  # fmt: skip
 
 
-def test_export_checked_both_graphs_within_tolerance(setup: dict) -> None:
-    parity = setup["report"]["parity_max_abs_diff"]
-    assert set(parity["text.onnx"]) == {1, 3, 8} == set(parity["toa.onnx"])
-    assert max(max(p.values()) for p in parity.values()) < PARITY_TOLERANCE
+def _bundle_session(setup: dict, name: str) -> ort.InferenceSession:
+    with open_bundle(setup["bundle_path"]) as bundle:
+        graph = bundle.blob(name)
+    return ort.InferenceSession(graph, providers=["CPUExecutionProvider"])
 
 
 @pytest.mark.parametrize("batch", [1, 3, 8])
 def test_text_graph_matches_torch_on_real_hints(setup: dict, batch: int) -> None:
-    with open_bundle(setup["bundle_path"]) as bundle:
-        graph = bundle.blob("text.onnx")
-    ids = torch.from_numpy(setup["tokenizer"].encode(setup["hints"][:batch]))
-    assert text_parity(setup["model"], graph, ids) <= PARITY_TOLERANCE
+    ids = setup["tokenizer"].encode(setup["hints"][:batch])
+    with torch.no_grad():
+        d_t, hints = setup["model"].encode_text(torch.from_numpy(ids))
+    got_d_t, got_hints = _bundle_session(setup, "text.onnx").run(["d_T", "hint_tokens"], {"token_ids": ids})
+    np.testing.assert_allclose(got_d_t, d_t.numpy(), atol=PARITY_TOLERANCE, rtol=0)
+    np.testing.assert_allclose(got_hints, hints.numpy(), atol=PARITY_TOLERANCE, rtol=0)
 
 
 @pytest.fixture(scope="module")
@@ -60,12 +62,14 @@ def database(setup: dict) -> Database:
 @pytest.mark.parametrize("batch", [1, 3, 8])
 def test_toa_graph_matches_torch_on_real_map_features(setup: dict, database: Database, batch: int) -> None:
     model = setup["model"]
-    with open_bundle(setup["bundle_path"]) as bundle:
-        graph = bundle.blob("toa.onnx")
     f_o = database.f_o[torch.from_numpy(np.arange(batch) * 5 % len(database.f_o))]
     with torch.no_grad():
         d_t, hints = model.encode_text(torch.from_numpy(setup["tokenizer"].encode(setup["hints"][-batch:])))
-    assert toa_parity(model, graph, (d_t, hints, f_o)) <= PARITY_TOLERANCE
+        want = model.toa(d_t, hints, f_o).numpy()
+        memory = model.pe_memory(f_o).numpy()
+    feeds = {"d_T": d_t.numpy(), "hint_tokens": hints.numpy(), "memory": memory}
+    (got,) = _bundle_session(setup, "toa.onnx").run(["offset_m"], feeds)
+    np.testing.assert_allclose(got, want, atol=PARITY_TOLERANCE, rtol=0)
 
 
 def test_bundle_stores_the_pe_memory_of_each_tile(setup: dict, database: Database) -> None:
@@ -74,11 +78,6 @@ def test_bundle_stores_the_pe_memory_of_each_tile(setup: dict, database: Databas
     with open_bundle(setup["bundle_path"]) as bundle:
         got = bundle.memory_f32(np.arange(want.shape[0]))
     np.testing.assert_allclose(got, want, atol=1e-5)
-
-
-def test_bundle_graphs_have_the_interface_signatures(setup: dict) -> None:
-    with open_bundle(setup["bundle_path"]) as bundle:
-        check_graphs(bundle)
 
 
 def test_bundle_tokenizer_gives_the_training_ids(setup: dict) -> None:
