@@ -1,5 +1,10 @@
 """Rasterizing typed elements into the city raster: uint8 [3, rows, cols] at px_per_m, channels area/way/node.
 
+Pixel-exact coverage, one rule for every geometry: a pixel belongs to an element when its centre lies inside the
+element's shape. An area's shape is its polygon (holes excluded); a way's is every point within half its width of
+its centreline (round joins and ends, at least half a pixel); a node's is the disc of NODE_RADIUS_M around it.
+So a drawn disc or way is centred on its node or centreline, with no half-pixel shift whatever its width.
+
 Overlap rule: inside one channel, the element drawn later wins. Draw order is `DRAW_ORDER` (then OSM id, for
 determinism): broad areas first and buildings last; roads first and narrow ways and barriers over them, so a
 footway crossing a road and a fence along it stay visible. Channels never overwrite each other.
@@ -9,9 +14,9 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import shapely
-from PIL import Image, ImageDraw
 
 from maps.osm_reader import Element, OsmMap, Polygon
 from maps.taxonomy import AREA, NODE_CLASSES, NODE_RADIUS_M
@@ -35,11 +40,11 @@ def grid_for_bounds(bounds_xy: tuple[float, float, float, float], px_per_m: floa
     return RasterGrid(float(x0), float(y1), px_per_m, rows, cols)
 
 
-def _to_pil(grid: RasterGrid, xy: np.ndarray) -> list[tuple[float, float]]:
-    """Local metres -> PIL drawing coordinates, in which integer values are pixel centres."""
+def _to_pixels(grid: RasterGrid, xy: np.ndarray) -> np.ndarray:
+    """Local metres -> continuous (col, row) pixel coordinates in which integer values are pixel centres."""
     u = (xy[:, 0] - grid.x_min_m) * grid.px_per_m - 0.5
     v = (grid.y_max_m - xy[:, 1]) * grid.px_per_m - 0.5
-    return list(zip(u.tolist(), v.tolist(), strict=True))
+    return np.stack([u, v], axis=-1)
 
 
 def _fill_polygon(canvas: np.ndarray, grid: RasterGrid, polygon: Polygon, value: int) -> None:
@@ -63,14 +68,48 @@ def _fill_polygon(canvas: np.ndarray, grid: RasterGrid, polygon: Polygon, value:
     canvas[r0:r1, c0:c1][inside] = value
 
 
-def _draw_element(canvas: Image.Image, grid: RasterGrid, element: Element) -> None:
-    if element.line_xy is not None:
-        width_px = max(1, round(element.width_m * grid.px_per_m))
-        ImageDraw.Draw(canvas).line(_to_pil(grid, element.line_xy), fill=element.value, width=width_px, joint="curve")
-    elif element.point_xy is not None:
-        (u, v) = _to_pil(grid, np.array([element.point_xy]))[0]
-        r = NODE_RADIUS_M * grid.px_per_m
-        ImageDraw.Draw(canvas).ellipse([u - r + 0.5, v - r + 0.5, u + r - 0.5, v + r - 0.5], fill=element.value)
+@numba.njit(cache=True, nogil=True)
+def _draw_capsules(canvas: np.ndarray, segments: np.ndarray, half_px: np.ndarray, values: np.ndarray) -> None:
+    """Set every pixel whose centre lies within half_px[i] of segment i ((u0, v0, u1, v1), pixel coordinates,
+    integer = pixel centre; a point when both ends agree) to values[i], in order, so later segments win."""
+    rows, cols = canvas.shape
+    for i in range(segments.shape[0]):
+        u0, v0, u1, v1 = segments[i, 0], segments[i, 1], segments[i, 2], segments[i, 3]
+        h = half_px[i]
+        du, dv = u1 - u0, v1 - v0
+        length2 = du * du + dv * dv
+        c0, c1 = max(math.ceil(min(u0, u1) - h), 0), min(math.floor(max(u0, u1) + h), cols - 1)
+        r0, r1 = max(math.ceil(min(v0, v1) - h), 0), min(math.floor(max(v0, v1) + h), rows - 1)
+        for r in range(r0, r1 + 1):
+            for c in range(c0, c1 + 1):
+                t = 0.0
+                if length2 > 0.0:
+                    t = min(max(((c - u0) * du + (r - v0) * dv) / length2, 0.0), 1.0)
+                eu, ev = c - (u0 + t * du), r - (v0 + t * dv)
+                if eu * eu + ev * ev <= h * h:
+                    canvas[r, c] = values[i]
+
+
+def _capsules(grid: RasterGrid, elements: list[Element]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(segments [n, 4] in pixel coordinates, half widths [n] in pixels, values [n]) of ways and nodes, in order."""
+    segments, half_px, values = [], [], []
+    for element in elements:
+        if element.line_xy is not None:
+            uv = _to_pixels(grid, element.line_xy)
+            pieces = np.concatenate([uv[:-1], uv[1:]], axis=1)
+            half = max(0.5, element.width_m * grid.px_per_m / 2.0)
+        elif element.point_xy is not None:
+            uv = _to_pixels(grid, np.array([element.point_xy]))
+            pieces = np.concatenate([uv, uv], axis=1)
+            half = NODE_RADIUS_M * grid.px_per_m
+        else:
+            continue
+        segments.append(pieces)
+        half_px.append(np.full(len(pieces), half))
+        values.append(np.full(len(pieces), element.value, dtype=np.uint8))
+    if not segments:
+        return np.zeros((0, 4)), np.zeros(0), np.zeros(0, dtype=np.uint8)
+    return np.concatenate(segments), np.concatenate(half_px), np.concatenate(values)
 
 
 def rasterize(elements: list[Element], grid: RasterGrid) -> np.ndarray:
@@ -84,10 +123,7 @@ def rasterize(elements: list[Element], grid: RasterGrid) -> np.ndarray:
                 for polygon in element.polygons:
                     _fill_polygon(raster[channel], grid, polygon, element.value)
             continue
-        canvas = Image.new("L", (grid.cols, grid.rows), 0)
-        for element in mine:
-            _draw_element(canvas, grid, element)
-        raster[channel] = np.asarray(canvas, dtype=np.uint8)
+        _draw_capsules(raster[channel], *_capsules(grid, mine))
     return raster
 
 
