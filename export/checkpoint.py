@@ -45,7 +45,7 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
     except OSError as exc:
         raise InputFileError(f"cannot read checkpoint {path}: {exc.strerror or exc}") from None
     except Exception as exc:
-        raise InputFileError(f"{path} is not a readable torch checkpoint ({type(exc).__name__})") from None
+        raise InputFileError(f"{path} is not a readable torch checkpoint ({_one_line(exc)})") from exc
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise InputFileError(f"{path} is not a toloc-edge checkpoint (written by `toloc-edge train`)")
     if payload.get("version") != CHECKPOINT_VERSION:
@@ -53,6 +53,14 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
             f"{path} is a toloc-edge checkpoint v{payload.get('version')}; this reads v{CHECKPOINT_VERSION}"
         )
     return payload
+
+
+def _one_line(exc: Exception, limit: int = 400) -> str:
+    """The exception's type and message on one line (load_state_dict names each missing or mismatched weight on
+    its own line), cut to `limit` characters."""
+    text = " ".join(str(exc).split())
+    text = f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def load_model(path: Path) -> tuple[TOLocModel, HintTokenizer, dict[str, Any]]:
@@ -64,9 +72,7 @@ def load_model(path: Path) -> tuple[TOLocModel, HintTokenizer, dict[str, Any]]:
         model.load_state_dict(payload["model"])
         tokenizer = HintTokenizer(payload["tokenizer_json"], paragraph=cfg.text_fusion == "paragraph")
     except Exception as exc:
-        raise InputFileError(
-            f"checkpoint {path} does not hold a model this version builds ({type(exc).__name__})"
-        ) from None
+        raise InputFileError(f"checkpoint {path} does not hold a model this version builds ({_one_line(exc)})") from exc
     model.eval()
     return model, tokenizer, payload
 

@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import importlib
+import os
 import sys
+import traceback
 
 import typer
 
 from toloc_edge import __version__
 from toloc_edge.commands.defaults import show_every_default
 from toloc_edge.errors import UserError
+
+# `--debug` or TOLOC_DEBUG=1 (any value but empty or 0): show the traceback behind a one-line error
+DEBUG_ENV = "TOLOC_DEBUG"
+_debug = {"on": False}
 
 # verb -> (module of toloc_edge.commands, its command function or sub-app), in the order help lists them
 VERBS = {
@@ -34,8 +40,17 @@ def _version_callback(value: bool) -> None:
 
 def _root(
     version: bool = typer.Option(False, "--version", callback=_version_callback, is_eager=True, help="Show version."),
+    debug: bool = typer.Option(
+        False, "--debug", help=f"On an error, also show the traceback behind its one line (or set {DEBUG_ENV}=1)."
+    ),
 ) -> None:
     """Offline text-to-OpenStreetMap localization on CPU."""
+    _debug["on"] = debug
+
+
+def debug_requested() -> bool:
+    """Whether the user asked to see tracebacks: `toloc-edge --debug VERB ...` or TOLOC_DEBUG set (not 0)."""
+    return _debug["on"] or os.environ.get(DEBUG_ENV, "") not in ("", "0")
 
 
 def build_app(verb: str | None = None) -> typer.Typer:
@@ -61,12 +76,15 @@ def build_app(verb: str | None = None) -> typer.Typer:
 
 
 def main() -> None:
-    """Entry point: click reports usage errors (exit 2); user errors become one line on stderr and their code."""
+    """Entry point: click reports usage errors (exit 2); user errors become one line on stderr and their code
+    (after the traceback, chained causes included, when debug_requested())."""
     verb = sys.argv[1] if len(sys.argv) > 1 and sys.argv[1] in VERBS else None
     command = typer.main.get_command(build_app(verb))
     show_every_default(command)
     try:
         command(prog_name="toloc-edge")
     except UserError as exc:
+        if debug_requested():
+            traceback.print_exception(exc)
         typer.echo(f"error: {exc}", err=True)
         sys.exit(exc.exit_code)

@@ -127,7 +127,7 @@ class LearnedPath:
                 books,
             )
         except ValueError as exc:
-            raise BundleError(f"bundle graphs cannot be joined: {exc}") from None
+            raise BundleError(f"bundle graphs cannot be joined: {exc}") from exc
 
     def _descriptors(self) -> tuple[np.ndarray, DescriptorScan]:
         """(d_O widened to float32, its scan), built together once on first use; no lock once built."""

@@ -93,7 +93,7 @@ def test_generator_training_writes_the_curve_and_best_checkpoint_that_evaluate_r
             "--eval-every", "64", "--warmup-steps", "2", "--threads", "1"]  # fmt: skip
     trained = runner.invoke(build_app(), [*args, "--samples", "256"])
     assert trained.exit_code == 0, trained.output
-    assert "estimated" in trained.stderr
+    assert "estimated" in trained.stderr and "train: done in" in trained.stderr  # progress on stderr, then done
     records = [json.loads(line) for line in trained.stdout.splitlines() if line.startswith('{"')]
     curve = [json.loads(line) for line in (run / "curve.jsonl").read_text().splitlines()]
     assert curve == records[:-1]

@@ -57,7 +57,7 @@ def _read_args(session: ort.InferenceSession, name: str) -> tuple[list[Arg], lis
         inputs = [(a.name, a.type, list(a.shape)) for a in session.get_inputs()]
         outputs = [(a.name, a.type, list(a.shape)) for a in session.get_outputs()]
     except Exception as exc:
-        raise BundleError(f"bundle graph {name!r} has unreadable inputs or outputs ({type(exc).__name__})") from None
+        raise BundleError(f"bundle graph {name!r} has unreadable inputs or outputs ({type(exc).__name__})") from exc
     return inputs, outputs
 
 

@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
+import click
 import typer
+
+from toloc_edge.bundle.schema import MEMORY_STORAGE
+from toloc_edge.errors import UsageError
 
 
 def build(
@@ -15,6 +20,7 @@ def build(
     quantize: str = typer.Option(
         "int8",
         "--quantize",
+        click_type=click.Choice(MEMORY_STORAGE),
         help="PE memory storage: none (fp32) | fp16 | int8 | pq (8 codes a token) | pq4 (4 codes).",
     ),
     rerank_grid_m: float = typer.Option(
@@ -26,16 +32,23 @@ def build(
     grid_stride_m: float = typer.Option(
         25.0, "--grid-stride-m", help="Tile grid stride: 25, 12.5, 6.25 or 5 m (denser: more tiles, better TOA)."
     ),
+    workers: int | None = typer.Option(
+        None, "--workers", min=1, help="Run the bands as tasks on a local dask cluster of N processes ([scale])."
+    ),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="Run the bands on the running dask cluster at this address ([scale])."
+    ),
 ) -> None:
     """Build a bundle for any town from its OSM extract with the shipped model: no torch, no training."""
-    from toloc_edge.bundle.schema import MEMORY_STORAGE
     from toloc_edge.commands.lazy import import_build_module
     from toloc_edge.commands.progress import StageProgress
-    from toloc_edge.errors import UsageError
 
-    if quantize not in MEMORY_STORAGE:
-        raise UsageError(f"--quantize must be one of {', '.join(MEMORY_STORAGE)}")
+    check_out_file(out)
+    if workers is not None and scheduler is not None:
+        raise UsageError("--workers starts a local cluster and --scheduler names a running one: give one of them")
     builder = import_build_module("export.bundle_build", "maps")
+    if workers is not None or scheduler is not None:
+        import_build_module("export.bundle_dask", "scale")
     try:
         import_build_module("export.bundle_plan", "maps").check_stride(grid_stride_m)
     except ValueError as exc:
@@ -52,9 +65,23 @@ def build(
             progress=progress,
             announce=progress.say,
             stride_m=grid_stride_m,
+            workers=workers,
+            scheduler=scheduler,
         )
     except BaseException:
         progress.close(finished=False)
         raise
     progress.close()
     typer.echo(json.dumps(report, sort_keys=True))
+
+
+def check_out_file(out: Path) -> None:
+    """Refuse (UsageError, before any work) an --out the build could not write at its end: a folder, or a file in
+    a folder that does not exist or is not writable."""
+    if out.is_dir():
+        raise UsageError(f"--out {out} is a folder; name the file to write in it (e.g. {out / 'town.tolb'})")
+    folder = out.parent
+    if not folder.is_dir():
+        raise UsageError(f"--out {out}: folder {folder} does not exist; create it first (mkdir -p {folder})")
+    if not os.access(folder, os.W_OK):
+        raise UsageError(f"--out {out}: folder {folder} is not writable")

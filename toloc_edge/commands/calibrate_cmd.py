@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from toloc_edge.commands.lazy import import_build_module
+from toloc_edge.shipped import SHIPPED_NAME, resolve_bundle
 
 
 def calibrate(
@@ -22,7 +23,10 @@ def calibrate(
     out: Path = typer.Option(None, "--out", help="Bundle to write [default: overwrite BUNDLE]."),
     threads: int = typer.Option(1, "--threads", min=1, help="onnxruntime intra-op threads."),
     weights_from: Path = typer.Option(
-        None, "--weights-from", help="Copy the fit of this bundle instead (e.g. for a city never trained on)."
+        None,
+        "--weights-from",
+        help=f"Copy the fit of this bundle instead (e.g. for a city never trained on); '{SHIPPED_NAME}': the one "
+        "shipped in the package.",
     ),
 ) -> None:
     """Fit P(answer within 10 m) on the split's queries and store it in the bundle's manifest."""
@@ -30,7 +34,7 @@ def calibrate(
 
     calibrate_mod = import_build_module("export.calibrate", "maps")
     if weights_from is not None:
-        report = calibrate_mod.copy_confidence(weights_from, bundle, out or bundle)
+        report = calibrate_mod.copy_confidence(resolve_bundle(weights_from), bundle, out or bundle)
     elif data is None:
         raise UsageError("bundle calibrate needs --data DIR (queries to fit on) or --weights-from BUNDLE")
     else:

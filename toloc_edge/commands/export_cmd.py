@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import click
 import typer
 
 from toloc_edge.bundle.schema import MEMORY_STORAGE
+from toloc_edge.commands.bundle_build_cmd import check_out_file
 from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
 from toloc_edge.commands.output import json_line
@@ -22,6 +24,7 @@ def export(
     quantize: str = typer.Option(
         "none",
         "--quantize",
+        click_type=click.Choice(MEMORY_STORAGE),
         help="PE memory storage: none (fp32) | fp16 | int8 | pq (8 codes a token) | pq4 (4 codes).",
     ),
     split: str = typer.Option("all", "--split", help="Database tiles: all, or one split (train, val, test)."),
@@ -34,8 +37,7 @@ def export(
     ),
 ) -> None:
     """Encode the database tiles with the torch map encoder, export and check both graphs, write a bundle."""
-    if quantize not in MEMORY_STORAGE:
-        raise UsageError(f"--quantize must be one of {', '.join(MEMORY_STORAGE)}")
+    check_out_file(out)
     if checkpoint is not None and not checkpoint.exists():
         raise InputFileError(f"no checkpoint at {checkpoint}")
     if not (data / "meta.json").is_file():

@@ -7,10 +7,15 @@ import sys
 import typing
 from pathlib import Path
 
+import click
 import typer
 
 from toloc_edge.commands.heartbeat import Heartbeat
 from toloc_edge.commands.lazy import import_build_module
+
+# maps.build's layouts and split modes, written out so that `maps build -h` imports no maps/ module
+LAYOUTS = ("trajectory", "grid")
+SPLIT_MODES = ("regions", "whole")
 
 app = typer.Typer(help="Build datasets from OpenStreetMap extracts and look at their tiles.", no_args_is_help=True)
 
@@ -39,10 +44,18 @@ class _LazyBar:
 def build(
     osm_file: Path = typer.Argument(..., help="OSM extract (.osm.pbf or .osm)."),
     out: Path = typer.Option(..., "--out", help="Dataset folder to write."),
-    layout: str = typer.Option("trajectory", help="trajectory (along roads and paths) or grid (whole map)."),
+    layout: str = typer.Option(
+        "trajectory",
+        click_type=click.Choice(LAYOUTS),
+        help="trajectory (along roads and paths) or grid (whole map).",
+    ),
     stride_m: float = typer.Option(None, "--stride-m", help="Tile spacing in metres [trajectory 3, grid 25]."),
     seed: int = typer.Option(0, help="Seed for query positions."),
-    split: str = typer.Option("regions", help="regions (train/val bands) or whole (all tiles in 'test')."),
+    split: str = typer.Option(
+        "regions",
+        click_type=click.Choice(SPLIT_MODES),
+        help="regions (train/val bands) or whole (all tiles in 'test').",
+    ),
     val_share: float = typer.Option(0.15, help="Share of tiles in the val band (split=regions)."),
     listing: str = typer.Option(
         "all", help="Classes a hint names: all (every class seen, nearest first) or nearest-N (e.g. nearest-3)."

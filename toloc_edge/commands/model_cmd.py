@@ -16,7 +16,11 @@ app = typer.Typer(help="Package a trained model for shipping.", no_args_is_help=
 @app.command("package")
 def package(
     checkpoint: Path = typer.Argument(..., help="Trained checkpoint (best.pt or last.pt of `toloc-edge train`)."),
-    out: Path = typer.Option(Path("export/models/default"), "--out", help="Package folder to (over)write."),
+    out: Path = typer.Option(
+        ...,
+        "--out",
+        help="Package folder to (over)write (the shipped one, export/models/default, only if named).",
+    ),
 ) -> None:
     """Write weights (safetensors), config, tokenizer, text/TOA/map-tower ONNX (parity-checked) and model card."""
     if not checkpoint.is_file():

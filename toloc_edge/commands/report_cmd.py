@@ -12,7 +12,9 @@ from toloc_edge.commands.lazy import import_build_module
 
 def report(
     results: Path = typer.Option(Path("docs/results"), "--results", help="Folder of eval_/oracle_/bench_ JSON."),
-    out: Path = typer.Option(Path("docs/RESULTS.md"), "--out", help="Markdown file to write (figures beside it)."),
+    out: Path = typer.Option(
+        ..., "--out", help="Markdown file to write, figures beside it (the repository's is docs/RESULTS.md)."
+    ),
 ) -> None:
     """Write the paper's tables with our rows, the error CDF, example tiles and the runtime table."""
     report_mod = import_build_module("export.report", "train")

@@ -7,6 +7,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import click
 import typer
 
 from toloc_edge.commands.heartbeat import Heartbeat
@@ -17,6 +18,8 @@ from toloc_edge.shipped import resolve_bundle
 
 BUNDLE_OPT = typer.Option(None, "--bundle", help="Bundle (.tolb); default: the one shipped in the package.")
 THREADS_OPT = typer.Option(DEFAULT_THREADS, "--threads", min=1, help="onnxruntime intra-op threads.")
+# toloc_edge.runtime.METHODS, written out so that `localize -h` does not import the runtime (a test keeps them equal)
+METHOD_CHOICES = ("search", "toa")
 
 
 def _queries(text: str) -> Iterator[str]:
@@ -28,42 +31,70 @@ def _queries(text: str) -> Iterator[str]:
         yield line.rstrip("\r\n")
 
 
+# the JSON record rounds the search score to 4 decimals
+SCORE_ROUNDING = 1e-4
 _PICKED = {"learned prior": "the learned prior picked this one", "size": "this one covers the most positions"}
 
 
-def _ambiguity_line(found: dict[str, Any]) -> str:
-    """One line on how many places fit the description as well as the answer, and how sure it is."""
+def _count(n: int, noun: str) -> str:
+    """'1 place', '3 places'."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
+def _ambiguity_line(found: dict[str, Any], exact_score: float) -> str:
+    """One line on how many places fit the description as well as the answer, whether they fit it exactly (the
+    search's score of an identical description, `exact_score`) or only in part, and how sure the answer is."""
     confidence = found.get("confidence_10m")
     sure = "" if confidence is None else f"; P(within 10 m) = {confidence:.2f}"
-    if found["places_fitting_equally"] == 1:
-        return f"1 place fits this description best ({found['positions_fitting_equally']} grid positions){sure}"
-    return (
-        f"{found['places_fitting_equally']} places fit this description equally well, spread over "
-        f"{found['spread_m']:.0f} m; {_PICKED[found['picked_by']]}{sure}"
-    )
+    places, count = found["places_fitting_equally"], _count(found["places_fitting_equally"], "place")
+    positions = _count(found["positions_fitting_equally"], "grid position")
+    if found["score"] >= exact_score - SCORE_ROUNDING:
+        fit = f"{count} {'fits' if places == 1 else 'fit'} this description exactly"
+    else:
+        fit = (
+            f"no place fits this description exactly; best partial match (score {found['score']:.2f} of "
+            f"{exact_score:.2f}): {count}"
+        )
+    if places == 1:
+        return f"{fit} ({positions}){sure}"
+    return f"{fit}, spread over {found['spread_m']:.0f} m; {_PICKED[found['picked_by']]}{sure}"
 
 
-def _answered_line(record: dict[str, Any]) -> str:
+def _tile_phrase(record: dict[str, Any], tile_size_m: float | None) -> str:
+    """Where the answer lies: in its tile, or outside it (an offset beyond half a tile), never the one as the
+    other."""
+    dx, dy = record["offset_m"]
+    tile = record["answer_tile"]
+    if tile_size_m is None or max(abs(dx), abs(dy)) <= tile_size_m / 2:
+        return f"in tile {tile}"
+    if record["answered_by"] == "search":
+        return f"outside every tile, nearest tile {tile}"
+    return f"outside its tile {tile}"
+
+
+def _answered_line(record: dict[str, Any], tile_size_m: float | None) -> str:
     """The first line of a text answer: what answered, the place (for the search) and the tile it lies in."""
     offset = f"{record['offset_m'][0]:.3f} m east, {record['offset_m'][1]:.3f} m north of its centre"
+    where = _tile_phrase(record, tile_size_m)
     found = record.get("search")
     if record["answered_by"] == "search" and found:
         return (
             f"answered by search: place 1 of {found['places_fitting_equally']} "
-            f"({found['places'][0]['positions']} grid positions) in tile {record['answer_tile']}, {offset}"
+            f"({_count(found['places'][0]['positions'], 'grid position')}) {where}, {offset}"
         )
-    return f"answered by {record['answered_by']} in tile {record['answer_tile']}: {offset}"
+    return f"answered by {record['answered_by']} {where}: {offset}"
 
 
-def _format_text(record: dict[str, Any]) -> str:
-    """The human-readable answer, what answered first."""
+def _format_text(record: dict[str, Any], tile_size_m: float | None = None, exact_score: float = 1.0) -> str:
+    """The human-readable answer, what answered first; `tile_size_m` tells an offset inside its tile from one
+    outside it, `exact_score` is the search's score of a description identical to the query."""
     lines = [
-        _answered_line(record),
+        _answered_line(record, tile_size_m),
         f"lat, lon: {record['lat_deg']:.7f}, {record['lon_deg']:.7f}",
         f"x, y: {record['x_m']:.3f} m, {record['y_m']:.3f} m (local frame, east/north)",
     ]
     if "search" in record:
-        lines.append(_ambiguity_line(record["search"]))
+        lines.append(_ambiguity_line(record["search"], exact_score))
     if record["candidates"]:
         lines += [
             f"learned top-1 tile: {record['tile']} (score {record['score']:.6f})",
@@ -107,16 +138,18 @@ def localize(
     method: str = typer.Option(
         "search",
         "--method",
+        click_type=click.Choice(METHOD_CHOICES),
         help="search: the best-agreeing place of the whole map, learned similarity as prior (needs the bundle's "
         "description grid, else toa); toa: the paper's retrieval + TOA.",
     ),
 ) -> None:
     """Localize hint text on the bundle's map: latitude/longitude, local x/y, top-1 tile, top-K tiles."""
-    from toloc_edge.runtime import METHODS, Localizer, answer_record
+    from toloc_edge.hint_match import identical_score
+    from toloc_edge.runtime import Localizer, answer_record
 
-    if method not in METHODS:
-        raise UsageError(f"--method must be one of {', '.join(METHODS)}")
     localizer = Localizer.open(resolve_bundle(bundle), threads=threads)
+    tile_size_m = float(localizer.bundle.manifest["tile_size_m"])
+    exact_score = identical_score(len(localizer.reader.directions))
     if text == "-":
         localizer.warm_up()
     failed = line_no = 0
@@ -135,7 +168,7 @@ def localize(
             typer.echo(json_line(record))
         else:
             _warn(record)
-            typer.echo(_format_text(record) + ("\n" if text == "-" else ""))
+            typer.echo(_format_text(record, tile_size_m, exact_score) + ("\n" if text == "-" else ""))
     if failed:
         raise UsageError(f"{failed} of {line_no} queries refused")
 
@@ -197,13 +230,14 @@ def _bench(
 
 EVAL_BUNDLE_OPT = typer.Option(None, "--bundle", help="Evaluate this bundle through the runtime instead.")
 EVAL_BATCH = 64
+EVAL_METHODS = ("search", "toa", "hints")
 EVAL_METHOD_OPT = typer.Option(
     "search",
     "--method",
+    click_type=click.Choice(EVAL_METHODS),
     help="With --bundle: search (what localize does by default), toa (the paper's path) or hints (the search "
     "without the learned prior: the limit of the bundle's search space).",
 )
-EVAL_METHODS = ("search", "toa", "hints")
 
 
 def evaluate_bundle(

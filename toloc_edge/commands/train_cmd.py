@@ -8,6 +8,7 @@ import resource
 import time
 from pathlib import Path
 
+import click
 import typer
 
 from toloc_edge.commands import runtime_cmd
@@ -26,7 +27,24 @@ def _peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+# Options that only one mode reads: given to the other, they are refused rather than silently ignored.
+QUERIES_ONLY = ("epochs_pr", "epochs_joint", "steps_per_epoch", "pretrained")
+GENERATOR_ONLY = ("minutes", "samples", "pr_share", "val_data", "listing", "eval_every", "hard_negatives", "symmetries")
+
+
+def _refuse_other_mode(ctx: typer.Context, from_queries: bool) -> None:
+    """UsageError naming the first option given on the command line that the chosen mode does not read."""
+    other = GENERATOR_ONLY if from_queries else QUERIES_ONLY
+    for name in other:
+        if ctx.get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE:
+            flag = next("/".join(p.opts + p.secondary_opts) for p in ctx.command.params if p.name == name)
+            if from_queries:
+                raise UsageError(f"{flag} is for generator training; --from-queries would ignore it")
+            raise UsageError(f"{flag} needs --from-queries; generator training would ignore it")
+
+
 def train(
+    ctx: typer.Context,
     data: list[Path] = typer.Option(..., "--data", help="Dataset folder(s) to train on; repeat for more cities."),
     out: Path = typer.Option(..., "--out", help="Run folder: last.pt, best.pt, curve.jsonl, run.json."),
     minutes: float = typer.Option(0.0, "--minutes", help="Wall-clock budget; stops cleanly with best.pt (0: none)."),
@@ -59,6 +77,7 @@ def train(
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last.pt."),
 ) -> None:
     """Train TOLoc in two stages on fresh generator samples; one JSON line per evaluation on stdout."""
+    _refuse_other_mode(ctx, from_queries)
     for folder in data:
         if not (folder / "meta.json").is_file():
             raise InputFileError(
@@ -90,7 +109,8 @@ def train(
             steps_per_epoch=steps_per_epoch, val_queries=val_queries, pretrained=pretrained, init_from=init_from,
             seed=seed, threads=threads, resume=resume,
         )  # fmt: skip
-        checkpoint = train_mod.train(options, _emit)
+        with Heartbeat("train"):
+            checkpoint = train_mod.train(options, _emit)
     else:
         if configs.REGISTRY[config].map_input != "histogram" or configs.REGISTRY[config].tokenizer != "wordlevel":
             raise UsageError(
@@ -110,7 +130,8 @@ def train(
             listing=listing, hard_negatives=hard_negatives, symmetries=symmetries, seed=seed, threads=threads,
             resume=resume, init_from=init_from,
         )  # fmt: skip
-        checkpoint = gen.train_generator(options, _emit, lambda line: typer.echo(line, err=True))
+        with Heartbeat("train"):
+            checkpoint = gen.train_generator(options, _emit, lambda line: typer.echo(line, err=True))
     seconds = time.perf_counter() - started
     typer.echo(f"trained in {seconds:.1f} s, peak memory {_peak_rss_mib():.0f} MiB -> {checkpoint}", err=True)
     _emit({"checkpoint": str(checkpoint), "wall_seconds": seconds, "peak_rss_mib": _peak_rss_mib()})
