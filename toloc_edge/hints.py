@@ -163,6 +163,9 @@ class HintReader:
         denied = self._read_free(free, found, seen_count, unknown) if free else {}
         if not seen_count and template_unknown:
             raise UsageError(f"no hint with a known class in the query text (unknown: {', '.join(unknown[:5])})")
+        if not seen_count and any(denied.values()):
+            absent = "; ".join(f"no {', '.join(c)} {d}" for d, c in denied.items() if c)
+            raise UsageError(f"only absences were read ({absent}): say what lies in some direction too")
         if not seen_count:
             unread = f" (not placed: {', '.join(unknown[:5])})" if unknown else ""
             raise UsageError(f"no hint found in the query text{unread}; {_HINT_SHAPE}")

@@ -50,13 +50,13 @@ def merge_directions(items: list[Item]) -> list[Item]:
             continue
         group, j, commas = [item], i + 1, False
         while j < len(items):
-            k = j
+            k, comma = j, False
             while k < len(items) and _between_directions(items[k]):
-                commas = commas or items[k].kind == "S"
+                comma = comma or items[k].kind == "S"
                 k += 1
             if k < len(items) and items[k].kind == "D" and not (group[-1].bind_after and group[-1].dirs):
                 group.append(items[k])
-                j = k + 1
+                commas, j = commas or comma, k + 1
             else:
                 break
         colon_after = j < len(items) and items[j].kind == "S" and items[j].text in {":", "-", "–", "—"}

@@ -82,7 +82,9 @@ def cardinal(toks: list[str], i: int) -> tuple[str, ...]:
     dirs = w.CARDINAL_WORDS.get(tok)
     if dirs:
         return dirs
-    if tok in w.LETTER_DIRECTIONS and i + 1 < len(toks) and toks[i + 1] in {":", "-", "–", "—"}:
+    if tok in w.LETTER_DIRECTIONS and (
+        (i + 1 < len(toks) and toks[i + 1] in {":", "-", "–", "—"}) or (i > 0 and toks[i - 1] in {"the", "to"})
+    ):
         return w.LETTER_DIRECTIONS[tok]
     if len(tok) >= 5 and tok.isalpha() and tok not in w.FILLER:
         return _cardinal_typo(tok)
@@ -115,6 +117,8 @@ class ItemReader:
                 negated = False
             elif tok in _AND_SIGNS:
                 out.append(Item("J", i, "and"))
+            elif tok in w.RUNNING_VERBS and (run := _orientation(toks, i)):
+                step = run
             elif tok in w.FACING_VERBS and (hit := _cardinal_ahead(toks, i + 1, _FACING_SKIP)) is not None:
                 out.append(Item("D", i, tok, dirs=hit[0], weak=True))
                 step = hit[1] - i
@@ -123,10 +127,10 @@ class ItemReader:
             elif (rel := self._relative(toks, i, faced, offset, out)) is not None:
                 step = rel
             elif (top := _underfoot(toks, i, out)) is not None:
-                out.append(Item("D", i, tok, dirs=(TOP,), bind_after=True))
+                out.append(Item("D", i, tok, dirs=(TOP,), bind_after=tok in w.UNDERFOOT_PREPOSITIONS))
                 step = top
             elif (around := _around(toks, i)) is not None:
-                out.append(Item("D", i, tok, dirs=around[0], bind_after=around[0] == ALL))
+                out.append(Item("D", i, tok, dirs=around[0], bind_after=tok == "surrounded"))
                 step = around[1]
             elif tok in w.BESIDE_WORDS and _beside_object(toks, i):
                 out.append(Item("D", i, tok, dirs=(), bind_after=True))
@@ -215,6 +219,18 @@ class ItemReader:
 _FACING_SKIP = {"to", "towards", "toward", "the", "due", "straight", "roughly"}
 
 
+def _orientation(toks: list[str], i: int) -> int:
+    """Tokens used by a way's orientation ("the street runs east-west", "running north to south"), else 0."""
+    j = i + 1
+    while j < len(toks) and toks[j] in {"from", "roughly", "about", "mostly", "straight"}:
+        j += 1
+    if j + 1 < len(toks) and cardinal(toks, j):
+        k = j + 2 if toks[j + 1] in {"to", "and", "-"} else j + 1
+        if k < len(toks) and cardinal(toks, k):
+            return k + 1 - i
+    return 0
+
+
 def _facing_at(faced: list[tuple[int, str]], pos: int) -> str | None:
     """The facing stated last before `pos`, else the first one after it; None when the text states none."""
     before = [d for p, d in faced if p <= pos]
@@ -236,6 +252,7 @@ def _speaker_before(toks: list[str], out: list[Item], i: int) -> bool:
 
 _SPEAKERS = w.FIRST_PERSON | {
     "standing",
+    "walking",
     "stand",
     "stood",
     "sitting",
@@ -261,7 +278,7 @@ def _underfoot(toks: list[str], i: int, out: list[Item]) -> int | None:
         return None
     if any(cardinal(toks, j) or toks[j] in w.RELATIVE_WORDS for j in range(i + 1, min(len(toks), i + 1 + _LOOKAHEAD))):
         return None
-    if all(t in {"and", "but", "so"} for t in toks[:i]):
+    if all(t in {"and", "but", "so"} for t in toks[:i]) or (out and out[-1].weak and out[-1].pos >= i - 3):
         return 1
     return 1 if any(t in _SPEAKERS for t in _since_content(toks, out, i)) else None
 
@@ -280,6 +297,8 @@ def _around(toks: list[str], i: int) -> tuple[tuple[str, ...], int] | None:
         return ALL, 2
     if tok in {"elsewhere", "otherwise"} or (tok == "else" and prev not in {"nothing", "anything", "something"}):
         return REST, 1
+    if tok == "else" and not any(cardinal(toks, j) for j in range(len(toks))):
+        return REST, 1  # "Nothing else around." on its own: the other directions are empty
     if tok in {"rest", "remaining", "other", "others"} and (
         nxt in {"directions", "direction", "sides", "side", "ways", "of", ""} or tok in {"rest", "others"}
     ):
@@ -292,4 +311,6 @@ def _beside_object(toks: list[str], i: int) -> bool:
     nxt = toks[i + 1] if i + 1 < len(toks) else ""
     if toks[i] in {"next", "close", "adjacent"}:
         return nxt in {"to", "by"}
+    if toks[i] == "by":
+        return nxt in {"the", "a", "an", "some"}
     return bool(nxt) and nxt not in _SEPARATORS and nxt != "by"

@@ -30,13 +30,15 @@ RIGHT_OF = {v: k for k, v in LEFT_OF.items()}
 RELATIVE_WORDS = {
     "left": "left", "lefthand": "left", "right": "right", "righthand": "right", "ahead": "ahead",
     "front": "ahead", "forward": "ahead", "forwards": "ahead", "behind": "behind", "back": "behind",
-    "rear": "behind", "beyond": "ahead",
+    "rear": "behind",
 }  # fmt: skip
 FACING_VERBS = frozenset(
     {"facing", "face", "faced", "looking", "look", "heading", "head", "headed", "walking", "walk", "going",
      "turned", "pointing", "oriented", "orientated", "travelling", "traveling", "moving", "staring", "gazing"}
 )  # fmt: skip
 
+# verbs of a way's orientation: "the street runs east-west" places nothing
+RUNNING_VERBS = frozenset({"runs", "run", "running", "stretches", "stretching", "extends", "extending", "goes"})
 # prepositions that put the person on what follows ("I'm on the sidewalk")
 UNDERFOOT_PREPOSITIONS = frozenset({"on", "in", "at", "inside", "atop", "upon", "onto", "into", "within"})
 FIRST_PERSON = frozenset({"i", "im", "we", "were", "me", "us", "ive", "id", "myself"})
@@ -51,7 +53,7 @@ UNDERFOOT_WORDS = frozenset({"underfoot", "beneath", "below", "under", "undernea
 OF_SELF = frozenset({"me", "us", "myself", "here", "where", "mine", "my"})
 
 # words that locate what follows without a direction: "next to a building" says nothing of where it lies
-BESIDE_WORDS = frozenset({"beside", "besides", "near", "nearby", "next", "close", "opposite", "across", "around",
+BESIDE_WORDS = frozenset({"by", "beside", "besides", "near", "nearby", "next", "close", "opposite", "across", "around",
                           "adjacent", "alongside", "between", "against"})  # fmt: skip
 ALL_AROUND = frozenset({"everywhere", "surrounded", "sides", "directions", "direction", "round"})
 REST_WORDS = frozenset({"else", "elsewhere", "rest", "otherwise", "other", "others", "remaining"})
@@ -68,7 +70,7 @@ NOT_NEGATED_AFTER = frozenset({"far", "too", "very", "so", "much", "sure", "quit
 CLAUSE_JOINERS = frozenset({"and", "with", "but", "while", "whereas", "plus", "then", "also", "whilst", "or"})
 # a sentence without a direction continues the last one only when it says so
 CONTINUATION_WORDS = frozenset({"also", "too", "plus", "further", "furthermore", "additionally", "there", "theres",
-                                "besides", "again", "more"})  # fmt: skip
+                                "besides", "again", "more", "it", "them", "along"})  # fmt: skip
 
 FILLER = frozenset(
     """a an the some any few several many lots lot of couple bunch pair one two three four five six seven eight
