@@ -11,7 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from maps.dataset import DATASET_FORMAT, DATASET_VERSION, SPLIT_NAMES, QueryRecord, split_by_region, write_dataset
+from maps.dataset import (
+    DATASET_FORMAT,
+    DATASET_VERSION,
+    DROPPED,
+    SPLIT_NAMES,
+    QueryRecord,
+    split_by_region,
+    write_dataset,
+)
 from maps.osm_reader import read_osm
 from maps.queries import iter_hint_batches, sample_position, semantic_mask, standable_mask
 from maps.raster import PX_PER_M, rasterize_map
@@ -31,7 +39,10 @@ from maps.tiles import (
     grid_centres,
     trajectory_centres,
 )
-from toloc_edge.errors import InputFileError
+from toloc_edge.errors import InputFileError, UsageError
+
+LAYOUTS = ("trajectory", "grid")
+SPLIT_MODES = ("regions", "whole")
 
 
 @dataclass(frozen=True)
@@ -41,9 +52,23 @@ class BuildOptions:
     layout: str = "trajectory"
     stride_m: float | None = None
     seed: int = 0
-    split: str = "regions"  # "regions": train / val bands; "whole": every tile in "test"
+    split: str = "regions"  # "regions": val / select / train bands, south to north; "whole": every tile in "test"
     val_share: float = 0.15
+    select_share: float = 0.10
     listing: Listing = DEFAULT_LISTING
+
+    def check(self) -> None:
+        """Refuse options that cannot build, in one line, before any extract is read."""
+        if self.layout not in LAYOUTS:
+            raise UsageError(f"unknown layout {self.layout!r} ({' or '.join(LAYOUTS)})")
+        if self.split not in SPLIT_MODES:
+            raise UsageError(f"unknown split mode {self.split!r} ({' or '.join(SPLIT_MODES)})")
+        if self.stride_m is not None and not self.stride_m > 0:
+            raise UsageError(f"the tile stride must be positive (got {self.stride_m} m)")
+        if not (self.val_share > 0.0 and self.select_share >= 0.0 and self.val_share + self.select_share < 1.0):
+            raise UsageError(
+                f"val and select shares must be positive and sum below 1 (got {self.val_share}, {self.select_share})"
+            )
 
     @property
     def effective_stride_m(self) -> float:
@@ -97,6 +122,7 @@ def build_dataset(
     osm_path: Path, out_dir: Path, options: BuildOptions, progress: Callable[[int, int], None] | None = None
 ) -> dict:
     """Build and write a dataset folder; returns its stats. `progress(done, total)` reports queries."""
+    options.check()
     t0 = time.perf_counter()
     osm = read_osm(osm_path)
     if not osm.elements:
@@ -106,17 +132,13 @@ def build_dataset(
     stride_m = options.effective_stride_m
     if options.layout == "trajectory":
         centres, km = trajectory_centres(osm.trajectory_lines(), grid, stride_m)
-    elif options.layout == "grid":
+    else:
         centres, km = grid_centres(grid, stride_m), 0.0
-    else:
-        raise InputFileError(f"unknown layout {options.layout!r} (trajectory or grid)")
     if options.split == "regions":
-        splits = split_by_region(centres, grid, options.val_share)
-    elif options.split == "whole":
-        splits = np.full(len(centres), SPLIT_NAMES.index("test"), dtype=np.uint8)
+        splits = split_by_region(centres, grid, options.val_share, options.select_share)
     else:
-        raise InputFileError(f"unknown split mode {options.split!r} (regions or whole)")
-    keep = splits != 255
+        splits = np.full(len(centres), SPLIT_NAMES.index("test"), dtype=np.uint8)
+    keep = splits != DROPPED
     centres, splits = centres[keep], splits[keep]
     if len(centres) == 0:
         raise InputFileError(f"{osm_path} gives no tiles for layout {options.layout!r}")
@@ -172,6 +194,7 @@ def build_dataset(
         "seed": options.seed,
         "split_mode": options.split,
         "val_share": options.val_share,
+        "select_share": options.select_share,
         "source": {"file": osm_path.name, "sha256": _sha256(osm_path)},
     }
     stats = {

@@ -1,6 +1,7 @@
 """Datasets: building them from an OSM extract, splitting by region, writing them to a folder and reading back.
 
-Folder layout (docs/INTERFACES.md): meta.json, raster.npy.gz, tiles.npz, queries_<split>.jsonl, stats.json.
+Folder layout (docs/INTERFACES.md): meta.json, raster.npy.gz, tiles.npz, queries_<split>.jsonl (train, val, test,
+select), stats.json.
 Every file is written deterministically for a seed (gzip and zip timestamps fixed), so two builds compare
 byte for byte.
 """
@@ -23,7 +24,8 @@ from toloc_edge.geo import LocalFrame, RasterGrid
 
 DATASET_FORMAT = "toloc-dataset"
 DATASET_VERSION = 1
-SPLIT_NAMES = ("train", "val", "test")
+SPLIT_NAMES = ("train", "val", "test", "select")
+DROPPED = 255
 
 
 @dataclass(frozen=True)
@@ -37,20 +39,35 @@ class QueryRecord:
     hints: tuple[str, str, str, str, str]
 
 
-def split_by_region(
-    centres_xy: np.ndarray, grid: RasterGrid, val_share: float, tile_size_m: float = TILE_SIZE_M
-) -> np.ndarray:
-    """Split codes (0 train, 1 val, 255 dropped): val is the southern band holding about val_share of the tiles.
+def _band_edge_y(centres_xy: np.ndarray, grid: RasterGrid, share: float) -> float:
+    """The y (metres) below which about `share` of the tile centres lie, snapped to a pixel boundary."""
+    y = float(np.quantile(centres_xy[:, 1], share))
+    return grid.y_max_m - round((grid.y_max_m - y) * grid.px_per_m) / grid.px_per_m
 
-    The dividing line lies on a pixel boundary; tiles that would reach across it are dropped, so no raster pixel
-    belongs to a train tile and a val tile both.
+
+def split_by_region(
+    centres_xy: np.ndarray,
+    grid: RasterGrid,
+    val_share: float,
+    select_share: float = 0.0,
+    tile_size_m: float = TILE_SIZE_M,
+) -> np.ndarray:
+    """Split codes (SPLIT_NAMES indices, DROPPED): from south to north, val holds the southern band of about
+    val_share of the tiles, select the next band of about select_share (none at 0), train the rest.
+
+    Each dividing line lies on a pixel boundary; tiles that would reach across one are dropped, so no raster pixel
+    belongs to tiles of two splits. Val does not depend on select_share, so val figures stay comparable; select
+    lies south of train, where the trainer's positions (kept north of the train band's south edge) never reach.
     """
-    y_split = float(np.quantile(centres_xy[:, 1], val_share))
-    y_split = grid.y_max_m - round((grid.y_max_m - y_split) * grid.px_per_m) / grid.px_per_m
+    y_val = _band_edge_y(centres_xy, grid, val_share)
+    y_train = _band_edge_y(centres_xy, grid, val_share + select_share) if select_share > 0 else y_val
     half = tile_size_m / 2.0
-    codes = np.full(len(centres_xy), 255, dtype=np.uint8)
-    codes[centres_xy[:, 1] - half >= y_split] = SPLIT_NAMES.index("train")
-    codes[centres_xy[:, 1] + half <= y_split] = SPLIT_NAMES.index("val")
+    south, north = centres_xy[:, 1] - half, centres_xy[:, 1] + half
+    codes = np.full(len(centres_xy), DROPPED, dtype=np.uint8)
+    codes[north <= y_val] = SPLIT_NAMES.index("val")
+    if select_share > 0:
+        codes[(south >= y_val) & (north <= y_train)] = SPLIT_NAMES.index("select")
+    codes[south >= y_train] = SPLIT_NAMES.index("train")
     return codes
 
 

@@ -20,6 +20,7 @@ from toloc_edge.errors import InputFileError
 from toloc_edge.geo import LocalFrame
 
 TRAJECTORY_CLASSES = frozenset({"road", "busway", "cycleway", "path"})
+OSM_SUFFIXES = frozenset({".pbf", ".osm", ".xml", ".bz2", ".gz", ".o5m"})  # osmium tells the format by suffix
 
 
 @dataclass(frozen=True)
@@ -110,8 +111,8 @@ def _open_checked(path: Path) -> tuple[float, float, float, float]:
     """Check that `path` is a readable OSM file and return its lat/lon bounds; one clear error otherwise."""
     if not path.is_file():
         raise InputFileError(f"OSM file not found: {path}")
-    if path.suffix not in {".pbf", ".osm", ".bz2", ".gz", ".o5m"}:
-        raise InputFileError(f"not an OSM file (expected .osm.pbf or .osm): {path}")
+    if path.suffix not in OSM_SUFFIXES:
+        raise InputFileError(f"not an OSM file (expected .osm.pbf, .osm or .osm.xml): {path}")
     try:
         bounds = _header_bounds(path) or _node_bounds(path)
     except RuntimeError as exc:

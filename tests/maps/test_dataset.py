@@ -6,9 +6,10 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from maps.build import BuildOptions, build_dataset
-from maps.dataset import load_dataset
+from maps.dataset import Dataset, load_dataset, split_by_region
 from maps.directions import DIRECTIONS
 from maps.taxonomy import BUILDING_VALUE
 from tests.maps.conftest import CROP
@@ -41,18 +42,43 @@ def test_another_seed_moves_the_queries(crop_dataset_dir: Path, tmp_path: Path) 
     assert any(qa.position_xy != qb.position_xy for qa, qb in zip(a, b, strict=True))
 
 
-def test_train_and_val_tiles_share_no_raster_pixel(crop_dataset_dir: Path) -> None:
-    ds = load_dataset(crop_dataset_dir)
+@pytest.fixture(scope="module")
+def select_dataset_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The crop with a select band wide enough for this small map (a quarter of its tiles)."""
+    out = tmp_path_factory.mktemp("select") / "ds"
+    build_dataset(CROP, out, BuildOptions(stride_m=10.0, seed=0, select_share=0.25))
+    return out
+
+
+def _window_rows(ds: Dataset, split: str) -> list[int]:
+    return [ds.grid.window(tuple(ds.tile_centres_xy[i]), ds.tile_size_px)[0] for i in ds.tile_ids(split)]
+
+
+def test_train_select_and_val_tiles_share_no_raster_pixel(select_dataset_dir: Path) -> None:
+    ds = load_dataset(select_dataset_dir)
     size = ds.tile_size_px
-    train_rows = [ds.grid.window(tuple(ds.tile_centres_xy[i]), size)[0] for i in ds.tile_ids("train")]
-    val_rows = [ds.grid.window(tuple(ds.tile_centres_xy[i]), size)[0] for i in ds.tile_ids("val")]
-    assert len(train_rows) > 0 and len(val_rows) > 0
-    assert max(train_rows) + size <= min(val_rows)
+    train, select, val = (_window_rows(ds, s) for s in ("train", "select", "val"))
+    assert len(train) > 0 and len(select) > 0 and len(val) > 0
+    assert max(train) + size <= min(select) and max(select) + size <= min(val)  # north to south
+    assert ds.splits() == ["train", "val", "select"]
+    assert len(ds.queries("select")) == len(select)
+
+
+def test_the_val_region_does_not_depend_on_the_select_band(crop_dataset_dir: Path, select_dataset_dir: Path) -> None:
+    with_default, with_wide = load_dataset(crop_dataset_dir), load_dataset(select_dataset_dir)
+    assert np.array_equal(
+        with_default.tile_centres_xy[with_default.tile_ids("val")], with_wide.tile_centres_xy[with_wide.tile_ids("val")]
+    )
+    centres = np.column_stack([np.zeros(100), np.linspace(-100.0, 100.0, 100)])
+    grid = with_default.grid
+    for share in (0.0, 0.1, 0.3):
+        codes = split_by_region(centres, grid, 0.15, share)
+        assert np.array_equal(codes == 1, split_by_region(centres, grid, 0.15, 0.0) == 1)
 
 
 def test_every_query_lies_in_its_tiles_central_square_with_five_ordered_hints(crop_dataset_dir: Path) -> None:
     ds = load_dataset(crop_dataset_dir)
-    for split in ("train", "val"):
+    for split in ds.splits():
         for q in ds.queries(split):
             offset = np.subtract(q.position_xy, q.tile_centre_xy)
             assert np.abs(offset).max() <= 12.5
@@ -77,7 +103,7 @@ def test_tile_crop_is_the_raster_window_and_pads_at_the_edge(crop_dataset_dir: P
 def test_stats_count_queries_classes_and_none_share(crop_dataset_dir: Path) -> None:
     stats = json.loads((crop_dataset_dir / "stats.json").read_text())
     ds = load_dataset(crop_dataset_dir)
-    assert stats["queries"] == {s: len(ds.queries(s)) for s in ("train", "val")}
+    assert stats["queries"] == {s: len(ds.queries(s)) for s in ds.splits()}
     assert stats["classes_in_sentences"] == len(stats["sentence_class_counts"]) >= 20
     assert 0.0 <= stats["none_sentence_share"] < 0.5
     assert stats["trajectory_km"] > 1.0

@@ -8,7 +8,10 @@ from pathlib import Path
 
 import pytest
 
+from maps.build import BuildOptions, build_dataset
+from maps.dataset import load_dataset
 from tests.maps.conftest import CROP
+from toloc_edge.errors import UsageError
 
 UNTYPED_OSM = """<?xml version='1.0' encoding='UTF-8'?>
 <osm version="0.6" generator="test">
@@ -59,6 +62,39 @@ def test_render_of_a_tile_that_does_not_exist(crop_dataset_dir: Path, tmp_path: 
 def test_bad_options(bad: list[str], tmp_path: Path) -> None:
     result = _cli("maps", "build", str(CROP), "--out", str(tmp_path / "o"), *bad)
     assert result.returncode == 2 and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize(("bad", "value"), [(["--layout", "spiral"], "spiral"), (["--split", "test"], "test")])
+def test_bad_options_are_refused_before_the_extract_is_read(bad: list[str], value: str, tmp_path: Path) -> None:
+    result = _cli("maps", "build", str(tmp_path / "nope.osm.pbf"), "--out", str(tmp_path), *bad)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert f"'{value}'" in result.stderr and "not found" not in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("options", "needle"),
+    [
+        (BuildOptions(layout="spiral"), "unknown layout 'spiral'"),
+        (BuildOptions(split="test"), "unknown split mode 'test'"),
+        (BuildOptions(val_share=0.6, select_share=0.5), "sum below 1"),
+    ],
+)
+def test_build_options_are_checked_before_reading(options: BuildOptions, needle: str, tmp_path: Path) -> None:
+    with pytest.raises(UsageError, match=needle):
+        build_dataset(tmp_path / "nope.osm.pbf", tmp_path / "o", options)
+
+
+def test_an_extract_named_osm_xml_is_read(tmp_path: Path) -> None:
+    import osmium
+
+    xml = tmp_path / "town.osm.xml"
+    with osmium.SimpleWriter(str(xml)) as writer:
+        for obj in osmium.FileProcessor(str(CROP)):
+            writer.add(obj)
+    assert xml.read_text().startswith("<?xml")
+    out = tmp_path / "o"
+    build_dataset(xml, out, BuildOptions(stride_m=25.0, split="whole"))
+    assert len(load_dataset(out).queries("test")) > 10
 
 
 def test_render_writes_a_png(crop_dataset_dir: Path, tmp_path: Path) -> None:
