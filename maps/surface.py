@@ -2,9 +2,9 @@
 
 A typed element is left out of the raster when a rule below that applies to its geometry says it lies
 underground, indoors, in a tunnel or under cover; bridges stay. Rules and their reasons:
-- `tunnel=*`, `location=underground|indoor`, `indoor=*`, `level` below 0: every geometry (a shop, ATM or toilet
-  tagged indoors or on level -1 is inside a building or a station, not on the street);
-- `layer` below 0: ways and areas only (a node's layer says nothing about whether it is seen), bridges excepted;
+- `tunnel=*`, `location=underground|indoor`, `indoor=*`, `level` or `layer` below 0 (bridges excepted): every
+  geometry (a shop, ATM or toilet tagged indoors, on level -1 or on layer -1 is inside a building, a station or
+  an underpass, not on the street);
 - `covered=yes`: ways and areas. A covered way passes under a building or structure, as openstreetmap-carto reads
   it (drawn like `tunnel=building_passage`); a covered area is buried or roofed over (a covered reservoir, an
   underground car park). `covered=arcade|colonnade` runs along an open side and stays visible;
@@ -80,7 +80,7 @@ SURFACE_RULES: tuple[SurfaceRule, ...] = (
     SurfaceRule("tunnel", ALL_GEOMETRIES, lambda t: _set(t, "tunnel")),
     SurfaceRule("location", ALL_GEOMETRIES, lambda t: _listed(t, "location", frozenset({"underground", "indoor"}))),
     SurfaceRule("indoor", ALL_GEOMETRIES, lambda t: _set(t, "indoor")),
-    SurfaceRule("layer", WAYS_AND_AREAS, lambda t: _below_ground(t, "layer") and not (_is_bridge(t) or _on_surface(t))),
+    SurfaceRule("layer", ALL_GEOMETRIES, lambda t: _below_ground(t, "layer") and not (_is_bridge(t) or _on_surface(t))),
     SurfaceRule("level", ALL_GEOMETRIES, lambda t: _below_ground(t, "level") and not _on_surface(t)),
     SurfaceRule("covered", WAYS_AND_AREAS, lambda t: _listed(t, "covered", frozenset({"yes"}))),
     SurfaceRule("parking", frozenset({"area"}), lambda t: _listed(t, "parking", frozenset({"underground"}))),

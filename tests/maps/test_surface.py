@@ -80,6 +80,7 @@ def test_an_explicit_surface_tag_overrides_a_negative_layer_or_level(geometry: s
         ({"amenity": "atm", "indoor": "yes"}, "indoor"),
         ({"shop": "bakery", "level": "-1"}, "level"),
         ({"amenity": "atm", "tunnel": "yes"}, "tunnel"),
+        ({"shop": "kiosk", "layer": "-1"}, "layer"),
     ],
 )
 def test_nodes_underground_or_indoors_are_hidden(tags: dict[str, str], rule: str) -> None:
@@ -91,7 +92,7 @@ def test_nodes_underground_or_indoors_are_hidden(tags: dict[str, str], rule: str
     [
         {"amenity": "parking_entrance", "level": "-1"},
         {"amenity": "parking_entrance", "location": "underground"},
-        {"highway": "street_lamp", "layer": "-1"},
+        {"highway": "street_lamp", "layer": "-1", "bridge": "yes"},
         {"amenity": "bicycle_parking", "covered": "yes"},
         {"shop": "bakery", "level": "-1", "location": "surface"},
     ],
