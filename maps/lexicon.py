@@ -31,7 +31,7 @@ TAG_VALUES_NOT_WORDS = frozenset(
 EVERYDAY_WORDS: dict[str, tuple[str, ...]] = {
     "building": ("house", "home", "apartment", "apartment building", "apartment block", "block of flats",
                  "office building", "tower block", "skyscraper", "church", "school", "hotel", "warehouse",
-                 "garage", "shed", "hall", "museum", "library", "station building", "facade"),
+                 "garage", "shed", "hall", "museum", "library", "station building", "facade", "post office"),
     "parking": ("car park", "parking lot", "parking area", "parking space", "parking place", "parking garage"),
     "playground": ("play area", "play park", "swing", "slide", "sandbox", "sandpit", "jungle gym", "climbing frame"),
     "grass": ("lawn", "grassy area", "grass area", "field", "turf", "grassland"),
@@ -78,7 +78,8 @@ EVERYDAY_WORDS: dict[str, tuple[str, ...]] = {
     "restaurant": ("cafe", "café", "coffee shop", "diner", "pizzeria", "bistro", "eatery", "takeaway",
                    "burger place", "ice cream shop", "snack bar", "canteen", "coffee place"),
     "bar": ("pub", "tavern", "beer garden", "club", "night club", "wine bar", "brewery"),
-    "vending machine": ("ticket machine", "snack machine", "vending"),
+    "vending machine": ("ticket machine", "snack machine", "vending", "pay machine", "parking meter",
+                        "payment machine"),
     "pharmacy": ("chemist", "drugstore", "apotek"),
     "tree": ("oak", "birch", "maple", "pine", "linden", "elm", "chestnut", "palm", "palm tree", "spruce"),
     "stone": ("boulder", "big rock"),

@@ -124,6 +124,11 @@ def _split_at_joiners(piece: list[Item]) -> list[Chunk]:
     return out
 
 
+def _next_dir(dirs: list[Item], item: Item) -> Item | None:
+    """The direction item after `item` in the chunk."""
+    return next((d for d in dirs if d.pos > item.pos), None)
+
+
 def owners(chunk: Chunk) -> list[tuple[Item, Item | None]]:
     """(item, the direction item it belongs to, or None when the chunk has no direction for it) for every class,
     emptiness, negation and unknown word of the chunk."""
@@ -134,14 +139,25 @@ def owners(chunk: Chunk) -> list[tuple[Item, Item | None]]:
     if len(dirs) == 1:
         only = dirs[0]
         if only.bind_after:
-            return [(it, only if it.pos > only.pos else None) for it in content]
+            # "I'm on a road with buildings on both sides": what follows "with" is not underfoot
+            ends = [it.pos for it in chunk.items if it.kind == "J" and it.text == "with" and it.pos > only.pos]
+            stop = ends[0] if ends and only.dirs == ("top",) else 1 << 30
+            return [(it, only if only.pos < it.pos < stop else None) for it in content]
         return [(it, only) for it in content]
     class_first = chunk.class_first
     out: list[tuple[Item, Item | None]] = []
     for it in content:
         before = [d for d in dirs if d.pos < it.pos]
         after = [d for d in dirs if d.pos > it.pos and not d.bind_after]
-        if before and before[-1].bind_after:
+        if (
+            before
+            and before[-1].bind_after
+            and not before[-1].dirs
+            and after
+            and _next_dir(dirs, before[-1]) is after[0]
+        ):
+            out.append((it, after[0]))  # "near a parking lot to my east": the lot lies east
+        elif before and before[-1].bind_after:
             out.append((it, before[-1]))
         elif class_first:
             out.append((it, after[0] if after else (before[-1] if before else None)))

@@ -99,6 +99,9 @@ def _assign(parts: list[Chunk]) -> tuple[list[tuple[Item, list[Item]]], list[Ite
     unplaced: list[Item] = []
     last_chunk: dict[int, int] = {}
     for c, chunk in enumerate(parts):
+        if c and _which_chunk(chunk):
+            _move_last_class(parts[c - 1], chunk.dirs[0], groups, unplaced)
+            continue
         for item, owner in owners(chunk):
             target = owner or _neighbour(parts, c)
             if target is None:
@@ -115,8 +118,8 @@ def _assign(parts: list[Chunk]) -> tuple[list[tuple[Item, list[Item]]], list[Ite
 def _neighbour(parts: list[Chunk], c: int) -> Item | None:
     """The direction a chunk without one continues: the list before it, or in a class-first sentence the
     direction after it."""
-    prev = next((parts[k] for k in range(c - 1, -1, -1) if parts[k].dirs), None)
-    nxt = next((parts[k] for k in range(c + 1, len(parts)) if parts[k].dirs), None)
+    prev = next((parts[k] for k in range(c - 1, -1, -1) if _placing(parts[k])), None)
+    nxt = next((parts[k] for k in range(c + 1, len(parts)) if _placing(parts[k])), None)
     if nxt is not None and nxt.class_first and (prev is None or prev.class_first):
         return next((d for d in nxt.dirs if not d.bind_after), nxt.dirs[0])
     if prev is not None:
@@ -124,6 +127,37 @@ def _neighbour(parts: list[Chunk], c: int) -> Item | None:
     if nxt is not None:
         return nxt.dirs[0]
     return None
+
+
+def _which_chunk(chunk: Chunk) -> bool:
+    """ ", which is to my north": a direction for the thing just named, and nothing else."""
+    first = chunk.items[0]
+    return (
+        first.kind == "J"
+        and first.text == "which"
+        and len(chunk.dirs) == 1
+        and bool(chunk.dirs[0].dirs)
+        and not any(it.kind in {"C", "E", "N"} for it in chunk.items)
+    )
+
+
+def _move_last_class(
+    prev: Chunk, target: Item, groups: dict[int, tuple[Item, list[Item]]], unplaced: list[Item]
+) -> None:
+    """Give the last class of the chunk before to `target`, taking it from where it was put."""
+    last = next((it for it in reversed(prev.items) if it.kind == "C"), None)
+    if last is None:
+        return
+    for _, owned in groups.values():
+        if any(it is last for it in owned):
+            owned[:] = [it for it in owned if it is not last]
+    unplaced[:] = [it for it in unplaced if it is not last]
+    groups.setdefault(id(target), (target, []))[1].append(last)
+
+
+def _placing(chunk: Chunk) -> bool:
+    """Whether a chunk has a direction that other chunks may continue (not only "next to a ...")."""
+    return any(d.dirs or not d.bind_after for d in chunk.dirs)
 
 
 def _statements(index: int, dirs: tuple[str, ...], owned: list[Item]) -> list[Statement]:

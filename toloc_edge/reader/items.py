@@ -26,6 +26,11 @@ _APOSTROPHES = re.compile(r"['’‘`´]")
 _SEPARATORS = frozenset(",:;()[]{}<>|*•–—-")
 _AND_SIGNS = frozenset("/&+")
 _LOOKAHEAD = 3
+# a single letter is a direction only beside these ("N: road", "to the S", "buildings n, s and e")
+_LETTER_NEXT = frozenset({":", "-", "–", "—", ",", "and", "&", "/", "is", "are", "has", "side"})
+_LETTER_PREV = frozenset({"the", "to", ",", "and", "&", "/"})
+# after "behind", "across", "beyond": a word for what was just named ("a hedge, behind it a house")
+_BACK_REFERENCES = frozenset({"it", "them", "that", "those", "this", "which"})
 
 
 @dataclass
@@ -83,7 +88,7 @@ def cardinal(toks: list[str], i: int) -> tuple[str, ...]:
     if dirs:
         return dirs
     if tok in w.LETTER_DIRECTIONS and (
-        (i + 1 < len(toks) and toks[i + 1] in {":", "-", "–", "—"}) or (i > 0 and toks[i - 1] in {"the", "to"})
+        (i + 1 < len(toks) and toks[i + 1] in _LETTER_NEXT) or (i > 0 and toks[i - 1] in _LETTER_PREV)
     ):
         return w.LETTER_DIRECTIONS[tok]
     if len(tok) >= 5 and tok.isalpha() and tok not in w.FILLER:
@@ -132,8 +137,10 @@ class ItemReader:
             elif (around := _around(toks, i)) is not None:
                 out.append(Item("D", i, tok, dirs=around[0], bind_after=tok == "surrounded"))
                 step = around[1]
-            elif tok in w.BESIDE_WORDS and _beside_object(toks, i):
-                out.append(Item("D", i, tok, dirs=(), bind_after=True))
+            elif tok in w.BESIDE_WORDS and (beside := _beside(toks, i)):
+                if beside[1] != "back":
+                    out.append(Item("D", i, tok, dirs=(), bind_after=beside[1] == "object"))
+                step = beside[0]
             elif tok in w.EMPTY_WORDS or (negated and tok in {"anything", "thing", "much"}):
                 out.append(Item("E", i, tok))
             elif tok in w.NEGATIONS and not (i + 1 < len(toks) and toks[i + 1] in w.NOT_NEGATED_AFTER):
@@ -145,7 +152,7 @@ class ItemReader:
             elif tok in w.NEGATION_ENDS:
                 out.append(Item("X", i, tok))
                 negated = False
-            elif tok in w.CLAUSE_JOINERS:
+            elif tok in w.CLAUSE_JOINERS or tok == "which":
                 out.append(Item("J", i, tok))
             elif tok not in w.FILLER and tok not in w.STANDING_VERBS and not tok.isdigit():
                 out.append(Item("U", i, tok))
@@ -198,8 +205,12 @@ class ItemReader:
         if j < len(toks) and toks[j] == "side":
             j += 1
         landmark = j < len(toks) and toks[j] == "of" and not (j + 1 < len(toks) and toks[j + 1] in w.OF_SELF)
-        if turn in {"ahead", "behind"} and j < len(toks) and toks[j] in {"the", "a", "an", "that", "this"}:
+        if turn == "behind" and j < len(toks) and toks[j] in {"the", "a", "an", "that", "this"}:
             landmark = True
+        if j < len(toks) and toks[j] in _BACK_REFERENCES:
+            return j + 1 - i  # "behind it": further on, where the last thing named lies
+        if tok in {"front", "behind"} and not facing_stated(faced) and (j >= len(toks) or toks[j] in _SEPARATORS):
+            return j - i  # "a mailbox in front": in front of what was just named
         if j < len(toks) and toks[j] == "of":
             j += 1
         if j < len(toks) and toks[j] in w.OF_SELF:
@@ -229,6 +240,11 @@ def _orientation(toks: list[str], i: int) -> int:
         if k < len(toks) and cardinal(toks, k):
             return k + 1 - i
     return 0
+
+
+def facing_stated(faced: list[tuple[int, str]]) -> bool:
+    """Whether the text states a facing anywhere."""
+    return bool(faced)
 
 
 def _facing_at(faced: list[tuple[int, str]], pos: int) -> str | None:
@@ -293,7 +309,7 @@ def _around(toks: list[str], i: int) -> tuple[tuple[str, ...], int] | None:
         return ALL, 2 if nxt in {"me", "us"} else 1
     if tok in {"surrounded", "everywhere"}:
         return ALL, 2 if nxt == "by" else 1
-    if tok in {"all", "every", "each", "both"} and nxt in {"sides", "side", "directions", "direction", "round"}:
+    if tok in {"all", "every", "each"} and nxt in {"sides", "side", "directions", "direction", "round"}:
         return ALL, 2
     if tok in {"elsewhere", "otherwise"} or (tok == "else" and prev not in {"nothing", "anything", "something"}):
         return REST, 1
@@ -306,11 +322,22 @@ def _around(toks: list[str], i: int) -> tuple[tuple[str, ...], int] | None:
     return None
 
 
-def _beside_object(toks: list[str], i: int) -> bool:
-    """Whether a word like "next", "near", "opposite" places an object beside something ("next to a bench")."""
-    nxt = toks[i + 1] if i + 1 < len(toks) else ""
+def _beside(toks: list[str], i: int) -> tuple[int, str] | None:
+    """(tokens used, what) of a word like "next", "near", "opposite": "object" when it places a thing beside
+    another ("next to a bench"), "self" when beside the speaker ("next to me": no direction), "back" when beside
+    what was just named ("across it"); None when it places nothing ("nearby")."""
+    j = i + 1
     if toks[i] in {"next", "close", "adjacent"}:
-        return nxt in {"to", "by"}
+        if j >= len(toks) or toks[j] not in {"to", "by"}:
+            return None
+        j += 1
+    elif toks[i] == "across" and j < len(toks) and toks[j] == "from":
+        j += 1
+    nxt = toks[j] if j < len(toks) else ""
+    if nxt in w.OF_SELF:
+        return j + 1 - i, "self"
+    if nxt in _BACK_REFERENCES:
+        return j + 1 - i, "back"
     if toks[i] == "by":
-        return nxt in {"the", "a", "an", "some"}
-    return bool(nxt) and nxt not in _SEPARATORS and nxt != "by"
+        return (j - i, "object") if nxt in {"the", "a", "an", "some"} else None
+    return (j - i, "object") if nxt and nxt not in _SEPARATORS and nxt != "by" else None

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import Any
 
-from toloc_edge.reader.words import FILLER
+from toloc_edge.reader.words import FILLER, SCENE_NOUNS
 
 # the shortest word a typo is corrected in, and the edit distance allowed by word length
 MIN_TYPO_CHARS = 5
@@ -58,7 +58,7 @@ class Lexicon:
         word = self._singular(token)
         if word in self.vocabulary:
             return word, False
-        if len(token) < MIN_TYPO_CHARS or token in FILLER or not token.isalpha():
+        if len(token) < MIN_TYPO_CHARS or token in FILLER or token in SCENE_NOUNS or not token.isalpha():
             return None, False
         return self._typo(token), True
 

@@ -53,8 +53,17 @@ UNDERFOOT_WORDS = frozenset({"underfoot", "beneath", "below", "under", "undernea
 OF_SELF = frozenset({"me", "us", "myself", "here", "where", "mine", "my"})
 
 # words that locate what follows without a direction: "next to a building" says nothing of where it lies
-BESIDE_WORDS = frozenset({"by", "beside", "besides", "near", "nearby", "next", "close", "opposite", "across", "around",
+BESIDE_WORDS = frozenset({"by", "outside", "beyond", "past", "beside", "besides", "near", "nearby", "next", "close", "opposite", "across", "around",
                           "adjacent", "alongside", "between", "against"})  # fmt: skip
+# English nouns of a street scene that name no class: reported as unknown, never read as a typo of a class word
+SCENE_NOUNS = frozenset(
+    """beach bridge car cars people crowd sky hill hills square plaza entrance exit door doors window windows roof
+    tram train trains railway rail rails tracks station bus buses taxi bike bikes bicycle bicycles boat boats ship
+    ships truck trucks van vans scooter scooters dog dogs bird birds sun shade shadow sand snow ice mud puddle
+    sign signs banner poster advert billboard wire wires cable cables pipe tunnel underpass overpass ramp
+    balcony terrace porch yard backyard courtyard block blocks corner traffic noise view skyline horizon
+    construction scaffolding crane works site hole fountains""".split()  # noqa: SIM905 (a word list reads best as text)
+)
 ALL_AROUND = frozenset({"everywhere", "surrounded", "sides", "directions", "direction", "round"})
 REST_WORDS = frozenset({"else", "elsewhere", "rest", "otherwise", "other", "others", "remaining"})
 
