@@ -3,16 +3,29 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
 import sys
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 from tests.runtime.conftest import QUERY, run_cli
 
 SNAPSHOTS = Path(__file__).parent / "snapshots"
 UPDATE_ENV = "UPDATE_SNAPSHOTS"
+# What any onnxruntime >= 1.20 may change in the output (float32 sums in another order, another kernel): a score by
+# 1e-4, hence a metre by 1e-3 and a degree by 1e-7 once printed at those places (one unit of the printed last
+# digit, plus the float noise). Anything else (words, tile ids, counts) is exact.
+SCORE_TOLERANCE = 1e-4
+METRES_TOLERANCE = 2e-3
+DEGREES_TOLERANCE = 2e-7
+# The text output prints scores with 6 decimals, metres with 3 and degrees with 7.
+TOLERANCE_BY_DECIMALS = {6: SCORE_TOLERANCE, 3: METRES_TOLERANCE, 7: DEGREES_TOLERANCE}
+NUMBER = re.compile(r"-?\d+\.(\d+)")
 
 
 def _snapshot(name: str, actual: str) -> str:
@@ -26,11 +39,46 @@ def _snapshot(name: str, actual: str) -> str:
     return path.read_text(encoding="utf-8")
 
 
+def _tolerance_of_key(key: str) -> float:
+    if key == "score":
+        return SCORE_TOLERANCE
+    if key.endswith("_deg"):
+        return DEGREES_TOLERANCE
+    if key.endswith("_m"):
+        return METRES_TOLERANCE
+    return 0.0
+
+
+def _assert_json_matches(got: Any, want: Any, where: str = "$", tolerance: float = 0.0) -> None:
+    """`got` equals the pinned `want`; a float may differ by the tolerance of its key's unit, nothing else."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and sorted(got) == sorted(want), where
+        for key in want:
+            _assert_json_matches(got[key], want[key], f"{where}.{key}", _tolerance_of_key(key))
+    elif isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), where
+        for i, (g, w) in enumerate(zip(got, want, strict=True)):
+            _assert_json_matches(g, w, f"{where}[{i}]", tolerance)
+    elif isinstance(want, float) and isinstance(got, float):
+        assert math.isclose(got, want, rel_tol=0.0, abs_tol=tolerance), f"{where}: {got} != {want} +- {tolerance}"
+    else:
+        assert type(got) is type(want) and got == want, f"{where}: {got!r} != {want!r}"
+
+
+def _assert_text_matches(got: str, want: str) -> None:
+    """`got` equals the pinned `want` outside its decimals; a decimal may differ by its printed unit's tolerance."""
+    assert NUMBER.split(got)[::2] == NUMBER.split(want)[::2]
+    pairs = zip(NUMBER.finditer(got), NUMBER.finditer(want), strict=True)
+    for g, w in pairs:
+        tolerance = TOLERANCE_BY_DECIMALS.get(len(w.group(1)), 0.0) if len(g.group(1)) == len(w.group(1)) else -1.0
+        assert abs(float(g.group()) - float(w.group())) <= tolerance, f"{g.group()} != {w.group()} +- {tolerance}"
+
+
 def test_json_output_of_a_fixed_query_is_pinned(bundle_path: Path) -> None:
     done = run_cli("localize", QUERY, "--bundle", str(bundle_path), "--json", "--top-k", "5")
     assert done.returncode == 0, done.stderr
-    assert done.stdout == _snapshot("localize.json", done.stdout)
     record = json.loads(done.stdout)
+    _assert_json_matches(record, json.loads(_snapshot("localize.json", done.stdout)))
     assert len(record["candidates"]) == 5 and record["tile"] == record["candidates"][0]["tile"]
     assert "timings_ms" not in record
 
@@ -49,7 +97,7 @@ def test_default_answer_skips_the_learned_tiles_and_is_otherwise_the_same(bundle
 def test_text_output_of_a_fixed_query_is_pinned(bundle_path: Path) -> None:
     done = run_cli("localize", QUERY, "--bundle", str(bundle_path), "--top-k", "3")
     assert done.returncode == 0, done.stderr
-    assert done.stdout == _snapshot("localize.txt", done.stdout)
+    _assert_text_matches(done.stdout, _snapshot("localize.txt", done.stdout))
     assert "lat, lon:" in done.stdout
 
 
@@ -126,10 +174,17 @@ def test_bad_option_exits_2(bundle_path: Path) -> None:
 
 
 def test_shipped_default_bundle_is_read_by_this_runtime() -> None:
+    from toloc_edge.runtime import Localizer
     from toloc_edge.shipped import DEFAULT_BUNDLE
 
     assert DEFAULT_BUNDLE.exists(), "the committed default bundle is missing"
     done = run_cli("localize", QUERY, "--json", "--top-k", "5")
     assert done.returncode == 0, done.stderr
     record = json.loads(done.stdout)
-    assert -90.0 <= record["lat_deg"] <= 90.0 and len(record["candidates"]) == 5
+    assert len(record["candidates"]) == 5
+    localizer = Localizer.open(DEFAULT_BUNDLE)
+    half_tile_m = localizer.bundle.manifest["tile_size_m"] / 2
+    inside = np.abs(localizer.centres_xy_m - [record["x_m"], record["y_m"]]).max(axis=1) <= half_tile_m
+    assert inside.any(), "the answer lies off the shipped map"
+    lat, lon = localizer.geo.latlon(record["answer_tile"], record["offset_m"])
+    assert (lat, lon) == pytest.approx((record["lat_deg"], record["lon_deg"]), abs=DEGREES_TOLERANCE)
