@@ -37,6 +37,10 @@ class Chunk:
         return any(it.kind in {"C", "E"} and it.pos < first_dir for it in self.items)
 
 
+# the owner of what follows "with" after an underfoot phrase: only a bare direction list after it may take it
+AFTER_WITH = Item("D", -1, "with")
+
+
 def merge_directions(items: list[Item]) -> list[Item]:
     """Join direction items with nothing between them but "and"/"or" (or commas before a colon): "north and
     west: road". An unreadable direction next to a readable one gives way to it ("behind me to the south")."""
@@ -54,7 +58,7 @@ def merge_directions(items: list[Item]) -> list[Item]:
             while k < len(items) and _between_directions(items[k]):
                 comma = comma or items[k].kind == "S"
                 k += 1
-            if k < len(items) and items[k].kind == "D" and not (group[-1].bind_after and group[-1].dirs):
+            if k < len(items) and _mergeable(group[-1]) and _mergeable(items[k]):
                 group.append(items[k])
                 commas, j = commas or comma, k + 1
             else:
@@ -67,6 +71,12 @@ def merge_directions(items: list[Item]) -> list[Item]:
         out.append(_joined(group))
         i = j
     return out
+
+
+def _mergeable(item: Item) -> bool:
+    """A direction that may join a group: not "the rest", not one bound to its object ("next to a bench",
+    "I am north of the park")."""
+    return item.kind == "D" and item.dirs != ("rest",) and not item.bind_after
 
 
 def _between_directions(item: Item) -> bool:
@@ -142,7 +152,9 @@ def owners(chunk: Chunk) -> list[tuple[Item, Item | None]]:
             # "I'm on a road with buildings on both sides": what follows "with" is not underfoot
             ends = [it.pos for it in chunk.items if it.kind == "J" and it.text == "with" and it.pos > only.pos]
             stop = ends[0] if ends and only.dirs == ("top",) else 1 << 30
-            return [(it, only if only.pos < it.pos < stop else None) for it in content]
+            return [
+                (it, only if only.pos < it.pos < stop else (AFTER_WITH if it.pos > stop else None)) for it in content
+            ]
         return [(it, only) for it in content]
     class_first = chunk.class_first
     out: list[tuple[Item, Item | None]] = []

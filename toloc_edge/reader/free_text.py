@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from toloc_edge.reader import words as w
-from toloc_edge.reader.clauses import Chunk, chunks, merge_directions, owners
+from toloc_edge.reader.clauses import AFTER_WITH, Chunk, chunks, merge_directions, owners
 from toloc_edge.reader.items import ALL, REST, Item, ItemReader, facings, tokens
 from toloc_edge.reader.lexicon import Lexicon
 
@@ -103,6 +103,12 @@ def _assign(parts: list[Chunk]) -> tuple[list[tuple[Item, list[Item]]], list[Ite
             _move_last_class(parts[c - 1], chunk.dirs[0], groups, unplaced)
             continue
         for item, owner in owners(chunk):
+            if owner is AFTER_WITH:
+                bare = c + 1 < len(parts) and not any(it.kind in {"C", "E", "U"} for it in parts[c + 1].items)
+                owner = parts[c + 1].dirs[0] if bare and parts[c + 1].dirs else None
+                if owner is None:
+                    unplaced.append(item)
+                    continue
             target = owner or _neighbour(parts, c)
             if target is None:
                 unplaced.append(item)

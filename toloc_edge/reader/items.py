@@ -29,6 +29,10 @@ _LOOKAHEAD = 3
 # a single letter is a direction only beside these ("N: road", "to the S", "buildings n, s and e")
 _LETTER_NEXT = frozenset({":", "-", "–", "—", ",", "and", "&", "/", "is", "are", "has", "side"})
 _LETTER_PREV = frozenset({"the", "to", ",", "and", "&", "/"})
+# words that head the underfoot line of a list ("Position: footpath")
+_TOP_HEADINGS = frozenset(
+    {"position", "location", "ground", "surface", "floor", "top", "here", "me", "underfoot", "standing", "on", "at"}
+)
 # after "behind", "across", "beyond": a word for what was just named ("a hedge, behind it a house")
 _BACK_REFERENCES = frozenset({"it", "them", "that", "those", "this", "which"})
 
@@ -45,6 +49,7 @@ class Item:
     bind_after: bool = False  # D: binds only what follows ("I am north of the park", "next to a building")
     weak: bool = False  # D: a facing ("facing north, on my left a shop"), used only when nothing else is
     cls: str = ""  # C: the class
+    speaker: bool = False  # D: "I am north of X", the speaker's place (X lies south)
 
 
 def tokens(sentence: str) -> list[str]:
@@ -58,9 +63,12 @@ def facings(toks: list[str]) -> list[tuple[int, str]]:
     found: list[tuple[int, str]] = []
     for i, tok in enumerate(toks):
         if tok in w.FACING_VERBS:
-            hit = _cardinal_ahead(toks, i + 1, {"to", "towards", "toward", "the", "due", "straight", "roughly"})
-            if hit is not None and len(hit[0]) == 1:
-                found.append((i, hit[0][0]))
+            ahead = next(
+                (j for j in range(i + 1, min(len(toks), i + 6)) if cardinal(toks, j) or toks[j] in _SEPARATORS), None
+            )
+            dirs = cardinal(toks, ahead) if ahead is not None else ()
+            if len(dirs) == 1:
+                found.append((i, dirs[0]))
         elif tok == "back" and i > 0 and toks[i - 1] in {"my", "our"}:
             hit = _cardinal_ahead(toks, i + 1, {"to", "towards", "toward", "the", "is", "faces", "facing"})
             if hit is not None and len(hit[0]) == 1:
@@ -91,7 +99,8 @@ def cardinal(toks: list[str], i: int) -> tuple[str, ...]:
         (i + 1 < len(toks) and toks[i + 1] in _LETTER_NEXT) or (i > 0 and toks[i - 1] in _LETTER_PREV)
     ):
         return w.LETTER_DIRECTIONS[tok]
-    if len(tok) >= 5 and tok.isalpha() and tok not in w.FILLER:
+    after_the = i > 0 and toks[i - 1] in {"the", "to", "my"}
+    if (len(tok) >= 5 or (len(tok) == 4 and after_the)) and tok.isalpha() and tok not in w.FILLER:
         return _cardinal_typo(tok)
     return ()
 
@@ -131,6 +140,8 @@ class ItemReader:
                 step = self._cardinal(toks, i, dirs, out)
             elif (rel := self._relative(toks, i, faced, offset, out)) is not None:
                 step = rel
+            elif tok in _TOP_HEADINGS and i + 1 < len(toks) and toks[i + 1] in {":", "-"}:
+                out.append(Item("D", i, tok, dirs=(TOP,)))
             elif (top := _underfoot(toks, i, out)) is not None:
                 out.append(Item("D", i, tok, dirs=(TOP,), bind_after=tok in w.UNDERFOOT_PREPOSITIONS))
                 step = top
@@ -154,6 +165,8 @@ class ItemReader:
                 negated = False
             elif tok in w.CLAUSE_JOINERS or tok == "which":
                 out.append(Item("J", i, tok))
+            elif (compound := self.lexicon.compound(tok)) is not None:
+                out.append(Item("C", i, tok, cls=compound))
             elif tok not in w.FILLER and tok not in w.STANDING_VERBS and not tok.isdigit():
                 out.append(Item("U", i, tok))
             i += step
@@ -168,9 +181,9 @@ class ItemReader:
             if j + 1 < len(toks) and toks[j + 1] in w.OF_SELF:
                 out.append(Item("D", i, toks[i], dirs=dirs))
                 return j + 2 - i
-            speaker = _speaker_before(toks, out, i)
+            speaker = _speaker_before(toks, out, i) or _speaker_carried(out)
             flipped = tuple(w.OPPOSITE[d] for d in dirs) if speaker else ()
-            out.append(Item("D", i, toks[i], dirs=flipped, bind_after=True))
+            out.append(Item("D", i, toks[i], dirs=flipped, bind_after=True, speaker=speaker))
             return j + 1 - i
         out.append(Item("D", i, toks[i], dirs=dirs))
         return 1
@@ -266,6 +279,12 @@ def _speaker_before(toks: list[str], out: list[Item], i: int) -> bool:
     return any(t in w.FIRST_PERSON for t in _since_content(toks, out, i))
 
 
+def _speaker_carried(out: list[Item]) -> bool:
+    """ "I am south of the shop and north of the lot": the last direction was the speaker's, joined by "and"."""
+    last = next((it for it in reversed(out) if it.kind in {"D", "S"}), None)
+    return last is not None and last.speaker and not any(it.kind == "S" for it in out if it.pos > last.pos)
+
+
 _SPEAKERS = w.FIRST_PERSON | {
     "standing",
     "walking",
@@ -292,8 +311,11 @@ def _underfoot(toks: list[str], i: int, out: list[Item]) -> int | None:
         return 3
     if tok not in w.UNDERFOOT_PREPOSITIONS or not nxt or nxt in _SEPARATORS:
         return None
-    if any(cardinal(toks, j) or toks[j] in w.RELATIVE_WORDS for j in range(i + 1, min(len(toks), i + 1 + _LOOKAHEAD))):
-        return None
+    if any(cardinal(toks, j) for j in range(i + 1, min(len(toks), i + 1 + _LOOKAHEAD))):
+        return None  # "on the north side", "in the east"
+    if i + 2 < len(toks) and toks[i + 1] in {"my", "the", "your", "our"} and toks[i + 2] in w.RELATIVE_WORDS:
+        return None  # "on my left"
+
     if all(t in {"and", "but", "so"} for t in toks[:i]) or (out and out[-1].weak and out[-1].pos >= i - 3):
         return 1
     return 1 if any(t in _SPEAKERS for t in _since_content(toks, out, i)) else None
@@ -307,7 +329,7 @@ def _around(toks: list[str], i: int) -> tuple[tuple[str, ...], int] | None:
     prev = toks[i - 1] if i > 0 else ""
     if tok == "around" and (prev == "all" or nxt in {"me", "us"}):
         return ALL, 2 if nxt in {"me", "us"} else 1
-    if tok in {"surrounded", "everywhere"}:
+    if tok in {"surrounded", "everywhere", "anywhere"}:
         return ALL, 2 if nxt == "by" else 1
     if tok in {"all", "every", "each"} and nxt in {"sides", "side", "directions", "direction", "round"}:
         return ALL, 2

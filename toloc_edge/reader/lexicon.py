@@ -83,6 +83,17 @@ class Lexicon:
                 best.append(word)
         return best[0] if len(best) == 1 else None
 
+    def compound(self, token: str) -> str | None:
+        """The class of a two-word phrase written as one word ("firehydrant", "trashcan"), or None."""
+        if len(token) < 6 or not token.isalpha():
+            return None
+        for k in range(3, len(token) - 2):
+            first, second = self._singular(token[:k]), self._singular(token[k:])
+            for phrase, name in self._by_first.get(first, ()):
+                if phrase == (first, second):
+                    return name
+        return None
+
     def match(self, words: Sequence[str | None], i: int) -> tuple[str, int] | None:
         """(class, words used) of the longest phrase starting at words[i], or None."""
         first = words[i]
