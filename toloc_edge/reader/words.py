@@ -53,8 +53,10 @@ UNDERFOOT_WORDS = frozenset({"underfoot", "beneath", "below", "under", "undernea
 OF_SELF = frozenset({"me", "us", "myself", "here", "where", "mine", "my"})
 
 # words that locate what follows without a direction: "next to a building" says nothing of where it lies
-BESIDE_WORDS = frozenset({"by", "outside", "beyond", "past", "beside", "besides", "near", "nearby", "next", "close", "opposite", "across", "around",
-                          "adjacent", "alongside", "between", "against"})  # fmt: skip
+BESIDE_WORDS = frozenset(
+    {"by", "outside", "beyond", "past", "beside", "besides", "near", "nearby", "next", "close", "opposite", "across",
+     "around", "adjacent", "alongside", "between", "against"}
+)  # fmt: skip
 # English nouns of a street scene that name no class: reported as unknown, never read as a typo of a class word
 SCENE_NOUNS = frozenset(
     """beach bridge car cars people crowd sky hill hills square plaza entrance exit door doors window windows roof
