@@ -24,7 +24,13 @@ class Chunk:
     """Items of one piece of a sentence, and the direction items among them."""
 
     items: list[Item]
+    ends_with: str = ""  # the separator after the chunk, "" at the end of the sentence
     dirs: list[Item] = field(default_factory=list)
+
+    @property
+    def bare(self) -> bool:
+        """Whether the chunk is a direction and nothing else ("to my north")."""
+        return bool(self.dirs) and all(it.kind in {"D", "J"} for it in self.items)
 
     def __post_init__(self) -> None:
         strong = [it for it in self.items if it.kind == "D" and not it.weak]
@@ -96,16 +102,21 @@ def _joined(group: list[Item]) -> Item:
 def chunks(items: list[Item]) -> list[Chunk]:
     """The sentence's chunks: cut at separators, then at joining words between two directions."""
     pieces: list[list[Item]] = [[]]
+    ends: list[str] = [""]
     for item in items:
         if item.kind == "S":
             if pieces[-1]:
+                ends[-1] = item.text
                 pieces.append([])
+                ends.append("")
         else:
             pieces[-1].append(item)
     out: list[Chunk] = []
-    for piece in pieces:
+    for piece, end in zip(pieces, ends, strict=True):
         if piece:
-            out.extend(_split_at_joiners(piece))
+            parts = _split_at_joiners(piece)
+            parts[-1].ends_with = end
+            out.extend(parts)
     return out
 
 

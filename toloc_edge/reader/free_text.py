@@ -121,6 +121,9 @@ def _assign(parts: list[Chunk]) -> tuple[list[tuple[Item, list[Item]]], list[Ite
     return list(groups.values()), unplaced
 
 
+_HEADING_MARKS = frozenset({":", "-", "–", "—"})
+
+
 def _neighbour(parts: list[Chunk], c: int) -> Item | None:
     """The direction a chunk without one continues: the list before it, or in a class-first sentence the
     direction after it."""
@@ -128,6 +131,9 @@ def _neighbour(parts: list[Chunk], c: int) -> Item | None:
     nxt = next((parts[k] for k in range(c + 1, len(parts)) if _placing(parts[k])), None)
     if nxt is not None and nxt.class_first and (prev is None or prev.class_first):
         return next((d for d in nxt.dirs if not d.bind_after), nxt.dirs[0])
+    if nxt is not None and nxt.bare and nxt.ends_with not in _HEADING_MARKS:
+        if prev is None or (prev.class_first and prev.ends_with not in _HEADING_MARKS):
+            return nxt.dirs[0]  # "a bench, a bin, to my north"
     if prev is not None:
         return prev.dirs[-1]
     if nxt is not None:

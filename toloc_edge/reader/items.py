@@ -279,6 +279,16 @@ def _speaker_before(toks: list[str], out: list[Item], i: int) -> bool:
     return any(t in w.FIRST_PERSON for t in _since_content(toks, out, i))
 
 
+def _beside_part(toks: list[str], j: int) -> bool:
+    """Whether the words from j name a part of a thing: "the edge of", "the corner of", "the gate of"."""
+    if j < len(toks) and toks[j] in {"the", "a", "an"}:
+        j += 1
+    return j + 1 < len(toks) and toks[j] in _PARTS and toks[j + 1] == "of"
+
+
+_PARTS = frozenset({"edge", "corner", "end", "side", "gate", "entrance", "door", "foot", "bottom", "shore", "bank"})
+
+
 def _speaker_carried(out: list[Item]) -> bool:
     """ "I am south of the shop and north of the lot": the last direction was the speaker's, joined by "and"."""
     last = next((it for it in reversed(out) if it.kind in {"D", "S"}), None)
@@ -316,6 +326,8 @@ def _underfoot(toks: list[str], i: int, out: list[Item]) -> int | None:
     if i + 2 < len(toks) and toks[i + 1] in {"my", "the", "your", "our"} and toks[i + 2] in w.RELATIVE_WORDS:
         return None  # "on my left"
 
+    if _beside_part(toks, i + 1):
+        return None  # "at the edge of a lake": beside the lake, not on it
     if all(t in {"and", "but", "so"} for t in toks[:i]) or (out and out[-1].weak and out[-1].pos >= i - 3):
         return 1
     return 1 if any(t in _SPEAKERS for t in _since_content(toks, out, i)) else None
@@ -338,7 +350,7 @@ def _around(toks: list[str], i: int) -> tuple[tuple[str, ...], int] | None:
     if tok == "else" and not any(cardinal(toks, j) for j in range(len(toks))):
         return REST, 1  # "Nothing else around." on its own: the other directions are empty
     if tok in {"rest", "remaining", "other", "others"} and (
-        nxt in {"directions", "direction", "sides", "side", "ways", "of", ""} or tok in {"rest", "others"}
+        nxt in {"directions", "direction", "sides", "ways", "of", ""} or tok in {"rest", "others"}
     ):
         return REST, 2 if nxt in {"directions", "direction", "sides", "side", "ways"} else 1
     return None

@@ -60,7 +60,7 @@ class Lexicon:
             return word, False
         if len(token) < MIN_TYPO_CHARS or token in FILLER or token in SCENE_NOUNS or not token.isalpha():
             return None, False
-        return self._typo(token), True
+        return next((hit for form in (token, *_singulars(token)) if (hit := self._typo(form))), None), True
 
     def _singular(self, token: str) -> str:
         """The token's singular when the lexicon writes one ("benches" -> "bench"), else the token."""
@@ -77,6 +77,8 @@ class Lexicon:
             if abs(len(word) - len(token)) > limit:
                 continue
             d = damerau_levenshtein_distance(token, word)
+            if d > limit:
+                continue
             if d < best_d:
                 best, best_d = [word], d
             elif d == best_d:

@@ -64,7 +64,7 @@ SCENE_NOUNS = frozenset(
     ships truck trucks van vans scooter scooters dog dogs bird birds sun shade shadow sand snow ice mud puddle
     sign signs banner poster advert billboard wire wires cable cables pipe tunnel underpass overpass ramp
     balcony terrace porch yard backyard courtyard block blocks corner traffic noise view skyline horizon
-    construction scaffolding crane works site hole fountains""".split()  # noqa: SIM905 (a word list reads best as text)
+    construction scaffolding crane works site hole court pitch stadium track tracks statue_base""".split()  # noqa: SIM905 (a word list reads best as text)
 )
 ALL_AROUND = frozenset({"everywhere", "surrounded", "sides", "directions", "direction", "round"})
 REST_WORDS = frozenset({"else", "elsewhere", "rest", "otherwise", "other", "others", "remaining"})
