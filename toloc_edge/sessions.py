@@ -80,20 +80,14 @@ def make_session(
 
 
 def _refuses_the_graph(exc: Exception) -> bool:
-    """Whether onnxruntime refused the graph itself (a bundle fault, exit 3), not this machine (memory, a failed
-    allocation, an execution provider) or anything else, which the bundle is not blamed for."""
+    """Whether a failure to create a session is the graph's (a bundle fault, exit 3): the session reads nothing but
+    the graph's bytes and our options, so it is, unless this machine failed (memory, an allocation, the device or
+    its execution provider), which the bundle is not blamed for."""
     from onnxruntime.capi import onnxruntime_pybind11_state as state
 
-    graph_faults = (
-        state.Fail,
-        state.InvalidArgument,
-        state.InvalidGraph,
-        state.InvalidProtobuf,
-        state.NoModel,
-        state.NotImplemented,
-        state.RuntimeException,
-    )
-    return isinstance(exc, graph_faults) and "allocat" not in str(exc).lower()
+    device = tuple(getattr(state, n) for n in ("EPFail", "DeviceReset", "EngineError") if hasattr(state, n))
+    machine_faults = (MemoryError, OSError, *device)
+    return not isinstance(exc, machine_faults) and "allocat" not in str(exc).lower()
 
 
 class LazySession:

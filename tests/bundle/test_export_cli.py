@@ -15,7 +15,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
 def test_unknown_quantize_mode_is_a_usage_error(tmp_path: Path) -> None:
     result = _cli("export", str(tmp_path / "x.pt"), "--data", str(tmp_path), "--out", "o.tolb", "--quantize", "int4")
     assert result.returncode == 2
-    assert result.stderr == "error: --quantize must be one of none, fp16, int8, pq, pq4\n"
+    assert "Invalid value for '--quantize': 'int4' is not one of 'none', 'fp16', 'int8', 'pq', 'pq4'" in result.stderr
 
 
 def test_missing_checkpoint_is_named(tmp_path: Path) -> None:
