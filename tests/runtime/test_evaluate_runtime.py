@@ -90,7 +90,12 @@ def test_runtime_evaluation_of_the_real_export_covers_the_split(bundle_path: Pat
     report = evaluate_bundle(bundle_path, REAL, "val", batch=16, threads=1)
     assert report["queries"] == 48 and report["Z"] == report["bundle_tiles"] == 48
     assert report["hints_rewritten_by_reader"] == 0
-    assert 0.0 <= report["metrics"]["R@10_eta25m"] <= 100.0
+    hints, positions = read_queries(REAL, "val")
+    localizer = Localizer.open(bundle_path, threads=1)
+    top, _, _, _ = localizer.predict_batch(hints, 10)
+    centres = localizer.centres_xy_m[top]
+    hits = (np.linalg.norm(centres - positions[:, None, :], axis=-1) <= 25.0).any(axis=1)
+    assert report["metrics"]["R@10_eta25m"] == pytest.approx(100.0 * hits.mean(), abs=1e-3)
 
 
 def test_evaluate_bundle_cli_prints_the_saved_json_less_its_per_query_lists(bundle_path: Path, tmp_path: Path) -> None:
