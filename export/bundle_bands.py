@@ -150,8 +150,22 @@ class GridMerger:
         return cls(rows, cols, grid.x_min_m, grid.y_max_m, grid_m, plan.stride_m, layout_rows)
 
     def add_band(self, town: TownMap, band: Band, window_centres_xy: np.ndarray) -> None:
-        """Describe the band's block and keep the cells whose centre lies in the band's strip (the first band's
-        reaches up to the map's edge, the last one's down to it)."""
+        """Describe the band's block and keep its own cells (band_cells)."""
+        self.add_cells(self.band_cells(town, band, window_centres_xy))
+
+    def add_cells(self, cells: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """Keep one band's own cells, as band_cells gives them; bands are added in order."""
+        flat, keys, lists = cells
+        self.flat.append(flat)
+        self.keys.append(keys)
+        self.lists.append(lists)
+
+    def band_cells(
+        self, town: TownMap, band: Band, window_centres_xy: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(flat cell index, list keys, the band's lists) of the cells of the band's block whose centre lies in the
+        band's strip (the first band's reaches up to the map's edge, the last one's down to it); the merger is not
+        changed, so a band may be described anywhere (export.bundle_dask)."""
         grid = build_description_grid(town, self.grid_m, window_centres_xy)
         row_off = round((self.y_max_m - grid.y_max_m) / self.grid_m)
         col_off = round((grid.x_min_m - self.x_min_m) / self.grid_m)
@@ -164,9 +178,7 @@ class GridMerger:
         if band.row1 < self.layout_rows:
             own &= centre_from_top_m < band.row1 * self.stride_m
         band_keys = list_keys(grid.lists)
-        self.flat.append(gi[own] * self.cols + gj[own])
-        self.keys.append(band_keys[grid.descriptions[grid.cells[i[own], j[own]]]])
-        self.lists.append(grid.lists)
+        return gi[own] * self.cols + gj[own], band_keys[grid.descriptions[grid.cells[i[own], j[own]]]], grid.lists
 
     def payload(self) -> tuple[bytes, dict[str, Any]]:
         """The merged grid as the bundle stores it (grid_payload.pack_grid), ordered as one build would be."""

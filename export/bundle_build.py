@@ -6,14 +6,18 @@ Cost follows what is mapped: tiles whose 50 m window holds no mapped pixel, or w
 could stand in, are skipped (their places can only be answered as "nothing mapped here"), and so are the
 description cells no kept tile of the 25 m grid covers (at any stride, so the search answers alike); the raster
 is drawn band by band, each band only as wide as what is mapped in it (export.bundle_plan), never whole. The
-plan (tiles, cells, seconds, memory) is printed first.
-numpy, onnxruntime, tokenizers and maps/ only (the [maps] extra): never torch.
+plan (tiles, cells, seconds, memory) is printed first. Each band is an independent part (build_band); the parts
+are merged in band order (merge_bands), so `--workers N` / `--scheduler ADDRESS` run them as tasks on
+dask.distributed (export.bundle_dask, the [scale] extra) and write the same bytes.
+numpy, onnxruntime, tokenizers and maps/ only (the [maps] extra): never torch, and dask only when asked for.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,9 +29,10 @@ from export.bundle_plan import BAND_BUDGET_BYTES, Plan, available_memory_bytes, 
 from export.package_reader import DEFAULT_PACKAGE_DIR, MAP_TOWER_GRAPH, TEXT_GRAPH, TOA_GRAPH, read_model_package
 from export.text_prefix import fixed_prefix_ids
 from export.tokenizer import HintTokenizer
-from maps.osm_reader import OsmMap, read_osm
+from maps.osm_reader import Element, OsmMap, read_osm
 from maps.tiles import DEFAULT_GRID_STRIDE_M
 from toloc_edge.errors import InputFileError
+from toloc_edge.geo import LocalFrame
 from toloc_edge.sessions import available_cores, make_session
 
 Progress = Callable[[str, int, int], None]
@@ -42,30 +47,82 @@ def _silent(line: str) -> None:
     return None
 
 
-def build_bands(osm: OsmMap, plan: Plan, graph: bytes, pool_px: int, grid_m: float, progress: Progress) -> tuple:
-    """(EncodedTiles, description payload or None): every band drawn, its tiles encoded, its cells described."""
-    session = make_session(graph, available_cores(), MAP_TOWER_GRAPH)
-    extents = element_extents(osm.elements)
-    merger = GridMerger.over(plan.grid, grid_m, plan) if grid_m > 0 else None
-    ids, d_os, memories = [], [], []
-    total = int(plan.candidates.sum())
+@dataclass(frozen=True)
+class BandInputs:
+    """What every band of one build reads: the extract's elements, the plan, the map tower graph and the empty
+    description-grid merger (None: no grid); sent once to each worker of a distributed build."""
+
+    elements: list[Element]
+    extents: np.ndarray
+    frame: LocalFrame
+    plan: Plan
+    graph: bytes
+    pool_px: int
+    merger: GridMerger | None
+
+    @classmethod
+    def of(cls, osm: OsmMap, plan: Plan, graph: bytes, pool_px: int, grid_m: float) -> BandInputs:
+        merger = GridMerger.over(plan.grid, grid_m, plan) if grid_m > 0 else None
+        return cls(osm.elements, element_extents(osm.elements), osm.frame, plan, graph, pool_px, merger)
+
+
+@dataclass(frozen=True)
+class BandPart:
+    """One band's share of the bundle: its kept tiles' ids, d_O and PE memory, and its own description cells."""
+
+    index: int
+    tile_ids: np.ndarray
+    d_o: np.ndarray | None
+    memory: np.ndarray | None
+    cells: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+
+
+def build_band(inputs: BandInputs, index: int, session: Any) -> BandPart:
+    """Draw band `index`, encode its kept tiles with the map tower `session`, describe its cells."""
+    plan, band = inputs.plan, inputs.plan.bands[index]
+    town = draw_band(band, plan.grid, inputs.elements, inputs.extents, inputs.frame)
+    own = kept_tiles(town, plan, band.row0, band.row1)
+    d_o, memory = encode(town, plan.centres_xy[own], session, inputs.pool_px) if len(own) else (None, None)
+    cells = None
+    if inputs.merger is not None:
+        cells = inputs.merger.band_cells(town, band, plan.centres_xy[covering_tiles(town, plan, band)])
+    return BandPart(index, own, d_o, memory, cells)
+
+
+def band_tiles(plan: Plan, index: int) -> int:
+    """Candidate tiles in band `index`'s rows (what its progress counts)."""
+    band = plan.bands[index]
     rows = plan.tile_rows()
+    return int((plan.candidates & (rows >= band.row0) & (rows < band.row1)).sum())
+
+
+def bands_in_process(inputs: BandInputs, progress: Progress) -> Iterator[BandPart]:
+    """Every band in order, in this process, the map tower on every core."""
+    session = make_session(inputs.graph, available_cores(), MAP_TOWER_GRAPH)
+    total, done = int(inputs.plan.candidates.sum()), 0
     progress("bands", 0, total)
-    for band in plan.bands:
-        town = draw_band(band, plan.grid, osm.elements, extents, osm.frame)
-        own = kept_tiles(town, plan, band.row0, band.row1)
-        if len(own):
-            d_o, memory = encode(town, plan.centres_xy[own], session, pool_px)
-            ids.append(own)
-            d_os.append(d_o)
-            memories.append(memory)
-        if merger is not None:
-            merger.add_band(town, band, plan.centres_xy[covering_tiles(town, plan, band)])
-        progress("bands", int((plan.candidates & (rows < band.row1)).sum()), total)
+    for index in range(len(inputs.plan.bands)):
+        yield build_band(inputs, index, session)
+        done += band_tiles(inputs.plan, index)
+        progress("bands", done, total)
+
+
+def merge_bands(inputs: BandInputs, parts: Iterable[BandPart]) -> tuple:
+    """(EncodedTiles, description payload or None) from every band's part, taken in band order."""
+    merger = None if inputs.merger is None else GridMerger.over(inputs.plan.grid, inputs.merger.grid_m, inputs.plan)
+    ids, d_os, memories = [], [], []
+    for part in sorted(parts, key=lambda p: p.index):
+        if part.d_o is not None and part.memory is not None:
+            ids.append(part.tile_ids)
+            d_os.append(part.d_o)
+            memories.append(part.memory)
+        if merger is not None and part.cells is not None:
+            merger.add_cells(part.cells)
     if not ids:
         raise InputFileError("no tile of this extract holds a mapped pixel a query could see: nothing to localize on")
     tile_ids = np.concatenate(ids)
-    tiles = EncodedTiles(np.concatenate(d_os), np.concatenate(memories), plan.centres_xy[tile_ids], tile_ids)
+    centres = inputs.plan.centres_xy[tile_ids]
+    tiles = EncodedTiles(np.concatenate(d_os), np.concatenate(memories), centres, tile_ids)
     return tiles, None if merger is None else merger.payload()
 
 
@@ -80,9 +137,12 @@ def build_town_bundle(
     announce: Callable[[str], None] = _silent,
     band_budget_bytes: int = BAND_BUDGET_BYTES,
     stride_m: float = DEFAULT_GRID_STRIDE_M,
+    workers: int | None = None,
+    scheduler: str | None = None,
 ) -> dict[str, Any]:
     """Build a bundle for one extract with a model package, its tiles every stride_m; returns timings, counts and
-    the plan's estimate."""
+    the plan's estimate. With `workers` (a local cluster of that many processes) or `scheduler` (the address of
+    a running one) the bands run as dask.distributed tasks; the bundle is the same."""
     t0 = time.perf_counter()
     package = read_model_package(package_dir)
     cfg = package.model_config
@@ -97,12 +157,24 @@ def build_town_bundle(
             f"no element of {osm_path} matches the taxonomy ({osm.untyped_count} untyped): nothing to localize on"
         )
     tile_bytes = 4 * (cfg.embed_dim + cfg.f_o_grid**2 * max(cfg.toa_width, cfg.map_token_dim))
-    plan = plan_build(osm, rerank_grid_m, tile_bytes, band_budget_bytes, stride_m)
-    announce(plan.describe())
-    check_fits(plan, available_memory_bytes() if memory_limit_bytes is None else memory_limit_bytes)
-    read_s = time.perf_counter() - t0
-    graph = package.graph(MAP_TOWER_GRAPH)
-    tiles, description = build_bands(osm, plan, graph, cfg.histogram_pool_px, rerank_grid_m, progress)
+    with contextlib.ExitStack() as stack:
+        cluster, distributed = None, None
+        if workers is not None or scheduler is not None:
+            from export.bundle_dask import BandCluster
+
+            cluster = stack.enter_context(BandCluster(workers, scheduler, announce))
+            distributed = {"worker_threads": cluster.threads, "local_cluster": scheduler is None}
+
+        def replan(budget_bytes: int) -> Plan:
+            return plan_build(osm, rerank_grid_m, tile_bytes, budget_bytes, stride_m)
+
+        plan = replan(band_budget_bytes) if cluster is None else cluster.plan(replan, band_budget_bytes)
+        announce(plan.describe())
+        check_fits(plan, available_memory_bytes() if memory_limit_bytes is None else memory_limit_bytes)
+        read_s = time.perf_counter() - t0
+        inputs = BandInputs.of(osm, plan, package.graph(MAP_TOWER_GRAPH), cfg.histogram_pool_px, rerank_grid_m)
+        parts = bands_in_process(inputs, progress) if cluster is None else cluster.run(inputs, tile_bytes, progress)
+        tiles, description = merge_bands(inputs, parts)
     build_s = time.perf_counter() - t0 - read_s
 
     progress("write", 0, 1)
@@ -137,4 +209,5 @@ def build_town_bundle(
         "bundle_bytes": out.stat().st_size,
         "quantize": quantize,
         "rerank_grid_m": rerank_grid_m,
+        **({} if distributed is None else {"distributed": distributed}),
     }
