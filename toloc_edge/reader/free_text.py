@@ -131,9 +131,9 @@ def _neighbour(parts: list[Chunk], c: int) -> Item | None:
     nxt = next((parts[k] for k in range(c + 1, len(parts)) if _placing(parts[k])), None)
     if nxt is not None and nxt.class_first and (prev is None or prev.class_first):
         return next((d for d in nxt.dirs if not d.bind_after), nxt.dirs[0])
-    if nxt is not None and nxt.bare and nxt.ends_with not in _HEADING_MARKS:
-        if prev is None or (prev.class_first and prev.ends_with not in _HEADING_MARKS):
-            return nxt.dirs[0]  # "a bench, a bin, to my north"
+    prev_lists = prev is not None and not (prev.class_first and prev.ends_with not in _HEADING_MARKS)
+    if nxt is not None and nxt.bare and nxt.ends_with not in _HEADING_MARKS and not prev_lists:
+        return nxt.dirs[0]  # "a bench, a bin, to my north"
     if prev is not None:
         return prev.dirs[-1]
     if nxt is not None:

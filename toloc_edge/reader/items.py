@@ -170,7 +170,7 @@ class ItemReader:
             elif tok not in w.FILLER and tok not in w.STANDING_VERBS and not tok.isdigit():
                 out.append(Item("U", i, tok))
             i += step
-        return out
+        return _except(out)
 
     def _cardinal(self, toks: list[str], i: int, dirs: tuple[str, ...], out: list[Item]) -> int:
         """A cardinal word: plain, "north of me", or "I am north of X" (X lies south); returns tokens used."""
@@ -277,6 +277,16 @@ def _since_content(toks: list[str], out: list[Item], i: int) -> list[str]:
 def _speaker_before(toks: list[str], out: list[Item], i: int) -> bool:
     """Whether the clause so far has the speaker as its subject ("I'm standing just north of ...")."""
     return any(t in w.FIRST_PERSON for t in _since_content(toks, out, i))
+
+
+def _except(items: list[Item]) -> list[Item]:
+    """ "grass everywhere except to the north": every direction but the excepted ones."""
+    for k, item in enumerate(items[:-2]):
+        nxt, then = items[k + 1], items[k + 2]
+        if item.kind == "D" and item.dirs == ALL and nxt.kind == "X" and nxt.text in {"except", "but", "apart"}:
+            if then.kind == "D" and then.dirs:
+                item.dirs = tuple(d for d in ALL if d not in then.dirs)
+    return items
 
 
 def _beside_part(toks: list[str], j: int) -> bool:
