@@ -283,9 +283,9 @@ def _except(items: list[Item]) -> list[Item]:
     """ "grass everywhere except to the north": every direction but the excepted ones."""
     for k, item in enumerate(items[:-2]):
         nxt, then = items[k + 1], items[k + 2]
-        if item.kind == "D" and item.dirs == ALL and nxt.kind == "X" and nxt.text in {"except", "but", "apart"}:
-            if then.kind == "D" and then.dirs:
-                item.dirs = tuple(d for d in ALL if d not in then.dirs)
+        excepting = item.kind == "D" and item.dirs == ALL and nxt.kind == "X" and nxt.text in {"except", "but", "apart"}
+        if excepting and then.kind == "D" and then.dirs:
+            item.dirs = tuple(d for d in ALL if d not in then.dirs)
     return items
 
 

@@ -1,0 +1,195 @@
+"""Reading free English: direction phrases, the two meanings of "north of", facings, underfoot, the lexicon,
+typos, negation, unknown words, the read-as line, and the manifest's lexicon in the bundle contract."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from maps.lexicon import lexicon_manifest
+from maps.templates import template_manifest
+from toloc_edge.bundle.contract import _check_templates
+from toloc_edge.errors import BundleError, UsageError
+from toloc_edge.hints import HintReader, Hints
+from toloc_edge.reader import words
+
+MANIFEST = template_manifest()
+READER = HintReader(MANIFEST)
+T, N, S, W, E = range(5)
+
+
+def _classes(text: str) -> tuple[tuple[str, ...], ...]:
+    return READER.read(text).classes
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["a road to the north", "north of me a road", "to my north there is a road", "a road northwards",
+     "there's a road north", "road in the north", "behind me to the north is a road", "N: road", "north - road"],
+)  # fmt: skip
+def test_each_way_of_saying_north_puts_the_road_north(text: str) -> None:
+    assert _classes(text) == ((), ("road",), (), (), ())
+
+
+def test_the_papers_template_keeps_the_papers_convention() -> None:
+    # "The pose is north of building": the reader lists the building under north, as the generator wrote it
+    assert READER.read("The pose is north of building.").classes[N] == ("building",)
+
+
+def test_english_in_the_first_person_keeps_english_meaning() -> None:
+    assert _classes("There is a building north of me.")[N] == ("building",)
+    assert _classes("A building lies to my north.")[N] == ("building",)
+    got = _classes("I am north of the park.")
+    assert got[S] == ("park",) and got[N] == ()
+    got = _classes("I'm standing just south of a big shop and north of the car park.")
+    assert got[N] == ("shop",) and got[S] == ("parking",)
+
+
+def test_north_of_a_landmark_without_a_speaker_places_nothing_and_says_so() -> None:
+    got = READER.read("There is a road to the east. North of the church there is a tree.")
+    assert got.classes == ((), (), (), (), ("road",))
+    assert "tree" in got.unknown_words
+
+
+def test_several_directions_in_one_clause() -> None:
+    got = _classes("north and west: road and sidewalk")
+    assert got[N] == got[W] == ("road", "path") and got[S] == got[E] == ()
+
+
+def test_left_and_right_need_a_stated_facing() -> None:
+    assert _classes("facing north, on my left a shop, on my right a bar")[W:] == (("shop",), ("bar",))
+    assert _classes("On my left is a shop. I'm facing east.")[N] == ("shop",)
+    assert _classes("With my back to the north, I see a church in front of me.")[S] == ("building",)
+    got = READER.read("On my left a shop. A road to the north.")
+    assert got.classes[N] == ("road",) and got.classes[W] == got.classes[E] == () and "shop" in got.unknown_words
+
+
+@pytest.mark.parametrize(
+    "text", ["I'm on the sidewalk.", "standing on a sidewalk", "I am in the middle of the sidewalk",
+             "Underfoot: sidewalk", "sidewalk under my feet", "Position: sidewalk", "on top of a sidewalk"],
+)  # fmt: skip
+def test_what_is_underfoot(text: str) -> None:
+    assert _classes(text)[T] == ("path",)
+
+
+@pytest.mark.parametrize(
+    ("word", "cls"),
+    [("sidewalk", "path"), ("pavement", "path"), ("footpath", "path"), ("walkway", "path"), ("street", "road"),
+     ("lane", "road"), ("avenue", "road"), ("crosswalk", "crossing"), ("zebra crossing", "crossing"),
+     ("lamp post", "street lamp"), ("street light", "street lamp"), ("bin", "waste basket"),
+     ("trash can", "waste basket"), ("car park", "parking"), ("traffic light", "traffic signal"),
+     ("bike rack", "bicycle parking"), ("pond", "water"), ("lake", "water"), ("river", "water"),
+     ("statue", "artwork"), ("sculpture", "artwork"), ("drinking fountain", "water fountain"),
+     ("fast food", "restaurant"), ("cafe", "restaurant"), ("pub", "bar"), ("petrol station", "gas station")],
+)  # fmt: skip
+def test_everyday_and_osm_words_name_their_class(word: str, cls: str) -> None:
+    assert _classes(f"to the east there is a {word}")[E] == (cls,)
+
+
+def test_plurals_articles_adjectives_and_counts_are_ignored() -> None:
+    got = READER.read("to the south two tall old buildings, some benches and three lamp posts")
+    assert got.classes[S] == ("building", "bench", "street lamp") and got.unknown_words == ()
+
+
+def test_small_typos_are_read_and_ambiguous_ones_are_not_guessed() -> None:
+    assert _classes("I'm on the sidewlak, a bulding to the nroth")[:2] == (("path",), ("building",))
+    got = READER.read("a streat to the west and a bench to the east")  # as near to "street" as to "stream"
+    assert got.classes[W] == () and "streat" in got.unknown_words and got.classes[E] == ("bench",)
+
+
+def test_nothing_open_and_denied_classes() -> None:
+    got = READER.read("a road to the north, nothing to the west, open to the east, no buildings to the south")
+    assert got.classes == ((), ("road",), (), (), ())
+    assert "west" not in got.missing and "east" not in got.missing  # stated "nothing there"
+    assert "south" in got.missing and got.denied[S] == ("building",)  # an absence says nothing else is absent
+    assert got.denied[N] == got.denied[W] == ()
+
+
+def test_the_rest_and_all_around() -> None:
+    got = READER.read("I'm on a path with trees to the north. Everything else is empty.")
+    assert got.classes == (("path",), ("tree",), (), (), ()) and got.missing == ()
+    assert _classes("surrounded by buildings")[N:] == (("building",),) * 4
+
+
+def test_unknown_words_are_reported_never_guessed_into_a_class() -> None:
+    got = READER.read("a spaceship to the north and a bench to the south")
+    assert got.classes[N] == () and "north" in got.missing and "spaceship" in got.unknown_words
+    assert got.classes[S] == ("bench",)
+
+
+def test_a_text_with_nothing_to_place_is_refused_with_one_line() -> None:
+    for text in ["I am lost, please help", "there is a tree", "no trees to the north"]:
+        with pytest.raises(UsageError) as info:
+            READER.read(text)
+        assert "\n" not in str(info.value)
+
+
+def test_the_read_as_line_says_what_was_understood() -> None:
+    got = READER.read("I'm on the sidewalk; north of me there's the street with a crosswalk, nothing to the west")
+    assert got.read_as() == "read as: on top of path; north: road, crossing; west: nothing; south and east: not said"
+    got = READER.read("no buildings to the south. a bench to the east")
+    assert got.read_as() == "read as: south: no building; east: bench; underfoot, north and west: not said"
+
+
+def test_hints_built_without_denied_still_work() -> None:
+    hints = Hints(("a",) * 5, ((),) * 5, ("top",), (), (), ())
+    assert hints.denied == () and hints.read_as().endswith("not said")
+
+
+def test_a_bundle_without_a_lexicon_reads_class_names_only() -> None:
+    bare = {k: v for k, v in MANIFEST.items() if k != "lexicon"}
+    got = HintReader(bare).read("a path to the north and a sidewalk to the south")
+    assert got.classes[N] == ("path",) and got.classes[S] == () and "sidewalk" in got.unknown_words
+
+
+def test_template_forms_read_the_same_with_or_without_the_lexicon() -> None:
+    bare = HintReader({k: v for k, v in MANIFEST.items() if k != "lexicon"})
+    text = "The pose is on top of road. The pose is north of the building. The pose is west of: tree bench"
+    assert bare.read(text) == READER.read(text)
+
+
+def test_the_contract_accepts_the_lexicon_and_refuses_a_broken_one() -> None:
+    _check_templates(dict(MANIFEST))
+    for broken in (
+        "words",
+        {"version": 1, "classes": {"spaceship": ["ufo"]}},
+        {"version": 1, "classes": {"road": ["street"], "path": ["street"]}},
+        {"version": 1, "classes": {"road": [""]}},
+        {"classes": {"road": ["street"]}},
+    ):
+        with pytest.raises(BundleError, match="lexicon"):
+            _check_templates({**MANIFEST, "lexicon": broken})
+
+
+def test_every_lexicon_phrase_reads_as_its_class() -> None:
+    for cls, phrases in lexicon_manifest()["classes"].items():  # type: ignore[union-attr]
+        for phrase in phrases:
+            assert _classes(f"to the west: {phrase}")[W] == (cls,), phrase
+
+
+_VOCAB = sorted(
+    words.FILLER | set(words.CARDINAL_WORDS) | set(words.RELATIVE_WORDS) | words.EMPTY_WORDS | words.NEGATIONS
+    | words.BESIDE_WORDS | words.FACING_VERBS | words.UNDERFOOT_PREPOSITIONS | {"sidewalk", "road", "tree", "of"}
+) + [",", ":", ";", "-", ".", "\n", "The pose is north of", "which", "else", "all around", "next to me"]  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=300))
+def test_no_bytes_make_a_traceback(data: bytes) -> None:
+    for text in (data.decode("utf-8", errors="replace"), data.decode("latin-1")):
+        try:
+            READER.read(text).read_as()
+        except UsageError:
+            pass
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from(_VOCAB), max_size=40))
+def test_any_soup_of_grammar_words_is_read_or_refused(parts: list[str]) -> None:
+    try:
+        got = READER.read(" ".join(parts))
+    except UsageError:
+        return
+    names = set(MANIFEST["classes"])  # type: ignore[arg-type]
+    assert all(set(c) <= names for c in got.classes) and got.read_as().startswith("read as: ")
