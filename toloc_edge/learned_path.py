@@ -22,7 +22,7 @@ from toloc_edge.errors import BundleError
 from toloc_edge.hints import HintReader, Hints
 from toloc_edge.joined_graph import NAME as JOINED_NAME
 from toloc_edge.joined_graph import TILE, joined_model
-from toloc_edge.retrieval import DescriptorScan, scans_on_one_thread_fp32, widen_descriptors
+from toloc_edge.retrieval import Descriptors, DescriptorScan, scans_on_one_thread_fp32, unit_descriptors
 from toloc_edge.sessions import LazySession, available_cores
 from toloc_edge.token_ids import BundleTokenizer
 
@@ -50,9 +50,9 @@ class LearnedPath:
             raise BundleError("bundle text graph was exported for hint prefixes its own tokenizer does not produce")
         self.centres_xy_m = np.asarray(bundle.array(schema.TILE_CENTRES), dtype=np.float64)
         self.tile_ids = np.arange(len(self.centres_xy_m))
-        # d_O widened to float32 and its scan, on first use: the default search without a prior never reads them
-        # (10 ms of a fresh `localize` at 10K tiles)
-        self._d_o: np.ndarray | None = None
+        # d_O widened to float32 (a large int8 d_O kept int8: retrieval.unit_descriptors) and its scan, on first use:
+        # the default search without a prior never reads them (10 ms of a fresh `localize` at 10K tiles)
+        self._d_o: Descriptors | None = None
         self._scan: DescriptorScan | None = None
         self._descriptor_lock = threading.Lock()
         self._trim_padding = _padding_is_inert(manifest.get("model_config", {}))
@@ -121,7 +121,7 @@ class LearnedPath:
             return joined_model(
                 bundle.blob(schema.TEXT_GRAPH),
                 bundle.blob(schema.TOA_GRAPH),
-                np.ascontiguousarray(self.d_o.T),
+                np.ascontiguousarray(np.asarray(self.d_o).T),
                 memory,
                 scale,
                 books,
@@ -129,19 +129,20 @@ class LearnedPath:
         except ValueError as exc:
             raise BundleError(f"bundle graphs cannot be joined: {exc}") from exc
 
-    def _descriptors(self) -> tuple[np.ndarray, DescriptorScan]:
-        """(d_O widened to float32, its scan), built together once on first use; no lock once built."""
+    def _descriptors(self) -> tuple[Descriptors, DescriptorScan]:
+        """(d_O as float32 unit rows, its scan), built together once on first use; no lock once built."""
         if self._scan is None:
             with self._descriptor_lock:
                 if self._scan is None:
-                    self._d_o = widen_descriptors(self.bundle.array(schema.D_O))
+                    self._d_o = unit_descriptors(self.bundle.array(schema.D_O))
                     self._scan = DescriptorScan(self._d_o, self.scan_workers)
         assert self._d_o is not None
         return self._d_o, self._scan
 
     @property
-    def d_o(self) -> np.ndarray:
-        """[Z, D] float32 unit tile descriptors of the database."""
+    def d_o(self) -> Descriptors:
+        """[Z, D] float32 unit tile descriptors of the database (from INT8_MIN_ROWS stored int8 rows, UnitRows:
+        indexing widens the rows asked for)."""
         return self._descriptors()[0]
 
     @property

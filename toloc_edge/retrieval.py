@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import itertools
 import threading
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 
@@ -97,10 +97,15 @@ class UnitRows:
         return mat if dtype is None else mat.astype(dtype)
 
 
-def unit_descriptors(d_o: np.ndarray, int8_min_rows: int = INT8_MIN_ROWS) -> np.ndarray | UnitRows:
-    """d_O as the runtime holds it: int8 rows from `int8_min_rows` tiles stay int8 (UnitRows, scanned as stored);
-    anything else widened to float32 unit rows (widen_descriptors)."""
-    if d_o.dtype == np.int8 and d_o.ndim == 2 and d_o.shape[0] >= int8_min_rows:
+# d_O as the runtime holds it: float32 unit rows, or a large stored int8 d_O kept int8 (unit_descriptors).
+Descriptors: TypeAlias = "np.ndarray | UnitRows"
+
+
+def unit_descriptors(d_o: np.ndarray, int8_min_rows: int | None = None) -> Descriptors:
+    """d_O as the runtime holds it: int8 rows from `int8_min_rows` tiles (None: INT8_MIN_ROWS) stay int8 (UnitRows,
+    scanned as stored); anything else widened to float32 unit rows (widen_descriptors)."""
+    rows_from = INT8_MIN_ROWS if int8_min_rows is None else int8_min_rows
+    if d_o.dtype == np.int8 and d_o.ndim == 2 and d_o.shape[0] >= rows_from:
         return UnitRows(d_o)
     return widen_descriptors(d_o)
 

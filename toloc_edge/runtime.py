@@ -30,7 +30,7 @@ from toloc_edge.tile_geo import TileGeo
 from toloc_edge.token_ids import BundleTokenizer
 
 if TYPE_CHECKING:
-    from toloc_edge.retrieval import DescriptorScan
+    from toloc_edge.retrieval import Descriptors, DescriptorScan
 
 __all__ = [
     "METHODS",
@@ -98,8 +98,8 @@ class Localizer:
         return self.learned_path.centres_xy_m
 
     @property
-    def d_o(self) -> np.ndarray:
-        """[Z, D] float32 unit tile descriptors of the database."""
+    def d_o(self) -> Descriptors:
+        """[Z, D] float32 unit tile descriptors of the database (LearnedPath.d_o)."""
         return self.learned_path.d_o
 
     @property

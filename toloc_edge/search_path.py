@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,6 +28,9 @@ from toloc_edge.place_search import (
     search,
 )
 
+if TYPE_CHECKING:
+    from toloc_edge.retrieval import Descriptors
+
 
 class SearchPath:
     """The place search of one bundle; thread-safe once built (the index is created under a lock).
@@ -40,7 +44,7 @@ class SearchPath:
         bundle: Bundle,
         reader: HintReader,
         centres_xy_m: np.ndarray,
-        tile_descriptors: Callable[[], np.ndarray],
+        tile_descriptors: Callable[[], Descriptors],
     ) -> None:
         self.bundle = bundle
         manifest = bundle.manifest
