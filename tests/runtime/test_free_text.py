@@ -3,6 +3,8 @@ typos, negation, unknown words, the read-as line, and the manifest's lexicon in 
 
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -168,20 +170,19 @@ def test_every_lexicon_phrase_reads_as_its_class() -> None:
             assert _classes(f"to the west: {phrase}")[W] == (cls,), phrase
 
 
-_VOCAB = sorted(
+_GRAMMAR = (
     words.FILLER | set(words.CARDINAL_WORDS) | set(words.RELATIVE_WORDS) | words.EMPTY_WORDS | words.NEGATIONS
     | words.BESIDE_WORDS | words.FACING_VERBS | words.UNDERFOOT_PREPOSITIONS | {"sidewalk", "road", "tree", "of"}
-) + [",", ":", ";", "-", ".", "\n", "The pose is north of", "which", "else", "all around", "next to me"]  # fmt: skip
+)  # fmt: skip
+_VOCAB = [*sorted(_GRAMMAR), ",", ":", ";", "-", ".", "\n", "The pose is north of", "which", "else", "next to me"]
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=300))
 def test_no_bytes_make_a_traceback(data: bytes) -> None:
     for text in (data.decode("utf-8", errors="replace"), data.decode("latin-1")):
-        try:
+        with contextlib.suppress(UsageError):
             READER.read(text).read_as()
-        except UsageError:
-            pass
 
 
 @settings(max_examples=300, deadline=None)
