@@ -8,9 +8,11 @@ import subprocess
 import sys
 
 import numpy as np
+import onnxruntime as ort
 import pytest
 
 from export.calibrate import calibrate_bundle, copy_confidence, fit_logistic
+from export.evaluate_bundle import evaluate_bundle
 from export.export_bundle import build_bundle
 from maps.oracle import dataset_listing, describe_positions
 from tests.export.crop_model import crop_dataset_and_checkpoint
@@ -29,6 +31,18 @@ def exported(tmp_path_factory: pytest.TempPathFactory) -> dict:
     dataset, checkpoint = crop_dataset_and_checkpoint(root)
     build_bundle(checkpoint, root / "ds", root / "tiny.tolb", split="all", rerank_grid_m=GRID_M)
     return {"dataset": dataset, "bundle": root / "tiny.tolb", "data_dir": root / "ds", "root": root}
+
+
+def _count_graph_runs(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """[n]: how many onnxruntime graph runs there have been since this call (whatever path the runtime took)."""
+    runs, real_run = [0], ort.InferenceSession.run
+
+    def counted(self: ort.InferenceSession, *args: object, **kwargs: object) -> object:
+        runs[0] += 1
+        return real_run(self, *args, **kwargs)
+
+    monkeypatch.setattr(ort.InferenceSession, "run", counted)
+    return runs
 
 
 def test_bundle_grid_holds_the_generators_descriptions_at_candidate_cells(exported: dict) -> None:
@@ -62,31 +76,40 @@ def test_search_over_the_bundle_finds_most_queries_within_ten_metres(exported: d
     assert np.mean(np.asarray(errors) <= 10.0) >= 0.5
 
 
-def test_the_model_runs_only_for_ties_and_the_answers_equal_those_with_it_always_run(exported: dict) -> None:
+def test_the_model_runs_only_for_ties_and_the_answers_equal_those_with_it_always_run(
+    exported: dict, monkeypatch: pytest.MonkeyPatch
+) -> None:
     queries = exported["dataset"].queries("val")
+    graph_runs = _count_graph_runs(monkeypatch)
     with open_bundle(exported["bundle"]) as bundle:
         localizer = Localizer(bundle, threads=1)
         ties = 0
         for q in queries:
             text = " ".join(q.hints)
-            lazy, eager = localizer.localize(text), localizer.localize(text, top_k_tiles=3)
+            before = graph_runs[0]
+            lazy = localizer.localize(text)
+            ran_model = graph_runs[0] > before
+            eager = localizer.localize(text, top_k_tiles=3)
             assert lazy.search is not None and lazy.search == eager.search
             assert (lazy.x_m, lazy.y_m, lazy.confidence_10m) == (eager.x_m, eager.y_m, eager.confidence_10m)
             tied = lazy.search.place_count > 1
             ties += tied
-            assert (lazy.timings_ms["text_graph"] > 0) == tied and lazy.candidates == ()
+            assert ran_model == tied and lazy.candidates == ()
             assert lazy.search.picked_by == ("learned prior" if tied else "only place")
     assert 0 < ties < len(queries)
 
 
-def test_a_prior_fitted_off_never_runs_the_model_and_the_largest_tied_place_wins(exported: dict) -> None:
+def test_a_prior_fitted_off_never_runs_the_model_and_the_largest_tied_place_wins(
+    exported: dict, monkeypatch: pytest.MonkeyPatch
+) -> None:
     queries = exported["dataset"].queries("val")
+    graph_runs = _count_graph_runs(monkeypatch)
     with open_bundle(exported["bundle"]) as bundle:
         localizer = Localizer(bundle, threads=1)
         localizer.prior_temperature = PRIOR_OFF_TEMPERATURE
         for q in queries:
             answer = localizer.localize(" ".join(q.hints))
-            assert answer.timings_ms["text_graph"] == 0.0 and answer.search is not None
+            assert graph_runs == [0] and answer.search is not None
             assert answer.search == localizer.find(localizer.reader.read(" ".join(q.hints)), None)
             assert answer.search.picked_by == ("size" if answer.search.place_count > 1 else "only place")
 
@@ -117,9 +140,11 @@ def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: di
     assert len(report["confidence"]["weights"]) == 5
     assert report["confidence"]["temperature_chosen_on"]["split"] == "val"
     assert report["confidence"]["fitted_on"]["split"] == "train"
-    with open_bundle(out) as bundle:
-        answer = Localizer(bundle, threads=1).localize(" ".join(exported["dataset"].queries("val")[0].hints))
-    assert answer.confidence_10m is not None and 0.0 <= answer.confidence_10m <= 1.0
+    # The bias is not regularized, so on the queries it was fitted on the mean confidence is the share within 10 m.
+    table = evaluate_bundle(out, exported["data_dir"], "train", threads=1, method="search")["calibration_10m"]
+    mean_confidence = sum(b["count"] * b["confidence"] for b in table["bins"]) / table["queries"]
+    assert table["queries"] == report["confidence"]["fitted_on"]["queries"]
+    assert mean_confidence == pytest.approx(report["train_share_within_10m"], abs=1e-3)
     copied = exported["root"] / "copied.tolb"
     copy_confidence(out, exported["bundle"], copied)
     with open_bundle(copied) as bundle:
