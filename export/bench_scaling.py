@@ -69,7 +69,7 @@ def stored_int8(d_o: np.ndarray, queries: np.ndarray, workers: int = SCAN_THREAD
         "widened_held_bytes": rows * dim * 4 + rows * dim,
         "as_stored_held_bytes": rows * 4 + rows * dim,
         "held_bytes_note": "beside the stored int8 rows (mapped from the bundle): widened = float32 copy + int8 "
-        "copy for onnxruntime; as stored = one float32 norm per row + the int8 rows transposed for onnxruntime",
+        "copy for onnxruntime; as stored = one float32 norm per row + the int8 copy, quantized block by block",
         "top10_identical": round(float(np.mean(np.all(want[0] == got[0], axis=1))), 4),
         "top10_scores_identical": bool(np.array_equal(want[1], got[1])),
         "threads": workers,

@@ -4,8 +4,9 @@ The runtime scans d_O in onnxruntime (DescriptorScan): below INT8_MIN_ROWS tiles
 prepacked at session creation (Fp32Scan: 2x numpy's einsum loop at the default bundle's size, measured here);
 from INT8_MIN_ROWS an int8 scan (Int8Scan: a quarter of the bytes, int32 accumulation in MatMulInteger) for a
 short list, which is then re-scored exactly in fp32. Where the bundle stores d_O as int8, a large d_O stays int8 in
-memory (UnitRows: the stored rows and one norm per row; 1M tiles of D = 128: 128 MB, not a 512 MB float32 copy):
-the scan reads the stored rows with their norms, and only the short list is widened for the exact re-score.
+memory (UnitRows: the mapped rows and one norm per row): the scan's int8 copy is quantized from it block by block,
+to the bytes the widened matrix gave, and only the short list is widened for the exact re-score (1M tiles of
+D = 128: 136 MB held instead of 641 MB, docs/results/stored_int8_d_o.json).
 
 `top_k` is the numpy reference scan: contiguous row blocks on several threads (numpy releases the GIL in einsum
 and argpartition), each keeping its own top-K, merged to exactly the one-thread answer; below
@@ -29,7 +30,7 @@ if TYPE_CHECKING:
 # Rows are re-normalized at load only when a stored row is off unit length by more than this (fp16 rounding of
 # a unit vector stays well inside it).
 _UNIT_TOLERANCE = 1e-2
-# Rows per step when the norms of stored int8 rows are computed, so the float32 scratch stays at a few MB.
+# Rows per step when stored int8 rows are widened (norms, re-quantization), so the float32 scratch stays at a few MB.
 _NORM_CHUNK_ROWS = 16_384
 # Z * D below which one thread scans alone: measured here, 2 threads pay off from about 30K tiles of D = 128.
 PARALLEL_MIN_ELEMENTS = 1 << 22
@@ -43,10 +44,6 @@ SHORTLIST_FACTOR = 4
 # int16 with saturation (vpmaddubsw), so 255 * 127 * 2 overflows; 255 * 63 * 2 does not (measured on a 2-core AMD
 # EPYC with AVX2 only: 8-bit rows gave 2 wrong scores in 1,500, 7-bit rows none).
 DB_LEVELS = 63
-# Against the stored rows (int8 up to 127) the query takes the 7 bits instead: levels [-63, 63] around a zero point
-# of 64, so a uint8 query value is at most 127 and 127 * 127 * 2 fits the int16 pair sum.
-STORED_QUERY_LEVELS = 63
-STORED_QUERY_ZERO_POINT = 64
 
 _pools: dict[int, ThreadPoolExecutor] = {}
 _pools_lock = threading.Lock()
@@ -184,12 +181,28 @@ def quantize_db_int8(d_o: np.ndarray) -> tuple[np.ndarray, float]:
     return np.clip(np.rint(mat / scale), -DB_LEVELS, DB_LEVELS).astype(np.int8), scale
 
 
-def quantize_query_u8(d_t: np.ndarray, levels: int = 127, zero_point: int = QUERY_ZERO_POINT) -> np.ndarray:
-    """Each query row as uint8, `levels` each side of `zero_point`, with its own scale (a positive per-row scale
-    keeps its order)."""
+def quantized_rows_t(d_o: Descriptors) -> np.ndarray:
+    """quantize_db_int8(d_o)'s rows transposed, int8 [D, Z] C-contiguous, as the int8 scan graph takes them; a
+    UnitRows d_O is widened and quantized block by block (two passes: its peak, then the rows), so no float32
+    copy of it ever exists and the int8 rows are bit for bit those of the whole widened matrix."""
+    if not isinstance(d_o, UnitRows):
+        return np.ascontiguousarray(quantize_db_int8(d_o)[0].T)
+    rows, dim = d_o.shape
+    blocks = range(0, rows, _NORM_CHUNK_ROWS)
+    peak = max((float(np.max(np.abs(d_o[a : a + _NORM_CHUNK_ROWS]))) for a in blocks), default=0.0)
+    scale = max(peak, 1e-12) / DB_LEVELS
+    out = np.empty((dim, rows), dtype=np.int8)
+    for a in blocks:
+        block = np.clip(np.rint(d_o[a : a + _NORM_CHUNK_ROWS] / scale), -DB_LEVELS, DB_LEVELS).astype(np.int8)
+        out[:, a : a + len(block)] = block.T
+    return out
+
+
+def quantize_query_u8(d_t: np.ndarray) -> np.ndarray:
+    """Each query row as uint8 with zero point 128 and its own scale (a positive per-row scale keeps its order)."""
     mat = np.asarray(d_t, dtype=np.float32)
-    scale = np.maximum(np.max(np.abs(mat), axis=1, keepdims=True), 1e-12) / float(levels)
-    return (np.clip(np.rint(mat / scale), -levels, levels) + zero_point).astype(np.uint8)
+    scale = np.maximum(np.max(np.abs(mat), axis=1, keepdims=True), 1e-12) / 127.0
+    return (np.clip(np.rint(mat / scale), -127, 127) + QUERY_ZERO_POINT).astype(np.uint8)
 
 
 class Fp32Scan:
@@ -213,30 +226,17 @@ class Fp32Scan:
 
 
 class Int8Scan:
-    """Top-K over int8 rows of d_O in onnxruntime, the short list re-scored exactly in fp32 against d_O.
+    """Top-K over an int8 copy of d_O in onnxruntime, the short list re-scored exactly in fp32 against d_O.
 
-    A float32 d_O is quantized to one int8 copy with one scale (DB_LEVELS); a UnitRows d_O is scanned as stored,
-    each row's int32 score divided by its norm. The answer equals top_k on the float32 unit rows whenever the true
-    top k lies in the int8 short list (measured: 100 % of queries on 1M synthetic tiles,
-    docs/results/bench_retrieval.json).
+    The answer equals top_k(d_o, ...) whenever the true top k lies in the int8 short list (measured: 100 % of
+    queries on 1M synthetic tiles, docs/results/bench_retrieval.json).
     """
 
-    def __init__(self, d_o: np.ndarray | UnitRows, threads: int) -> None:
+    def __init__(self, d_o: Descriptors, threads: int) -> None:
         self.d_o = d_o
-        self._inverse_norms: np.ndarray | None = None
-        if isinstance(d_o, UnitRows):
-            q, self._levels, zero_point = d_o.stored, STORED_QUERY_LEVELS, STORED_QUERY_ZERO_POINT
-            if d_o.norms is not None:
-                self._inverse_norms = (1.0 / d_o.norms).astype(np.float32)
-        else:
-            (q, _), self._levels, zero_point = quantize_db_int8(d_o), 127, QUERY_ZERO_POINT
-        self._zero_point = zero_point
-        self._db_t = np.ascontiguousarray(q.T)
+        self._db_t = quantized_rows_t(d_o)
         self._session = make_session(
-            int8_scan_model(d_o.shape[1], d_o.shape[0], zero_point),
-            threads,
-            "int8 scan",
-            external={DB_NAME: self._db_t},
+            int8_scan_model(d_o.shape[1], d_o.shape[0]), threads, "int8 scan", external={DB_NAME: self._db_t}
         )
 
     def top_k(self, d_t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -244,10 +244,7 @@ class Int8Scan:
         rows = self.d_o.shape[0]
         k = min(k, rows)
         short = min(rows, max(SHORTLIST_MIN, SHORTLIST_FACTOR * k))
-        query = quantize_query_u8(d_t, self._levels, self._zero_point)
-        (scores,) = self._session.run(["scores"], {"query_u8": query})
-        if self._inverse_norms is not None:
-            scores = scores * self._inverse_norms
+        (scores,) = self._session.run(["scores"], {"query_u8": quantize_query_u8(d_t)})
         cand = np.argpartition(scores, rows - short, axis=-1)[:, rows - short :] if short < rows else None
         out_idx = np.empty((d_t.shape[0], k), dtype=np.int64)
         out_scores = np.empty((d_t.shape[0], k), dtype=np.float32)

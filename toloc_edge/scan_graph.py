@@ -26,13 +26,14 @@ def _scan_model(op: str, inputs: tuple[str, ...], initializers: bytes, query: by
     return pb.model(graph, _SCAN_OPSET)
 
 
-def int8_scan_model(dim: int, rows: int, zero_point: int = QUERY_ZERO_POINT) -> bytes:
-    """ModelProto bytes: input `query_u8` uint8 [B, dim] -> `scores` int32 [B, rows] against int8 `db_t` [dim, rows],
-    the query read as (query_u8 - zero_point)."""
-    zero_point_tensor = (
-        pb.int_field(2, pb.UINT8) + pb.message_field(8, "query_zero_point") + pb.message_field(9, bytes([zero_point]))
+def int8_scan_model(dim: int, rows: int) -> bytes:
+    """ModelProto bytes: input `query_u8` uint8 [B, dim] -> `scores` int32 [B, rows] against int8 `db_t` [dim, rows]."""
+    zero_point = (
+        pb.int_field(2, pb.UINT8)
+        + pb.message_field(8, "query_zero_point")
+        + pb.message_field(9, bytes([QUERY_ZERO_POINT]))
     )
-    initializers = pb.message_field(pb.GRAPH_INITIALIZER, zero_point_tensor) + pb.message_field(
+    initializers = pb.message_field(pb.GRAPH_INITIALIZER, zero_point) + pb.message_field(
         pb.GRAPH_INITIALIZER, pb.external_tensor(DB_NAME, pb.INT8, [dim, rows], 1)
     )
     return _scan_model(

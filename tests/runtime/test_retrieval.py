@@ -7,15 +7,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from toloc_edge import retrieval
 from toloc_edge.retrieval import (
-    STORED_QUERY_LEVELS,
-    STORED_QUERY_ZERO_POINT,
     DescriptorScan,
     Int8Scan,
     UnitRows,
     order_top_k,
     quantize_db_int8,
     quantize_query_u8,
+    quantized_rows_t,
     top_k,
     unit_descriptors,
     widen_descriptors,
@@ -136,12 +136,10 @@ def test_the_scan_of_stored_int8_rows_gives_the_widened_top_10_and_its_exact_sco
     np.testing.assert_array_equal(got_scores, want_scores)
 
 
-def test_stored_int8_scan_accumulates_exact_int32_dot_products_of_the_stored_rows() -> None:
-    stored = _stored_int8(500, 16, 7)
-    d_t = widen_descriptors(np.random.default_rng(8).standard_normal((3, 16)).astype(np.float32))
-    scan = Int8Scan(UnitRows(stored), threads=1)
-    query_u8 = quantize_query_u8(d_t, STORED_QUERY_LEVELS, STORED_QUERY_ZERO_POINT)
-    assert query_u8.max() <= 127  # the int16 pair sums of a non-VNNI kernel cannot saturate
-    (scores,) = scan._session.run(["scores"], {"query_u8": query_u8})
-    query = query_u8.astype(np.int32) - STORED_QUERY_ZERO_POINT
-    np.testing.assert_array_equal(scores, query @ stored.astype(np.int32).T)
+def test_stored_int8_rows_quantize_block_by_block_to_the_widened_int8_rows(monkeypatch: pytest.MonkeyPatch) -> None:
+    stored = _stored_int8(1000, 16, 7)
+    monkeypatch.setattr(retrieval, "_NORM_CHUNK_ROWS", 96)  # many blocks, the last one short
+    got = quantized_rows_t(UnitRows(stored))
+    want, _ = quantize_db_int8(widen_descriptors(stored))
+    assert got.flags.c_contiguous
+    np.testing.assert_array_equal(got, want.T)
