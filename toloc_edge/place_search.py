@@ -19,7 +19,6 @@ import numpy as np
 from toloc_edge.hint_match import EXACT_BONUS, TIE_TOLERANCE, ListTable, distinct_lists, identical_score, score
 
 CLUSTER_LINK_M = 6.0
-MAX_PLACE_BUCKETS = 4096
 PRIOR_TEMPERATURE = 0.05
 # A fitted temperature this large switches the prior off: size alone decides between equally good places and the
 # learned model is not consulted (bundle calibrate's sweep offers it beside the finite temperatures).
@@ -257,36 +256,44 @@ def distinct_descriptions(list_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return list_ids[first], inverse.ravel()
 
 
-def _bucket_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
-    """Place label of each cell: cells in 8-neighbouring buckets of side link_m are joined (union-find)."""
-    if len(xy) and np.all(np.ptp(xy, axis=0) < link_m):  # every bucket touches every other: one place
+def place_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
+    """[n] place label (0..P-1, numbered by first cell) of each cell [n, 2]: cells in 8-neighbouring square buckets
+    of side link_m belong to one place, however many buckets there are (connected components by vectorized
+    hooking and pointer jumping: no Python loop over cells, no coarsening)."""
+    if len(xy) == 0:
+        return np.zeros(0, dtype=np.int64)
+    if np.all(np.ptp(xy, axis=0) < link_m):  # every bucket touches every other: one place
         return np.zeros(len(xy), dtype=np.int64)
-    while True:
-        buckets = np.floor(xy / link_m).astype(np.int64)
-        keys = buckets[:, 0] * (1 << 32) + buckets[:, 1]  # one integer per bucket: a 1-D unique, not a row sort
-        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-        unique = buckets[first]
-        if len(unique) <= MAX_PLACE_BUCKETS:
+    buckets = np.floor(xy / link_m).astype(np.int64)
+    buckets -= buckets.min(axis=0)
+    width = int(buckets[:, 1].max()) + 3  # a margin so that neighbours' keys never wrap a row
+    keys = (buckets[:, 0] + 1) * width + buckets[:, 1] + 1
+    unique, inverse = np.unique(keys, return_inverse=True)
+    parent = np.arange(len(unique))
+    sources, targets = [], []
+    for step in (width, 1, width + 1, width - 1):  # +x, +y, +x+y, +x-y: each neighbour pair once
+        at = np.searchsorted(unique, unique + step)
+        found = at < len(unique)
+        found[found] = unique[at[found]] == unique[found] + step
+        sources.append(np.flatnonzero(found))
+        targets.append(at[found])
+    a, b = np.concatenate(sources), np.concatenate(targets)
+    while len(a):
+        pa, pb = parent[a], parent[b]
+        differ = pa != pb
+        if not differ.any():
             break
-        link_m *= 2.0
-    index = {(int(bx), int(by)): i for i, (bx, by) in enumerate(unique)}
-    parent = list(range(len(unique)))
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for i, (bx, by) in enumerate(unique.tolist()):
-        for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):
-            j = index.get((bx + dx, by + dy))
-            if j is not None:
-                a, b = find(i), find(j)
-                if a != b:
-                    parent[max(a, b)] = min(a, b)
-    roots = np.array([find(i) for i in range(len(unique))])
-    return roots[inverse.ravel()]
+        np.minimum.at(parent, np.maximum(pa, pb)[differ], np.minimum(pa, pb)[differ])
+        while True:  # pointer jumping: every bucket points at its root
+            grand = parent[parent]
+            if np.array_equal(grand, parent):
+                break
+            parent = grand
+    roots = parent[inverse.ravel()]
+    _, first, labels = np.unique(roots, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    return rank[labels.ravel()]
 
 
 def search(
@@ -310,9 +317,9 @@ def search(
     else:
         best, tied = index.best(query_codes)
         xy = index.cells_of(tied)
-    labels = _bucket_labels(xy, CLUSTER_LINK_M)
-    roots, label_of = np.unique(labels, return_inverse=True)
+    label_of = place_labels(xy, CLUSTER_LINK_M)
     sizes = np.bincount(label_of).astype(np.float64)
+    roots = sizes
     centroids = np.stack([np.bincount(label_of, weights=xy[:, k]) for k in range(2)], axis=1) / sizes[:, None]
     if prior is not None and len(roots) > 1:
         p = np.asarray(prior(centroids), dtype=np.float64)

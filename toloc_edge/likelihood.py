@@ -1,0 +1,306 @@
+"""log P(a description | a cell) under the observer model (toloc_edge.observer), for every cell of an index at once.
+
+A description states, per direction, the classes it names (in its order), or "nothing there", or nothing at all:
+a direction the text does not mention contributes no term. Under one observer style s, the term of a stated
+direction d against a cell whose visible list there is L (nearest first) is
+    sum over c in L, not named:     log(1 - keep_s(c, rank_L(c)))
+    sum over c in L, named:         log keep_s(c, rank_L(c))
+    sum over named c not in L:      log spurious_s (far, or near when c is seen in a neighbouring direction, or a
+                                    related ground class of c is underfoot)
+    per consecutive named pair seen in L: log(2 P(in order)) or log(2 (1 - P(in order)))
+    "nothing there":                log(1 - keep) over L, + log say_none
+    a denied class seen in L:       log DENY_ERROR
+and a cell's log-likelihood is logsumexp over the styles s of (log weight_s + the sum of its directions' terms): the
+style (a careful full listing, a short casual one, ...) is one latent choice per description, not per sentence.
+
+Terms are computed once per distinct list of each direction (a few thousand to some tens of thousands), then
+gathered per distinct description (DescriptionIndex's list-table form), so a query costs O(lists + descriptions).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from toloc_edge.hint_match import ListTable
+from toloc_edge.observer import NEIGHBOURS, PROB_EPS, RELATED_GROUND, ObserverParams, Style, clipped_log
+
+# P(a class is said to be absent where it is in fact seen): a stated absence is strong but not certain evidence
+DENY_ERROR = 0.05
+# a typical number of classes seen in the two neighbouring directions together (spurious_near's denominator)
+TYPICAL_NEIGHBOUR_CLASSES = 6.0
+
+
+@dataclass(frozen=True)
+class Statement:
+    """What a description states, per direction in index order: `named[d]` the class indices it names in its
+    order (empty: "nothing there"), None when the direction is not mentioned; `denied[d]` classes said absent."""
+
+    named: tuple[tuple[int, ...] | None, ...]
+    denied: tuple[tuple[int, ...], ...]
+
+    @property
+    def stated(self) -> tuple[int, ...]:
+        """The directions the description says something about."""
+        return tuple(d for d, n in enumerate(self.named) if n is not None or self.denied[d])
+
+
+class _StyleTables:
+    """One style's per-class, per-rank log tables over the classes of an index."""
+
+    def __init__(self, params: ObserverParams, class_names: Sequence[str], ranks: int) -> None:
+        keep = params.keep_table(class_names, ranks)
+        self.log_keep = clipped_log(keep)
+        self.log_omit = clipped_log(1.0 - keep)
+        self.gain = self.log_keep - self.log_omit  # what naming a seen class adds to the all-omitted baseline
+        n = len(class_names)
+        self.log_far = float(clipped_log(params.spurious_far(n)))
+        self.log_near = float(clipped_log(params.spurious_near(TYPICAL_NEIGHBOUR_CLASSES)))
+        self.near_gain = max(self.log_near - self.log_far, 0.0)
+        p_order = params.in_order()
+        self.log_ordered = float(np.log(2.0 * p_order))  # P(in order) lies in [0.5, 1]
+        self.log_misordered = float(np.log(max(2.0 * (1.0 - p_order), PROB_EPS)))
+        self.log_say_none = float(clipped_log(params.say_none))
+        self.related_ground = params.related_ground
+
+
+class ObserverLikelihood:
+    """The observer model's log-likelihood of descriptions against every description of one index's list table.
+
+    Built once per index (a few array passes over the table's codes); `direction_terms` then costs one pass over a
+    direction's lists plus the positions where the query's classes occur (an inverted list per class).
+    """
+
+    def __init__(
+        self, table: ListTable, class_names: Sequence[str], directions: Sequence[str], styles: Sequence[Style]
+    ) -> None:
+        if not styles:
+            raise ValueError("an observer likelihood needs at least one style")
+        self.table = table
+        self.class_names = tuple(class_names)
+        self.directions = tuple(directions)
+        self.styles = tuple(styles)
+        weights = np.array([s.weight for s in styles], dtype=np.float64)
+        if not np.all(weights > 0):
+            raise ValueError("observer style weights must be positive")
+        self.log_weights = np.log(weights / weights.sum())
+        ranks = max(int(np.max(np.diff(table.starts), initial=0)), 1)
+        self._tables = [_StyleTables(s.params, self.class_names, ranks) for s in styles]
+        name_index = {c: i for i, c in enumerate(self.class_names)}
+        self._related = {
+            name_index[c]: np.uint64(sum(1 << name_index[r] for r in rel if r in name_index))
+            for c, rel in RELATED_GROUND.items()
+            if c in name_index
+        }
+        self._related_count = {
+            name_index[c]: sum(r in name_index for r in rel) for c, rel in RELATED_GROUND.items() if c in name_index
+        }
+        self.neighbours = tuple(
+            tuple(self.directions.index(n) for n in NEIGHBOURS.get(d, ()) if n in self.directions)
+            for d in self.directions
+        )
+
+    @cached_property
+    def _positions(self) -> tuple[np.ndarray, np.ndarray]:
+        """(entry of every code position [C] int64, its rank within the entry's list [C] int64)."""
+        lengths = np.diff(self.table.starts).astype(np.int64)
+        entry = np.repeat(np.arange(len(lengths), dtype=np.int64), lengths)
+        rank = np.arange(len(self.table.codes), dtype=np.int64) - self.table.starts[entry]
+        return entry, rank
+
+    @cached_property
+    def _by_class(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Code positions sorted by class code then position, with their entries, ranks and per-style gains in
+        that order, and where each code's run starts [258]: one class's hits are slices, no gather."""
+        order = np.argsort(self.table.codes, kind="stable")
+        codes = self.table.codes[order].astype(np.int64)
+        bounds = np.searchsorted(codes, np.arange(258))
+        entry, rank = self._positions
+        rank = rank[order]
+        gains = self._gains[:, np.maximum(codes - 1, 0), np.minimum(rank, self._gains.shape[2] - 1)]
+        return order, entry[order], rank, gains, bounds
+
+    @cached_property
+    def _baselines(self) -> np.ndarray:
+        """[styles, E] float64: each entry's log-probability that none of its classes is named, per style."""
+        entry, rank = self._positions
+        codes = self.table.codes.astype(np.int64)
+        out = np.zeros((len(self._tables), len(self.table.masks)))
+        for s, t in enumerate(self._tables):
+            if len(codes):
+                out[s] = np.bincount(entry, weights=t.log_omit[codes - 1, rank], minlength=out.shape[1])
+        return out
+
+    @cached_property
+    def _gains(self) -> np.ndarray:
+        """[styles, classes, ranks]: what naming a seen class adds, less the far spurious term it replaces."""
+        return np.stack([t.gain - t.log_far for t in self._tables])
+
+    @cached_property
+    def _style_constants(self) -> dict[str, np.ndarray]:
+        """Per style [styles]: the far spurious, say-none, ordered and misordered terms."""
+        tables = self._tables
+        return {
+            key: np.array([getattr(t, key) for t in tables])
+            for key in ("log_far", "log_say_none", "log_ordered", "log_misordered", "related_ground")
+        }
+
+    def _hit_slice(self, cls: int, entries: slice) -> slice:
+        """Where class `cls`'s positions among the entries lie in _by_class's arrays."""
+        order, _, _, _, bounds = self._by_class
+        lo, hi = int(bounds[cls + 1]), int(bounds[cls + 2])
+        starts = self.table.starts
+        a, b = np.searchsorted(order[lo:hi], [starts[entries.start], starts[entries.stop]])
+        return slice(lo + int(a), lo + int(b))
+
+    def _hits(self, cls: int, entries: slice) -> tuple[np.ndarray, np.ndarray]:
+        """(entries relative to `entries`.start, ranks) where class `cls` is listed among the entries, by entry."""
+        _, entry, rank, _, _ = self._by_class
+        at = self._hit_slice(cls, entries)
+        return entry[at] - entries.start, rank[at]
+
+    def direction_terms(
+        self, d: int, named: tuple[int, ...] | None, denied: tuple[int, ...]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """([styles, E_d] float64 terms of every list of direction d, [E_d] int how many named classes each list
+        lacks: where a neighbouring direction may still explain them). O(E_d + hits): one pass over the lists,
+        then the positions of the named classes (an inverted list per class)."""
+        entries = self.table.direction_entries(d)
+        size = entries.stop - entries.start
+        const = self._style_constants
+        terms = self._baselines[:, entries].copy()
+        unique = list(dict.fromkeys(named or ()))
+        if named is not None and not named:
+            terms += const["log_say_none"][:, None]
+        _, entry, rank, gains, _ = self._by_class
+        slices = [self._hit_slice(cls, entries) for cls in unique]
+        hits = [(entry[at] - entries.start, rank[at]) for at in slices]
+        missing = np.full(size, len(unique), dtype=np.int64)
+        if unique:
+            terms += len(unique) * const["log_far"][:, None]
+        for (rel, _), at in zip(hits, slices, strict=True):  # a class is listed once per list: no repeated index
+            for s, row in enumerate(terms):
+                row[rel] += gains[s, at]
+            missing[rel] -= 1
+        if d == 0:
+            self._add_related(terms, unique, hits, entries)
+        if len(hits) > 1:
+            self._add_order(terms, hits, size)
+        for cls in denied:
+            rel, _ = self._hits(cls, entries)
+            terms[:, rel] += np.log(DENY_ERROR)
+        return terms, missing
+
+    def _add_order(self, terms: np.ndarray, hits: list[tuple[np.ndarray, np.ndarray]], size: int) -> None:
+        """The order evidence: each consecutive pair of named classes that a list holds, in its order or not."""
+        const = self._style_constants
+        previous = np.full(size, -1, dtype=np.int64)
+        previous[hits[0][0]] = hits[0][1]
+        ordered = np.zeros(size, dtype=np.int64)
+        misordered = np.zeros(size, dtype=np.int64)
+        for rel, rank in hits[1:]:
+            before = previous[rel]
+            held = before >= 0
+            ordered[rel[held & (before < rank)]] += 1
+            misordered[rel[held & (before > rank)]] += 1
+            previous.fill(-1)
+            previous[rel] = rank
+        for s, row in enumerate(terms):
+            row += ordered * const["log_ordered"][s] + misordered * const["log_misordered"][s]
+
+    def _add_related(
+        self, terms: np.ndarray, unique: list[int], hits: list[tuple[np.ndarray, np.ndarray]], entries: slice
+    ) -> None:
+        """What is underfoot named as a related ground class: lists that lack the class but hold a related one."""
+        const = self._style_constants
+        masks = self.table.masks[entries]
+        for cls, (rel, _) in zip(unique, hits, strict=True):
+            related = self._related.get(cls)
+            if not related:
+                continue
+            near_ground = (masks & related) != 0
+            near_ground[rel] = False
+            share = const["related_ground"] / max(self._related_count[cls], 1)
+            bonus = np.maximum(clipped_log(share) - const["log_far"], 0.0)
+            terms[:, near_ground] += bonus[:, None]
+
+    def direction_bounds(self, d: int, named: tuple[int, ...] | None) -> np.ndarray:
+        """[E_d] float64: an upper bound of the best style's term of each list of direction d, the
+        neighbouring-direction term included (denials only lower a term and are left out): O(E_d) bitmask work
+        per style, no per-class hits.
+
+        A list holding m of the k named classes gains at most the sum over ranks j < m of the best named class's
+        gain at rank j (ranks in one list are distinct and gains fall with rank), at most m - 1 of its pairs in order; a
+        named class it lacks gets the far spurious term plus at most the neighbouring-direction (or, underfoot,
+        related-ground) gain."""
+        entries = self.table.direction_entries(d)
+        const = self._style_constants
+        base = self._baselines[:, entries]
+        unique = list(dict.fromkeys(named or ()))
+        if named is not None and not named:
+            return (base + const["log_say_none"][:, None]).max(axis=0)
+        if not unique:
+            return base.max(axis=0)
+        k = len(unique)
+        q_mask = np.uint64(sum(1 << c for c in unique if c < 64))
+        present = np.bitwise_count(self.table.masks[entries] & q_mask).astype(np.int64)
+        ranks = min(self._gains.shape[2], k)
+        present = np.minimum(present, ranks)
+        related = np.maximum(clipped_log(const["related_ground"]) - const["log_far"], 0.0) if d == 0 else None
+        near = self.near_gains()
+        bound = np.full(entries.stop - entries.start, -np.inf)
+        for s in range(len(self._tables)):
+            prefix = np.concatenate([[0.0], np.cumsum(self._gains[s][unique, :ranks].max(axis=0))])
+            style = base[s] + k * const["log_far"][s] + prefix[present]
+            style += np.maximum(present - 1, 0) * max(const["log_ordered"][s], 0.0)
+            style += (k - present) * (max(related[s], near[s]) if related is not None else near[s])
+            np.maximum(bound, style, out=bound)
+        return bound
+
+    def entry_terms(
+        self, d: int, named: tuple[int, ...] | None, denied: tuple[int, ...], entries: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """direction_terms for some lists of direction d only (`entries`: absolute entry numbers): ([styles, m]
+        terms, [m] named classes each lacks), from the lists' own codes, every named class at once."""
+        const = self._style_constants
+        terms = self._baselines[:, entries].copy()
+        unique = np.array(list(dict.fromkeys(named or ())), dtype=np.int64)
+        if named is not None and not named:
+            terms += const["log_say_none"][:, None]
+        codes = self.table.padded(entries)
+        lacking = np.zeros(len(entries), dtype=np.int64)
+        if len(unique):
+            hit = codes[:, :, None] == (unique + 1).astype(np.uint8)[None, None, :]  # [m, S, k]
+            has = hit.any(axis=1)  # [m, k]
+            rank = np.where(has, hit.argmax(axis=1), 0)
+            gain = self._gains[:, unique[None, :], rank]  # [styles, m, k]
+            terms += (gain * has[None]).sum(axis=2) + len(unique) * const["log_far"][:, None]
+            lacking = len(unique) - has.sum(axis=1)
+            if d == 0:
+                self._add_related_subset(terms, unique, has, self.table.masks[entries])
+            both = has[:, :-1] & has[:, 1:]
+            ordered = (both & (rank[:, :-1] < rank[:, 1:])).sum(axis=1)
+            misordered = (both & (rank[:, :-1] > rank[:, 1:])).sum(axis=1)
+            terms += const["log_ordered"][:, None] * ordered + const["log_misordered"][:, None] * misordered
+        for cls in denied:
+            terms[:, (codes == cls + 1).any(axis=1)] += np.log(DENY_ERROR)
+        return terms, lacking
+
+    def _add_related_subset(self, terms: np.ndarray, unique: np.ndarray, has: np.ndarray, masks: np.ndarray) -> None:
+        """entry_terms' related-ground term: lists that lack a named class but hold a related one underfoot."""
+        const = self._style_constants
+        for i, cls in enumerate(unique.tolist()):
+            related = self._related.get(cls)
+            if not related:
+                continue
+            near_ground = ((masks & related) != 0) & ~has[:, i]
+            share = const["related_ground"] / max(self._related_count[cls], 1)
+            bonus = np.maximum(clipped_log(share) - const["log_far"], 0.0)
+            terms[:, near_ground] += bonus[:, None]
+
+    def near_gains(self) -> np.ndarray:
+        """[styles] what a named class gains where a neighbouring direction sees it (instead of the far term)."""
+        return np.array([t.near_gain for t in self._tables])

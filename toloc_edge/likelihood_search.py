@@ -1,0 +1,208 @@
+"""Maximum-likelihood place search: every distinct description of an index scored by the observer model, the best
+cells clustered into places, and the posterior mass near the answer as the raw material of its confidence.
+
+The tie rule is place_search's (each tied place's probability is proportional to its size times exp(prior / T);
+the most probable wins); the posterior over cells (uniform prior over cells, the observer's likelihood) gives
+P(the true cell lies within CONFIDENCE_RADIUS_M of the answer), which the bundle's calibration maps to the stated
+confidence.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from toloc_edge.likelihood import ObserverLikelihood, Statement
+from toloc_edge.place_search import CLUSTER_LINK_M, DescriptionIndex, Place, SearchResult, place_labels
+
+# cells whose log-likelihood lies within this many nats of the best carry the posterior (e^-16: negligible)
+POSTERIOR_CUTOFF_NATS = 16.0
+# descriptions within this of the best count as equally good (float64 sums of the same terms)
+TIE_NATS = 1e-6
+# descriptions scored exactly, by their bound, to find a first lower bound of the best
+_LEADERS = 8
+CONFIDENCE_RADIUS_M = 10.0
+
+
+@dataclass(frozen=True)
+class Posterior:
+    """The posterior around an answer: its mass within CONFIDENCE_RADIUS_M, the runner-up margin in nats, and how
+    many cells carry the mass."""
+
+    mass_near: float
+    margin_nats: float
+    cells: int
+
+
+class DescriptionScorer:
+    """An index and the observer likelihood over its list table, with the per-description masks the
+    neighbouring-direction term needs (built on first use)."""
+
+    def __init__(self, index: DescriptionIndex, likelihood: ObserverLikelihood) -> None:
+        self.index = index
+        self.likelihood = likelihood
+
+    @cached_property
+    def _own_masks(self) -> np.ndarray:
+        """[5, D] uint64: each description's class mask in each direction."""
+        table, ids = self.index.table, self.index.local_ids
+        out = np.empty(ids.shape, dtype=np.uint64)
+        for d in range(ids.shape[0]):
+            out[d] = table.masks[table.direction_entries(d).start + ids[d].astype(np.int64)]
+        return out
+
+    @cached_property
+    def _near_only(self) -> np.ndarray:
+        """[5, D] uint64: classes seen in a neighbouring direction of each description but not in its own."""
+        own = self._own_masks
+        out = np.zeros_like(own)
+        for d, near in enumerate(self.likelihood.neighbours):
+            for n in near:
+                out[d] |= own[n]
+            out[d] &= ~own[d]
+        return out
+
+    @cached_property
+    def _by_entry(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per direction: (descriptions sorted by their list there, where each list's run starts [E_d + 1])."""
+        out = []
+        for d in range(self.index.local_ids.shape[0]):
+            entries = self.index.table.direction_entries(d)
+            ids = self.index.local_ids[d]
+            counts = np.bincount(ids, minlength=entries.stop - entries.start)
+            out.append((np.argsort(ids, kind="stable"), np.concatenate([[0], np.cumsum(counts)])))
+        return out
+
+    def log_likelihoods(
+        self, statement: Statement, cutoff_nats: float = POSTERIOR_CUTOFF_NATS
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(descriptions [m], their log P(statement | description) [m] float64): exactly those within `cutoff_nats`
+        of the best (every other one is less likely by more than that).
+
+        Every list of each stated direction gets its exact terms per style (likelihood.direction_terms). A
+        description's bound is the sum over directions of its lists' best style plus what the
+        neighbouring-direction term can add; the pivot (the stated direction with the most lists) offers only
+        its lists whose bound, with every other direction at its best, reaches the best exact score among the
+        leaders minus the cutoff; their descriptions are bounded, pruned, and the survivors scored exactly."""
+        lik, ids = self.likelihood, self.index.local_ids
+        stated = statement.stated
+        parts = {d: lik.direction_terms(d, statement.named[d], statement.denied[d]) for d in stated}
+        if not stated:
+            everything = np.arange(self.index.descriptions)
+            return everything, self._mixture(statement, parts, everything)
+        near = float(lik.near_gains().max())
+        upper = {d: t.max(axis=0) + (near * m if lik.neighbours[d] else 0.0) for d, (t, m) in parts.items()}
+        pivot = max(stated, key=lambda d: len(upper[d]))
+        others = sum(float(upper[d].max()) for d in stated if d != pivot)
+        lead = min(_LEADERS, len(upper[pivot]))
+        seeds = self._descriptions_of(pivot, np.argpartition(-upper[pivot], lead - 1)[:lead])
+        lower = float(self._mixture(statement, parts, self._leaders(statement, upper, seeds)).max())
+        cand = self._descriptions_of(pivot, np.flatnonzero(upper[pivot] + others >= lower - cutoff_nats))
+        bound = sum(np.take(upper[d], ids[d][cand]) for d in stated)
+        cand = cand[bound >= lower - cutoff_nats]
+        loglik = self._mixture(statement, parts, cand)
+        within = loglik >= loglik.max() - cutoff_nats
+        return cand[within], loglik[within]
+
+    def _mixture(
+        self, statement: Statement, parts: dict[int, tuple[np.ndarray, np.ndarray]], desc: np.ndarray
+    ) -> np.ndarray:
+        """[m] float64 log P(statement | description) of the descriptions `desc`: each style's sum of its
+        directions' terms (and the neighbouring-direction term), logsumexp over the styles with their weights."""
+        lik, ids = self.likelihood, self.index.local_ids
+        near_gain = lik.near_gains()
+        total = np.repeat(lik.log_weights[:, None], len(desc), axis=1)
+        for d, (terms, lacking) in parts.items():
+            local = ids[d][desc]
+            total += terms[:, local]
+            named = statement.named[d]
+            if named and lik.neighbours[d] and np.any(near_gain > 0) and lacking.any():
+                q_mask = np.uint64(sum(1 << c for c in set(named) if c < 64))
+                near = np.bitwise_count(self._near_only[d][desc] & q_mask).astype(np.float64)
+                total += near_gain[:, None] * near[None, :]
+        top = total.max(axis=0)
+        return top + np.log(np.exp(total - top).sum(axis=0))
+
+    def _descriptions_of(self, d: int, lists: np.ndarray) -> np.ndarray:
+        """[m] the descriptions whose list in direction d is one of `lists` (relative entry numbers)."""
+        order, starts = self._by_entry[d]
+        lo, hi = starts[lists], starts[lists + 1]
+        lengths = hi - lo
+        if lengths.sum() == 0:
+            return np.zeros(0, dtype=np.int64)
+        offsets = np.repeat(lo - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
+        return order[offsets + np.arange(int(lengths.sum()))]
+
+    def _leaders(self, statement: Statement, upper: dict[int, np.ndarray], desc: np.ndarray) -> np.ndarray:
+        """The few of `desc` with the highest bound over every stated direction (the first lower bound's source)."""
+        bound = sum(np.take(upper[d], self.index.local_ids[d][desc]) for d in statement.stated)
+        lead = min(_LEADERS, len(desc))
+        return desc[np.argpartition(-np.asarray(bound), lead - 1)[:lead]]
+
+
+def search_likelihood(
+    scorer: DescriptionScorer,
+    statement: Statement,
+    prior: Callable[[np.ndarray], np.ndarray] | None = None,
+    max_places: int = 5,
+    temperature: float = 0.05,
+) -> tuple[SearchResult, Posterior] | None:
+    """The most likely place for a statement and the posterior around it, or None when the index holds no cell.
+
+    `prior(centroids [P, 2]) -> [P]` scores equally likely places (higher is better); it decides between them and
+    gives their shares (softmax at `temperature`, weighted by size); without it shares follow size.
+    """
+    index = scorer.index
+    if index.descriptions == 0:
+        return None
+    cand, loglik = scorer.log_likelihoods(statement)
+    best = float(loglik.max())
+    tied = cand[loglik >= best - TIE_NATS]
+    xy = index.cells_of(tied)
+    labels = place_labels(xy, CLUSTER_LINK_M)
+    sizes = np.bincount(labels).astype(np.float64)
+    centroids = np.stack([np.bincount(labels, weights=xy[:, k]) for k in range(2)], axis=1) / sizes[:, None]
+    if prior is not None and len(sizes) > 1:
+        p = np.asarray(prior(centroids), dtype=np.float64)
+        logits = np.log(sizes) + (p - p.max()) / temperature
+    else:
+        logits = np.log(sizes)
+    order = np.argsort(-logits, kind="stable")
+    shares = np.exp(logits - logits.max())
+    shares /= shares.sum()
+    places = tuple(
+        Place(float(centroids[i, 0]), float(centroids[i, 1]), int(sizes[i]), float(shares[i]))
+        for i in order[:max_places]
+    )
+    span = xy.max(axis=0) - xy.min(axis=0)
+    picked_by = "only place" if len(sizes) == 1 else ("learned prior" if prior is not None else "size")
+    result = SearchResult(
+        (places[0].x_m, places[0].y_m),
+        best,
+        len(xy),
+        places,
+        len(sizes),
+        float(np.hypot(span[0], span[1])),
+        picked_by,
+    )
+    return result, _posterior(index, cand, loglik, best, np.array(result.position_xy))
+
+
+def _posterior(
+    index: DescriptionIndex, cand: np.ndarray, loglik: np.ndarray, best: float, answer_xy: np.ndarray
+) -> Posterior:
+    """The posterior mass within CONFIDENCE_RADIUS_M of the answer, over the descriptions `cand` (those within the
+    cutoff of the best, their log-likelihoods `loglik`)."""
+    weights = np.exp(loglik - best)
+    sizes = np.diff(index.starts)[cand]
+    xy = index.cells_of(cand)
+    cell_weights = np.repeat(weights, sizes)
+    near = np.hypot(xy[:, 0] - answer_xy[0], xy[:, 1] - answer_xy[1]) <= CONFIDENCE_RADIUS_M
+    total = float(cell_weights.sum())
+    mass_near = float(cell_weights[near].sum()) / total if total > 0 else 0.0
+    others = loglik < best - TIE_NATS
+    runner_up = float(loglik[others].max()) if others.any() else best - POSTERIOR_CUTOFF_NATS
+    return Posterior(mass_near, min(best - runner_up, POSTERIOR_CUTOFF_NATS), len(xy))
