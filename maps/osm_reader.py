@@ -12,7 +12,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from maps.edge_areas import Ring, area_inside
+from maps.edge_areas import EdgeAreas, area_inside, multipolygon_members
 from maps.osm_sort import is_sorted, write_sorted
 from maps.surface import hidden_by
 from maps.taxonomy import classify, raster_value, way_width_m
@@ -61,14 +61,6 @@ class OsmMap:
     def trajectory_lines(self) -> list[np.ndarray]:
         """Centrelines of the ways a vehicle or pedestrian travels along (roads, busways, cycleways, paths)."""
         return [e.line_xy for e in self.elements if e.cls in TRAJECTORY_CLASSES and e.line_xy is not None]
-
-
-def _ring_nodes(ring: Any, frame: LocalFrame) -> list[np.ndarray | None]:
-    """Local (x, y) of each node of a node list, None where the extract lacks the node's location."""
-    out: list[np.ndarray | None] = []
-    for n in ring:
-        out.append(frame.to_xy(n.location.lat, n.location.lon) if n.location.valid() else None)
-    return out
 
 
 def _ring_xy(ring: Any, frame: LocalFrame) -> np.ndarray:
@@ -145,7 +137,7 @@ def read_osm(path: Path) -> OsmMap:
 
     try:
         with _in_order(path) as readable:
-            tally = _Tally(edges=_EdgeAreas(_multipolygon_members(readable)))
+            tally = _Tally(edges=EdgeAreas(multipolygon_members(readable)))
             for obj in osmium.FileProcessor(str(readable)).with_areas().with_locations():
                 tally.add(obj, frame)
     except RuntimeError as exc:
@@ -164,76 +156,6 @@ def read_osm(path: Path) -> OsmMap:
     )
 
 
-def _multipolygon_members(path: Path) -> set[int]:
-    """Ids of the member ways of the typed multipolygon relations: the rings an edge area may need."""
-    import osmium
-
-    members: set[int] = set()
-    for rel in osmium.FileProcessor(str(path), osmium.osm.RELATION):
-        if _is_typed_multipolygon({t.k: t.v for t in rel.tags}):
-            members.update(m.ref for m in rel.members if m.type == "w")
-    return members
-
-
-def _is_typed_multipolygon(tags: dict[str, str]) -> bool:
-    return tags.get("type") in {"multipolygon", "boundary"} and classify(tags, "area") is not None
-
-
-@dataclass
-class _EdgeAreas:
-    """What osmium's area assembler may reject because the extract boundary cuts it: typed closed ways with
-    nodes missing, typed multipolygon relations, and the rings of those relations' member ways."""
-
-    member_ids: set[int]
-    rings: dict[int, Ring] = field(default_factory=dict)
-    cut_ways: dict[int, dict[str, str]] = field(default_factory=dict)
-    relations: dict[int, tuple[dict[str, str], list[tuple[int, str]]]] = field(default_factory=dict)
-    assembled_relation_ids: set[int] = field(default_factory=set)
-
-    def add(self, obj: Any, tags: dict[str, str], frame: LocalFrame) -> None:
-        """Remember what a later close may need from this object."""
-        if obj.is_area() and not obj.from_way():
-            self.assembled_relation_ids.add(obj.orig_id())
-        elif obj.is_relation() and _is_typed_multipolygon(tags):
-            self.relations[obj.id] = (tags, [(m.ref, m.role) for m in obj.members if m.type == "w"])
-        elif obj.is_way() and obj.is_closed():
-            cut = classify(tags, "area") is not None and not all(n.location.valid() for n in obj.nodes)
-            if cut or obj.id in self.member_ids:
-                self.rings[obj.id] = _ring_nodes(obj.nodes, frame)
-            if cut:
-                self.cut_ways[obj.id] = tags
-
-    def unassembled(self, assembled_way_ids: set[int]) -> Iterator[_CutArea]:
-        """Every typed area the assembler did not build, with the rings the extract has of it."""
-        for way_id, tags in self.cut_ways.items():
-            if way_id not in assembled_way_ids:
-                yield _CutArea(f"a{2 * way_id}", way_id, tags, [self.rings[way_id]], [])
-        for rel_id, (tags, members) in self.relations.items():
-            if rel_id in self.assembled_relation_ids:
-                continue
-            outers = [self.rings[w] for w, role in members if role != "inner" and w in self.rings]
-            inners = [self.rings[w] for w, role in members if role == "inner" and w in self.rings]
-            if outers:
-                yield _CutArea(f"a{2 * rel_id + 1}", None, tags, outers, inners)
-
-
-class _CutArea(NamedTuple):
-    """A typed area osmium did not assemble: its element id (osmium's area id), the way it is (None for a
-    relation), its tags and its rings (None where a node is missing)."""
-
-    osm_id: str
-    way_id: int | None
-    tags: dict[str, str]
-    outers: list[Ring]
-    inners: list[Ring]
-
-    @property
-    def cls(self) -> str:
-        cls = classify(self.tags, "area")
-        assert cls is not None, "only typed areas are kept"
-        return cls
-
-
 @dataclass
 class _Tally:
     """What one pass over an extract finds: visible elements by class, what the surface rules hid, and the
@@ -246,7 +168,7 @@ class _Tally:
     untyped: int = 0
     area_typed_way_ids: set[int] = field(default_factory=set)
     untyped_closed_way_ids: set[int] = field(default_factory=set)
-    edges: _EdgeAreas = field(default_factory=lambda: _EdgeAreas(set()))
+    edges: EdgeAreas = field(default_factory=lambda: EdgeAreas(set()))
     closed_at_edge: Counter[str] = field(default_factory=Counter)
 
     def add(self, obj: Any, frame: LocalFrame) -> None:
