@@ -150,7 +150,8 @@ class HintReader:
         for index, sentence in enumerate(self._sentences(text)):
             hit = self._match(sentence.strip())
             if hit is None:
-                free.append((index, sentence))
+                if sentence.strip():
+                    free.append((index, sentence))
                 continue
             direction, rest = hit
             unknown_before = len(unknown)
