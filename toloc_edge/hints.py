@@ -168,7 +168,7 @@ class HintReader:
             absent = "; ".join(f"no {', '.join(c)} {d}" for d, c in denied.items() if c)
             raise UsageError(f"only absences were read ({absent}): say what lies in some direction too")
         if not seen_count:
-            unread = f" (not placed: {', '.join(unknown[:5])})" if unknown else ""
+            unread = f" (words not read: {', '.join(unknown[:5])})" if unknown else ""
             raise UsageError(f"no hint found in the query text{unread}; {_HINT_SHAPE}")
         dropped: list[str] = []
         classes = tuple(self._canonical_classes(found.get(d, []), dropped) for d in self.directions)
