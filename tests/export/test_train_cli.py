@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from typer.testing import CliRunner
 
+from export import train_generator
 from export.checkpoint import read_checkpoint
 from maps.build import BuildOptions, build_dataset
 from maps.dataset import load_dataset
@@ -110,7 +113,13 @@ def test_generator_training_writes_the_curve_and_best_checkpoint_that_evaluate_r
     assert json.loads(evaluated.stdout)["method"] == "TOA"
 
 
-def test_minutes_budget_stops_before_the_sample_count_with_a_checkpoint(crop_dir: Path, tmp_path: Path) -> None:
+def test_minutes_budget_stops_before_the_sample_count_with_a_checkpoint(
+    crop_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The run's clock moves one second at every reading, so the 3 s budget ends after at most three steps on any
+    # machine, however fast or slow it really is.
+    ticks = itertools.count()
+    monkeypatch.setattr(train_generator, "time", SimpleNamespace(perf_counter=lambda: float(next(ticks))))
     run = tmp_path / "budget"
     args = ["train", "--data", str(crop_dir), "--out", str(run), "--batch-size", "16", "--val-queries", "16",
             "--eval-every", "64", "--threads", "1", "--samples", "10000000", "--minutes", "0.05",
@@ -118,7 +127,7 @@ def test_minutes_budget_stops_before_the_sample_count_with_a_checkpoint(crop_dir
     trained = CliRunner().invoke(build_app(), args)
     assert trained.exit_code == 0, trained.output
     curve = [json.loads(line) for line in (run / "curve.jsonl").read_text().splitlines()]
-    assert curve[-1]["samples_seen"] < 10_000_000 and (run / "last.pt").is_file()
+    assert 0 < curve[-1]["samples_seen"] <= 3 * 16 and (run / "last.pt").is_file()
     assert read_checkpoint(run / "last.pt")["config"]["text_layers"] == 1
 
 
