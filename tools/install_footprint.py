@@ -39,6 +39,7 @@ REASONS = {
     "annotated-doc": "required by typer-slim 0.21",
     "typing_extensions": "required by typer-slim 0.20",
     "flatbuffers": "required by onnxruntime's metadata",
+    "jellyfish": "typos in free-English descriptions (Damerau-Levenshtein edit distance)",
 }
 
 
