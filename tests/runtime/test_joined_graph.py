@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+from unittest import mock
 
 import numpy as np
 import onnx
+import onnxruntime as ort
 import pytest
 
 from tests.runtime.conftest import QUERY
 from toloc_edge import onnx_proto
 from toloc_edge.bundle import schema
 from toloc_edge.errors import BundleError
-from toloc_edge.joined_graph import joined_model
-from toloc_edge.runtime import Localizer
+from toloc_edge.joined_graph import TILE, joined_model
+from toloc_edge.runtime import Answer, Localizer
 from tools.bundle_fixture import fixture_payloads, text_graph, toa_graph, write_fixture_bundle
 
 QUERIES = (
@@ -24,11 +27,25 @@ QUERIES = (
 )
 
 
+def _localize_seeing_the_joined_graph(localizer: Localizer, text: str, **kwargs: Any) -> tuple[Answer, bool]:
+    """The answer, and whether an onnxruntime run asked for the joined graph's output TILE (not a stage time)."""
+    asked: list[str] = []
+    real_run = ort.InferenceSession.run
+
+    def run(self: ort.InferenceSession, output_names: list[str] | None, *args: Any, **kw: Any) -> Any:
+        asked.extend(output_names or [])
+        return real_run(self, output_names, *args, **kw)
+
+    with mock.patch.object(ort.InferenceSession, "run", run):
+        answer = localizer.localize(text, **kwargs)
+    return answer, TILE in asked
+
+
 def _both_ways(localizer: Localizer, text: str) -> tuple[tuple[int, np.ndarray], tuple[int, np.ndarray]]:
     """(tile, offset) through the joined session and through the three sessions (asking for tiles skips it)."""
-    joined = localizer.localize(text, method="toa")
-    apart = localizer.localize(text, method="toa", top_k_tiles=1)
-    assert joined.timings_ms["joined_graph"] > 0 and apart.timings_ms["joined_graph"] == 0
+    joined, ran_joined = _localize_seeing_the_joined_graph(localizer, text, method="toa")
+    apart, apart_ran_joined = _localize_seeing_the_joined_graph(localizer, text, method="toa", top_k_tiles=1)
+    assert ran_joined and not apart_ran_joined
     return (joined.answer_tile, np.array(joined.offset_m)), (apart.answer_tile, np.array(apart.offset_m))
 
 
@@ -62,8 +79,8 @@ def test_bundles_before_schema_2_4_answer_through_three_sessions(
     monkeypatch.setattr(schema, "SCHEMA_MINOR", 3)
     localizer = Localizer.open(write_fixture_bundle(tmp_path / "b.tolb", features="pq"))
     assert localizer.joined_session_1 is None
-    answer = localizer.localize(QUERY, method="toa")
-    assert answer.answered_by == "toa" and answer.timings_ms["joined_graph"] == 0
+    answer, ran_joined = _localize_seeing_the_joined_graph(localizer, QUERY, method="toa")
+    assert answer.answered_by == "toa" and not ran_joined
 
 
 def test_graphs_whose_names_clash_are_refused_when_the_bundle_is_written(tmp_path: Path) -> None:
