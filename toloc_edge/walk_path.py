@@ -1,0 +1,244 @@
+"""The walk path: several descriptions and the moves between them, fused by the grid filter into one answer a step.
+
+This module wires three parts that know nothing of each other (nav2_amcl's shape): the observer likelihood of a
+text at a description (toloc_edge.likelihood_search, through the search path), the motion model of a move
+(toloc_edge.motion) and the histogram filter over the grid (toloc_edge.walk). The first step, and any step whose
+text fits nowhere near the belief (lost), starts from that description alone: its answer is the single query's
+(the same search). Later steps answer with the belief's cell that holds the most mass within 10 m, and that
+mass is the stated confidence: the belief is a proper posterior.
+
+The lost test needs the text's likelihood over the whole map (a full search); it runs only when the text fits
+the belief poorly (its log-evidence under CHECK_NATS_PER_DIRECTION per stated direction), so a walk that goes
+as it should costs only the cells in play.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from toloc_edge.errors import UsageError
+from toloc_edge.geo import LocalFrame
+from toloc_edge.hints import Hints
+from toloc_edge.motion import MotionModel, check_move, parse_moved
+from toloc_edge.place_search import Place, SearchResult
+from toloc_edge.search_path import SearchPath
+from toloc_edge.walk import Belief, GridFilter
+
+# the lost test runs when a text's log-evidence under the belief falls below this per stated direction
+CHECK_NATS_PER_DIRECTION = -4.0
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of a walk: what the walker says, and the move since the last step (east, north metres; None:
+    the first step, or no move)."""
+
+    text: str
+    moved_m: tuple[float, float] | None = None
+
+
+def step_of_record(record: object) -> Step:
+    """A step from its JSON object: {"text": ..., "moved_m": [east, north]} or {"text": ..., "moved": "30 m
+    east"}; UsageError naming what is wrong."""
+    if not isinstance(record, dict):
+        raise UsageError('a step is a JSON object {"text": ..., "moved_m": [east, north]}')
+    text = record.get("text")
+    if not isinstance(text, str) or not text.strip():
+        raise UsageError('a step needs a "text" with its description')
+    unknown = set(record) - {"text", "moved_m", "moved"}
+    if unknown:
+        raise UsageError(f"unknown step field(s): {', '.join(sorted(unknown))}")
+    if "moved_m" in record and "moved" in record:
+        raise UsageError('give "moved_m" or "moved", not both')
+    try:
+        if "moved" in record:
+            if not isinstance(record["moved"], str):
+                raise ValueError('"moved" is a move in words, e.g. "30 m east"')
+            moved: tuple[float, float] | None = parse_moved(record["moved"])
+        elif record.get("moved_m") is not None:
+            raw = record["moved_m"]
+            if not isinstance(raw, list) or len(raw) != 2 or any(isinstance(v, bool) for v in raw):
+                raise ValueError(f'"moved_m" is [east, north] in metres, not {raw!r}')
+            moved = (raw[0], raw[1])
+        else:
+            moved = None
+        if moved is not None:
+            check_move(moved)
+            moved = (float(moved[0]), float(moved[1]))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    return Step(text, moved)
+
+
+@dataclass(frozen=True)
+class WalkStep:
+    """The answer after one step of a walk: position, the mass within 10 m of it (`confidence_10m`), the places
+    that still fit (shares of the belief) and their spread, whether the text fit nowhere near the belief
+    (`lost`: the walk started again from it), and the single search when this step started the walk."""
+
+    step: int
+    lat_deg: float
+    lon_deg: float
+    x_m: float
+    y_m: float
+    confidence_10m: float
+    places: tuple[Place, ...]
+    place_latlon: tuple[tuple[float, float], ...]
+    place_count: int
+    spread_m: float
+    cells: int
+    lost: bool
+    map_checked: bool
+    started: bool
+    moved_m: tuple[float, float] | None
+    hints: Hints
+    search: SearchResult | None
+    time_ms: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The step as `localize --walk` prints it (JSON-ready, floats rounded, no timing)."""
+        return {
+            "step": self.step,
+            "lat_deg": round(self.lat_deg, 7),
+            "lon_deg": round(self.lon_deg, 7),
+            "x_m": round(self.x_m, 3),
+            "y_m": round(self.y_m, 3),
+            "confidence_10m": round(self.confidence_10m, 4),
+            "lost": self.lost,
+            "map_checked": self.map_checked,
+            "started_here": self.started,
+            "moved_m": None if self.moved_m is None else [round(v, 3) for v in self.moved_m],
+            "places_fitting": self.place_count,
+            "spread_m": round(self.spread_m, 1),
+            "belief_cells": self.cells,
+            "places": [
+                {
+                    "lat_deg": round(lat, 7),
+                    "lon_deg": round(lon, 7),
+                    "x_m": round(p.x_m, 3),
+                    "y_m": round(p.y_m, 3),
+                    "positions": p.cells,
+                    "share": round(p.share, 4),
+                }
+                for p, (lat, lon) in zip(self.places, self.place_latlon, strict=True)
+            ],
+            "hints": list(self.hints.sentences),
+        }
+
+
+class Tracker:
+    """One walk on one search path, step by step; `find` is the single search of parsed hints (the façade's, so
+    the first step answers as `localize` does)."""
+
+    def __init__(
+        self,
+        search_path: SearchPath,
+        frame: LocalFrame,
+        read: Callable[[str], Hints],
+        find: Callable[[Hints], SearchResult | None],
+        motion: MotionModel | None = None,
+        grid_filter: GridFilter | None = None,
+    ) -> None:
+        self.search_path = search_path
+        self.frame = frame
+        self.read = read
+        self.find = find
+        self.motion = motion or MotionModel()
+        self.filter = grid_filter or GridFilter(search_path.index())
+        self.belief: Belief | None = None
+        self.steps_done = 0
+
+    def track(self, steps: Iterable[Step | dict[str, Any]]) -> Iterator[WalkStep]:
+        """One WalkStep per step, as each is answered; a step that cannot be read raises UsageError naming its
+        number (the steps already answered stay answered)."""
+        for raw in steps:
+            try:
+                yield self.step(raw if isinstance(raw, Step) else step_of_record(raw))
+            except UsageError as exc:
+                raise UsageError(f"step {self.steps_done + 1}: {exc}") from None
+
+    def step(self, step: Step) -> WalkStep:
+        """Fuse one more step into this walk and answer it (UsageError for a text without a hint)."""
+        start = time.perf_counter()
+        hints = self.read(step.text)
+        self.belief, checked, lost, search = self._step(self.belief, hints, step.moved_m)
+        self.steps_done += 1
+        return self._answer(self.steps_done, step, hints, (checked, lost), search, start)
+
+    def _step(
+        self, belief: Belief | None, hints: Hints, moved_m: tuple[float, float] | None
+    ) -> tuple[Belief, bool, bool, SearchResult | None]:
+        """(the belief after this step, whether the map was searched, whether the text fit nowhere near the
+        belief, the single search when the walk starts here)."""
+        scorer = self.search_path.scorer()
+        statement = self.search_path.statement(hints)
+        if belief is not None:
+            grid_m = self.filter.grid.grid_m
+            predicted = self.filter.predict(belief, self.motion.kernel(moved_m or (0.0, 0.0), grid_m))
+            desc, inverse = np.unique(self.filter.descriptions_of(predicted.cells), return_inverse=True)
+            posterior, evidence = self.filter.update(predicted, scorer.score(statement, desc)[inverse])
+            if evidence >= CHECK_NATS_PER_DIRECTION * max(len(statement.stated), 1):
+                return posterior, False, False, None
+            cand, loglik = scorer.log_likelihoods(statement)
+            if not self.filter.lost(evidence, self.filter.map_evidence(cand, loglik)):
+                return posterior, True, False, None
+            return self.filter.start(cand, loglik), True, True, self.find(hints)
+        cand, loglik = scorer.log_likelihoods(statement)
+        return self.filter.start(cand, loglik), True, False, self.find(hints)
+
+    def _answer(
+        self,
+        number: int,
+        step: Step,
+        hints: Hints,
+        checked_lost: tuple[bool, bool],
+        search: SearchResult | None,
+        start: float,
+    ) -> WalkStep:
+        """The WalkStep of the belief: the search's answer where the walk starts, else the belief's own."""
+        assert self.belief is not None
+        summary = self.filter.summary(self.belief, None if search is None else search.position_xy)
+        xy = np.array([summary.position_xy] + [(p.x_m, p.y_m) for p in summary.places], dtype=np.float64)
+        latlon = [(float(lat), float(lon)) for lat, lon in self.frame.to_latlon(xy)]
+        return WalkStep(
+            step=number,
+            lat_deg=latlon[0][0],
+            lon_deg=latlon[0][1],
+            x_m=summary.position_xy[0],
+            y_m=summary.position_xy[1],
+            confidence_10m=summary.mass_near,
+            places=summary.places,
+            place_latlon=tuple(latlon[1:]),
+            place_count=summary.place_count,
+            spread_m=summary.spread_m,
+            cells=summary.cells,
+            lost=checked_lost[1],
+            map_checked=checked_lost[0],
+            started=search is not None,
+            moved_m=step.moved_m,
+            hints=hints,
+            search=search,
+            time_ms=(time.perf_counter() - start) * 1e3,
+        )
+
+
+def read_steps(lines: Iterable[str]) -> Iterator[tuple[int, Step]]:
+    """(line number, step) of JSON lines (blank lines skipped); a line that is not a step raises UsageError
+    with its number."""
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise UsageError(f"line {number}: not JSON ({exc.msg})") from None
+        try:
+            yield number, step_of_record(record)
+        except UsageError as exc:
+            raise UsageError(f"line {number}: {exc}") from None
