@@ -56,6 +56,12 @@ class Answer:
         """The answer as `localize --json` prints it (JSON-ready, floats rounded, no timings)."""
         return answer_record(self, profile=False)
 
+    def to_geojson(self) -> dict[str, Any]:
+        """The answer and the places that fit as a GeoJSON FeatureCollection in WGS84 (toloc_edge.geojson)."""
+        from toloc_edge.geojson import answer_geojson
+
+        return answer_geojson(self)
+
 
 class StageClock:
     """Per-stage wall times of one query in milliseconds, from perf_counter_ns."""

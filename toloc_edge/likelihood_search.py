@@ -107,6 +107,22 @@ class DescriptionScorer:
         within = loglik >= loglik.max() - cutoff_nats
         return cand[within], loglik[within]
 
+    def score(self, statement: Statement, desc: np.ndarray) -> np.ndarray:
+        """[m] float64 log P(statement | description) of the descriptions `desc`, as log_likelihoods scores them,
+        from the terms of only the lists they use (a walk's belief: the cost follows the cells in play)."""
+        desc = np.asarray(desc, dtype=np.int64)
+        parts = {}
+        for d in statement.stated:
+            entries = self.index.table.direction_entries(d)
+            used = np.unique(self.index.local_ids[d][desc]).astype(np.int64)
+            named, denied = statement.named[d], statement.denied[d]
+            terms, lacking = self.likelihood.entry_terms(d, named, denied, entries.start + used)
+            full_terms = np.zeros((terms.shape[0], entries.stop - entries.start))
+            full_lacking = np.zeros(entries.stop - entries.start, dtype=np.int64)
+            full_terms[:, used], full_lacking[used] = terms, lacking
+            parts[d] = (full_terms, full_lacking)
+        return self._mixture(statement, parts, desc)
+
     def _mixture(
         self, statement: Statement, parts: dict[int, tuple[np.ndarray, np.ndarray]], desc: np.ndarray
     ) -> np.ndarray:

@@ -9,10 +9,10 @@ thread-safe.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Literal, overload
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 
@@ -22,12 +22,15 @@ from toloc_edge.bundle.reader import Bundle, open_bundle
 from toloc_edge.errors import BundleError, UsageError
 from toloc_edge.hints import HintReader, Hints
 from toloc_edge.learned_path import LearnedPath
+from toloc_edge.motion import MotionModel
 from toloc_edge.place_search import DescriptionIndex, SearchResult
 from toloc_edge.search_path import SearchPath, confidence_features
 from toloc_edge.sessions import DEFAULT_THREADS, LazySession
 from toloc_edge.shipped import resolve_bundle
 from toloc_edge.tile_geo import TileGeo
 from toloc_edge.token_ids import BundleTokenizer
+from toloc_edge.walk import GridFilter
+from toloc_edge.walk_path import Step, Tracker, WalkStep
 
 if TYPE_CHECKING:
     from toloc_edge.retrieval import Descriptors, DescriptorScan
@@ -65,6 +68,7 @@ class Localizer:
         self.frame = bundle.frame
         self.geo = TileGeo(self.frame, np.asarray(bundle.array(schema.TILE_CENTRES), dtype=np.float64))
         self.closed = False
+        self._grid_filter: GridFilter | None = None
 
     @classmethod
     def open(cls, path: str | Path | None = None, threads: int = DEFAULT_THREADS) -> Localizer:
@@ -285,6 +289,29 @@ class Localizer:
                     raise UsageError(f"text {i}: {exc}") from exc
                 out.append(exc)
         return out
+
+    def track(self, steps: Iterable[Step | dict[str, Any]], motion: MotionModel | None = None) -> Iterator[WalkStep]:
+        """Fuse a walk (toloc_edge.walk_path): steps are Step or {"text": ..., "moved_m": [east, north]} (or
+        "moved": "30 m east"); one WalkStep per step, yielded as each is answered, the first as `localize`
+        answers its text. A step that cannot be read raises UsageError naming it. `motion`: the motion model
+        (default: MotionNoise's odometry noise)."""
+        return self.walk(motion).track(steps)
+
+    def walk(self, motion: MotionModel | None = None) -> Tracker:
+        """A new walk to feed step by step (Tracker.step); BundleError for a bundle without a description grid."""
+        if self.closed:
+            raise UsageError("this Localizer is closed; open the bundle again")
+        if not self.can_search:
+            raise BundleError("this bundle carries no description grid; a walk needs one")
+        if self._grid_filter is None:
+            self._grid_filter = GridFilter(self.index())
+        read, find = self.reader.read, self._find_as_localize
+        return Tracker(self.search_path, self.frame, read, find, motion, self._grid_filter)
+
+    def _find_as_localize(self, hints: Hints) -> SearchResult | None:
+        """The search of parsed hints with the prior `localize` gives it (the text graph runs only on a tie)."""
+        stages = self.learned_path.stages(hints, StageClock())
+        return self.search_path.find(hints, lambda: stages.text(during="search")[0][0])
 
     def places_geo(self, found: SearchResult) -> tuple[list[int], tuple[tuple[float, float], ...]]:
         """Each place's nearest tile (database row) and its (lat, lon) by the expansion around that tile."""

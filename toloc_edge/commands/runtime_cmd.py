@@ -123,7 +123,9 @@ def _warn(record: dict[str, Any]) -> None:
 
 
 def localize(
-    text: str = typer.Argument(..., help="Query text (hint sentences), or '-' to read one query per stdin line."),
+    text: str | None = typer.Argument(
+        None, help="Query text (hint sentences), or '-' to read one query per stdin line (none with --walk)."
+    ),
     bundle: Path | None = BUNDLE_OPT,
     top_k: int = typer.Option(
         0,
@@ -142,12 +144,26 @@ def localize(
         help="search: the best-agreeing place of the whole map, learned similarity as prior (needs the bundle's "
         "description grid, else toa); toa: the paper's retrieval + TOA.",
     ),
+    walk: Path | None = typer.Option(
+        None,
+        "--walk",
+        help='A walk: JSON lines {"text": ..., "moved_m": [east, north]} (or "moved": "30 m east"), fused into one '
+        "answer a step; one JSON line per step ('-': stdin).",
+    ),
+    as_geojson: bool = typer.Option(
+        False, "--geojson", help="Print the answer (or, with --walk, the whole walk) as GeoJSON in WGS84."
+    ),
 ) -> None:
     """Localize hint text on the bundle's map: latitude/longitude, local x/y, top-1 tile, top-K tiles."""
     from toloc_edge.hint_match import identical_score
     from toloc_edge.runtime import Localizer, answer_record
 
+    if (walk is None) == (text is None):
+        raise UsageError("give a query TEXT or --walk FILE (not both)")
     localizer = Localizer.open(resolve_bundle(bundle), threads=threads)
+    if walk is not None:
+        return _walk(localizer, walk, as_geojson)
+    assert text is not None
     tile_size_m = float(localizer.bundle.manifest["tile_size_m"])
     exact_score = identical_score(len(localizer.reader.directions))
     if text == "-":
@@ -155,7 +171,8 @@ def localize(
     failed = line_no = 0
     for line_no, query in enumerate(_queries(text), start=1):
         try:
-            record = answer_record(_run(localizer, query, top_k, method), profile)
+            answer = _run(localizer, query, top_k, method)
+            record = answer_record(answer, profile)
         except UsageError as exc:
             if text != "-":
                 raise
@@ -164,13 +181,42 @@ def localize(
             if as_json:
                 typer.echo(json_line({"error": str(exc), "line": line_no}))
             continue
-        if as_json:
+        if as_geojson:
+            typer.echo(json_line(answer.to_geojson()))
+        elif as_json:
             typer.echo(json_line(record))
         else:
             _warn(record)
             typer.echo(_format_text(record, tile_size_m, exact_score) + ("\n" if text == "-" else ""))
     if failed:
         raise UsageError(f"{failed} of {line_no} queries refused")
+
+
+def _walk(localizer: Any, path: Path, as_geojson: bool) -> None:
+    """`localize --walk`: one JSON line per step as it is answered (or, with --geojson, the walk at the end); a
+    bad line ends the walk with its number (exit 2), the steps before it already printed."""
+    from toloc_edge.geojson import walk_geojson
+    from toloc_edge.walk_path import read_steps
+
+    try:
+        lines = sys.stdin if str(path) == "-" else open(path, encoding="utf-8")  # noqa: SIM115 (closed below)
+    except OSError as exc:
+        raise UsageError(f"cannot read the walk {path}: {exc.strerror}") from None
+    tracker, answered = localizer.walk(), []
+    try:
+        for number, step in read_steps(lines):
+            try:
+                result = tracker.step(step)
+            except UsageError as exc:
+                raise UsageError(f"line {number}: {exc}") from None
+            answered.append(result)
+            if not as_geojson:
+                typer.echo(json_line(result.to_dict()))
+    finally:
+        if lines is not sys.stdin:
+            lines.close()
+        if as_geojson:
+            typer.echo(json_line(walk_geojson(answered)))
 
 
 def _run(localizer: Any, query: str, top_k: int, method: str) -> Any:
