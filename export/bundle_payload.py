@@ -22,6 +22,7 @@ from maps.taxonomy import TAXONOMY_VERSION
 from maps.templates import TEMPLATES_VERSION, template_manifest
 from toloc_edge.bundle import schema as s
 from toloc_edge.grid_payload import GRID_BLOB, pack_grid
+from toloc_edge.observer import default_search_styles, styles_to_manifest
 
 # "pq": the 2 KB-a-tile storage, all-in. Memory tokens as 8 one-byte product-quantization codes (8 values each,
 # float16 codebooks) and d_O as int8 rows. Helsinki's bundle build (2,482 tiles, fp16-stored graphs, grid format 3):
@@ -57,7 +58,8 @@ def narrowest(values: np.ndarray, narrow: type[np.generic]) -> np.ndarray:
 
 
 def manifest_fields(cfg: ModelConfig, tokenizer_json: str, dataset: Any, metrics: dict[str, float]) -> dict[str, Any]:
-    """Everything the writer does not fill: model, templates, geometry, geo-reference, metrics, tokenizer.
+    """Everything the writer does not fill: model, templates, geometry, geo-reference, metrics, tokenizer, and the
+    observer styles the search assumes.
 
     `dataset` is a maps.dataset.Dataset or anything with the same `meta` (tile_size_m, px_per_m) and `frame`.
     """
@@ -78,6 +80,7 @@ def manifest_fields(cfg: ModelConfig, tokenizer_json: str, dataset: Any, metrics
         },
         "metrics": metrics,
         "tokenizer": {"context_length": cfg.context_length, "pad_id": pad_id},
+        "observer": styles_to_manifest(default_search_styles()),
     }
 
 

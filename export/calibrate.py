@@ -1,6 +1,7 @@
-"""The 10 m confidence of the place search: a logistic fit of P(answer within 10 m) on the search's own
-ambiguity features (toloc_edge.runtime.confidence_features), fitted on training-region queries and written
-into the bundle's manifest, so the device only evaluates one dot product.
+"""The 10 m confidence of the place search: a logistic fit of P(answer within 10 m) on the search's own features
+(toloc_edge.search_path.confidence_features: the posterior mass near the answer and the ambiguity), fitted on
+queries of a selection region under several observers and written into the bundle's manifest, so the device only
+evaluates one dot product.
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ from toloc_edge.place_search import PRIOR_OFF_TEMPERATURE
 L2 = 1e-3
 TEMPERATURES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, PRIOR_OFF_TEMPERATURE)
 SWEEP_QUERIES = 2000
+FIT_QUERIES_PER_OBSERVER = 1000
+# the observers whose descriptions the fit sees: careful and careless, short and long (maps.observer presets)
+CALIBRATION_OBSERVERS = ("full", "nearest-3", "drop", "casual", "mix")
 NEWTON_STEPS = 50
 
 
@@ -42,36 +46,49 @@ def fit_logistic(features: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def calibrate_bundle(
-    bundle_path: Path, data_dir: Path, split: str, out: Path, threads: int = 1, select_split: str | None = None
+    bundle_path: Path,
+    data_dir: Path,
+    split: str,
+    out: Path,
+    threads: int = 1,
+    select_split: str | None = None,
+    observers: tuple[str, ...] = CALIBRATION_OBSERVERS,
 ) -> dict[str, Any]:
     """Choose the prior's temperature and fit the confidence through the runtime, then write the bundle again
     with both.
 
-    The temperature is the one of TEMPERATURES with the best SR@10 m over SWEEP_QUERIES of `select_split` (default:
-    `split`; ties: the larger, which trusts the learned prior less); PRIOR_OFF_TEMPERATURE switches the prior off.
-    A held-out split keeps the choice honest: on the training region the model's similarity is better than it
-    will be anywhere else. The confidence is fitted on `split` with the chosen temperature."""
+    Both use the split's positions as each of `observers` says them (maps.observer presets; the same number of
+    queries each), so that the confidence is honest for careful and careless descriptions alike. The temperature is
+    the one of TEMPERATURES with the best mean SR@10 m over `select_split` (default: `split`; ties: the larger,
+    which trusts the learned prior less); PRIOR_OFF_TEMPERATURE switches the prior off. The confidence is fitted
+    on `split` with the chosen temperature."""
     sweep_split = select_split or split
+    per_observer = max(1, SWEEP_QUERIES // len(observers))
+
+    def run(on: str, temperature: float, queries: int) -> list[dict[str, Any]]:
+        return [
+            evaluate_bundle(
+                bundle_path,
+                data_dir,
+                on,
+                threads=threads,
+                method="search",
+                max_queries=queries,
+                prior_temperature=temperature,
+                observer=observer,
+            )
+            for observer in observers
+        ]
+
     sweep = {
-        t: evaluate_bundle(
-            bundle_path,
-            data_dir,
-            sweep_split,
-            threads=threads,
-            method="search",
-            max_queries=SWEEP_QUERIES,
-            prior_temperature=t,
-        )["metrics"]["SR@10m"]
-        for t in TEMPERATURES
+        t: float(np.mean([r["metrics"]["SR@10m"] for r in run(sweep_split, t, per_observer)])) for t in TEMPERATURES
     }
     temperature = max(TEMPERATURES, key=lambda t: (sweep[t], t))
-    report = evaluate_bundle(
-        bundle_path, data_dir, split, threads=threads, method="search", prior_temperature=temperature
-    )
-    if "confidence_features" not in report:
+    reports = run(split, temperature, FIT_QUERIES_PER_OBSERVER)
+    if any("confidence_features" not in r for r in reports):
         raise InputFileError(f"{bundle_path} has no description grid: there is no search to calibrate")
-    features = np.asarray(report["confidence_features"])
-    within = np.asarray(report["within_10m"], dtype=bool)
+    features = np.concatenate([np.asarray(r["confidence_features"]) for r in reports])
+    within = np.concatenate([np.asarray(r["within_10m"], dtype=bool) for r in reports])
     weights = fit_logistic(features, within)
     entry = {
         "features": list(schema.CONFIDENCE_FEATURES),
@@ -79,11 +96,16 @@ def calibrate_bundle(
         "target": "within_10m",
         "prior_temperature": temperature,
         "temperature_sweep_sr10": {f"{t:g}": round(v, 2) for t, v in sweep.items()},
-        "temperature_chosen_on": {"data": Path(data_dir).name, "split": sweep_split, "queries": SWEEP_QUERIES},
+        "temperature_chosen_on": {
+            "data": Path(data_dir).name,
+            "split": sweep_split,
+            "queries_per_observer": per_observer,
+        },
         "fitted_on": {"data": Path(data_dir).name, "split": split, "queries": len(within)},
+        "observers": list(observers),
     }
     write_with_confidence(bundle_path, entry, out)
-    return {"confidence": entry, "train_share_within_10m": round(float(within.mean()), 4)}
+    return {"confidence": entry, "fit_share_within_10m": round(float(within.mean()), 4)}
 
 
 def copy_confidence(source: Path, bundle_path: Path, out: Path) -> dict[str, Any]:

@@ -17,18 +17,42 @@ import numpy as np
 from maps.dataset import load_dataset
 from toloc_edge import metrics
 from toloc_edge.errors import InputFileError
+from toloc_edge.observer import ObserverParams, Style
 from toloc_edge.runtime import Localizer, confidence_features
 
 EXAMPLES = 4
 MAX_K = max(metrics.RECALL_KS)
 
 
-def read_queries(data_dir: Path, split: str) -> tuple[list[list[str]], np.ndarray]:
-    """(hint sentence lists, true positions float64 [N, 2]) of a dataset split."""
-    records = load_dataset(data_dir).queries(split)
+def read_queries(
+    data_dir: Path, split: str, observer: str | None = None, max_queries: int = 0
+) -> tuple[list[list[str]], np.ndarray]:
+    """(hint sentence lists, true positions float64 [N, 2]) of a dataset split, as written in the dataset or, with
+    `observer`, as that observer preset says them at the same positions (maps.observed, seeded). `max_queries`:
+    that many, evenly spaced over the split, so a subset spreads over its whole region (0: all)."""
+    ds = load_dataset(data_dir)
+    records = ds.queries(split)
     if not records:
         raise InputFileError(f"{data_dir} holds no {split!r} queries")
+    if observer is not None:
+        from maps.observed import observed_hints
+
+        sets, positions = observed_hints(ds, split, observer, limit=max_queries)
+        return [list(s) for s in sets], positions
+    if max_queries:
+        records = records[:: max(1, len(records) // max_queries)][:max_queries]
     return [list(r.hints) for r in records], np.array([r.position_xy for r in records], dtype=np.float64)
+
+
+def true_observer(data_dir: Path, observer: str | None) -> ObserverParams:
+    """The parameters of whoever wrote the queries: the named preset, or the dataset's listing as a preset."""
+    from maps.observer import preset
+    from maps.oracle import dataset_listing
+
+    if observer is not None:
+        return preset(observer)
+    listing = dataset_listing(load_dataset(data_dir))
+    return preset("full" if listing.cap is None else listing.name)
 
 
 def split_tile_mask(data_dir: Path, split: str, centres_xy_m: np.ndarray) -> np.ndarray:
@@ -57,22 +81,26 @@ def evaluate_bundle(
     method: str = "search",
     max_queries: int = 0,
     prior_temperature: float | None = None,
+    observer: str | None = None,
+    oracle: bool = False,
 ) -> dict[str, Any]:
     """Recall@K, SR@d and LE percentiles of a bundle on a dataset split, with counts and timing.
 
     method "search" measures exactly what `localize` does by default, "toa" the paper's path, and "hints" the
-    search without the learned prior: the information limit of the bundle's own search space."""
-    hint_lists, positions = read_queries(data_dir, split)
-    if max_queries:  # evenly spaced over the split, so a subset spreads over its whole region
-        step = max(1, len(hint_lists) // max_queries)
-        hint_lists, positions = hint_lists[::step][:max_queries], positions[::step][:max_queries]
+    search without the learned prior: the information limit of the bundle's own search space. `observer`: the
+    split's queries as that observer preset (maps.observer) says them instead of as the dataset wrote them;
+    `oracle`: the search scores them with the true parameters of the observer who wrote them (the limit of the
+    bundle's search space for those descriptions; the dataset's own sentences: its listing's preset)."""
+    hint_lists, positions = read_queries(data_dir, split, observer, max_queries)
     localizer = Localizer.open(bundle_path, threads=threads)
+    if oracle:
+        localizer.search_path.styles = [Style(1.0, true_observer(data_dir, observer))]
     if prior_temperature is not None:
         localizer.prior_temperature = prior_temperature
     mask = split_tile_mask(data_dir, split, localizer.centres_xy_m)
     localizer.restrict_database(mask)
-    sentences = [localizer.reader.read(" ".join(h)).sentences for h in hint_lists]
-    rewritten = sum(tuple(h) != s for h, s in zip(hint_lists, sentences, strict=True))
+    sentences = hint_lists
+    rewritten = sum(tuple(h) != localizer.reader.read(" ".join(h)).sentences for h in hint_lists)
     k = min(MAX_K, localizer.d_o.shape[0])
     start = time.perf_counter()
     top_idx, predicted, found = [], [], []
@@ -106,6 +134,8 @@ def evaluate_bundle(
             for i in range(0, len(predicted_xy), max(1, len(predicted_xy) // EXAMPLES))
         ][:EXAMPLES],
         "method": method,
+        "observer": observer or "as written in the dataset",
+        "scored_with": "the true observer (oracle)" if oracle else "the bundle's observer styles",
     }
 
 

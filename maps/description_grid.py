@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from maps.dataset import Dataset
-from maps.oracle import dataset_listing, describe_positions, slots_for, standable_positions
-from maps.templates import Listing
+from maps.oracle import describe_positions, slots_for, standable_positions
+from maps.templates import DEFAULT_LISTING, Listing
 from maps.tiles import TILE_SIZE_M
 from maps.visibility import RADIUS_M
 from toloc_edge.hint_match import list_keys
@@ -93,8 +93,9 @@ def build_description_grid(
     """Describe the candidate cells of a grid_m grid over the dataset's raster (see the module docstring).
 
     With tile_centres_xy only cells inside some tile's window are candidates (the runtime searches no
-    farther); `listing` defaults to the dataset's own."""
-    listing = listing or dataset_listing(ds)
+    farther); `listing` defaults to the full one: every visible class, nearest first, which the search's observer
+    likelihood needs whatever listing a dataset's queries were written with."""
+    listing = listing or DEFAULT_LISTING
     cols = int(np.ceil(ds.grid.cols / ds.grid.px_per_m / grid_m))
     rows = int(np.ceil(ds.grid.rows / ds.grid.px_per_m / grid_m))
     empty = DescriptionGrid(

@@ -19,13 +19,16 @@ from maps.dataset import Dataset, QueryRecord
 from maps.directions import DIRECTIONS
 from maps.queries import standable_mask
 from maps.taxonomy import ALL_CLASSES
-from maps.templates import Listing, template_manifest
+from maps.templates import DEFAULT_LISTING, Listing, template_manifest
 from maps.tiles import TILE_SIZE_M
 from maps.visibility import PackedRaster, ordered_codes, polar_grid, seen_classes
 from toloc_edge.hint_match import encode
 from toloc_edge.hints import HintReader
+from toloc_edge.likelihood import ObserverLikelihood, Statement
+from toloc_edge.likelihood_search import DescriptionScorer, search_likelihood
 from toloc_edge.metrics import localization_report
-from toloc_edge.place_search import DescriptionIndex, search
+from toloc_edge.observer import ObserverParams, Style
+from toloc_edge.place_search import DescriptionIndex
 
 DESCRIBE_BATCH = 4096
 
@@ -107,28 +110,49 @@ class OracleResult:
     place_counts: np.ndarray  # [N] places (clusters of tied candidates)
 
 
-def match(query: np.ndarray, candidates: np.ndarray, candidate_xy: np.ndarray, k: int = 10) -> OracleResult:
-    """Best position, top-k positions, tie, exact-match and place counts for every query ([n, 5, S] codes)."""
-    n = len(query)
+def statements_of(hint_sets: list[tuple[str, ...]]) -> list[Statement]:
+    """What each query's sentences state (read by the runtime's hint reader, one parser): per direction the
+    classes named, () for "nothing there", None for a direction not mentioned."""
+    reader = HintReader(template_manifest())
+    index = {name: i for i, name in enumerate(ALL_CLASSES)}
+    out = []
+    for hints in hint_sets:
+        read = reader.read(" ".join(h for h in hints if h))
+        named = tuple(
+            None if d in read.missing else tuple(index[c] for c in classes)
+            for d, classes in zip(reader.directions, read.classes, strict=True)
+        )
+        out.append(Statement(named, ((),) * len(named)))
+    return out
+
+
+def match(
+    statements: list[Statement], candidates: np.ndarray, candidate_xy: np.ndarray, observer: ObserverParams, k: int = 10
+) -> OracleResult:
+    """Best position, top-k positions, tie, exact-match and place counts for every query, by the likelihood of
+    the true observer against each candidate's full visible lists (codes [n, 5, S])."""
+    n = len(statements)
     index = DescriptionIndex.of_codes(candidates, candidate_xy)
+    likelihood = ObserverLikelihood(index.table, ALL_CLASSES, DIRECTIONS, [Style(1.0, observer)])
+    scorer = DescriptionScorer(index, likelihood)
     predicted = np.zeros((n, 2))
     top_k = np.zeros((n, k, 2))
     ties = np.zeros(n, dtype=np.int64)
     exact = np.zeros(n, dtype=np.int64)
     places = np.zeros(n, dtype=np.int64)
-    desc_sizes = np.diff(index.starts)
-    for q in range(n):
-        result = search(index, query[q], max_places=k)
+    for q, statement in enumerate(statements):
+        result = search_likelihood(scorer, statement, max_places=k)
         assert result is not None
         predicted[q] = result.position_xy
         ties[q], places[q] = result.tied_cells, result.place_count
-        s = index.scores(query[q])
-        first = np.argsort(-s, kind="stable")[:k]
+        cand, loglik = scorer.log_likelihoods(statement)
+        first = cand[np.argsort(-loglik, kind="stable")[:k]]
         top = [(p.x_m, p.y_m) for p in result.places]
         top += [tuple(xy) for xy in index.cells_of(first)[: k - len(top)]]
         top_k[q] = np.array((top + [top[-1]] * k)[:k])
-        identical = index.exact(query[q])
-        exact[q] = int(desc_sizes[identical]) if identical is not None else 0
+        if all(named is not None for named in statement.named):
+            identical = index.exact(encode([list(named or ()) for named in statement.named], index.table.slots))
+            exact[q] = int(np.diff(index.starts)[identical]) if identical is not None else 0
     return OracleResult(predicted, top_k, ties, exact, places)
 
 
@@ -164,24 +188,39 @@ def run_oracle(
     grid_m: float = 2.0,
     limit: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    observer: str | None = None,
 ) -> dict:
-    """The oracle's metrics on a split, in the layout of `evaluate`, plus ambiguity distributions."""
+    """The oracle's metrics on a split, in the layout of `evaluate`, plus ambiguity distributions.
+
+    The queries are the dataset's own, or, with `observer`, the split's positions as that preset says them; the
+    likelihood is that of the observer who wrote them (the dataset's listing: `all` is the `full` preset,
+    `nearest-N` itself), so no search over the same candidates can do better."""
+    from maps.observed import observed_hints
+    from maps.observer import preset
+
     t0 = time.perf_counter()
-    queries = ds.queries(split)
-    if limit:  # evenly spaced over the split, so a subset spreads over its whole region
-        queries = queries[:: max(1, len(queries) // limit)][:limit]
     listing = dataset_listing(ds)
+    if observer is None:
+        records = ds.queries(split)
+        if limit:  # evenly spaced over the split, so a subset spreads over its whole region
+            records = records[:: max(1, len(records) // limit)][:limit]
+        hint_sets = [r.hints for r in records]
+        positions = np.array([r.position_xy for r in records])
+        params = preset("full" if listing.cap is None else listing.name)
+    else:
+        hint_sets, positions = observed_hints(ds, split, observer, limit=limit or 0)
+        params = preset(observer)
     cand_xy = candidate_grid(ds, split, grid_m)
-    cands = describe_positions(ds, cand_xy, listing, progress)
+    cands = describe_positions(ds, cand_xy, DEFAULT_LISTING, progress)
     t_describe = time.perf_counter() - t0
-    result = match(describe_queries(queries, listing), cands, cand_xy)
-    positions = np.array([q.position_xy for q in queries])
+    result = match(statements_of(hint_sets), cands, cand_xy, params)
     report = localization_report(_nearest_tile_centres(ds, split, result.top_k_xy), result.predicted_xy, positions)
     return {
         "method": "oracle",
+        "observer": params.name,
         "listing": listing.name,
         "split": split,
-        "queries": len(queries),
+        "queries": len(hint_sets),
         "Z": len(ds.tile_ids(split)),
         "grid_m": grid_m,
         "candidates": len(cand_xy),

@@ -109,6 +109,8 @@ def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
         "merged_hints": list(hints.merged),
         "unknown_words": list(hints.unknown_words),
         "dropped_classes": list(hints.dropped_classes),
+        "denied": {d: list(c) for d, c in zip(hints.directions, hints.denied or (), strict=False) if c},
+        "read_as": hints.read_as(),
     }
     found = answer.search
     if found is not None:
@@ -118,6 +120,7 @@ def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
             "positions_fitting_equally": found.tied_cells,
             "spread_m": round(found.spread_m, 1),
             "picked_by": found.picked_by,
+            "explains_all": found.explains_all,
             "confidence_10m": None if answer.confidence_10m is None else round(answer.confidence_10m, 4),
             "places": [
                 {

@@ -1,25 +1,20 @@
-"""Agreement between two five-hint descriptions, for the oracle (maps/) and the runtime's search alike.
+"""Class lists of five-hint descriptions, as the search index stores them, and exact lookups among them.
 
 A description is uint8 [5, S]: per direction (T, N, S, W, E), the classes its sentence names, in order, as
 class index + 1 (0 = empty slot; all zeros = None); S is at least the listing's cap (49 for the full listing).
-Score of a candidate for a query, higher is better:
-    mean over the five directions of Jaccard(query classes, candidate classes)   (None vs None counts 1)
-    + EXACT_BONUS x the number of directions whose ordered class list is identical (refines ties)
-A class list is summarised by its class bitmask (49 classes fit a uint64), so the Jaccard term never looks at
-the slots; order matters only among lists of the query's own class set (ListTable), or through an order key (a
-polynomial hash of the codes, independent of S) where lists are deduplicated and scored directly.
+A class list is summarised by its class bitmask (49 classes fit a uint64) and an order key (a polynomial hash of
+the codes, independent of S); the list table keeps each direction's distinct lists end to end, as the bundle
+stores them, for the observer likelihood (toloc_edge.likelihood) and the exact lookup of a description.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import numpy as np
 
-EXACT_BONUS = 0.01
-TIE_TOLERANCE = 1e-6
 _ORDER_PRIME = np.uint64(0x100000001B3)
 # up to this many candidate entries are checked for order one by one (cheaper than the gather below it)
 _FEW_CANDIDATES = 8
@@ -119,24 +114,6 @@ class ListTable:
         out[rows, slot] = self.codes[np.repeat(lo, lengths) + slot]
         return out.reshape(*np.shape(entries), self.slots)
 
-    def one_direction_table(self, query_codes: np.ndarray, direction: int) -> np.ndarray:
-        """[entries of `direction`] float32: what each contributes to the score against the query [5, S]."""
-        entries = self.direction_entries(direction)
-        q_mask = class_masks(query_codes[direction])
-        q_size = np.bitwise_count(q_mask)
-        inter = np.bitwise_count(self.masks[entries] & q_mask).astype(np.float32)
-        union = self._sizes_f32[entries] + np.float32(q_size)
-        union -= inter
-        identical = self._identical(query_codes[direction], entries, union == inter)
-        # a None query agrees only with None lists (1); otherwise the union is never empty
-        jaccard = (union == 0).astype(np.float32) if q_size == 0 else np.divide(inter, union, out=inter)
-        same = slice(0) if identical is None else identical - entries.start
-        return _direction_terms(jaccard, same, len(query_codes))
-
-    @cached_property
-    def _sizes_f32(self) -> np.ndarray:
-        return self.sizes.astype(np.float32)
-
     def entry_of(self, codes: np.ndarray, direction: int) -> int | None:
         """The entry of `direction` that lists exactly the classes of `codes` [S], in their order, or None."""
         entries = self.direction_entries(direction)
@@ -183,30 +160,3 @@ class ListTable:
         """[directions + 1] the first entry of each direction, then the end (entry_direction is sorted)."""
         last = int(self.entry_direction[-1]) if len(self.entry_direction) else -1
         return np.searchsorted(self.entry_direction, np.arange(last + 2))
-
-
-def score(query_codes: np.ndarray, candidate_codes: np.ndarray) -> np.ndarray:
-    """Agreement of one query [5, S] with n candidates [n, 5, S']; [n] float32 (see the module docstring)."""
-    q_mask = class_masks(query_codes)
-    c_mask = class_masks(candidate_codes)
-    inter = np.bitwise_count(c_mask & q_mask).astype(np.float32)
-    union = np.bitwise_count(c_mask | q_mask).astype(np.float32)
-    jaccard = np.where(union > 0, inter / np.maximum(union, 1.0), 1.0)
-    same = list_keys(candidate_codes) == list_keys(query_codes)
-    return _direction_terms(jaccard, same, len(query_codes)).sum(axis=-1, dtype=np.float32)
-
-
-@lru_cache(maxsize=8)
-def identical_score(directions: int) -> float:
-    """score() of a description identical to the query: every direction agrees fully and in the same order."""
-    terms = _direction_terms(np.ones(directions, np.float32), np.ones(directions, bool), directions)
-    return float(terms.sum(dtype=np.float32))
-
-
-def _direction_terms(jaccard: np.ndarray, same: np.ndarray | int | slice, directions: int) -> np.ndarray:
-    """Each direction's share of the score (float32): its Jaccard value over the directions, plus the bonus where
-    its ordered list is identical (`same`: a mask or the indices of those); a score is their sum in direction
-    order. Computed in place in `jaccard`, a float32 array the caller hands over."""
-    jaccard /= np.float32(directions)
-    jaccard[same] += np.float32(EXACT_BONUS)
-    return jaccard

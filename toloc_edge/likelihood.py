@@ -148,6 +148,11 @@ class ObserverLikelihood:
             for key in ("log_far", "log_say_none", "log_ordered", "log_misordered", "related_ground")
         }
 
+    def _zeros(self, entries: slice | np.ndarray) -> np.ndarray:
+        """[styles, entries] zeros: the terms of a direction whose text only denies classes, before the denials."""
+        count = entries.stop - entries.start if isinstance(entries, slice) else len(entries)
+        return np.zeros((len(self._tables), count))
+
     def _hit_slice(self, cls: int, entries: slice) -> slice:
         """Where class `cls`'s positions among the entries lie in _by_class's arrays."""
         order, _, _, _, bounds = self._by_class
@@ -171,7 +176,7 @@ class ObserverLikelihood:
         entries = self.table.direction_entries(d)
         size = entries.stop - entries.start
         const = self._style_constants
-        terms = self._baselines[:, entries].copy()
+        terms = self._baselines[:, entries].copy() if named is not None else self._zeros(entries)
         unique = list(dict.fromkeys(named or ()))
         if named is not None and not named:
             terms += const["log_say_none"][:, None]
@@ -238,6 +243,8 @@ class ObserverLikelihood:
         related-ground) gain."""
         entries = self.table.direction_entries(d)
         const = self._style_constants
+        if named is None:  # only denials: they lower terms, the bound is 0
+            return np.zeros(entries.stop - entries.start)
         base = self._baselines[:, entries]
         unique = list(dict.fromkeys(named or ()))
         if named is not None and not named:
@@ -266,7 +273,7 @@ class ObserverLikelihood:
         """direction_terms for some lists of direction d only (`entries`: absolute entry numbers): ([styles, m]
         terms, [m] named classes each lacks), from the lists' own codes, every named class at once."""
         const = self._style_constants
-        terms = self._baselines[:, entries].copy()
+        terms = self._baselines[:, entries].copy() if named is not None else self._zeros(entries)
         unique = np.array(list(dict.fromkeys(named or ())), dtype=np.int64)
         if named is not None and not named:
             terms += const["log_say_none"][:, None]

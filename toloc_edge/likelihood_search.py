@@ -10,7 +10,7 @@ confidence.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -165,8 +165,8 @@ def search_likelihood(
     prior: Callable[[np.ndarray], np.ndarray] | None = None,
     max_places: int = 5,
     temperature: float = 0.05,
-) -> tuple[SearchResult, Posterior] | None:
-    """The most likely place for a statement and the posterior around it, or None when the index holds no cell.
+) -> SearchResult | None:
+    """The most likely place for a statement, with the posterior around it, or None when the index holds no cell.
 
     `prior(centroids [P, 2]) -> [P]` scores equally likely places (higher is better); it decides between them and
     gives their shares (softmax at `temperature`, weighted by size); without it shares follow size.
@@ -204,7 +204,27 @@ def search_likelihood(
         float(np.hypot(span[0], span[1])),
         picked_by,
     )
-    return result, _posterior(index, cand, loglik, best, np.array(result.position_xy))
+    posterior = _posterior(index, cand, loglik, best, np.array(result.position_xy))
+    return replace(
+        result,
+        mass_near=posterior.mass_near,
+        margin_nats=posterior.margin_nats,
+        explains_all=explains(index, statement, int(tied[0])),
+    )
+
+
+def explains(index: DescriptionIndex, statement: Statement, description: int) -> bool:
+    """Whether a description sees everything the statement names, in the direction it names it, sees nothing
+    where it says "nothing there", and none of the classes it denies."""
+    codes = index.description_codes(np.array([description]))[0]
+    for d in statement.stated:
+        seen = {int(c) - 1 for c in codes[d] if c}
+        named = statement.named[d]
+        if named is not None and (not set(named) <= seen or (not named and seen)):
+            return False
+        if seen & set(statement.denied[d]):
+            return False
+    return True
 
 
 def _posterior(

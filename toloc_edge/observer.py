@@ -41,6 +41,9 @@ NEIGHBOURS: dict[str, tuple[str, ...]] = {
 }
 # probabilities are kept inside [PROB_EPS, 1 - PROB_EPS] so that a log-likelihood is always finite
 PROB_EPS = 1e-9
+# what a bundle's observer entry may hold (it is parsed before anything is trusted)
+MAX_STYLES = 8
+MAX_SALIENCE_CLASSES = 256
 _FIELDS_FLOAT = (
     "keep_first",
     "keep_decay",
@@ -131,7 +134,9 @@ class ObserverParams:
         if unknown:
             raise ValueError(f"observer entry has unknown keys {sorted(unknown)}")
         salience = entry.get("salience", {})
-        if not isinstance(salience, Mapping) or not all(isinstance(k, str) for k in salience):
+        if not isinstance(salience, Mapping) or len(salience) > MAX_SALIENCE_CLASSES:
+            raise ValueError(f"observer salience must map at most {MAX_SALIENCE_CLASSES} class names to factors")
+        if not all(isinstance(k, str) for k in salience):
             raise ValueError("observer salience must map class names to factors")
         kwargs = {k: v for k, v in entry.items() if k != "salience"}
         if not isinstance(kwargs.get("name", ""), str):
@@ -196,6 +201,8 @@ def styles_from_manifest(entry: object) -> list[Style]:
     """The styles of a bundle manifest's `observer` entry ({"styles": [{"weight": w, **params}, ...]})."""
     if not isinstance(entry, dict) or not isinstance(entry.get("styles"), list) or not entry["styles"]:
         raise ValueError("observer entry must hold a non-empty list of styles")
+    if len(entry["styles"]) > MAX_STYLES:
+        raise ValueError(f"observer entry holds more than {MAX_STYLES} styles")
     out = []
     for style in entry["styles"]:
         if not isinstance(style, dict):

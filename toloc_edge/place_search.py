@@ -1,22 +1,22 @@
-"""Finding the places whose description agrees best with a query: one search for the oracle and the runtime.
+"""The search index over a map's description cells, the places that tied cells form, and nearest tiles.
 
 Candidates (grid cells) are grouped by their description, so a query scores each distinct description once
-(toloc_edge.hint_match) and only the best ones are expanded to cells. The cells tied at the best score are
-clustered into places (cells closer than CLUSTER_LINK_M belong to one place). The tie rule, in one home: each
-place's probability is proportional to its size times exp(prior / T) (the prior: the learned
-similarity of the place's nearest tile; without one, size alone); the most probable place wins (ties: the
-first), and the answer is its centroid.
+(toloc_edge.likelihood_search, by the observer model of toloc_edge.likelihood) and only the best ones are expanded
+to cells. Cells that tie are clustered into places (cells in 8-neighbouring buckets of CLUSTER_LINK_M belong to
+one place). The tie rule, in one home: each place's probability is proportional to its size times exp(prior / T)
+(the prior: the learned similarity of the place's nearest tile; without one, size alone); the most probable place
+wins (ties: the first), and the answer is its centroid.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
-from toloc_edge.hint_match import EXACT_BONUS, TIE_TOLERANCE, ListTable, distinct_lists, identical_score, score
+from toloc_edge.hint_match import ListTable, distinct_lists
 
 CLUSTER_LINK_M = 6.0
 PRIOR_TEMPERATURE = 0.05
@@ -47,6 +47,9 @@ class SearchResult:
     place_count: int
     spread_m: float  # diagonal of the box holding every tied cell
     picked_by: str = "only place"  # what chose places[0] among equals: "only place", "learned prior" or "size"
+    mass_near: float = 1.0  # posterior mass within 10 m of the answer (the likelihood search's; 1 for others)
+    margin_nats: float = 0.0  # log-likelihood of the answer over the best description that is not tied with it
+    explains_all: bool = True  # the answer sees everything the text names where it names it, and nothing denied
 
 
 @dataclass(frozen=True)
@@ -145,55 +148,9 @@ class DescriptionIndex:
         counts = np.bincount(ids, minlength=entries.stop - entries.start)
         return np.argsort(ids, kind="stable"), np.concatenate([[0], np.cumsum(counts)])
 
-    def scores(self, query_codes: np.ndarray) -> np.ndarray:
-        """[D] float32 agreement of every distinct description with the query (directions summed in order)."""
-        out = np.zeros(self.descriptions, dtype=np.float32)
-        for d in range(self.local_ids.shape[0]):
-            out += np.take(self.table.one_direction_table(query_codes, d), self.local_ids[d])
-        return out
-
-    def best(self, query_codes: np.ndarray) -> tuple[float, np.ndarray]:
-        """(best score, the descriptions within TIE_TOLERANCE of it), exactly, gathering as little as it can.
-
-        Every direction's list values are computed (a few thousand lists each); the two directions with the
-        most lists are then gathered for every description, the rest only for the descriptions that can still
-        reach the best: a description's partial sum plus the most the directions not yet added can give
-        (1/5 + EXACT_BONUS each) must reach a lower bound, the full score of the partial leader. The
-        survivors' scores are summed in direction order, as scores() sums them.
-        """
-        table = self.table
-        directions = self.local_ids.shape[0]
-        values = [table.one_direction_table(query_codes, d) for d in range(directions)]
-        local = self.local_ids
-        order = self.gather_order
-        first, second = self._full_gather_ids
-        part = np.take(values[order[0]], first)
-        part += np.take(values[order[1]], second)
-        leader = int(np.argmax(part))
-        lower = float(sum(values[d][local[d][leader]] for d in range(directions)))
-        most = 1.0 / directions + EXACT_BONUS
-        cand = np.flatnonzero(part >= np.float32(lower - (directions - 2) * most - 2 * TIE_TOLERANCE))
-        part = part[cand]
-        for step, d in enumerate(order[2:], start=3):
-            part = part + np.take(values[d], local[d][cand])
-            keep = part >= np.float32(lower - (directions - step) * most - 2 * TIE_TOLERANCE)
-            cand, part = cand[keep], part[keep]
-        s = np.zeros(len(cand), dtype=np.float32)
-        for d in range(directions):
-            s += np.take(values[d], local[d][cand])
-        best = float(s.max())
-        return best, cand[s >= best - TIE_TOLERANCE]
-
-    @cached_property
-    def _full_gather_ids(self) -> tuple[np.ndarray, np.ndarray]:
-        """The ids of the two directions best() gathers for every description, widened to intp once (np.take
-        widens uint16 ids on every call otherwise: 150 against 115 us at 160K here)."""
-        order = self.gather_order
-        return self.local_ids[order[0]].astype(np.intp), self.local_ids[order[1]].astype(np.intp)
-
     @cached_property
     def gather_order(self) -> list[int]:
-        """Directions by how many distinct lists they hold, most first: the most selective are gathered first."""
+        """Directions by how many distinct lists they hold, most first: the most selective are looked up first."""
         counts = np.bincount(self.table.entry_direction, minlength=self.local_ids.shape[0])
         return [int(d) for d in np.argsort(-counts, kind="stable")]
 
@@ -202,10 +159,6 @@ class DescriptionIndex:
         first = np.searchsorted(self.table.entry_direction, np.arange(self.local_ids.shape[0]))
         entries = self.local_ids[:, desc].astype(np.int64) + first[:, None]
         return self.table.padded(entries.T)
-
-    def scores_of(self, query_codes: np.ndarray, desc: np.ndarray) -> np.ndarray:
-        """Agreement of some descriptions with the query, scored directly (as scores() would give them)."""
-        return score(query_codes, self.description_codes(desc))
 
     def cells_of(self, desc: np.ndarray) -> np.ndarray:
         """[m, 2] positions (local metres) of the cells of the given descriptions."""
@@ -294,56 +247,6 @@ def place_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
     rank = np.empty(len(first), dtype=np.int64)
     rank[np.argsort(first, kind="stable")] = np.arange(len(first))
     return rank[labels.ravel()]
-
-
-def search(
-    index: DescriptionIndex,
-    query_codes: np.ndarray,
-    prior: Callable[[np.ndarray], np.ndarray] | None = None,
-    max_places: int = 5,
-    temperature: float = PRIOR_TEMPERATURE,
-) -> SearchResult | None:
-    """The best-agreeing place for a query, or None when the index holds no cell.
-
-    `prior(centroids [P, 2]) -> [P]` scores places (higher is better); it decides between tied places and gives
-    their probability shares (softmax at `temperature`, weighted by size); without it shares follow size.
-    """
-    if index.descriptions == 0:
-        return None
-    exact = index.exact(query_codes)
-    if exact is not None:  # the identical description is the unique best: nothing needs scoring
-        best = identical_score(len(query_codes))
-        xy = index.cells_of(np.array([exact]))
-    else:
-        best, tied = index.best(query_codes)
-        xy = index.cells_of(tied)
-    label_of = place_labels(xy, CLUSTER_LINK_M)
-    sizes = np.bincount(label_of).astype(np.float64)
-    roots = sizes
-    centroids = np.stack([np.bincount(label_of, weights=xy[:, k]) for k in range(2)], axis=1) / sizes[:, None]
-    if prior is not None and len(roots) > 1:
-        p = np.asarray(prior(centroids), dtype=np.float64)
-        logits = np.log(sizes) + (p - p.max()) / temperature
-    else:
-        logits = np.log(sizes)
-    order = np.argsort(-logits, kind="stable")
-    shares = np.exp(logits - logits.max())
-    shares /= shares.sum()
-    places = tuple(
-        Place(float(centroids[i, 0]), float(centroids[i, 1]), int(sizes[i]), float(shares[i]))
-        for i in order[:max_places]
-    )
-    span = xy.max(axis=0) - xy.min(axis=0)
-    picked_by = "only place" if len(roots) == 1 else ("learned prior" if prior is not None else "size")
-    return SearchResult(
-        (places[0].x_m, places[0].y_m),
-        best,
-        len(xy),
-        places,
-        len(roots),
-        float(np.hypot(span[0], span[1])),
-        picked_by,
-    )
 
 
 def grid_cell_centres_xy(rows: int, cols: int, x_min_m: float, y_max_m: float, grid_m: float) -> np.ndarray:

@@ -323,16 +323,21 @@ class Localizer:
         self, sentence_sets: Sequence[Sequence[str]], k: int, method: str = "toa"
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[SearchResult | None]]:
         """Batched pipeline for evaluation: (top-k indices [B, k], scores [B, k], predicted xy [B, 2], the
-        search result of each query under methods "search" and "hints" (None where TOA answered))."""
+        search result of each query under methods "search" and "hints" (None where TOA answered)).
+
+        Each query's sentences are read as `localize` reads its text (a sentence left out, or "", is not said);
+        the learned path gets the reader's canonical sentences."""
         learned = self.learned_path
-        d_t, hint_tokens = learned.encode(learned.token_ids(sentence_sets, learned.text_session.get()))
+        hints = [self.reader.read(" ".join(sentences)) for sentences in sentence_sets]
+        canonical = [h.sentences for h in hints]
+        d_t, hint_tokens = learned.encode(learned.token_ids(canonical, learned.text_session.get()))
         idx, scores = learned.scan.top_k(d_t, k)
         xy = learned.centres_xy_m[idx[:, 0]] + learned.offsets(d_t, hint_tokens, idx[:, 0])
         found: list[SearchResult | None] = [None] * len(sentence_sets)
         if method in ("search", "hints") and self.can_search:
-            for q, sentences in enumerate(sentence_sets):
+            for q, read in enumerate(hints):
                 descriptor = (lambda row=d_t[q]: row) if method == "search" else None
-                result = self.search_path.find(self.reader.read(" ".join(sentences)), descriptor)
+                result = self.search_path.find(read, descriptor)
                 if result is not None:
                     xy[q] = result.position_xy
                 found[q] = result

@@ -15,17 +15,19 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from toloc_edge.bundle.reader import Bundle
+from toloc_edge.bundle.schema import CONFIDENCE_FEATURES
 from toloc_edge.errors import BundleError
 from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
-from toloc_edge.hint_match import encode
 from toloc_edge.hints import HintReader, Hints
+from toloc_edge.likelihood import ObserverLikelihood, Statement
+from toloc_edge.likelihood_search import DescriptionScorer, search_likelihood
+from toloc_edge.observer import default_search_styles, styles_from_manifest
 from toloc_edge.place_search import (
     PRIOR_OFF_TEMPERATURE,
     PRIOR_TEMPERATURE,
     DescriptionIndex,
     NearestTile,
     SearchResult,
-    search,
 )
 
 if TYPE_CHECKING:
@@ -50,7 +52,14 @@ class SearchPath:
         manifest = bundle.manifest
         self._tile_descriptors = tile_descriptors
         self._index: DescriptionIndex | None = None
+        self._scorer: DescriptionScorer | None = None
         self._index_lock = threading.Lock()
+        self._reader = reader
+        try:  # checked by the bundle contract on open; bundles written before the observer model get the default
+            self.styles = styles_from_manifest(manifest["observer"]) if "observer" in manifest else []
+        except (TypeError, ValueError) as exc:
+            raise BundleError(f"bundle observer entry is not usable: {exc}") from None
+        self.styles = self.styles or default_search_styles()
         # whether the bundle carries the description grid that the place search needs
         self.can_search = GRID_BLOB in bundle.names() and "description_grid" in manifest
         self._class_index = {name: i for i, name in enumerate(reader.class_names)}
@@ -58,6 +67,8 @@ class SearchPath:
         self.nearest_tile = NearestTile(centres_xy_m)
         self._confidence = manifest.get("confidence")  # checked by the bundle contract on open
         fitted = self._confidence.get("prior_temperature") if isinstance(self._confidence, dict) else None
+        if isinstance(self._confidence, dict) and self._confidence.get("features") != list(CONFIDENCE_FEATURES):
+            self._confidence = None  # a fit of an earlier search's features: this search has no fitted confidence
         self.prior_temperature = float(fitted) if fitted is not None else PRIOR_TEMPERATURE
 
     def restrict(self, centres_xy_m: np.ndarray) -> None:
@@ -69,6 +80,7 @@ class SearchPath:
         """Drop the index (what Localizer.close releases)."""
         with self._index_lock:
             self._index = None
+            self._scorer = None
 
     def index(self) -> DescriptionIndex:
         """The bundle's description grid as a search index, built once on first use (thread-safe)."""
@@ -83,10 +95,28 @@ class SearchPath:
                     raise BundleError(str(exc)) from exc
             return self._index
 
-    def query_codes(self, hints: Hints) -> np.ndarray:
-        """Codes [5, S] of a parsed query, S wide enough for every class of the manifest."""
-        per_dir = [[self._class_index[c] for c in classes] for classes in hints.classes]
-        return encode(per_dir, max(len(self._class_index), 1))
+    def scorer(self) -> DescriptionScorer:
+        """The observer likelihood over the index, built once on first use (thread-safe)."""
+        index = self.index()
+        with self._index_lock:
+            if self._scorer is None:
+                reader = self._reader
+                likelihood = ObserverLikelihood(index.table, reader.class_names, reader.directions, self.styles)
+                self._scorer = DescriptionScorer(index, likelihood)
+            return self._scorer
+
+    def statement(self, hints: Hints) -> Statement:
+        """What the parsed text states, per direction: the classes named (None where the text says nothing about
+        a direction, () for "nothing there") and the classes said to be absent."""
+        index = self._class_index
+        denied = getattr(hints, "denied", None) or ((),) * len(hints.classes)
+        return Statement(
+            tuple(
+                None if direction in hints.missing else tuple(index[c] for c in classes)
+                for direction, classes in zip(self._reader.directions, hints.classes, strict=True)
+            ),
+            tuple(tuple(index[c] for c in per_dir if c in index) for per_dir in denied),
+        )
 
     def find(self, hints: Hints, text_descriptor: Callable[[], np.ndarray] | None) -> SearchResult | None:
         """The place search over the whole grid, the learned similarity of each place's nearest tile its prior.
@@ -102,7 +132,7 @@ class SearchPath:
             def prior(centroids: np.ndarray) -> np.ndarray:
                 return self._tile_descriptors()[self.nearest_tile(centroids)] @ descriptor()
 
-        return search(self.index(), self.query_codes(hints), prior, temperature=self.prior_temperature)
+        return search_likelihood(self.scorer(), self.statement(hints), prior, temperature=self.prior_temperature)
 
     def confidence(self, found: SearchResult) -> float | None:
         """Calibrated P(within 10 m) of a search answer from the bundle's fit (None when it has none)."""
@@ -119,7 +149,10 @@ class SearchPath:
 
 
 def confidence_features(found: SearchResult) -> np.ndarray:
-    """What the 10 m confidence is fitted on: bias, log place count, log spread, the answer's share, score."""
+    """What the 10 m confidence is fitted on (schema.CONFIDENCE_FEATURES): bias, the logit of the posterior mass
+    within 10 m of the answer, the log of the places that fit equally and of their spread, and the answer's share."""
+    mass = min(max(found.mass_near, 1e-6), 1.0 - 1e-6)
     return np.array(
-        [1.0, np.log(found.place_count), np.log1p(found.spread_m), found.places[0].share, found.score], dtype=np.float64
+        [1.0, np.log(mass / (1.0 - mass)), np.log(found.place_count), np.log1p(found.spread_m), found.places[0].share],
+        dtype=np.float64,
     )

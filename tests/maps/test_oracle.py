@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from maps.dataset import QueryRecord, load_dataset
+from maps.observer import preset
 from maps.oracle import (
     candidate_grid,
     dataset_listing,
@@ -15,11 +16,11 @@ from maps.oracle import (
     match,
     run_oracle,
     standable_positions,
+    statements_of,
 )
 from maps.taxonomy import ALL_CLASSES
 from maps.templates import Listing, sentence
-from toloc_edge.hint_match import encode, score
-from toloc_edge.place_search import DescriptionIndex
+from toloc_edge.hint_match import encode
 
 
 def test_reading_generated_sentences_gives_back_their_classes_in_order() -> None:
@@ -35,35 +36,28 @@ def _codes(*lists: list[list[int]]) -> np.ndarray:
     return np.stack([encode(five, 3) for five in lists])
 
 
-def test_identical_description_scores_highest_and_none_matches_none() -> None:
-    query = encode([[0], [1], [], [], [2, 3]], 3)
-    cands = _codes([[0], [1], [], [], [2, 3]], [[0], [1], [], [], [2]], [[4], [4], [4], [4], [4]])
-    s = score(query, cands)
-    assert np.isclose(s[0], 1.0 + 0.05)
-    assert s[0] > s[1] > s[2]
-    assert np.isclose(s[1], (4 + 0.5) / 5 + 0.04)
-    assert np.isclose(s[2], 0.0)
-    xy = np.array([[0.0, 0.0], [50.0, 0.0], [100.0, 0.0]])
-    index = DescriptionIndex.of_codes(cands, xy)
-    identical = index.exact(query)
-    assert identical is not None and index.cells_of(np.array([identical])).tolist() == [[0.0, 0.0]]
-
-
-def test_order_of_classes_only_breaks_ties() -> None:
-    query = encode([[0], [1, 2], [], [], []], 3)
-    cands = _codes([[0], [2, 1], [], [], []], [[0], [1, 2], [], [], []])
-    s = score(query, cands)
-    assert s[1] > s[0] and np.isclose(s[1] - s[0], 0.01)
-
-
 def test_ties_form_places_and_the_largest_place_predicts_its_centroid() -> None:
     five = [[0], [1], [2], [3], [4]]
-    query = _codes(five)
     cands = _codes(five, five, five, [[5], [1], [2], [3], [4]])
     xy = np.array([[0.0, 0.0], [2.0, 0.0], [200.0, 300.0], [1.0, 1.0]])
-    result = match(query, cands, xy, k=2)
+    result = match(statements_of([tuple(sentence(d, [ALL_CLASSES[c] for c in cl]) for d, cl in zip(
+        ("top", "north", "south", "west", "east"), five, strict=True))]), cands, xy, preset("full"), k=2)  # fmt: skip
     assert result.tie_counts[0] == 3 and result.exact_counts[0] == 3 and result.place_counts[0] == 2
     assert np.allclose(result.predicted_xy[0], [1.0, 0.0])
+
+
+def test_a_sentence_left_out_says_nothing_about_its_direction() -> None:
+    said = statements_of([("The pose is on top of road.", "", "The pose is south of None.", "", "")])[0]
+    road = ALL_CLASSES.index("road")
+    assert said.named == ((road,), None, (), None, None)
+
+
+def test_the_oracle_of_an_observer_scores_that_observers_descriptions(crop_dataset_dir: Path) -> None:
+    ds = load_dataset(crop_dataset_dir)
+    report = run_oracle(ds, "val", grid_m=2.0, limit=30, observer="nearest-2")
+    assert report["observer"] == "nearest-2" and report["queries"] == 30
+    full = run_oracle(ds, "val", grid_m=2.0, limit=30)
+    assert full["observer"] == "full" and full["metrics"]["SR@10m"] >= report["metrics"]["SR@10m"]
 
 
 def test_a_querys_own_position_matches_it_exactly(crop_dataset_dir: Path) -> None:

@@ -109,33 +109,37 @@ def test_a_bad_choice_is_refused_before_any_work() -> None:
     assert code == 2 and "Invalid value for '--layout'" in err
 
 
-def test_a_partial_match_reads_as_one_not_as_the_best_fit() -> None:
-    done = run_cli("localize", README_QUERY)
+def test_a_description_no_place_fully_shows_reads_as_the_most_likely_not_as_a_fit() -> None:
+    done = run_cli("localize", "The pose is on top of water. The pose is north of gas station, pharmacy and clock.")
     assert done.returncode == 0, done.stderr
-    assert "fits this description best" not in done.stdout
-    assert "no place fits this description exactly; best partial match (score 0.67 of 1.05)" in done.stdout
+    assert "no place shows everything this description names; the most likely: " in done.stdout
+    fits = run_cli("localize", README_QUERY)
+    assert "the answer shows everything this description names" in fits.stdout
 
 
-def _record(positions: int, offset_m: tuple[float, float], score: float, places: int = 1) -> dict[str, object]:
+def _record(positions: int, offset_m: tuple[float, float], explains_all: bool, places: int = 1) -> dict[str, object]:
     found = {"places_fitting_equally": places, "positions_fitting_equally": positions, "spread_m": 0.0,
-             "picked_by": "only place", "score": score, "confidence_10m": None,
+             "picked_by": "only place", "explains_all": explains_all, "confidence_10m": None,
              "places": [{"positions": positions}]}  # fmt: skip
     return {"answered_by": "search", "search": found, "offset_m": list(offset_m), "answer_tile": 7,
-            "lat_deg": 0.0, "lon_deg": 0.0, "x_m": 0.0, "y_m": 0.0, "candidates": []}  # fmt: skip
+            "lat_deg": 0.0, "lon_deg": 0.0, "x_m": 0.0, "y_m": 0.0, "candidates": [],
+            "read_as": "read as: on top of road"}  # fmt: skip
 
 
-def test_one_grid_position_is_singular_and_an_exact_fit_says_so() -> None:
-    text = runtime_cmd._format_text(_record(1, (1.0, 2.0), 1.05), tile_size_m=50.0, exact_score=1.05)
+def test_one_grid_position_is_singular_and_a_full_fit_says_so() -> None:
+    text = runtime_cmd._format_text(_record(1, (1.0, 2.0), True), tile_size_m=50.0)
     assert "(1 grid position)" in text and "grid positions" not in text
-    assert "1 place fits this description exactly (1 grid position)" in text
+    assert "the answer shows everything this description names (1 grid position)" in text
+    partial = runtime_cmd._format_text(_record(3, (1.0, 2.0), False), tile_size_m=50.0)
+    assert "no place shows everything this description names; the most likely: 1 place (3 grid positions)" in partial
 
 
 def test_an_offset_beyond_half_a_tile_is_not_printed_as_inside_it() -> None:
-    outside = runtime_cmd._format_text(_record(2, (30.0, 0.0), 1.05), tile_size_m=50.0, exact_score=1.05)
+    outside = runtime_cmd._format_text(_record(2, (30.0, 0.0), True), tile_size_m=50.0)
     assert "outside every tile, nearest tile 7, 30.000 m east" in outside and " in tile 7" not in outside
-    toa = {k: v for k, v in _record(2, (0.0, -26.0), 1.05).items() if k != "search"} | {"answered_by": "toa"}
+    toa = {k: v for k, v in _record(2, (0.0, -26.0), True).items() if k != "search"} | {"answered_by": "toa"}
     assert "answered by toa outside its tile 7: " in runtime_cmd._format_text(toa, tile_size_m=50.0)
-    inside = runtime_cmd._format_text(_record(2, (25.0, -25.0), 1.05), tile_size_m=50.0, exact_score=1.05)
+    inside = runtime_cmd._format_text(_record(2, (25.0, -25.0), True), tile_size_m=50.0)
     assert " in tile 7, 25.000 m east" in inside
 
 

@@ -132,6 +132,7 @@ def test_bundle_info_names_the_classes_a_description_may_use(bundle_path: Path) 
 def test_the_text_answer_names_what_answered_first(bundle_path: Path) -> None:
     done = run_cli("localize", QUERY, "--bundle", str(bundle_path))
     record = json.loads(run_cli("localize", QUERY, "--bundle", str(bundle_path), "--json").stdout)
-    first = done.stdout.splitlines()[0]
+    read_as, first = done.stdout.splitlines()[:2]
+    assert read_as == record["read_as"] and read_as.startswith("read as: ")
     assert first.startswith(f"answered by {record['answered_by']}")
     assert f"in tile {record['answer_tile']}" in first

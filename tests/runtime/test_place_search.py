@@ -1,4 +1,4 @@
-"""The place search over a description grid: agreement, places of tied cells, the prior, the grid payload."""
+"""The place search over a description grid: places of equally likely cells, the prior, exact lookups, the payload."""
 
 from __future__ import annotations
 
@@ -8,8 +8,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from toloc_edge.grid_payload import index_of_grid, pack_grid
-from toloc_edge.hint_match import distinct_lists, encode, list_keys, score
-from toloc_edge.place_search import DescriptionIndex, NearestTile, distinct_descriptions, search
+from toloc_edge.hint_match import distinct_lists, encode, list_keys
+from toloc_edge.likelihood import ObserverLikelihood, Statement
+from toloc_edge.likelihood_search import DescriptionScorer, search_likelihood
+from toloc_edge.observer import default_search_styles
+from toloc_edge.place_search import DescriptionIndex, NearestTile, SearchResult, distinct_descriptions
 
 S = 49
 
@@ -30,6 +33,16 @@ def _grid() -> tuple[np.ndarray, np.ndarray]:
 def _index() -> DescriptionIndex:
     codes, xy = _grid()
     return DescriptionIndex.of_codes(codes.reshape(-1, 5, S), xy.reshape(-1, 2))
+
+
+def search(index: DescriptionIndex, codes: np.ndarray, prior: object = None) -> SearchResult | None:
+    """The likelihood search of a full five-sentence description given as codes [5, S]."""
+    names = [f"class {c}" for c in range(S)]
+    likelihood = ObserverLikelihood(
+        index.table, names, ("top", "north", "south", "west", "east"), default_search_styles()
+    )
+    statement = Statement(tuple(tuple(int(c) - 1 for c in row if c) for row in codes), ((),) * 5)
+    return search_likelihood(DescriptionScorer(index, likelihood), statement, prior)  # type: ignore[arg-type]
 
 
 def test_exact_cells_form_places_and_the_largest_wins_without_a_prior() -> None:
@@ -118,24 +131,9 @@ def test_nearest_tile_on_a_tile_grid_with_gaps_equals_brute_force(seed: int) -> 
     np.testing.assert_array_equal(few, got)
 
 
-@settings(max_examples=40, deadline=None)
-@given(st.integers(0, 10_000), st.sampled_from([3, 12, 49]))
-def test_list_table_scores_equal_the_direct_score_bit_for_bit(seed: int, slots: int) -> None:
-    rng = np.random.default_rng(seed)
-    codes = rng.integers(1, 50, size=(40, 30, 5, slots)).astype(np.uint8)
-    codes[rng.random((40, 30, 5, slots)) < 0.4] = 0
-    codes = np.sort(codes, axis=-1)[..., ::-1].copy()  # named classes first, as encode() writes them
-    codes[::3, ::4] = codes[1, 1]  # repeated descriptions, so lists are shared between cells
-    query = codes[rng.integers(40), rng.integers(30)].copy()
-    query[rng.integers(5)] = 0
-    index = DescriptionIndex.of_codes(codes.reshape(-1, 5, slots), np.zeros((40 * 30, 2)))
-    described = index.description_codes(np.arange(index.descriptions))  # [D, 5, S] codes of each description
-    np.testing.assert_array_equal(index.scores(query), score(query, described))
-
-
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 10_000))
-def test_the_exact_match_shortcut_gives_what_scoring_every_description_gives(seed: int) -> None:
+def test_the_exact_lookup_finds_the_one_description_whose_codes_equal_the_query(seed: int) -> None:
     rng = np.random.default_rng(seed)
     codes = rng.integers(1, 8, size=(300, 5, 4)).astype(np.uint8)
     codes[rng.random((300, 5, 4)) < 0.5] = 0
@@ -146,29 +144,11 @@ def test_the_exact_match_shortcut_gives_what_scoring_every_description_gives(see
     query = codes[rng.integers(300)]
     exact = index.exact(query)
     assert exact is not None
-    s = index.scores(query)
-    assert set(np.flatnonzero(s >= s.max() - 1e-6).tolist()) == {exact}
-    assert index.scores_of(query, np.array([exact]))[0] == s[exact]
+    described = index.description_codes(np.arange(index.descriptions))  # [D, 5, S] codes of each description
+    assert np.flatnonzero((described == query).all(axis=(1, 2))).tolist() == [exact]
     missing = query.copy()
     missing[0, 0] = 60  # a class no cell names
     assert index.exact(missing) is None
-
-
-@settings(max_examples=40, deadline=None)
-@given(st.integers(0, 10_000), st.floats(0.0, 0.9))
-def test_the_pruned_best_equals_scoring_every_description(seed: int, none_share: float) -> None:
-    rng = np.random.default_rng(seed)
-    codes = rng.integers(1, 12, size=(600, 5, 4)).astype(np.uint8)
-    codes[rng.random((600, 5, 4)) < 0.5] = 0
-    codes[rng.random(600) < none_share] = 0
-    codes = np.sort(codes, axis=-1)[..., ::-1].copy()
-    index = DescriptionIndex.of_codes(codes, rng.uniform(0.0, 300.0, size=(600, 2)))
-    query = rng.integers(0, 12, size=(5, 4)).astype(np.uint8)
-    query = np.sort(query, axis=-1)[..., ::-1].copy()
-    best, tied = index.best(query)
-    s = index.scores(query)
-    assert best == float(s.max())
-    assert set(tied.tolist()) == set(np.flatnonzero(s >= s.max() - 1e-6).tolist())
 
 
 def test_a_direction_with_more_than_65536_lists_round_trips_with_wide_entry_ids() -> None:
@@ -182,4 +162,6 @@ def test_a_direction_with_more_than_65536_lists_round_trips_with_wide_entry_ids(
     index = index_of_grid(blob, spec)
     assert max(spec["entries"]) > 1 << 16 and index.local_ids.dtype == np.uint32
     found = search(index, codes[12_345])
-    assert found is not None and found.score == pytest.approx(1.0 + 5 * 0.01)
+    cell = 12_345
+    want = (2.0 * (cell % side) + 1.0, 2.0 * side - 2.0 * (cell // side) - 1.0)
+    assert found is not None and found.tied_cells == 1 and found.position_xy == want and found.explains_all

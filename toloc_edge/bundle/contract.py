@@ -21,6 +21,7 @@ import numpy as np
 from toloc_edge.bundle import schema as s
 from toloc_edge.errors import BundleError
 from toloc_edge.grid_payload import grid_spec_problem
+from toloc_edge.observer import styles_from_manifest
 
 _PLAIN_SCALARS = (str, int, float, bool, type(None))
 # bounds of templates.lexicon: phrases per class and characters per phrase
@@ -101,6 +102,8 @@ def check_fields(fields: dict) -> None:
             raise BundleError(f"bundle {problem}")
     if "confidence" in fields:
         _check_confidence(fields["confidence"])
+    if "observer" in fields:
+        _check_observer(fields["observer"])
 
 
 def _check_range(value: object, where: str, low: float, high: float) -> None:
@@ -192,16 +195,24 @@ def _check_template(template: object, key: str, fields: tuple[str, ...]) -> None
         raise BundleError(f"bundle templates.{key} must be a sentence with {slots}, each once")
 
 
+def _check_observer(entry: object) -> None:
+    """The observer styles the search assumes (toloc_edge.observer): parsed as the search parses them."""
+    try:
+        styles_from_manifest(entry)
+    except (TypeError, ValueError) as exc:
+        raise BundleError(f"bundle observer entry is not usable: {exc}") from None
+
+
 def _check_confidence(entry: object) -> None:
     """The calibrated-confidence fit: one finite weight per feature of runtime.confidence_features."""
     temperature = entry.get("prior_temperature", 1.0) if isinstance(entry, dict) else None
     if not (_is_number(temperature) and 0.0 < temperature <= 1e6):
         raise BundleError("bundle confidence 'prior_temperature' must be a number in (0, 1e6]")
     features = entry.get("features") if isinstance(entry, dict) else None
-    if features != list(s.CONFIDENCE_FEATURES):
+    if features not in (list(s.CONFIDENCE_FEATURES), list(s.LEGACY_CONFIDENCE_FEATURES)):
         raise BundleError(f"bundle confidence must be fitted on the features {', '.join(s.CONFIDENCE_FEATURES)}")
     weights = entry.get("weights") if isinstance(entry, dict) else None
-    count = len(s.CONFIDENCE_FEATURES)
+    count = len(features)
     if not (isinstance(weights, list) and len(weights) == count and all(map(_is_number, weights))):
         raise BundleError(f"bundle confidence needs 'weights': {count} finite numbers")
 

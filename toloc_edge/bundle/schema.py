@@ -124,4 +124,6 @@ MAX_PX_PER_M = 1_000.0
 NUM_DIRECTIONS = 5
 MAX_CLASSES = 64
 # The optional "confidence" fit: one weight per feature, in this order (toloc_edge.runtime.confidence_features).
-CONFIDENCE_FEATURES = ("bias", "log_place_count", "log1p_spread_m", "answer_share", "score")
+CONFIDENCE_FEATURES = ("bias", "logit_posterior_near", "log_place_count", "log1p_spread_m", "answer_share")
+# the features of the Jaccard search's fit (bundles before the observer model): still readable, not used
+LEGACY_CONFIDENCE_FEATURES = ("bias", "log_place_count", "log1p_spread_m", "answer_share", "score")

@@ -22,6 +22,11 @@ def calibrate(
     ),
     out: Path = typer.Option(None, "--out", help="Bundle to write [default: overwrite BUNDLE]."),
     threads: int = typer.Option(1, "--threads", min=1, help="onnxruntime intra-op threads."),
+    observers: str = typer.Option(
+        "full,nearest-3,drop,casual,mix",
+        "--observers",
+        help="Comma-separated observer presets whose descriptions (of the split's positions) the fit sees.",
+    ),
     weights_from: Path = typer.Option(
         None,
         "--weights-from",
@@ -38,5 +43,12 @@ def calibrate(
     elif data is None:
         raise UsageError("bundle calibrate needs --data DIR (queries to fit on) or --weights-from BUNDLE")
     else:
-        report = calibrate_mod.calibrate_bundle(bundle, data, split, out or bundle, threads, select_split)
+        names = tuple(name.strip() for name in observers.split(",") if name.strip())
+        preset = import_build_module("maps.observer", "maps").preset
+        try:
+            for name in names or ("",):
+                preset(name)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        report = calibrate_mod.calibrate_bundle(bundle, data, split, out or bundle, threads, select_split, names)
     typer.echo(json.dumps(report, sort_keys=True))

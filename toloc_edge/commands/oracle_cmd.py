@@ -24,16 +24,30 @@ def oracle(
         None, "--bundle", help="Candidates are this bundle's description grid (the whole map, as localize sees it)."
     ),
     per_query: bool = PER_QUERY_OPT,
+    observer: str = typer.Option(
+        None,
+        "--observer",
+        help="The split's positions as this observer says them (full, nearest-K, drop, casual, mix), scored with "
+        "that observer's own parameters: the best any search can do on those descriptions.",
+    ),
 ) -> None:
-    """Match every query against the hints generated on a grid over the split's region; print the metrics."""
+    """The information limit: every query scored by the likelihood of the observer who wrote it, over a grid on
+    the split's region (or, with --bundle, the bundle's whole description grid); print the metrics."""
     from toloc_edge.errors import UsageError
 
     if bundle is not None:
         from toloc_edge.commands.runtime_cmd import evaluate_bundle
 
-        return evaluate_bundle(bundle, data_dir, split, 1, as_json, out, "hints", per_query)
+        return evaluate_bundle(
+            bundle, data_dir, split, 1, as_json, out, "hints", per_query, limit, observer, oracle=True
+        )
     if grid_m <= 0:
         raise UsageError("--grid-m must be positive")
+    if observer is not None:
+        try:
+            import_build_module("maps.observer", "maps").preset(observer)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
     dataset_mod = import_build_module("maps.dataset", "maps")
     oracle_mod = import_build_module("maps.oracle", "maps")
     ds = dataset_mod.load_dataset(data_dir)
@@ -45,5 +59,5 @@ def oracle(
             bar.update(done - seen[0])
             seen[0] = done
 
-        report = oracle_mod.run_oracle(ds, split, grid_m, limit or None, progress)
+        report = oracle_mod.run_oracle(ds, split, grid_m, limit or None, progress, observer)
     emit_report(report, as_json, out, lambda r: json.dumps(r, indent=2, sort_keys=True), per_query)

@@ -31,8 +31,6 @@ def _queries(text: str) -> Iterator[str]:
         yield line.rstrip("\r\n")
 
 
-# the JSON record rounds the search score to 4 decimals
-SCORE_ROUNDING = 1e-4
 _PICKED = {"learned prior": "the learned prior picked this one", "size": "this one covers the most positions"}
 
 
@@ -41,20 +39,21 @@ def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
-def _ambiguity_line(found: dict[str, Any], exact_score: float) -> str:
-    """One line on how many places fit the description as well as the answer, whether they fit it exactly (the
-    search's score of an identical description, `exact_score`) or only in part, and how sure the answer is."""
+def _ambiguity_line(found: dict[str, Any]) -> str:
+    """One line on how many places fit the description as well as the answer, whether the answer sees everything
+    the text names (or only the most of it that any place does), and how sure the answer is."""
     confidence = found.get("confidence_10m")
     sure = "" if confidence is None else f"; P(within 10 m) = {confidence:.2f}"
     places, count = found["places_fitting_equally"], _count(found["places_fitting_equally"], "place")
     positions = _count(found["positions_fitting_equally"], "grid position")
-    if found["score"] >= exact_score - SCORE_ROUNDING:
-        fit = f"{count} {'fits' if places == 1 else 'fit'} this description exactly"
-    else:
+    if found.get("explains_all", True):
         fit = (
-            f"no place fits this description exactly; best partial match (score {found['score']:.2f} of "
-            f"{exact_score:.2f}): {count}"
+            "the answer shows everything this description names"
+            if places == 1
+            else f"{count} fit equally well, each showing everything this description names"
         )
+    else:
+        fit = f"no place shows everything this description names; the most likely: {count}"
     if places == 1:
         return f"{fit} ({positions}){sure}"
     return f"{fit}, spread over {found['spread_m']:.0f} m; {_PICKED[found['picked_by']]}{sure}"
@@ -85,16 +84,17 @@ def _answered_line(record: dict[str, Any], tile_size_m: float | None) -> str:
     return f"answered by {record['answered_by']} {where}: {offset}"
 
 
-def _format_text(record: dict[str, Any], tile_size_m: float | None = None, exact_score: float = 1.0) -> str:
-    """The human-readable answer, what answered first; `tile_size_m` tells an offset inside its tile from one
-    outside it, `exact_score` is the search's score of a description identical to the query."""
+def _format_text(record: dict[str, Any], tile_size_m: float | None = None) -> str:
+    """The human-readable answer, what was understood and what answered first; `tile_size_m` tells an offset
+    inside its tile from one outside it."""
     lines = [
+        record["read_as"],
         _answered_line(record, tile_size_m),
         f"lat, lon: {record['lat_deg']:.7f}, {record['lon_deg']:.7f}",
         f"x, y: {record['x_m']:.3f} m, {record['y_m']:.3f} m (local frame, east/north)",
     ]
     if "search" in record:
-        lines.append(_ambiguity_line(record["search"], exact_score))
+        lines.append(_ambiguity_line(record["search"]))
     if record["candidates"]:
         lines += [
             f"learned top-1 tile: {record['tile']} (score {record['score']:.6f})",
@@ -112,7 +112,7 @@ def _format_text(record: dict[str, Any], tile_size_m: float | None = None, exact
 def _warn(record: dict[str, Any]) -> None:
     """What the hint reader noticed, on stderr."""
     notes = {
-        "missing_hints": "hints missing, read as None",
+        "missing_hints": "not said (no evidence either way)",
         "merged_hints": "repeated hints merged",
         "unknown_words": "unknown words ignored",
         "dropped_classes": "classes beyond the per-hint cap dropped",
@@ -155,7 +155,6 @@ def localize(
     ),
 ) -> None:
     """Localize hint text on the bundle's map: latitude/longitude, local x/y, top-1 tile, top-K tiles."""
-    from toloc_edge.hint_match import identical_score
     from toloc_edge.runtime import Localizer, answer_record
 
     if (walk is None) == (text is None):
@@ -165,7 +164,6 @@ def localize(
         return _walk(localizer, walk, as_geojson)
     assert text is not None
     tile_size_m = float(localizer.bundle.manifest["tile_size_m"])
-    exact_score = identical_score(len(localizer.reader.directions))
     if text == "-":
         localizer.warm_up()
     failed = line_no = 0
@@ -187,7 +185,7 @@ def localize(
             typer.echo(json_line(record))
         else:
             _warn(record)
-            typer.echo(_format_text(record, tile_size_m, exact_score) + ("\n" if text == "-" else ""))
+            typer.echo(_format_text(record, tile_size_m) + ("\n" if text == "-" else ""))
     if failed:
         raise UsageError(f"{failed} of {line_no} queries refused")
 
@@ -277,6 +275,12 @@ def _bench(
 EVAL_BUNDLE_OPT = typer.Option(None, "--bundle", help="Evaluate this bundle through the runtime instead.")
 EVAL_BATCH = 64
 EVAL_METHODS = ("search", "toa", "hints")
+EVAL_OBSERVER_OPT = typer.Option(
+    None,
+    "--observer",
+    help="Score the split's positions as this observer says them (full, nearest-K, drop, casual, mix; "
+    "maps.observer) instead of the dataset's own sentences.",
+)
 EVAL_METHOD_OPT = typer.Option(
     "search",
     "--method",
@@ -296,8 +300,11 @@ def evaluate_bundle(
     method: str = "search",
     per_query: bool = False,
     max_queries: int = 0,
+    observer: str | None = None,
+    oracle: bool = False,
 ) -> None:
-    """`evaluate --bundle`: the paper's metrics through the runtime on exactly what ships."""
+    """`evaluate --bundle`: the paper's metrics through the runtime on exactly what ships. `observer`: the split's
+    queries as that preset says them; `oracle`: the search scores with that observer's own parameters."""
     from toloc_edge.commands.lazy import import_build_module
 
     if bundle is None:
@@ -305,8 +312,21 @@ def evaluate_bundle(
     if method not in EVAL_METHODS:
         raise UsageError(f"--method must be one of {', '.join(EVAL_METHODS)}")
     evaluation = import_build_module("export.evaluate_bundle", "maps")
+    if observer is not None:
+        try:
+            import_build_module("maps.observer", "maps").preset(observer)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
     with Heartbeat("evaluate"):
         report = evaluation.evaluate_bundle(
-            bundle, data, split, batch=EVAL_BATCH, threads=threads, method=method, max_queries=max_queries
+            bundle,
+            data,
+            split,
+            batch=EVAL_BATCH,
+            threads=threads,
+            method=method,
+            max_queries=max_queries,
+            observer=observer,
+            oracle=oracle,
         )
     emit_report(report, as_json, out, evaluation.format_metrics, per_query)

@@ -154,10 +154,27 @@ def evaluate(
     bundle: Path = runtime_cmd.EVAL_BUNDLE_OPT,
     method: str = runtime_cmd.EVAL_METHOD_OPT,
     per_query: bool = PER_QUERY_OPT,
+    observer: str = runtime_cmd.EVAL_OBSERVER_OPT,
+    walks: int = typer.Option(
+        0,
+        "--walks",
+        min=0,
+        help="Score N generated walks instead (5 steps of 15-30 m along roads and paths, 5 % odometry noise, "
+        "worded by --observer, default casual): SR, places fitting and ECE after 1, 2, 3 and 5 descriptions.",
+    ),
 ) -> None:
     """Recall@{1,5,10} at eta 10/25 m, SR@{5,10,25} m, LE percentiles, Z and query count."""
+    if walks:
+        walk_mod = import_build_module("export.evaluate_walks", "maps")
+        with Heartbeat("evaluate"):
+            report = walk_mod.evaluate_walks(bundle, data, split, walks, observer=observer or "casual")
+        return emit_report(report, as_json, out, walk_mod.format_walks, per_query)
     if bundle is not None or checkpoint is None:
-        return runtime_cmd.evaluate_bundle(bundle, data, split, threads, as_json, out, method, per_query, max_queries)
+        return runtime_cmd.evaluate_bundle(
+            bundle, data, split, threads, as_json, out, method, per_query, max_queries, observer
+        )
+    if observer is not None:
+        raise UsageError("--observer needs --bundle (the runtime's search answers observed descriptions)")
     eval_mod = import_build_module("export.evaluate_split", "train")
     with Heartbeat("evaluate"):
         report = eval_mod.evaluate_checkpoint(checkpoint, data, split, pe_as_center, threads, max_queries, with_pr_only)

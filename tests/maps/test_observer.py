@@ -1,0 +1,67 @@
+"""Observer presets and the sampler: seeded, the full preset is the generator itself, each preset does what it says."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from maps.directions import DIRECTIONS
+from maps.observer import PRESETS, observe, observe_many, preset
+from maps.taxonomy import ALL_CLASSES
+from toloc_edge.hint_match import encode
+
+
+def _visible(rng: np.random.Generator, places: int = 200) -> np.ndarray:
+    """Random visible lists, nearest first: [places, 5, S] codes."""
+    return np.stack(
+        [
+            encode([list(rng.permutation(len(ALL_CLASSES))[: rng.integers(0, 9)]) for _ in DIRECTIONS], 49)
+            for _ in range(places)
+        ]
+    )
+
+
+def _listed(codes: np.ndarray) -> list[list[int]]:
+    return [[int(c) - 1 for c in row if c] for row in codes]
+
+
+def test_the_same_seed_writes_the_same_sentences() -> None:
+    visible = _visible(np.random.default_rng(0))
+    for name in (*PRESETS, "nearest-2"):
+        assert observe_many(preset(name), visible, seed=5) == observe_many(preset(name), visible, seed=5)
+    assert observe_many(preset("casual"), visible, seed=5) != observe_many(preset("casual"), visible, seed=6)
+
+
+def test_the_full_observer_names_every_visible_class_in_order() -> None:
+    visible = _visible(np.random.default_rng(1))
+    rng = np.random.default_rng(0)
+    for codes in visible:
+        assert observe(preset("full"), codes, rng) == _listed(codes)
+
+
+def test_nearest_k_names_the_k_nearest_only() -> None:
+    visible = _visible(np.random.default_rng(2))
+    rng = np.random.default_rng(0)
+    for codes in visible:
+        said = observe(preset("nearest-3"), codes, rng)
+        assert said == [row[:3] for row in _listed(codes)]
+
+
+def test_casual_descriptions_are_short_true_mostly_and_sometimes_silent() -> None:
+    visible = _visible(np.random.default_rng(3), places=600)
+    rng = np.random.default_rng(0)
+    said = [observe(preset("casual"), codes, rng) for codes in visible]
+    seen = [_listed(codes) for codes in visible]
+    left_out = sum(s is None for desc in said for s in desc[1:]) / (4 * len(said))
+    named = [c for desc, truth in zip(said, seen, strict=True) for d, s in enumerate(desc) if s for c in s]
+    true = [c in truth[d] for desc, truth in zip(said, seen, strict=True) for d, s in enumerate(desc) if s for c in s]
+    assert 0.05 < left_out < 0.3
+    assert 0.75 < np.mean(true) < 1.0 and len(named) < sum(len(r) for t in seen for r in t)
+    assert all(any(s is not None for s in desc) for desc in said)
+
+
+def test_an_unknown_preset_is_refused_with_the_names_it_knows() -> None:
+    with pytest.raises(ValueError, match="casual"):
+        preset("chatty")
+    with pytest.raises(ValueError):
+        preset("nearest-0")

@@ -1,0 +1,152 @@
+"""The observer likelihood and its search: silence says nothing, the exact listing wins, pruning loses nothing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from toloc_edge.errors import BundleError
+from toloc_edge.hint_match import encode
+from toloc_edge.likelihood import ObserverLikelihood, Statement
+from toloc_edge.likelihood_search import DescriptionScorer, search_likelihood
+from toloc_edge.observer import (
+    ObserverParams,
+    Style,
+    default_search_styles,
+    styles_from_manifest,
+    styles_to_manifest,
+)
+from toloc_edge.place_search import DescriptionIndex
+
+CLASSES = ("building", "road", "path", "tree", "bench", "grass", "park", "street lamp")
+DIRECTIONS = ("top", "north", "south", "west", "east")
+SLOTS = len(CLASSES)
+
+
+def _random_index(rng: np.random.Generator, cells: int = 400) -> tuple[DescriptionIndex, np.ndarray]:
+    """A small index over random visible lists (a few distinct lists per direction, so descriptions repeat)."""
+    pool = [[list(rng.permutation(len(CLASSES))[: rng.integers(0, 5)]) for _ in range(6)] for _ in DIRECTIONS]
+    codes = np.stack(
+        [encode([pool[d][rng.integers(len(pool[d]))] for d in range(len(DIRECTIONS))], SLOTS) for _ in range(cells)]
+    )
+    xy = np.stack([np.arange(cells) % 20 * 2.0, np.arange(cells) // 20 * 2.0], axis=1)
+    return DescriptionIndex.of_codes(codes, xy), codes
+
+
+def _scorer(index: DescriptionIndex, styles: list[Style] | None = None) -> DescriptionScorer:
+    likelihood = ObserverLikelihood(index.table, CLASSES, DIRECTIONS, styles or default_search_styles())
+    return DescriptionScorer(index, likelihood)
+
+
+def _statement(named: list[list[int] | None], denied: list[list[int]] | None = None) -> Statement:
+    return Statement(
+        tuple(None if n is None else tuple(n) for n in named),
+        tuple(tuple(d) for d in (denied or [[]] * len(named))),
+    )
+
+
+def _all_descriptions(scorer: DescriptionScorer, statement: Statement) -> np.ndarray:
+    """Brute force: every description scored exactly (what pruning must agree with)."""
+    lik = scorer.likelihood
+    parts = {d: lik.direction_terms(d, statement.named[d], statement.denied[d]) for d in statement.stated}
+    return scorer._mixture(statement, parts, np.arange(scorer.index.descriptions))
+
+
+def test_a_direction_not_mentioned_adds_nothing_while_nothing_there_is_evidence() -> None:
+    index, _ = _random_index(np.random.default_rng(0))
+    scorer = _scorer(index)
+    silent = _all_descriptions(scorer, _statement([[1], None, None, None, None]))
+    # the same statement scored with the other directions left out of the sum by hand
+    lik = scorer.likelihood
+    terms, _ = lik.direction_terms(0, (1,), ())
+    by_hand = np.log(np.exp(terms[:, index.local_ids[0]] + lik.log_weights[:, None]).sum(axis=0))
+    np.testing.assert_allclose(silent, by_hand, atol=1e-9)
+    empty_north = _all_descriptions(scorer, _statement([[1], [], None, None, None]))
+    assert not np.allclose(empty_north - silent, (empty_north - silent)[0])
+
+
+def test_pruned_search_returns_exactly_the_descriptions_within_the_cutoff() -> None:
+    rng = np.random.default_rng(1)
+    index, codes = _random_index(rng)
+    scorer = _scorer(index)
+    for q in range(30):
+        truth = codes[rng.integers(len(codes))]
+        named: list[list[int] | None] = []
+        for d in range(len(DIRECTIONS)):
+            listed = [int(c) - 1 for c in truth[d] if c]
+            kept = [c for c in listed if rng.random() < 0.7]
+            if rng.random() < 0.3:
+                kept.append(int(rng.integers(len(CLASSES))))
+            named.append(None if rng.random() < 0.2 else list(dict.fromkeys(kept)))
+        statement = _statement(named)
+        full = _all_descriptions(scorer, statement)
+        cand, loglik = scorer.log_likelihoods(statement, cutoff_nats=8.0)
+        want = np.flatnonzero(full >= full.max() - 8.0)
+        assert sorted(cand.tolist()) == want.tolist(), q
+        np.testing.assert_allclose(loglik[np.argsort(cand)], full[want], atol=1e-9)
+
+
+def test_terms_of_a_few_lists_equal_the_terms_of_all_lists() -> None:
+    rng = np.random.default_rng(2)
+    index, _ = _random_index(rng)
+    lik = _scorer(index).likelihood
+    for d in range(len(DIRECTIONS)):
+        entries = index.table.direction_entries(d)
+        for named in [(), (1,), (0, 3, 1), (4, 2), (7, 6, 5, 1)]:
+            full, lacking = lik.direction_terms(d, named, (3,))
+            some = np.arange(entries.start, entries.stop)
+            part, part_lacking = lik.entry_terms(d, named, (3,), some)
+            np.testing.assert_allclose(part, full, atol=1e-9)
+            np.testing.assert_array_equal(part_lacking, lacking)
+            bound = lik.direction_bounds(d, named)
+            assert np.all(bound >= full.max(axis=0) - 1e-9)
+
+
+def test_the_exact_full_listing_is_the_most_likely_description() -> None:
+    rng = np.random.default_rng(3)
+    index, codes = _random_index(rng)
+    scorer = _scorer(index)
+    for q in range(20):
+        truth = codes[rng.integers(len(codes))]
+        statement = _statement([[int(c) - 1 for c in row if c] for row in truth])
+        found = search_likelihood(scorer, statement)
+        assert found is not None
+        exact = index.exact(truth)
+        assert exact is not None
+        cells = index.cells_of(np.array([exact]))
+        assert found.tied_cells == len(cells)
+        best = np.array(found.position_xy)
+        assert np.min(np.hypot(*(cells - best).T)) < 1e-9 or found.place_count > 1
+
+
+def test_a_class_said_to_be_absent_lowers_the_cells_that_see_it() -> None:
+    index, codes = _random_index(np.random.default_rng(4))
+    scorer = _scorer(index)
+    plain = _all_descriptions(scorer, _statement([[1], None, None, None, None]))
+    denied = _all_descriptions(scorer, _statement([[1], None, None, None, None], [[], [0], [], [], []]))
+    sees = np.array([bool((index.description_codes(np.array([k]))[0, 1] == 1).any()) for k in range(len(plain))])
+    assert np.all(denied[sees] < plain[sees]) and np.allclose(denied[~sees], plain[~sees])
+
+
+def test_observer_styles_round_trip_and_malformed_entries_are_refused() -> None:
+    styles = default_search_styles()
+    back = styles_from_manifest(styles_to_manifest(styles))
+    assert [s.params for s in back] == [s.params for s in styles]
+    for bad in [
+        {},
+        {"styles": []},
+        {"styles": [{"weight": 0.0, "name": "x"}]},
+        {"styles": [{"weight": 1.0, "name": "x", "keep_first": 1.5}]},
+        {"styles": [{"weight": 1.0, "name": "x", "surprise": 1}]},
+        {"styles": [{"weight": 1.0, "name": "x"}] * 9},
+    ]:
+        with pytest.raises(ValueError):
+            styles_from_manifest(bad)
+
+
+def test_a_bundle_with_a_malformed_observer_entry_is_refused() -> None:
+    from toloc_edge.bundle.contract import _check_observer
+
+    with pytest.raises(BundleError, match="observer"):
+        _check_observer({"styles": [{"weight": 1.0, "name": "x", "spurious": -1}]})
+    _check_observer(styles_to_manifest([Style(1.0, ObserverParams("only"))]))
