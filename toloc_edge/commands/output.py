@@ -10,7 +10,7 @@ from typing import Any
 import typer
 
 # Report keys holding one value per query: kept in --out files (the report reads them), on stdout only if asked.
-PER_QUERY_KEYS = frozenset({"errors_m", "confidence_features", "within_10m"})
+PER_QUERY_KEYS = frozenset({"errors_m", "confidence_features", "within_10m", "walk_answers", "walk_positions"})
 PER_QUERY_OPT = typer.Option(False, "--per-query", help="With --json: keep each query's detail (errors, features).")
 
 
