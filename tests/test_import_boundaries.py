@@ -13,14 +13,18 @@ PACKAGES = ("maps", "export", "toloc_edge")
 BUILD_ONLY = ("torch", "torchvision", "open_clip", "shapely", "osmium", "onnx", "numba", "PIL")
 
 # maps/ may use the runtime's shared contracts: the local frame and raster grid (geo), one-line errors, the
-# paper's metrics, the one hint-sentence parser (hints), the one description score (hint_match) and the one
-# place search with its tie rule (place_search), so the oracle and the runtime cannot disagree on any of them.
+# paper's metrics, the one hint-sentence parser (hints), the description lists (hint_match), the one observer
+# model (observer), its likelihood and the one place search with its tie rule (likelihood, likelihood_search,
+# place_search), so the generator, the oracle and the runtime cannot disagree on any of them.
 MAPS_USES_RUNTIME = {
     "toloc_edge.errors",
     "toloc_edge.geo",
     "toloc_edge.hint_match",
     "toloc_edge.hints",
+    "toloc_edge.likelihood",
+    "toloc_edge.likelihood_search",
     "toloc_edge.metrics",
+    "toloc_edge.observer",
     "toloc_edge.place_search",
 }
 # The build side writes and checks what the runtime reads, so it may use any runtime module except the CLI.
