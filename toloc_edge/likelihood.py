@@ -232,41 +232,6 @@ class ObserverLikelihood:
             bonus = np.maximum(clipped_log(share) - const["log_far"], 0.0)
             terms[:, near_ground] += bonus[:, None]
 
-    def direction_bounds(self, d: int, named: tuple[int, ...] | None) -> np.ndarray:
-        """[E_d] float64: an upper bound of the best style's term of each list of direction d, the
-        neighbouring-direction term included (denials only lower a term and are left out): O(E_d) bitmask work
-        per style, no per-class hits.
-
-        A list holding m of the k named classes gains at most the sum over ranks j < m of the best named class's
-        gain at rank j (ranks in one list are distinct and gains fall with rank), at most m - 1 of its pairs in order; a
-        named class it lacks gets the far spurious term plus at most the neighbouring-direction (or, underfoot,
-        related-ground) gain."""
-        entries = self.table.direction_entries(d)
-        const = self._style_constants
-        if named is None:  # only denials: they lower terms, the bound is 0
-            return np.zeros(entries.stop - entries.start)
-        base = self._baselines[:, entries]
-        unique = list(dict.fromkeys(named or ()))
-        if named is not None and not named:
-            return (base + const["log_say_none"][:, None]).max(axis=0)
-        if not unique:
-            return base.max(axis=0)
-        k = len(unique)
-        q_mask = np.uint64(sum(1 << c for c in unique if c < 64))
-        present = np.bitwise_count(self.table.masks[entries] & q_mask).astype(np.int64)
-        ranks = min(self._gains.shape[2], k)
-        present = np.minimum(present, ranks)
-        related = np.maximum(clipped_log(const["related_ground"]) - const["log_far"], 0.0) if d == 0 else None
-        near = self.near_gains()
-        bound = np.full(entries.stop - entries.start, -np.inf)
-        for s in range(len(self._tables)):
-            prefix = np.concatenate([[0.0], np.cumsum(self._gains[s][unique, :ranks].max(axis=0))])
-            style = base[s] + k * const["log_far"][s] + prefix[present]
-            style += np.maximum(present - 1, 0) * max(const["log_ordered"][s], 0.0)
-            style += (k - present) * (max(related[s], near[s]) if related is not None else near[s])
-            np.maximum(bound, style, out=bound)
-        return bound
-
     def entry_terms(
         self, d: int, named: tuple[int, ...] | None, denied: tuple[int, ...], entries: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -277,7 +242,8 @@ class ObserverLikelihood:
         unique = np.array(list(dict.fromkeys(named or ())), dtype=np.int64)
         if named is not None and not named:
             terms += const["log_say_none"][:, None]
-        codes = self.table.padded(entries)
+        lengths = self.table.starts[entries + 1] - self.table.starts[entries]
+        codes = self.table.padded(entries)[:, : max(int(lengths.max(initial=0)), 1)]
         lacking = np.zeros(len(entries), dtype=np.int64)
         if len(unique):
             hit = codes[:, :, None] == (unique + 1).astype(np.uint8)[None, None, :]  # [m, S, k]

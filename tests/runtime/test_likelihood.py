@@ -98,8 +98,6 @@ def test_terms_of_a_few_lists_equal_the_terms_of_all_lists() -> None:
             part, part_lacking = lik.entry_terms(d, named, (3,), some)
             np.testing.assert_allclose(part, full, atol=1e-9)
             np.testing.assert_array_equal(part_lacking, lacking)
-            bound = lik.direction_bounds(d, named)
-            assert np.all(bound >= full.max(axis=0) - 1e-9)
 
 
 def test_the_exact_full_listing_is_the_most_likely_description() -> None:
