@@ -104,7 +104,7 @@ def test_the_exact_full_listing_is_the_most_likely_description() -> None:
     rng = np.random.default_rng(3)
     index, codes = _random_index(rng)
     scorer = _scorer(index)
-    for q in range(20):
+    for _ in range(20):
         truth = codes[rng.integers(len(codes))]
         statement = _statement([[int(c) - 1 for c in row if c] for row in truth])
         found = search_likelihood(scorer, statement)
@@ -118,7 +118,7 @@ def test_the_exact_full_listing_is_the_most_likely_description() -> None:
 
 
 def test_a_class_said_to_be_absent_lowers_the_cells_that_see_it() -> None:
-    index, codes = _random_index(np.random.default_rng(4))
+    index, _ = _random_index(np.random.default_rng(4))
     scorer = _scorer(index)
     plain = _all_descriptions(scorer, _statement([[1], None, None, None, None]))
     denied = _all_descriptions(scorer, _statement([[1], None, None, None, None], [[], [0], [], [], []]))
