@@ -20,10 +20,11 @@ from maps.dataset import (
     split_by_region,
     write_dataset,
 )
+from maps.observer import observe_many, preset
 from maps.osm_reader import read_osm
 from maps.queries import iter_hint_batches, sample_position, semantic_mask, standable_mask
 from maps.raster import PX_PER_M, rasterize_map
-from maps.taxonomy import TAXONOMY_VERSION
+from maps.taxonomy import ALL_CLASSES, TAXONOMY_VERSION
 from maps.templates import (
     DEFAULT_LISTING,
     TEMPLATES_VERSION,
@@ -39,6 +40,7 @@ from maps.tiles import (
     grid_centres,
     trajectory_centres,
 )
+from maps.visibility import PackedRaster, ordered_codes, polar_grid, seen_classes
 from toloc_edge.errors import InputFileError, UsageError
 
 LAYOUTS = ("trajectory", "grid")
@@ -56,6 +58,7 @@ class BuildOptions:
     val_share: float = 0.15
     select_share: float = 0.10
     listing: Listing = DEFAULT_LISTING
+    observer: str | None = None  # a maps.observer preset writes the sentences (None: the listing's generator)
 
     def check(self) -> None:
         """Refuse options that cannot build, in one line, before any extract is read."""
@@ -65,6 +68,13 @@ class BuildOptions:
             raise UsageError(f"unknown split mode {self.split!r} ({' or '.join(SPLIT_MODES)})")
         if self.stride_m is not None and not self.stride_m > 0:
             raise UsageError(f"the tile stride must be positive (got {self.stride_m} m)")
+        if self.observer is not None:
+            try:
+                preset(self.observer)
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+            if self.listing != DEFAULT_LISTING:
+                raise UsageError("--observer writes its own sentences: it takes no --listing")
         if not (self.val_share > 0.0 and self.select_share >= 0.0 and self.val_share + self.select_share < 1.0):
             raise UsageError(
                 f"val and select shares must be positive and sum below 1 (got {self.val_share}, {self.select_share})"
@@ -161,6 +171,11 @@ def build_dataset(
             progress(done, len(positions))
 
     hints = list(iter_hint_batches(raster, grid, positions, _tick, options.listing))
+    if options.observer is not None:  # the same positions, said by the observer (seeded by the build's seed)
+        polar = polar_grid(grid.px_per_m)
+        seen = seen_classes(PackedRaster.from_raster(raster, grid, polar), positions, polar)
+        visible = ordered_codes(*seen, len(ALL_CLASSES))
+        hints = [list(five) for five in observe_many(preset(options.observer), visible, options.seed)]
     queries: dict[str, list[QueryRecord]] = {}
     for tile_id, (centre, pos, five) in enumerate(zip(centres, positions, hints, strict=True)):
         split = SPLIT_NAMES[splits[tile_id]]
@@ -188,6 +203,7 @@ def build_dataset(
         "taxonomy_version": TAXONOMY_VERSION,
         "templates_version": TEMPLATES_VERSION,
         "listing": options.listing.name,
+        "observer": options.observer or "generator",
         "split_codes": list(SPLIT_NAMES),
         "layout": options.layout,
         "stride_m": stride_m,

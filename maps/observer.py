@@ -5,7 +5,8 @@ A preset names one parameter set. `full` is the generator's own listing (every v
 kind of imperfection a person shows (a few salient things, far ones rarely, a class put in the neighbouring
 direction, a related word for what is underfoot, a sentence forgotten, "nothing" said or not, order loose), and
 `mix` is the realistic mix measured in issue 25 (each class kept with p 0.85, a spurious class with p 0.3, a
-direction left out with p 0.1, order shuffled). The broad family the runtime's search assumes lives beside the
+direction left out with p 0.1, order shuffled); `omit-one` is the full listing with one directional sentence left
+out of every description. The broad family the runtime's search assumes lives beside the
 model (toloc_edge.observer.default_search_styles).
 
 The sampler is deterministic for a seed: one numpy Generator draws every choice in a fixed order.
@@ -57,6 +58,7 @@ PRESETS: dict[str, ObserverParams] = {
         related_ground=0.15,
     ),
     "mix": ObserverParams("mix", keep_first=0.85, keep_floor=0.85, spurious_once=0.3, drop_one=0.1, shuffle=1.0),
+    "omit-one": ObserverParams("omit-one", drop_one=1.0),
 }
 PRESET_NAMES = (*PRESETS, "nearest-K")
 

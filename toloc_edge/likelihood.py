@@ -32,6 +32,9 @@ from toloc_edge.observer import NEIGHBOURS, PROB_EPS, RELATED_GROUND, ObserverPa
 DENY_ERROR = 0.05
 # a typical number of classes seen in the two neighbouring directions together (spurious_near's denominator)
 TYPICAL_NEIGHBOUR_CLASSES = 6.0
+# per-list terms are float32 (half the memory traffic of a query); a description's sum is taken in float64, so
+# descriptions made of the same lists tie exactly
+TERM_DTYPE = np.float32
 
 
 @dataclass(frozen=True)
@@ -125,10 +128,10 @@ class ObserverLikelihood:
 
     @cached_property
     def _baselines(self) -> np.ndarray:
-        """[styles, E] float64: each entry's log-probability that none of its classes is named, per style."""
+        """[styles, E] float32: each entry's log-probability that none of its classes is named, per style."""
         entry, rank = self._positions
         codes = self.table.codes.astype(np.int64)
-        out = np.zeros((len(self._tables), len(self.table.masks)))
+        out = np.zeros((len(self._tables), len(self.table.masks)), dtype=TERM_DTYPE)
         for s, t in enumerate(self._tables):
             if len(codes):
                 out[s] = np.bincount(entry, weights=t.log_omit[codes - 1, rank], minlength=out.shape[1])
@@ -137,21 +140,21 @@ class ObserverLikelihood:
     @cached_property
     def _gains(self) -> np.ndarray:
         """[styles, classes, ranks]: what naming a seen class adds, less the far spurious term it replaces."""
-        return np.stack([t.gain - t.log_far for t in self._tables])
+        return np.stack([t.gain - t.log_far for t in self._tables]).astype(TERM_DTYPE)
 
     @cached_property
     def _style_constants(self) -> dict[str, np.ndarray]:
         """Per style [styles]: the far spurious, say-none, ordered and misordered terms."""
         tables = self._tables
         return {
-            key: np.array([getattr(t, key) for t in tables])
+            key: np.array([getattr(t, key) for t in tables], dtype=TERM_DTYPE)
             for key in ("log_far", "log_say_none", "log_ordered", "log_misordered", "related_ground")
         }
 
     def _zeros(self, entries: slice | np.ndarray) -> np.ndarray:
         """[styles, entries] zeros: the terms of a direction whose text only denies classes, before the denials."""
         count = entries.stop - entries.start if isinstance(entries, slice) else len(entries)
-        return np.zeros((len(self._tables), count))
+        return np.zeros((len(self._tables), count), dtype=TERM_DTYPE)
 
     def _hit_slice(self, cls: int, entries: slice) -> slice:
         """Where class `cls`'s positions among the entries lie in _by_class's arrays."""
@@ -170,7 +173,7 @@ class ObserverLikelihood:
     def direction_terms(
         self, d: int, named: tuple[int, ...] | None, denied: tuple[int, ...]
     ) -> tuple[np.ndarray, np.ndarray]:
-        """([styles, E_d] float64 terms of every list of direction d, [E_d] int how many named classes each list
+        """([styles, E_d] float32 terms of every list of direction d, [E_d] int how many named classes each list
         lacks: where a neighbouring direction may still explain them). O(E_d + hits): one pass over the lists,
         then the positions of the named classes (an inverted list per class)."""
         entries = self.table.direction_entries(d)

@@ -24,6 +24,8 @@ POSTERIOR_CUTOFF_NATS = 16.0
 TIE_NATS = 1e-6
 # descriptions scored exactly, by their bound, to find a first lower bound of the best
 _LEADERS = 8
+# the per-list terms are float32: bounds are widened by this much so that rounding never drops a description
+_FLOAT32_SLACK_NATS = 1e-3
 CONFIDENCE_RADIUS_M = 10.0
 
 
@@ -66,15 +68,10 @@ class DescriptionScorer:
         return out
 
     @cached_property
-    def _by_entry(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per direction: (descriptions sorted by their list there, where each list's run starts [E_d + 1])."""
-        out = []
-        for d in range(self.index.local_ids.shape[0]):
-            entries = self.index.table.direction_entries(d)
-            ids = self.index.local_ids[d]
-            counts = np.bincount(ids, minlength=entries.stop - entries.start)
-            out.append((np.argsort(ids, kind="stable"), np.concatenate([[0], np.cumsum(counts)])))
-        return out
+    def _wide_ids(self) -> np.ndarray:
+        """[5, D] intp: each description's list per direction, widened once (np.take widens uint16 ids on every
+        call otherwise)."""
+        return self.index.local_ids.astype(np.intp)
 
     def log_likelihoods(
         self, statement: Statement, cutoff_nats: float = POSTERIOR_CUTOFF_NATS
@@ -82,27 +79,40 @@ class DescriptionScorer:
         """(descriptions [m], their log P(statement | description) [m] float64): exactly those within `cutoff_nats`
         of the best (every other one is less likely by more than that).
 
-        Every list of each stated direction gets its exact terms per style (likelihood.direction_terms). A
-        description's bound is the sum over directions of its lists' best style plus what the
-        neighbouring-direction term can add; the pivot (the stated direction with the most lists) offers only
-        its lists whose bound, with every other direction at its best, reaches the best exact score among the
-        leaders minus the cutoff; their descriptions are bounded, pruned, and the survivors scored exactly."""
-        lik, ids = self.likelihood, self.index.local_ids
+        Every list of each stated direction gets its exact terms per style (likelihood.direction_terms), bounded
+        by its best style plus what the neighbouring-direction term can add. The two directions with the most
+        lists are gathered for every description; the best few by that partial bound are scored exactly (a lower
+        bound of the best); then the rest of the directions are added only for the descriptions whose bound,
+        every direction not yet added at its best, still reaches that lower bound minus the cutoff; the
+        survivors are scored exactly (logsumexp over the styles)."""
+        lik = self.likelihood
         stated = statement.stated
         parts = {d: lik.direction_terms(d, statement.named[d], statement.denied[d]) for d in stated}
         if not stated:
             everything = np.arange(self.index.descriptions)
             return everything, self._mixture(statement, parts, everything)
-        near = float(lik.near_gains().max())
-        upper = {d: t.max(axis=0) + (near * m if lik.neighbours[d] else 0.0) for d, (t, m) in parts.items()}
-        pivot = max(stated, key=lambda d: len(upper[d]))
-        others = sum(float(upper[d].max()) for d in stated if d != pivot)
-        lead = min(_LEADERS, len(upper[pivot]))
-        seeds = self._descriptions_of(pivot, np.argpartition(-upper[pivot], lead - 1)[:lead])
-        lower = float(self._mixture(statement, parts, self._leaders(statement, upper, seeds)).max())
-        cand = self._descriptions_of(pivot, np.flatnonzero(upper[pivot] + others >= lower - cutoff_nats))
-        bound = sum(np.take(upper[d], ids[d][cand]) for d in stated)
-        cand = cand[bound >= lower - cutoff_nats]
+        near = np.float32(lik.near_gains().max())
+        upper = {
+            d: t.max(axis=0) + (near * m.astype(np.float32) if lik.neighbours[d] else np.float32(0.0))
+            for d, (t, m) in parts.items()
+        }
+        order = sorted(stated, key=lambda d: -len(upper[d]))
+        most = {d: float(upper[d].max()) for d in stated}
+        ids = self._wide_ids
+        part = np.take(upper[order[0]], ids[order[0]])
+        if len(order) > 1:
+            part += np.take(upper[order[1]], ids[order[1]])
+        lead = min(_LEADERS, len(part))
+        leaders = np.argpartition(-part, lead - 1)[:lead]
+        floor = float(self._mixture(statement, parts, leaders).max()) - cutoff_nats - _FLOAT32_SLACK_NATS
+        rest = sum(most[d] for d in order[2:])
+        cand = np.flatnonzero(part >= floor - rest)
+        part = part[cand]
+        for d in order[2:]:
+            part += np.take(upper[d], ids[d][cand])
+            rest -= most[d]
+            keep = part >= floor - rest
+            cand, part = cand[keep], part[keep]
         loglik = self._mixture(statement, parts, cand)
         within = loglik >= loglik.max() - cutoff_nats
         return cand[within], loglik[within]
@@ -141,22 +151,6 @@ class DescriptionScorer:
                 total += near_gain[:, None] * near[None, :]
         top = total.max(axis=0)
         return top + np.log(np.exp(total - top).sum(axis=0))
-
-    def _descriptions_of(self, d: int, lists: np.ndarray) -> np.ndarray:
-        """[m] the descriptions whose list in direction d is one of `lists` (relative entry numbers)."""
-        order, starts = self._by_entry[d]
-        lo, hi = starts[lists], starts[lists + 1]
-        lengths = hi - lo
-        if lengths.sum() == 0:
-            return np.zeros(0, dtype=np.int64)
-        offsets = np.repeat(lo - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
-        return order[offsets + np.arange(int(lengths.sum()))]
-
-    def _leaders(self, statement: Statement, upper: dict[int, np.ndarray], desc: np.ndarray) -> np.ndarray:
-        """The few of `desc` with the highest bound over every stated direction (the first lower bound's source)."""
-        bound = sum(np.take(upper[d], self.index.local_ids[d][desc]) for d in statement.stated)
-        lead = min(_LEADERS, len(desc))
-        return desc[np.argpartition(-np.asarray(bound), lead - 1)[:lead]]
 
 
 def search_likelihood(

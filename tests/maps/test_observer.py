@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -65,3 +67,23 @@ def test_an_unknown_preset_is_refused_with_the_names_it_knows() -> None:
         preset("chatty")
     with pytest.raises(ValueError):
         preset("nearest-0")
+
+
+def test_maps_build_writes_an_observers_sentences_at_the_generators_positions(
+    crop_dataset_dir: Path, tmp_path: Path
+) -> None:
+    from maps.build import BuildOptions, build_dataset
+    from maps.dataset import load_dataset
+    from tests.maps.conftest import CROP
+
+    out = tmp_path / "casual"
+    build_dataset(CROP, out, BuildOptions(stride_m=10.0, seed=0, observer="casual"))
+    said, plain = load_dataset(out), load_dataset(crop_dataset_dir)
+    assert said.meta["observer"] == "casual" and plain.meta["observer"] == "generator"
+    pairs = list(zip(said.queries("val"), plain.queries("val"), strict=True))
+    assert all(a.position_xy == b.position_xy for a, b in pairs)
+    assert sum(a.hints != b.hints for a, b in pairs) > len(pairs) // 2
+    assert any("" in a.hints for a, _ in pairs)  # some sentences left out
+    again = tmp_path / "again"
+    build_dataset(CROP, again, BuildOptions(stride_m=10.0, seed=0, observer="casual"))
+    assert [q.hints for q in load_dataset(again).queries("val")] == [a.hints for a, _ in pairs]

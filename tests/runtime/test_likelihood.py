@@ -96,7 +96,7 @@ def test_terms_of_a_few_lists_equal_the_terms_of_all_lists() -> None:
             full, lacking = lik.direction_terms(d, named, (3,))
             some = np.arange(entries.start, entries.stop)
             part, part_lacking = lik.entry_terms(d, named, (3,), some)
-            np.testing.assert_allclose(part, full, atol=1e-9)
+            np.testing.assert_allclose(part, full, atol=1e-5)  # float32 terms, summed in another order
             np.testing.assert_array_equal(part_lacking, lacking)
 
 

@@ -60,6 +60,12 @@ def build(
     listing: str = typer.Option(
         "all", help="Classes a hint names: all (every class seen, nearest first) or nearest-N (e.g. nearest-3)."
     ),
+    observer: str = typer.Option(
+        None,
+        "--observer",
+        help="Write the sentences as this observer says them (full, nearest-K, drop, casual, mix, omit-one; "
+        "maps.observer), seeded by --seed; recorded in meta.json.",
+    ),
 ) -> None:
     """Build a dataset folder: city raster, tiles, text queries, splits and stats.json."""
     build_mod = import_build_module("maps.build", "maps")
@@ -75,7 +81,13 @@ def build(
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
     options = build_mod.BuildOptions(
-        layout=layout, stride_m=stride_m, seed=seed, split=split, val_share=val_share, listing=chosen
+        layout=layout,
+        stride_m=stride_m,
+        seed=seed,
+        split=split,
+        val_share=val_share,
+        listing=chosen,
+        observer=observer,
     )
     bar = _LazyBar("queries")
     try:
