@@ -1,11 +1,12 @@
 """`bundle build --workers N | --scheduler ADDRESS`: the build's bands as tasks on dask.distributed.
 
 Each band (export.bundle_build.build_band) is one task. What every band reads (elements, plan, map tower graph)
-goes to each worker once; each worker keeps one map-tower session on one thread, since the tasks are the
-parallelism. The client takes each band's part as soon as it finishes, so a worker lost mid-build costs only the
-tasks it was running: the scheduler runs them again on another worker. The parts merge in band order as the
-one-process build merges them, so the bundle is byte for byte the same, and the writer puts it under a temporary
-name that is renamed only once the bundle has been checked (export.bundle_writer): never a partial bundle.
+goes to each worker once; each worker keeps one map-tower session, and a local cluster's workers split the cores
+between them (the map tower and the ray walk each on cores // N threads), since the tasks are the parallelism.
+The client takes each band's part as soon as it finishes, so a worker lost mid-build costs only the tasks it was
+running: the scheduler runs them again on another worker. The parts merge in band order as the one-process build
+merges them, so the bundle is byte for byte the same, and the writer puts it under a temporary name that is
+renamed only once the bundle has been checked (export.bundle_writer): never a partial bundle.
 Before anything is submitted, each task's memory is estimated from its band (the cost model of
 export.bundle_plan), and a task that would not fit a worker's memory limit is refused.
 No other module imports dask (the [scale] extra); the one-process build never loads this one.
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import os
 from collections.abc import Callable, Iterator
 from types import TracebackType
 from typing import Any
@@ -25,7 +27,7 @@ from export.bundle_build import BandInputs, BandPart, Progress, band_tiles, buil
 from export.bundle_plan import CELL_BYTES, FIXED_BYTES, PEAK_BYTES_PER_PX, Plan
 from export.package_reader import MAP_TOWER_GRAPH
 from toloc_edge.errors import InputFileError, UserError
-from toloc_edge.sessions import make_session
+from toloc_edge.sessions import available_cores, make_session
 
 # Bands per worker a distributed build aims for, so that the last tasks do not leave workers idle for long; a
 # band's Y margins are drawn by both bands beside it, so more bands cost more work in all.
@@ -35,15 +37,23 @@ MIN_TASK_BUDGET_BYTES = 16 * 1024 * 1024
 # Seconds to wait for a scheduler named by --scheduler.
 CONNECT_TIMEOUT_S = 30
 
+# Threads a worker's band may use (map tower and ray walk), set by a local cluster for its workers; a worker
+# without it (a cluster started elsewhere) uses one.
+THREADS_ENV = "TOLOC_BAND_THREADS"
+
 # One map-tower session per worker process, by graph digest.
 _SESSIONS: dict[bytes, Any] = {}
 
 
 def _band_task(inputs: BandInputs, index: int) -> BandPart:
-    """One band on a worker, with the worker's own single-thread map-tower session."""
+    """One band on a worker, with the worker's own map-tower session, on its share of the cores."""
+    import numba
+
+    threads = max(1, int(os.environ.get(THREADS_ENV, "1")))
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     digest = hashlib.sha256(inputs.graph).digest()
     if digest not in _SESSIONS:
-        _SESSIONS[digest] = make_session(inputs.graph, 1, MAP_TOWER_GRAPH)
+        _SESSIONS[digest] = make_session(inputs.graph, threads, MAP_TOWER_GRAPH)
     return build_band(inputs, index, _SESSIONS[digest])
 
 
@@ -67,12 +77,14 @@ class BandCluster:
             if scheduler is not None:
                 self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
             else:
+                count = workers or 1
                 self._cluster = LocalCluster(
-                    n_workers=workers or 1,
+                    n_workers=count,
                     threads_per_worker=1,
                     processes=True,
                     dashboard_address=None,
                     silence_logs=logging.ERROR,
+                    env={THREADS_ENV: str(max(1, available_cores() // count))},
                 )
                 self.client = Client(self._cluster)
         except OSError as exc:
