@@ -116,8 +116,9 @@ class ObserverLikelihood:
 
     @cached_property
     def _by_class(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Code positions sorted by class code then position, with their entries, ranks and per-style gains in
-        that order, and where each code's run starts [258]: one class's hits are slices, no gather."""
+        """Code positions sorted by class code then position, with their entries, ranks and per-style gains
+        ([styles, C]) in that order, and where each code's run starts [258]: one class's hits are slices, no
+        gather."""
         order = np.argsort(self.table.codes, kind="stable")
         codes = self.table.codes[order].astype(np.int64)
         bounds = np.searchsorted(codes, np.arange(258))
@@ -203,21 +204,19 @@ class ObserverLikelihood:
         return terms, missing
 
     def _add_order(self, terms: np.ndarray, hits: list[tuple[np.ndarray, np.ndarray]], size: int) -> None:
-        """The order evidence: each consecutive pair of named classes that a list holds, in its order or not."""
+        """The order evidence ([styles, E_d] terms): each consecutive pair of named classes that a list holds, in
+        its order or not (the named classes' ranks in every list at once, -1 where a list lacks one)."""
         const = self._style_constants
-        previous = np.full(size, -1, dtype=np.int64)
-        previous[hits[0][0]] = hits[0][1]
-        ordered = np.zeros(size, dtype=np.int64)
-        misordered = np.zeros(size, dtype=np.int64)
-        for rel, rank in hits[1:]:
-            before = previous[rel]
-            held = before >= 0
-            ordered[rel[held & (before < rank)]] += 1
-            misordered[rel[held & (before > rank)]] += 1
-            previous.fill(-1)
-            previous[rel] = rank
+        ranks = np.full((len(hits), size), -1, dtype=np.int16)
+        for i, (rel, rank) in enumerate(hits):
+            ranks[i, rel] = rank
+        both = (ranks[:-1] >= 0) & (ranks[1:] >= 0)
+        ordered = (both & (ranks[:-1] < ranks[1:])).sum(axis=0, dtype=np.int16)
+        misordered = (both & (ranks[:-1] > ranks[1:])).sum(axis=0, dtype=np.int16)
+        held = np.flatnonzero(ordered | misordered)
+        ordered, misordered = ordered[held].astype(TERM_DTYPE), misordered[held].astype(TERM_DTYPE)
         for s, row in enumerate(terms):
-            row += ordered * const["log_ordered"][s] + misordered * const["log_misordered"][s]
+            row[held] += ordered * const["log_ordered"][s] + misordered * const["log_misordered"][s]
 
     def _add_related(
         self, terms: np.ndarray, unique: list[int], hits: list[tuple[np.ndarray, np.ndarray]], entries: slice
