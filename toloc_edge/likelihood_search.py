@@ -18,8 +18,8 @@ import numpy as np
 from toloc_edge.likelihood import ObserverLikelihood, Statement
 from toloc_edge.place_search import CLUSTER_LINK_M, DescriptionIndex, Place, SearchResult, place_labels
 
-# cells whose log-likelihood lies within this many nats of the best carry the posterior (e^-16: negligible)
-POSTERIOR_CUTOFF_NATS = 16.0
+# cells whose log-likelihood lies within this many nats of the best carry the posterior (e^-12: negligible)
+POSTERIOR_CUTOFF_NATS = 12.0
 # descriptions within this of the best count as equally good (float64 sums of the same terms)
 TIE_NATS = 1e-6
 # descriptions scored exactly, by their bound, to find a first lower bound of the best
