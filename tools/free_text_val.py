@@ -7,13 +7,16 @@ hints say, (c) the hand-written casual one (tests/data/free_text_val_casual.json
 direction, one direction left out). It prints and saves (docs/results/free_text_val.json) SR@5/10/25 m of each,
 how many texts the reader refused, and per text the read_as line, the unknown words, the error in metres and how
 the reading differs from the template's (per direction, the classes missed and the classes added; "nothing" or
-"not said" where the template says otherwise). Each "line" is the 1-based line of runs/data/helsinki/
+"not said" where the template says otherwise). A casual text names only true things, so what it is read as
+beyond the template (read_beyond_template: a class the template lacks there, "nothing" against classes) is a
+misreading; what it leaves out is by design. Each "line" is the 1-based line of runs/data/helsinki/
 queries_val.jsonl. Not a test: figures are reported, never asserted.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -23,6 +26,11 @@ from typing import Any
 
 import numpy as np
 
+from maps.dataset import load_dataset
+from maps.observed import OBSERVER_SEED
+from maps.observer import observe_many, preset
+from maps.oracle import describe_positions
+from maps.templates import DEFAULT_LISTING
 from toloc_edge import Localizer
 from toloc_edge.errors import UserError
 from toloc_edge.hints import Hints
@@ -34,6 +42,9 @@ FULL = ROOT / "tests" / "data" / "free_text_val_full.jsonl"
 CASUAL = ROOT / "tests" / "data" / "free_text_val_casual.jsonl"
 BUNDLES = (ROOT / "runs" / "default_cal.tolb", ROOT / "runs" / "default_raw.tolb")
 OUT = ROOT / "docs" / "results" / "free_text_val.json"
+# the observer presets the search is measured under, and the nearest analogues of the casual set (at most K
+# classes per direction, one directional sentence left out of every description)
+OBSERVERS = ("casual", "nearest-3", "omit-one", "nearest-2+omit-one", "nearest-3+omit-one")
 
 
 def _jsonl(path: Path) -> list[dict[str, Any]]:
@@ -96,6 +107,17 @@ def _run(localizer: Localizer, text: str, position: list[float], gold: dict[str,
     return row
 
 
+def _beyond(differs: dict[str, Any]) -> bool:
+    """Whether a reading says something the template does not: a class it lacks, or emptiness against classes
+    (or the reverse); for casual texts, which name only true things, that is a misreading."""
+    for d in differs.values():
+        if d.get("added"):
+            return True
+        if "read" in d and d["read"] is not None and d["template"] is not None:
+            return True
+    return False
+
+
 def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """SR over every text (a refused text counts as a miss), refusals, and texts read unlike the template."""
     errors = np.array([np.inf if r["error_m"] is None else r["error_m"] for r in rows])
@@ -104,8 +126,27 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "texts": len(rows),
         "refused": sum(1 for r in rows if r["error_m"] is None),
         "read_unlike_template": sum(1 for r in rows if r.get("differs")),
+        "read_beyond_template": sum(1 for r in rows if _beyond(r.get("differs", {}))),
         "with_unknown_words": sum(1 for r in rows if r.get("unknown_words")),
     }
+
+
+def _observer(name: str) -> Any:
+    """A preset, or "PRESET+omit-one": that preset with one directional sentence left out of every description."""
+    base, _, extra = name.partition("+")
+    params = preset(base)
+    return dataclasses.replace(params, name=name, drop_one=1.0) if extra == "omit-one" else params
+
+
+def _observer_reference(localizer: Localizer, positions: np.ndarray) -> dict[str, Any]:
+    """SR of the same positions described by each of OBSERVERS (maps.observer, seeded as evaluate --observer)."""
+    visible = describe_positions(load_dataset(QUERIES.parent), positions, DEFAULT_LISTING)
+    out = {}
+    for name in OBSERVERS:
+        texts = [" ".join(s for s in five if s) for five in observe_many(_observer(name), visible, OBSERVER_SEED)]
+        rows = [_run(localizer, text, list(xy), None) for text, xy in zip(texts, positions, strict=True)]
+        out[name] = {k: v for k, v in _summary(rows).items() if k.startswith("SR") or k in {"texts", "refused"}}
+    return out
 
 
 def _machine() -> dict[str, Any]:
@@ -148,18 +189,25 @@ def main() -> None:
         "commit": commit.stdout.strip(),
         "method": "search (default path)",
         "summary": {name: _summary(rows) for name, rows in sets.items() if rows},
+        "observer_reference": _observer_reference(localizer, np.array([q["position"] for q in per_query])),
         "machine": _machine(),
         "queries": per_query,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
-    print(json.dumps({k: report[k] for k in ("bundle", "commit", "summary", "machine")}, indent=1))
+    print(
+        json.dumps({k: report[k] for k in ("bundle", "commit", "summary", "observer_reference", "machine")}, indent=1)
+    )
     for row in per_query:
         for name in ("full", "casual"):
-            if name in row and (row[name].get("differs") or row[name].get("unknown_words") or "refused" in row[name]):
-                r = row[name]
+            r = row.get(name)
+            if r is None:
+                continue
+            differs = r.get("differs", {})
+            misread = _beyond(differs) if name == "casual" else bool(differs)
+            if misread or r.get("unknown_words") or "refused" in r:
                 print(
-                    f"line {row['line']} {name}: {r.get('refused') or r.get('differs')} "
+                    f"line {row['line']} {name}: {r.get('refused') or differs} "
                     f"unknown={r.get('unknown_words')} error_m={r['error_m']}"
                 )
 
