@@ -183,6 +183,9 @@ def main() -> None:
             if name in row:
                 sets[name].append(row[name])
         per_query.append(row)
+    for row in per_query:
+        for name in sets:
+            row.get(name, {}).pop("said", None)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
     report = {
         "bundle": str(args.bundle.relative_to(ROOT) if args.bundle.is_relative_to(ROOT) else args.bundle),
