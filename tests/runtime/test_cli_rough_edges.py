@@ -4,9 +4,9 @@ one compact JSON object, the class names of a bundle, and which place answered."
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -104,12 +104,26 @@ def test_train_on_an_empty_folder_refuses_without_creating_its_out(tmp_path: Pat
 def test_a_long_verb_prints_plain_progress_lines_when_piped(bundle_path: Path) -> None:
     cmd = [sys.executable, "-c", "from toloc_edge.cli import main; main()"]
     cmd += ["evaluate", "--bundle", str(bundle_path), "--data", str(REAL), "--json"]
-    env = {**os.environ, "TOLOC_PROGRESS_EVERY_S": "0.05"}
-    done = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, env=env, timeout=120, check=False)
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=120, check=False)
     assert done.returncode == 0, done.stderr
-    lines = done.stderr.splitlines()
-    assert any(line.startswith("evaluate: running") for line in lines)
-    assert lines[-1].startswith("evaluate: done in")
+    lines = [line for line in done.stderr.splitlines() if line.startswith("evaluate: ")]
+    assert lines and lines[-1].startswith("evaluate: done in")  # the beats between depend on the machine's speed
+    assert all(line.startswith("evaluate: running, ") for line in lines[:-1])
+
+
+def test_a_heartbeat_beats_while_the_verb_runs() -> None:
+    import io
+
+    from toloc_edge.commands.heartbeat import Heartbeat
+
+    stream = io.StringIO()
+    with Heartbeat("build", stream=stream, every_s=0.001):
+        while "build: running" not in stream.getvalue():  # waits for the beat, whatever the machine's speed
+            time.sleep(0.001)
+    lines = stream.getvalue().splitlines()
+    assert (
+        lines[0] == "build: started" and lines[1].startswith("build: running, ") and lines[-1].startswith("build: done")
+    )
 
 
 def test_json_is_one_compact_object_with_per_query_detail_only_when_asked(bundle_path: Path) -> None:
