@@ -121,9 +121,7 @@ def test_a_heartbeat_beats_while_the_verb_runs() -> None:
         while "build: running" not in stream.getvalue():  # waits for the beat, whatever the machine's speed
             time.sleep(0.001)
     lines = stream.getvalue().splitlines()
-    assert (
-        lines[0] == "build: started" and lines[1].startswith("build: running, ") and lines[-1].startswith("build: done")
-    )
+    assert lines[0].startswith("build: running, ") and lines[-1].startswith("build: done")
 
 
 def test_json_is_one_compact_object_with_per_query_detail_only_when_asked(bundle_path: Path) -> None:
