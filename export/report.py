@@ -229,8 +229,10 @@ def render_examples(rows: list[dict[str, Any]], figures_dir: Path, per_row: int 
 
 
 def extra_sections(results_dir: Path, figures: Path) -> list[str]:
-    """Learning curve, training-city ablation, nearest-3 listing, model sizing, the 10 m confidence's
-    reliability, the cross-city table and bundle build costs."""
+    """Descriptions as people give them (observer presets, walks, free English), learning curve, training-city
+    ablation, nearest-3 listing, model sizing, the 10 m confidence's reliability, the cross-city table and bundle
+    build costs."""
+    from export.report_people import free_text_table, observer_table, walks_table
     from export.report_sections import (
         ablation_table,
         bundle_build_table,
@@ -243,6 +245,9 @@ def extra_sections(results_dir: Path, figures: Path) -> list[str]:
 
     parts: list[str] = []
     for section in (
+        observer_table(results_dir),
+        walks_table(results_dir),
+        free_text_table(results_dir),
         learning_curve_section(results_dir, figures),
         ablation_table(results_dir),
         nearest3_table(results_dir),

@@ -128,9 +128,10 @@ def calibration_section(results_dir: Path) -> list[str]:
             lines = [
                 "## Confidence",
                 "",
-                "P(answer within 10 m), fitted on Helsinki train-region queries (`toloc-edge bundle calibrate "
-                "--split train --select-split val`: the weights on train, the prior's temperature, off included, "
-                "chosen on 2,000 Helsinki val queries), measured on:",
+                "P(answer within 10 m), fitted on Helsinki select-region queries said by five observers (`toloc-edge "
+                "bundle calibrate --split select --select-split select`: the weights, and the prior's temperature, "
+                "off included, chosen there; nothing fitted on Helsinki val or Monaco), measured on the dataset's "
+                "own (generator) sentences of:",
                 "",
             ]
         lines += [f"**{label}**: expected calibration error {cal['ece']:.3f} over {cal['queries']} queries.", ""]

@@ -1,0 +1,112 @@
+"""RESULTS.md sections on descriptions as people give them: observer presets beside their oracles, walks, free
+English. Each reads the JSON its command wrote (tools/measure_observers.sh, `evaluate --walks`,
+tools/free_text_val.py) and renders nothing when that JSON is absent."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+PRESETS = ("full", "omit-one", "drop", "mix", "nearest-3", "casual")
+CITIES = (("helsinki", "Helsinki val"), ("monaco", "Monaco (unseen)"))
+
+
+def _load(path: Path) -> Any:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _ece(record: dict[str, Any]) -> str:
+    cal = record.get("calibration_10m")
+    return f"{cal['ece']:.3f}" if cal else "-"
+
+
+def observer_table(results_dir: Path) -> list[str]:
+    """Per city and observer preset: the default path (SR, confidence ECE), the preset's oracle over the same
+    search space, their ratio, and the learned path (TOA)."""
+    rows = []
+    for city, label in CITIES:
+        for preset in PRESETS:
+            search = _load(results_dir / f"observer_{city}_{preset}_search.json")
+            oracle = _load(results_dir / f"observer_{city}_{preset}_oracle.json")
+            toa = _load(results_dir / f"observer_{city}_{preset}_toa.json")
+            if search is None:
+                continue
+            m = search["metrics"]
+            lim = oracle["metrics"]["SR@10m"] if oracle else None
+            ratio = f"{m['SR@10m'] / lim:.2f}" if lim else "-"
+            rows.append(
+                f"| {label} | {preset} | {search['queries']} | {m['SR@5m']:.1f} | {m['SR@10m']:.1f} | "
+                f"{m['SR@25m']:.1f} | {_ece(search)} | {lim if lim is not None else '-':} | {ratio} | "
+                f"{toa['metrics']['SR@10m'] if toa else '-'} |"
+            )
+    if not rows:
+        return []
+    return [
+        "## What people say: observer presets",
+        "",
+        "The same positions described by each observer preset of `maps/observer.py` (`full`: the generator's "
+        "listing; `omit-one`: one directional sentence left out; `drop`: classes and sentences left out at random; "
+        "`mix`: each class kept with p 0.85, one spurious class with p 0.3, one direction left out with p 0.1, "
+        "order shuffled; `nearest-3`: the three nearest classes; `casual`: a few salient things, far ones rarely, "
+        "a neighbouring direction's class, a related ground word, a sentence forgotten, order loose), answered by "
+        "the default path (the observer likelihood with the bundle's own broad styles, not told who wrote them) "
+        "beside the oracle (`oracle --bundle --observer`: the same search space scored with the true observer's "
+        "parameters) and the learned path (`--method toa`). `bash tools/measure_observers.sh`; confidence: the "
+        "bundle's fit (select split, five observers), its expected calibration error over ten bins.",
+        "",
+        "| data | observer | queries | SR@5 m | SR@10 m | SR@25 m | confidence ECE | oracle SR@10 m | "
+        "default / oracle | TOA SR@10 m |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
+def walks_table(results_dir: Path) -> list[str]:
+    """SR, places still fitting and confidence ECE after 1, 2, 3 and 5 descriptions of a walk."""
+    lines: list[str] = []
+    for city, label in CITIES:
+        record = _load(results_dir / f"walks_{city}_casual.json")
+        if record is None:
+            continue
+        if not lines:
+            lines = [
+                "## Walks",
+                "",
+                "Walks along roads and paths (steps of 15-30 m, odometry with 5 % noise), each step described by "
+                "the `casual` observer, fused by the grid filter over the bundle's 2 m cells "
+                "(`toloc-edge evaluate --walks 200 --observer casual`); after one description a walk answers as "
+                "`localize` does.",
+                "",
+                "| data | after | SR@5 m | SR@10 m | SR@25 m | places fitting (mean) | confidence ECE | step p50 ms |",
+                "|---|---|---|---|---|---|---|---|",
+            ]
+        for step, m in sorted(record["after_steps"].items(), key=lambda kv: int(kv[0])):
+            lines.append(
+                f"| {label} | {step} | {m['SR@5m']:.1f} | {m['SR@10m']:.1f} | {m['SR@25m']:.1f} | "
+                f"{m['places_fitting_mean']:.2f} | {_ece(m)} | {m.get('step_ms_p50', '-')} |"
+            )
+    if lines:
+        lines += ["", "![A Helsinki walk's belief after each step](figures/walk_helsinki.png)", ""]
+    return lines
+
+
+def free_text_table(results_dir: Path) -> list[str]:
+    """The same Helsinki val positions as template sentences, as full free English and as casual English."""
+    record = _load(results_dir / "free_text_val.json")
+    if record is None:
+        return []
+    lines = [
+        "## Free English",
+        "",
+        "150 Helsinki val queries (every 29th) written by hand as free English that says everything the template "
+        "sentences say, and again casually (1-3 things a direction, one direction forgotten): "
+        "`python tools/free_text_val.py`.",
+        "",
+        "| texts | SR@5 m | SR@10 m | SR@25 m | refused |",
+        "|---|---|---|---|---|",
+    ]
+    for name, m in record["summary"].items():
+        lines.append(f"| {name} | {m['SR@5m']:.1f} | {m['SR@10m']:.1f} | {m['SR@25m']:.1f} | {m['refused']} |")
+    return [*lines, ""]
