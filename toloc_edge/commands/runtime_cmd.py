@@ -73,7 +73,9 @@ def _tile_phrase(record: dict[str, Any], tile_size_m: float | None) -> str:
 
 def _answered_line(record: dict[str, Any], tile_size_m: float | None) -> str:
     """The first line of a text answer: what answered, the place (for the search) and the tile it lies in."""
-    offset = f"{record['offset_m'][0]:.3f} m east, {record['offset_m'][1]:.3f} m north of its centre"
+    dx, dy = record["offset_m"]
+    east, north = ("east" if dx >= 0 else "west"), ("north" if dy >= 0 else "south")
+    offset = f"{abs(dx):.3f} m {east}, {abs(dy):.3f} m {north} of its centre"
     where = _tile_phrase(record, tile_size_m)
     found = record.get("search")
     if record["answered_by"] == "search" and found:
