@@ -1,7 +1,7 @@
 """Free English against the template form of the same Helsinki val queries, through the runtime (issue 26).
 
-`python tools/free_text_val.py` localizes, on the default path of this round's default bundle candidate
-(runs/default_cal.tolb, else runs/default_raw.tolb), three texts per query of tests/data/free_text_val_full.jsonl:
+`python tools/free_text_val.py` localizes, on the default path of the shipped default bundle (or --bundle), three
+texts per query of tests/data/free_text_val_full.jsonl:
 (a) the query's five template sentences joined, (b) the hand-written free description that says everything the
 hints say, (c) the hand-written casual one (tests/data/free_text_val_casual.jsonl: a few salient things per
 direction, one direction left out). It prints and saves (docs/results/free_text_val.json) SR@5/10/25 m of each,
@@ -40,7 +40,6 @@ ROOT = Path(__file__).resolve().parents[1]
 QUERIES = ROOT / "runs" / "data" / "helsinki" / "queries_val.jsonl"
 FULL = ROOT / "tests" / "data" / "free_text_val_full.jsonl"
 CASUAL = ROOT / "tests" / "data" / "free_text_val_casual.jsonl"
-BUNDLES = (ROOT / "runs" / "default_cal.tolb", ROOT / "runs" / "default_raw.tolb")
 OUT = ROOT / "docs" / "results" / "free_text_val.json"
 # the observer presets the search is measured under, and the nearest analogues of the casual set (at most K
 # classes per direction, one directional sentence left out of every description)
@@ -163,13 +162,13 @@ def _machine() -> dict[str, Any]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--bundle", type=Path, default=next((b for b in BUNDLES if b.exists()), BUNDLES[-1]))
+    parser.add_argument("--bundle", default="default", help="Bundle to answer on (default: the shipped one).")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args()
     full = _jsonl(FULL)
     casual = {r["line"]: r for r in _jsonl(CASUAL)} if CASUAL.exists() else {}
     queries = _templates({r["line"] for r in full})
-    localizer = Localizer.open(str(args.bundle))
+    localizer = Localizer.open(args.bundle)
     per_query, sets = [], {"template": [], "full": [], "casual": []}
     for entry in full:
         line, position = entry["line"], queries[entry["line"]]["position"]
@@ -188,7 +187,7 @@ def main() -> None:
             row.get(name, {}).pop("said", None)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
     report = {
-        "bundle": str(args.bundle.relative_to(ROOT) if args.bundle.is_relative_to(ROOT) else args.bundle),
+        "bundle": args.bundle,
         "commit": commit.stdout.strip(),
         "method": "search (default path)",
         "summary": {name: _summary(rows) for name, rows in sets.items() if rows},
