@@ -83,7 +83,7 @@ class Plan:
         return (
             f"estimate: {int(self.candidates.sum()):,} of {len(self.centres_xy):,} tiles hold mapped elements "
             f"({self.box_km2:.2f} km2 box, raster {self.grid.cols:,} x {self.grid.rows:,} px, {len(self.bands)} "
-            f"bands), {self.cells:,} description cells, about {self.seconds:.0f} s and "
+            f"bands), {self.cells:,} description cells, about {self.seconds:.0f} s on one idle core and "
             f"{self.peak_bytes / 2**30:.1f} GiB"
         )
 
