@@ -136,15 +136,21 @@ def test_logistic_fit_recovers_a_known_rule() -> None:
 
 def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: dict) -> None:
     out = exported["root"] / "calibrated.tolb"
-    report = calibrate_bundle(exported["bundle"], exported["data_dir"], "train", out, select_split="val")
-    assert len(report["confidence"]["weights"]) == 5
+    observers = ("full", "casual")
+    report = calibrate_bundle(exported["bundle"], exported["data_dir"], "train", out, select_split="val",
+                              observers=observers)  # fmt: skip
+    assert len(report["confidence"]["weights"]) == 5 and report["confidence"]["observers"] == list(observers)
     assert report["confidence"]["temperature_chosen_on"]["split"] == "val"
     assert report["confidence"]["fitted_on"]["split"] == "train"
     # The bias is not regularized, so on the queries it was fitted on the mean confidence is the share within 10 m.
-    table = evaluate_bundle(out, exported["data_dir"], "train", threads=1, method="search")["calibration_10m"]
-    mean_confidence = sum(b["count"] * b["confidence"] for b in table["bins"]) / table["queries"]
-    assert table["queries"] == report["confidence"]["fitted_on"]["queries"]
-    assert mean_confidence == pytest.approx(report["train_share_within_10m"], abs=1e-3)
+    tables = [
+        evaluate_bundle(out, exported["data_dir"], "train", threads=1, method="search", observer=o)["calibration_10m"]
+        for o in observers
+    ]
+    queries = sum(t["queries"] for t in tables)
+    mean_confidence = sum(b["count"] * b["confidence"] for t in tables for b in t["bins"]) / queries
+    assert queries == report["confidence"]["fitted_on"]["queries"]
+    assert mean_confidence == pytest.approx(report["fit_share_within_10m"], abs=1e-3)
     copied = exported["root"] / "copied.tolb"
     copy_confidence(out, exported["bundle"], copied)
     with open_bundle(copied) as bundle:

@@ -19,9 +19,9 @@ TEXTS = [QUERY, "The pose is on top of road.", "The pose is on top of grass. The
 
 def _readme_example() -> str:
     readme = (REPO / "README.md").read_text(encoding="utf-8")
-    section = readme.split("## Python API", 1)[1]
+    section = readme.split("## Using it", 1)[1]
     match = re.search(r"```python\n(.*?)```", section, re.DOTALL)
-    assert match is not None, "README has no python block under '## Python API'"
+    assert match is not None, "README has no python block under '## Using it'"
     return match.group(1)
 
 
@@ -30,7 +30,12 @@ def test_readme_python_example_runs_as_written(tmp_path: Path) -> None:
         [sys.executable, "-c", _readme_example()], capture_output=True, text=True, cwd=tmp_path, timeout=120
     )
     assert done.returncode == 0, done.stderr
-    assert len(done.stdout.split()) == 4
+    first, *steps = done.stdout.splitlines()
+    lat, lon, confidence, read_as = first.split(" ", 3)
+    assert abs(float(lat) - 60.17) < 0.02 and abs(float(lon) - 24.94) < 0.04  # inside the shipped Helsinki map
+    assert 0.0 < float(confidence) < 1.0
+    assert read_as.startswith("read as: on top of road; north: building; west: nothing")
+    assert len(steps) == 2  # one line per step of the walk
 
 
 def test_the_public_names_come_from_the_package_root() -> None:
