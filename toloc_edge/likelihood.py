@@ -187,36 +187,33 @@ class ObserverLikelihood:
         _, entry, rank, gains, _ = self._by_class
         slices = [self._hit_slice(cls, entries) for cls in unique]
         hits = [(entry[at] - entries.start, rank[at]) for at in slices]
-        missing = np.full(size, len(unique), dtype=np.int64)
+        # the named classes' ranks in every list at once (-1 where a list lacks one; a list holds at most 64)
+        ranks = np.full((len(hits), size), -1, dtype=np.int8)
+        for i, ((rel, listed_at), at) in enumerate(zip(hits, slices, strict=True)):
+            ranks[i, rel] = listed_at
+            for s, row in enumerate(terms):  # a class is listed once per list: no repeated index
+                row[rel] += gains[s, at]
+        missing = len(unique) - np.count_nonzero(ranks >= 0, axis=0)
         if unique:
             terms += len(unique) * const["log_far"][:, None]
-        for (rel, _), at in zip(hits, slices, strict=True):  # a class is listed once per list: no repeated index
-            for s, row in enumerate(terms):
-                row[rel] += gains[s, at]
-            missing[rel] -= 1
         if d == 0:
             self._add_related(terms, unique, hits, entries)
         if len(hits) > 1:
-            self._add_order(terms, hits, size)
+            self._add_order(terms, ranks)
         for cls in denied:
             rel, _ = self._hits(cls, entries)
             terms[:, rel] += np.log(DENY_ERROR)
         return terms, missing
 
-    def _add_order(self, terms: np.ndarray, hits: list[tuple[np.ndarray, np.ndarray]], size: int) -> None:
+    def _add_order(self, terms: np.ndarray, ranks: np.ndarray) -> None:
         """The order evidence ([styles, E_d] terms): each consecutive pair of named classes that a list holds, in
-        its order or not (the named classes' ranks in every list at once, -1 where a list lacks one)."""
+        its order or not (`ranks` [k, E_d]: each named class's rank in each list, -1 where a list lacks it)."""
         const = self._style_constants
-        ranks = np.full((len(hits), size), -1, dtype=np.int16)
-        for i, (rel, rank) in enumerate(hits):
-            ranks[i, rel] = rank
-        both = (ranks[:-1] >= 0) & (ranks[1:] >= 0)
-        ordered = (both & (ranks[:-1] < ranks[1:])).sum(axis=0, dtype=np.int16)
-        misordered = (both & (ranks[:-1] > ranks[1:])).sum(axis=0, dtype=np.int16)
-        held = np.flatnonzero(ordered | misordered)
-        ordered, misordered = ordered[held].astype(TERM_DTYPE), misordered[held].astype(TERM_DTYPE)
-        for s, row in enumerate(terms):
-            row[held] += ordered * const["log_ordered"][s] + misordered * const["log_misordered"][s]
+        before, after = ranks[:-1], ranks[1:]
+        both = (before >= 0) & (after >= 0)
+        ordered = np.count_nonzero(both & (before < after), axis=0).astype(TERM_DTYPE)
+        misordered = np.count_nonzero(both, axis=0).astype(TERM_DTYPE) - ordered  # two classes never share a rank
+        terms += const["log_ordered"][:, None] * ordered + const["log_misordered"][:, None] * misordered
 
     def _add_related(
         self, terms: np.ndarray, unique: list[int], hits: list[tuple[np.ndarray, np.ndarray]], entries: slice
