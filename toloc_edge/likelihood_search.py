@@ -79,9 +79,10 @@ class DescriptionScorer:
         """(descriptions [m], their log P(statement | description) [m] float64): exactly those within `cutoff_nats`
         of the best (every other one is less likely by more than that).
 
-        Every list of each stated direction gets its exact terms per style (likelihood.direction_terms), bounded
-        by its best style plus what the neighbouring-direction term can add. The two directions with the most
-        lists are gathered for every description; the best few by that partial bound are scored exactly (a lower
+        Every list of each stated direction gets its exact terms per style (likelihood.direction_terms); a
+        description's bound in a direction is its list's best style plus the neighbouring-direction term of the
+        classes its neighbours really see (a bitmask per description). The two directions with the most lists are
+        gathered for every description; the best few by that partial bound are scored exactly (a lower
         bound of the best); then the rest of the directions are added only for the descriptions whose bound,
         every direction not yet added at its best, still reaches that lower bound minus the cutoff; the
         survivors are scored exactly (logsumexp over the styles)."""
@@ -92,16 +93,27 @@ class DescriptionScorer:
             everything = np.arange(self.index.descriptions)
             return everything, self._mixture(statement, parts, everything)
         near = np.float32(lik.near_gains().max())
-        upper = {
-            d: t.max(axis=0) + (near * m.astype(np.float32) if lik.neighbours[d] else np.float32(0.0))
-            for d, (t, m) in parts.items()
+        best_style = {d: t.max(axis=0) for d, (t, _) in parts.items()}
+        # a direction not yet added to a description's bound is bounded by its lists' best with every lacking class
+        # explained by a neighbouring direction; once added, by the classes its neighbours really see
+        most = {
+            d: float((best_style[d] + (near * m.astype(np.float32) if lik.neighbours[d] else 0.0)).max())
+            for d, (_, m) in parts.items()
         }
-        order = sorted(stated, key=lambda d: -len(upper[d]))
-        most = {d: float(upper[d].max()) for d in stated}
+        order = sorted(stated, key=lambda d: -len(best_style[d]))
         ids = self._wide_ids
-        part = np.take(upper[order[0]], ids[order[0]])
+
+        def added(d: int, desc: np.ndarray | None) -> np.ndarray:
+            """One direction's exact best-style term plus the most its neighbouring-direction term gives, for the
+            descriptions `desc` (None: all)."""
+            lists = ids[d] if desc is None else ids[d][desc]
+            value = np.take(best_style[d], lists)
+            near_count = self._near_count(statement, d, desc)
+            return value if near_count is None else value + near * near_count
+
+        part = added(order[0], None)
         if len(order) > 1:
-            part += np.take(upper[order[1]], ids[order[1]])
+            part += added(order[1], None)
         lead = min(_LEADERS, len(part))
         leaders = np.argpartition(-part, lead - 1)[:lead]
         floor = float(self._mixture(statement, parts, leaders).max()) - cutoff_nats - _FLOAT32_SLACK_NATS
@@ -109,7 +121,7 @@ class DescriptionScorer:
         cand = np.flatnonzero(part >= floor - rest)
         part = part[cand]
         for d in order[2:]:
-            part += np.take(upper[d], ids[d][cand])
+            part += added(d, cand)
             rest -= most[d]
             keep = part >= floor - rest
             cand, part = cand[keep], part[keep]
@@ -133,6 +145,16 @@ class DescriptionScorer:
             parts[d] = (full_terms, full_lacking)
         return self._mixture(statement, parts, desc)
 
+    def _near_count(self, statement: Statement, d: int, desc: np.ndarray | None) -> np.ndarray | None:
+        """[m] float32 how many of the classes named in direction d each description lacks there but sees in a
+        neighbouring direction (None when the term cannot apply); `desc` None: every description."""
+        named = statement.named[d]
+        if not named or not self.likelihood.neighbours[d] or not np.any(self.likelihood.near_gains() > 0):
+            return None
+        q_mask = np.uint64(sum(1 << c for c in set(named) if c < 64))
+        near_only = self._near_only[d] if desc is None else self._near_only[d][desc]
+        return np.bitwise_count(near_only & q_mask).astype(np.float32)
+
     def _mixture(
         self, statement: Statement, parts: dict[int, tuple[np.ndarray, np.ndarray]], desc: np.ndarray
     ) -> np.ndarray:
@@ -142,12 +164,9 @@ class DescriptionScorer:
         near_gain = lik.near_gains()
         total = np.repeat(lik.log_weights[:, None], len(desc), axis=1)
         for d, (terms, lacking) in parts.items():
-            local = ids[d][desc]
-            total += terms[:, local]
-            named = statement.named[d]
-            if named and lik.neighbours[d] and np.any(near_gain > 0) and lacking.any():
-                q_mask = np.uint64(sum(1 << c for c in set(named) if c < 64))
-                near = np.bitwise_count(self._near_only[d][desc] & q_mask).astype(np.float64)
+            total += terms[:, ids[d][desc]]
+            near = self._near_count(statement, d, desc) if lacking.any() else None
+            if near is not None:
                 total += near_gain[:, None] * near[None, :]
         top = total.max(axis=0)
         return top + np.log(np.exp(total - top).sum(axis=0))
