@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from toloc_edge.hints import Hints
 from toloc_edge.place_search import SearchResult
+
+if TYPE_CHECKING:
+    from toloc_edge.region_localizer import RegionFit
 
 # joined_graph: text graph, retrieval and TOA in one session (the paper's path where the bundle allows it,
 # toloc_edge.joined_graph); text_graph, retrieval and toa are then 0, and the other way round.
@@ -46,6 +49,7 @@ class Answer:
     answer_tile: int = -1  # the tile whose centre offset_m is measured from (top-1, or the search's place)
     confidence_10m: float | None = None  # calibrated P(answer within 10 m), when the bundle carries a fit
     place_latlon: tuple[tuple[float, float], ...] = ()  # (lat, lon) of each of search.places
+    region: RegionFit | None = None  # over a region index: the answering shard and the shards fitting as well
 
     @property
     def top(self) -> Candidate | None:
@@ -134,6 +138,8 @@ def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
                 for p, (lat, lon) in zip(found.places, answer.place_latlon, strict=True)
             ],
         }
+    if answer.region is not None:
+        record.update(answer.region.record())
     if profile:
         record["timings_ms"] = {k: round(v, 4) for k, v in answer.timings_ms.items()}
     return record

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import onnxruntime
 
+from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.runtime import STAGES, Localizer
 from toloc_edge.sessions import available_cores
 
@@ -167,8 +168,9 @@ def cold_cli_seconds(bundle: Path, text: str) -> dict[str, Any]:
 
 def synthetic_queries(bundle: Path, count: int) -> tuple[list[str], str]:
     """`count` synthetic queries in the bundle's own template wording, and a line saying so."""
-    localizer = Localizer.open(bundle)
-    return synthetic_texts(localizer.bundle.manifest["templates"], count), "synthetic template sentences (seed 0)"
+    with open_bundle(bundle) as opened:
+        templates = opened.manifest["templates"]
+    return synthetic_texts(templates, count), "synthetic template sentences (seed 0)"
 
 
 def bench_report(bundle: Path, texts: list[str], source: str, threads: list[int]) -> dict[str, Any]:

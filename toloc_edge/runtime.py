@@ -19,6 +19,7 @@ import numpy as np
 from toloc_edge.answer import METHODS, STAGES, Answer, Candidate, StageClock, answer_record
 from toloc_edge.bundle import schema
 from toloc_edge.bundle.reader import Bundle, open_bundle
+from toloc_edge.bundle.region import is_index
 from toloc_edge.errors import BundleError, UsageError
 from toloc_edge.hints import HintReader, Hints
 from toloc_edge.learned_path import LearnedPath
@@ -33,6 +34,7 @@ from toloc_edge.walk import GridFilter
 from toloc_edge.walk_path import Step, Tracker, WalkStep
 
 if TYPE_CHECKING:
+    from toloc_edge.region_localizer import RegionLocalizer
     from toloc_edge.retrieval import Descriptors, DescriptorScan
 
 __all__ = [
@@ -71,9 +73,15 @@ class Localizer:
         self._grid_filter: GridFilter | None = None
 
     @classmethod
-    def open(cls, path: str | Path | None = None, threads: int = DEFAULT_THREADS) -> Localizer:
-        """Open and verify the bundle at `path` (None: the one shipped in the package), then build a Localizer."""
-        return cls(open_bundle(resolve_bundle(path)), threads=threads)
+    def open(cls, path: str | Path | None = None, threads: int = DEFAULT_THREADS) -> Localizer | RegionLocalizer:
+        """Open and verify the bundle at `path` (None: the one shipped in the package), then build a Localizer; a
+        region index (toloc_edge.bundle.region) gives a RegionLocalizer over its shards instead, none opened yet."""
+        where = resolve_bundle(path)
+        if is_index(where):
+            from toloc_edge.region_localizer import RegionLocalizer
+
+            return RegionLocalizer.open(where, threads=threads)
+        return cls(open_bundle(where), threads=threads)
 
     def close(self) -> None:
         """Release the sessions, descriptors, index and the bundle's mapping; later localize calls are refused."""

@@ -31,7 +31,11 @@ def _queries(text: str) -> Iterator[str]:
         yield line.rstrip("\r\n")
 
 
-_PICKED = {"learned prior": "the learned prior picked this one", "size": "this one covers the most positions"}
+_PICKED = {
+    "learned prior": "the learned prior picked this one",
+    "size": "this one covers the most positions",
+    "shard size": "its shard holds the most of the positions that fit",
+}
 
 
 def _count(n: int, noun: str) -> str:
@@ -92,6 +96,7 @@ def _format_text(record: dict[str, Any], tile_size_m: float | None = None) -> st
     lines = [
         record["read_as"],
         _answered_line(record, tile_size_m),
+        *([_shard_line(record)] if "shard" in record else []),
         f"lat, lon: {record['lat_deg']:.7f}, {record['lon_deg']:.7f}",
         f"x, y: {record['x_m']:.3f} m, {record['y_m']:.3f} m (local frame, east/north)",
     ]
@@ -109,6 +114,52 @@ def _format_text(record: dict[str, Any], tile_size_m: float | None = None) -> st
         stages = ", ".join(f"{k} {v:.3f}" for k, v in record["timings_ms"].items())
         lines.append(f"time (ms): {stages}")
     return "\n".join(lines)
+
+
+def _shard_line(record: dict[str, Any]) -> str:
+    """Which shard of a region index answered, and how many others fit as well."""
+    fitting = record["shards_fitting_equally"]
+    if len(fitting) <= 1:
+        return f"shard: {record['shard']}"
+    return f"shard: {record['shard']} (1 of {len(fitting)} shards fitting equally; its share {fitting[0]['share']:.2f})"
+
+
+def _near(near: str | None) -> tuple[float, float] | None:
+    """--near LAT,LON as two floats; UsageError otherwise."""
+    if near is None:
+        return None
+    try:
+        lat_deg, lon_deg = (float(v) for v in near.split(","))
+    except ValueError:
+        raise UsageError(f"--near takes LAT,LON in degrees (e.g. 60.17,24.94), not {near!r}") from None
+    return lat_deg, lon_deg
+
+
+def _open_localizer(
+    bundle: Path | None, threads: int, near: str | None, radius_km: float | None, skip_bad_shards: bool
+) -> tuple[Any, float]:
+    """The Localizer of a bundle, or of a region index with its shard options, and its tile size."""
+    from toloc_edge.bundle.reader import open_bundle
+    from toloc_edge.bundle.region import is_index
+    from toloc_edge.region_localizer import RegionLocalizer
+    from toloc_edge.runtime import Localizer
+
+    path = resolve_bundle(bundle)
+    if not is_index(path):
+        if near is not None or radius_km is not None or skip_bad_shards:
+            raise UsageError("--near, --radius-km and --skip-bad-shards need --bundle INDEX (a region index)")
+        localizer = Localizer(open_bundle(path), threads=threads)
+        return localizer, float(localizer.bundle.manifest["tile_size_m"])
+    region = RegionLocalizer.open(path, threads, _near(near), radius_km, skip_bad_shards)
+    return region, region.tile_size_m
+
+
+def _note_skipped(localizer: Any, told: set[str]) -> None:
+    """Each shard a region skipped, once, on stderr."""
+    for shard, line in getattr(localizer, "skipped", {}).items():
+        if shard not in told:
+            told.add(shard)
+            typer.echo(f"note: skipped, answering from the other shards: {line}", err=True)
 
 
 def _warn(record: dict[str, Any]) -> None:
@@ -155,17 +206,24 @@ def localize(
     as_geojson: bool = typer.Option(
         False, "--geojson", help="Print the answer (or, with --walk, the whole walk) as GeoJSON in WGS84."
     ),
+    near: str | None = typer.Option(
+        None, "--near", help="LAT,LON: with --radius-km, answer only from the region index's shards that close."
+    ),
+    radius_km: float | None = typer.Option(None, "--radius-km", help="The radius of --near, km."),
+    skip_bad_shards: bool = typer.Option(
+        False, "--skip-bad-shards", help="Region index: answer from the other shards when one is missing or corrupt."
+    ),
 ) -> None:
     """Localize hint text on the bundle's map: latitude/longitude, local x/y, top-1 tile, top-K tiles."""
-    from toloc_edge.runtime import Localizer, answer_record
+    from toloc_edge.runtime import answer_record
 
     if (walk is None) == (text is None):
         raise UsageError("give a query TEXT or --walk FILE (not both)")
-    localizer = Localizer.open(resolve_bundle(bundle), threads=threads)
+    localizer, tile_size_m = _open_localizer(bundle, threads, near, radius_km, skip_bad_shards)
     if walk is not None:
         return _walk(localizer, walk, as_geojson)
     assert text is not None
-    tile_size_m = float(localizer.bundle.manifest["tile_size_m"])
+    told: set[str] = set()
     if text == "-":
         localizer.warm_up()
     failed = line_no = 0
@@ -174,6 +232,7 @@ def localize(
             answer = _run(localizer, query, top_k, method)
             record = answer_record(answer, profile)
         except UsageError as exc:
+            _note_skipped(localizer, told)
             if text != "-":
                 raise
             failed += 1
@@ -181,6 +240,7 @@ def localize(
             if as_json:
                 typer.echo(json_line({"error": str(exc), "line": line_no}))
             continue
+        _note_skipped(localizer, told)
         if as_geojson:
             typer.echo(json_line(answer.to_geojson()))
         elif as_json:
