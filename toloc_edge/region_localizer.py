@@ -198,7 +198,7 @@ class RegionLocalizer:
             shard, answer = max(answers, key=lambda sa: sa[1].top.score if sa[1].top else -math.inf)
             fit = ShardFit(shard.id, 1, 1, 1.0, answer.lat_deg, answer.lon_deg)
             return replace(answer, region=RegionFit(shard.id, (fit,), skipped))
-        return _combine(searched, skipped)
+        return combine_answers(searched, skipped)
 
     def localize_batch(self, texts: Sequence[str], top_k_tiles: int = 0, method: str = "search") -> list[Answer]:
         """localize() of each text, in order; the first refused text raises its UsageError, naming its index."""
@@ -263,8 +263,9 @@ class RegionLocalizer:
         return BundleError(f"no shard of {self.index.path} could be used: {'; '.join(self.skipped.values())}")
 
 
-def _combine(searched: list[tuple[Shard, Answer]], skipped: tuple[str, ...]) -> Answer:
-    """The region answer from the shards' search answers (the rule in the module docstring)."""
+def combine_answers(searched: list[tuple[Shard, Answer]], skipped: tuple[str, ...]) -> Answer:
+    """The region answer from the shards' search answers, in index order (the rule in the module docstring);
+    `skipped`: the shards left out, as the answer lists them."""
     best = max(a.search.score for _, a in searched if a.search is not None)
     tied = [(s, a, a.search) for s, a in searched if a.search is not None and a.search.score >= best - TIE_NATS]
     mass = sum(found.tied_cells for _, _, found in tied)

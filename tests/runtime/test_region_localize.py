@@ -1,0 +1,147 @@
+"""Localize over a region index: the shard that fits answers and says so, equal shards are counted together and share
+the confidence, --near keeps the shards close to a point, and a missing or corrupt shard is refused by name (exit 3)
+or, with --skip-bad-shards, left out and listed."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from tests.runtime.conftest import REPO, run_cli
+from toloc_edge.bundle.region import read_index, write_index
+from toloc_edge.grid_payload import GRID_BLOB
+from toloc_edge.region_localizer import RegionLocalizer, combine_answers
+from toloc_edge.runtime import Localizer
+from tools.bundle_mutations import rewrite_manifest, split_manifest
+
+QUERY = (
+    "I'm on a road. To my north there's a building; to the south a road and trees, a path to the west, and to "
+    "the east a building with a street lamp."
+)
+HELSINKI, MONACO = (60.1716, 24.9443), (43.7375, 7.4289)
+REGION_KEYS = ("shard", "shards_fitting_equally", "skipped_shards")
+
+
+@pytest.fixture(scope="session")
+def shard_files(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two shards of one model: the Helsinki crop built by `bundle build` (with the shipped confidence fit), and
+    the same map moved to Monaco's origin (its manifest rewritten), so every description fits both equally."""
+    folder = tmp_path_factory.mktemp("shards")
+    crop = folder / "crop.tolb"
+    pbf = REPO / "tests" / "data" / "helsinki_crop.osm.pbf"
+    for args in (["bundle", "build", str(pbf), "--out", str(crop)], ["bundle", "calibrate", str(crop)]):
+        done = run_cli(*args, *(["--weights-from", "default"] if args[1] == "calibrate" else []))
+        assert done.returncode == 0, done.stderr
+    data = crop.read_bytes()
+    manifest, _ = split_manifest(data)
+    manifest["geo"] = {**manifest["geo"], "origin_lat_deg": MONACO[0], "origin_lon_deg": MONACO[1]}
+    (folder / "far.tolb").write_bytes(rewrite_manifest(data, manifest))
+    return folder
+
+
+@pytest.fixture
+def region(shard_files: Path, tmp_path: Path) -> Path:
+    """A fresh copy of the two shards and their index (tests may break a shard)."""
+    shards = [Path(shutil.copy(shard_files / name, tmp_path / name)) for name in ("crop.tolb", "far.tolb")]
+    write_index(shards, tmp_path / "region.json")
+    return tmp_path / "region.json"
+
+
+def _json(*args: str) -> tuple[subprocess.CompletedProcess[str], dict]:
+    done = run_cli("localize", QUERY, "--json", *args)
+    return done, json.loads(done.stdout) if done.returncode == 0 else {}
+
+
+def _corrupt_grid(path: Path) -> None:
+    """Flip one byte of the shard's description grid: its manifest still matches the index, its payload does not."""
+    data = bytearray(path.read_bytes())
+    manifest, _ = split_manifest(bytes(data))
+    entry = next(e for e in manifest["payloads"] if e["name"] == GRID_BLOB)
+    data[entry["offset"] + entry["length"] // 2] ^= 0x40
+    path.write_bytes(bytes(data))
+
+
+def test_shards_fitting_equally_are_counted_together_and_share_the_confidence(region: Path) -> None:
+    _, alone = _json("--bundle", str(region.parent / "crop.tolb"))
+    done, answer = _json("--bundle", str(region))
+    assert done.returncode == 0, done.stderr
+    assert answer["shard"] == "crop" and answer["skipped_shards"] == []
+    assert [f["shard"] for f in answer["shards_fitting_equally"]] == ["crop", "far"]
+    assert [f["share"] for f in answer["shards_fitting_equally"]] == [0.5, 0.5]
+    assert answer["search"]["places_fitting_equally"] == 2 * alone["search"]["places_fitting_equally"]
+    assert answer["search"]["confidence_10m"] == pytest.approx(alone["search"]["confidence_10m"] / 2, abs=1e-4)
+    assert (answer["lat_deg"], answer["lon_deg"]) == (alone["lat_deg"], alone["lon_deg"])
+    far = answer["shards_fitting_equally"][1]
+    assert abs(far["lat_deg"] - MONACO[0]) < 0.01 and answer["search"]["spread_m"] > 1e6
+
+
+def test_near_keeps_one_shard_which_answers_as_its_own_bundle(region: Path) -> None:
+    _, alone = _json("--bundle", str(region.parent / "far.tolb"))
+    done, answer = _json("--bundle", str(region), "--near", f"{MONACO[0]},{MONACO[1]}", "--radius-km", "5")
+    assert done.returncode == 0, done.stderr
+    assert answer["shard"] == "far" and len(answer["shards_fitting_equally"]) == 1
+    assert {k: v for k, v in answer.items() if k not in REGION_KEYS} == alone
+    assert abs(answer["lat_deg"] - MONACO[0]) < 0.01
+
+
+def test_a_bundle_without_an_index_answers_without_region_keys(region: Path) -> None:
+    _, alone = _json("--bundle", str(region.parent / "crop.tolb"))
+    assert not set(REGION_KEYS) & set(alone)
+
+
+def test_near_with_no_shard_that_close_is_a_usage_error(region: Path) -> None:
+    done = run_cli("localize", QUERY, "--bundle", str(region), "--near", "0,0", "--radius-km", "50")
+    assert done.returncode == 2 and "no shard of" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_near_on_a_single_bundle_is_a_usage_error(region: Path) -> None:
+    done = run_cli(
+        "localize", QUERY, "--bundle", str(region.parent / "crop.tolb"), "--near", "60,24", "--radius-km", "5"
+    )
+    assert done.returncode == 2 and "region index" in done.stderr
+
+
+@pytest.mark.parametrize("fault", ["missing", "corrupt"])
+def test_a_bad_shard_is_refused_with_one_line_naming_it(region: Path, fault: str) -> None:
+    far = region.parent / "far.tolb"
+    far.unlink() if fault == "missing" else _corrupt_grid(far)
+    done = run_cli("localize", QUERY, "--bundle", str(region))
+    assert done.returncode == 3 and done.stdout == "", done.stderr
+    assert done.stderr.strip().count("\n") == 0 and "shard 'far'" in done.stderr and "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize("fault", ["missing", "corrupt"])
+def test_skip_bad_shards_answers_from_the_rest_and_says_so(region: Path, fault: str) -> None:
+    far = region.parent / "far.tolb"
+    far.unlink() if fault == "missing" else _corrupt_grid(far)
+    _, alone = _json("--bundle", str(region.parent / "crop.tolb"))
+    done, answer = _json("--bundle", str(region), "--skip-bad-shards")
+    assert done.returncode == 0, done.stderr
+    assert answer["shard"] == "crop" and answer["skipped_shards"] == ["far"]
+    assert "note: skipped" in done.stderr and "shard 'far'" in done.stderr
+    assert answer["search"]["confidence_10m"] == alone["search"]["confidence_10m"]
+
+
+def test_shards_open_on_the_first_query_not_with_the_index(region: Path) -> None:
+    with Localizer.open(region) as localizer:
+        assert isinstance(localizer, RegionLocalizer)
+        (region.parent / "far.tolb").unlink()  # after the open: a lazy open meets it only now
+        with pytest.raises(Exception, match="shard 'far'"):
+            localizer.localize(QUERY)
+
+
+def test_the_shard_whose_best_description_is_most_likely_answers_alone(region: Path) -> None:
+    crop, far = read_index(region).shards
+    a, b = (Localizer.open(region.parent / f"{s.id}.tolb").localize(QUERY) for s in (crop, far))
+    assert a.search is not None and b.search is not None
+    worse = replace(b, search=replace(b.search, score=b.search.score - 0.5))
+    answer = combine_answers([(crop, a), (far, worse)], ())
+    assert answer.region is not None and answer.region.shard == "crop" and len(answer.region.fitting) == 1
+    assert answer.confidence_10m == a.confidence_10m and answer.search == a.search
+    better = combine_answers([(crop, replace(a, search=replace(a.search, score=a.search.score - 0.5))), (far, b)], ())
+    assert better.region is not None and better.region.shard == "far"
