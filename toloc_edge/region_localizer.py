@@ -31,7 +31,7 @@ from toloc_edge.answer import Answer
 from toloc_edge.bundle.region import RegionIndex, Shard, open_shard, read_index
 from toloc_edge.errors import BundleError, UsageError
 from toloc_edge.likelihood_search import TIE_NATS
-from toloc_edge.runtime import Localizer
+from toloc_edge.runtime import BATCH_ERRORS, Localizer
 from toloc_edge.sessions import DEFAULT_THREADS
 
 EARTH_RADIUS_KM = 6371.0088
@@ -200,16 +200,23 @@ class RegionLocalizer:
             return replace(answer, region=RegionFit(shard.id, (fit,), skipped))
         return combine_answers(searched, skipped)
 
-    def localize_batch(self, texts: Sequence[str], top_k_tiles: int = 0, method: str = "search") -> list[Answer]:
-        """localize() of each text, in order; the first refused text raises its UsageError, naming its index."""
+    def localize_batch(
+        self, texts: Sequence[str], top_k_tiles: int = 0, method: str = "search", errors: str = "raise"
+    ) -> list[Answer | UsageError]:
+        """localize() of each text, in order; `errors` as Localizer.localize_batch's ("raise": the first refused
+        text raises its UsageError naming its index; "return": its place holds the UsageError)."""
+        if errors not in BATCH_ERRORS:
+            raise UsageError(f"errors must be one of {', '.join(BATCH_ERRORS)}, not {errors!r}")
         if isinstance(texts, str):
             raise UsageError("localize_batch takes a sequence of texts, not one str: use localize")
-        out = []
+        out: list[Answer | UsageError] = []
         for i, text in enumerate(texts):
             try:
                 out.append(self.localize(text, top_k_tiles, method))
             except UsageError as exc:
-                raise UsageError(f"text {i}: {exc}") from exc
+                if errors == "raise":
+                    raise UsageError(f"text {i}: {exc}") from exc
+                out.append(exc)
         return out
 
     def walk(self, motion: object = None) -> Any:
