@@ -9,6 +9,7 @@ from maps.dataset import Dataset
 from maps.observer import observe_many, preset
 from maps.oracle import describe_positions
 from maps.templates import DEFAULT_LISTING
+from toloc_edge.errors import InputFileError
 
 OBSERVER_SEED = 0
 
@@ -19,6 +20,8 @@ def observed_hints(
     """(five sentences per query, "" for a sentence left out; true positions [N, 2]) of a split's queries written
     by the named observer preset. `limit`: that many queries, evenly spaced over the split (0: all)."""
     params = preset(observer)
+    if not (ds.root / "raster.npy.gz").is_file():
+        raise InputFileError(f"{ds.root} has no raster.npy.gz: an observer describes the map (run maps build)")
     records = ds.queries(split)
     if limit:
         records = records[:: max(1, len(records) // limit)][:limit]

@@ -148,3 +148,14 @@ def test_the_text_answer_names_what_answered_first(bundle_path: Path) -> None:
     assert read_as == record["read_as"] and read_as.startswith("read as: ")
     assert first.startswith(f"answered by {record['answered_by']}")
     assert f"in tile {record['answer_tile']}" in first
+
+
+def test_an_unknown_observer_is_refused_in_one_line(bundle_path: Path) -> None:
+    done = run_cli("evaluate", "--bundle", str(bundle_path), "--data", str(REAL), "--observer", "chatty")
+    assert done.returncode == 2 and "unknown observer 'chatty'" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_an_observer_needs_the_datasets_raster_and_says_so(bundle_path: Path) -> None:
+    done = run_cli("evaluate", "--bundle", str(bundle_path), "--data", str(REAL), "--observer", "casual")
+    assert done.returncode == 2 and "has no raster.npy.gz" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr
