@@ -35,10 +35,11 @@ def observer_table(results_dir: Path) -> list[str]:
             m = search["metrics"]
             lim = oracle["metrics"]["SR@10m"] if oracle else None
             ratio = f"{m['SR@10m'] / lim:.2f}" if lim else "-"
+            toa_sr10 = f"{toa['metrics']['SR@10m']:.1f}" if toa else "-"
             rows.append(
                 f"| {label} | {preset} | {search['queries']} | {m['SR@5m']:.1f} | {m['SR@10m']:.1f} | "
-                f"{m['SR@25m']:.1f} | {_ece(search)} | {lim if lim is not None else '-':} | {ratio} | "
-                f"{toa['metrics']['SR@10m'] if toa else '-'} |"
+                f"{m['SR@25m']:.1f} | {_ece(search)} | {f'{lim:.1f}' if lim is not None else '-'} | {ratio} | "
+                f"{toa_sr10} |"
             )
     if not rows:
         return []
