@@ -7,11 +7,12 @@ The learned path (toloc_edge.learned_path), the search path (toloc_edge.search_p
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from toloc_edge.hints import Hints
-from toloc_edge.place_search import SearchResult
+from toloc_edge.place_search import Place, SearchResult
 
 if TYPE_CHECKING:
     from toloc_edge.region_localizer import RegionFit
@@ -126,20 +127,25 @@ def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
             "picked_by": found.picked_by,
             "explains_all": found.explains_all,
             "confidence_10m": None if answer.confidence_10m is None else round(answer.confidence_10m, 4),
-            "places": [
-                {
-                    "lat_deg": round(lat, 7),
-                    "lon_deg": round(lon, 7),
-                    "x_m": round(p.x_m, 3),
-                    "y_m": round(p.y_m, 3),
-                    "positions": p.cells,
-                    "share": round(p.share, 4),
-                }
-                for p, (lat, lon) in zip(found.places, answer.place_latlon, strict=True)
-            ],
+            "places": place_records(found.places, answer.place_latlon),
         }
     if answer.region is not None:
         record.update(answer.region.record())
     if profile:
         record["timings_ms"] = {k: round(v, 4) for k, v in answer.timings_ms.items()}
     return record
+
+
+def place_records(places: Sequence[Place], latlon: Sequence[tuple[float, float]]) -> list[dict[str, Any]]:
+    """The JSON records of places (an answer's or a walk step's): lat/lon, local x/y, cells, share, rounded."""
+    return [
+        {
+            "lat_deg": round(lat, 7),
+            "lon_deg": round(lon, 7),
+            "x_m": round(p.x_m, 3),
+            "y_m": round(p.y_m, 3),
+            "positions": p.cells,
+            "share": round(p.share, 4),
+        }
+        for p, (lat, lon) in zip(places, latlon, strict=True)
+    ]

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from toloc_edge.answer import place_records
 from toloc_edge.errors import UsageError
 from toloc_edge.geo import LocalFrame
 from toloc_edge.hints import Hints
@@ -117,17 +118,7 @@ class WalkStep:
             "places_fitting": self.place_count,
             "spread_m": round(self.spread_m, 1),
             "belief_cells": self.cells,
-            "places": [
-                {
-                    "lat_deg": round(lat, 7),
-                    "lon_deg": round(lon, 7),
-                    "x_m": round(p.x_m, 3),
-                    "y_m": round(p.y_m, 3),
-                    "positions": p.cells,
-                    "share": round(p.share, 4),
-                }
-                for p, (lat, lon) in zip(self.places, self.place_latlon, strict=True)
-            ],
+            "places": place_records(self.places, self.place_latlon),
             "hints": list(self.hints.sentences),
         }
 
