@@ -35,6 +35,9 @@ TYPICAL_NEIGHBOUR_CLASSES = 6.0
 # per-list terms are float32 (half the memory traffic of a query); a description's sum is taken in float64, so
 # descriptions made of the same lists tie exactly
 TERM_DTYPE = np.float32
+# a named class held by more than 1 / this of a direction's lists is added as a dense row (made once per class and
+# direction, then kept: about 13 bytes a list) instead of scattered hit by hit
+_DENSE_SHARE = 4
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,7 @@ class ObserverLikelihood:
         self._related_count = {
             name_index[c]: sum(r in name_index for r in rel) for c, rel in RELATED_GROUND.items() if c in name_index
         }
+        self._dense_rows: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self.neighbours = tuple(
             tuple(self.directions.index(n) for n in NEIGHBOURS.get(d, ()) if n in self.directions)
             for d in self.directions
@@ -190,6 +194,11 @@ class ObserverLikelihood:
         # the named classes' ranks in every list at once (-1 where a list lacks one; a list holds at most 64)
         ranks = np.full((len(hits), size), -1, dtype=np.int8)
         for i, ((rel, listed_at), at) in enumerate(zip(hits, slices, strict=True)):
+            if len(rel) * _DENSE_SHARE > size:  # a class most lists hold: its rows, made once, added whole
+                dense_gains, dense_ranks = self._dense(d, unique[i], entries, rel, listed_at, at)
+                terms += dense_gains
+                ranks[i] = dense_ranks
+                continue
             ranks[i, rel] = listed_at
             for s, row in enumerate(terms):  # a class is listed once per list: no repeated index
                 row[rel] += gains[s, at]
@@ -204,6 +213,22 @@ class ObserverLikelihood:
             rel, _ = self._hits(cls, entries)
             terms[:, rel] += np.log(DENY_ERROR)
         return terms, missing
+
+    def _dense(
+        self, d: int, cls: int, entries: slice, rel: np.ndarray, listed_at: np.ndarray, at: slice
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """([styles, E_d] gains, [E_d] int8 ranks, -1 where absent) of one class over every list of direction d,
+        made on first use and kept (a class most lists hold: adding its row costs less than scattering its hits)."""
+        key = (d, cls)
+        cached = self._dense_rows.get(key)
+        if cached is None:
+            size = entries.stop - entries.start
+            gains = np.zeros((len(self._tables), size), dtype=TERM_DTYPE)
+            gains[:, rel] = self._by_class[3][:, at]
+            ranks = np.full(size, -1, dtype=np.int8)
+            ranks[rel] = listed_at
+            cached = self._dense_rows.setdefault(key, (gains, ranks))
+        return cached
 
     def _add_order(self, terms: np.ndarray, ranks: np.ndarray) -> None:
         """The order evidence ([styles, E_d] terms): each consecutive pair of named classes that a list holds, in
