@@ -30,8 +30,8 @@ MONACO_TILES = "Monaco (unseen), its trajectory tiles"
 # (file in docs/results, key inside it or None, row label, data label): the rows of our tables, in order.
 ROWS = (
     ("eval_valtiles_helsinki_val_toa.json", None, "TOLoc tiny + TOA (paper's path), shipped model", HELSINKI_TILES),
-    ("oracle_helsinki_val.json", None, "oracle: hint matching, full listing", HELSINKI_REGION),
-    ("oracle_helsinki_n3_val.json", None, "oracle: hint matching, nearest-3 listing", HELSINKI_REGION),
+    ("oracle_helsinki_val.json", None, "oracle: the true observer's likelihood, full listing", HELSINKI_REGION),
+    ("oracle_helsinki_n3_val.json", None, "oracle: the true observer's likelihood, nearest-3 listing", HELSINKI_REGION),
     ("eval_default_helsinki_val_toa.json", None, "default bundle, TOA (--method toa)", HELSINKI_CITY),
     ("eval_default_helsinki_val_search.json", None, "default bundle, search (the default)", HELSINKI_CITY),
     (
@@ -44,8 +44,8 @@ ROWS = (
     ("eval_monaco_test_toa.json", None, "Monaco bundle, TOA (--method toa)", MONACO),
     ("eval_monaco_test_search.json", None, "Monaco bundle, search (the default)", MONACO),
     ("eval_monaco_test_hints.json", None, "Monaco bundle, search without prior (oracle --bundle)", MONACO),
-    ("oracle_monaco_test.json", None, "oracle: hint matching, full listing", MONACO_REGION),
-    ("oracle_monaco_n3_test.json", None, "oracle: hint matching, nearest-3 listing", MONACO_REGION),
+    ("oracle_monaco_test.json", None, "oracle: the true observer's likelihood, full listing", MONACO_REGION),
+    ("oracle_monaco_n3_test.json", None, "oracle: the true observer's likelihood, nearest-3 listing", MONACO_REGION),
 )
 
 
@@ -271,8 +271,11 @@ def write_results(results_dir: Path, out_md: Path) -> str:
         "",
         "Written by `toloc-edge report` from the JSON in `docs/results/` (each file names the command that made it).",
         "Our rows: the shipped model, trained from scratch here on the Helsinki train region, Kotka and Borås;",
-        "Helsinki val is a held-out region of the same city, Monaco a city never seen in training. Queries name",
-        "every class seen in a direction (listing `all`) unless a row says nearest-3. Paper rows: as published,",
+        "Helsinki val is a held-out region of the same city, Monaco a city never seen in training. The model was",
+        "trained on the rasters of the previous round: this round's maps fixes (edge areas, surface rules, exact",
+        "drawing) changed what it sees, and it was not retrained (its learned-path rows fell by 4-6 points of SR@10",
+        "on Helsinki). Queries name every class seen in a direction (listing `all`) unless a row says nearest-3 or",
+        "an observer preset. Paper rows: as published,",
         "measured by the paper's authors on their own data (TOL-N), with pretrained backbones - a reference, not",
         "a like-for-like comparison.",
         "",
