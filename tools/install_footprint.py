@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
-TARGET_MIB = 200
+TARGET_MIB = 210  # issue 26: the free-English reader may add up to 10 MB to the 200 MB runtime install
 
 # Why each distribution of a runtime-only install is there; a new one without a reason fails `measure`.
 REASONS = {
