@@ -104,6 +104,10 @@ def token_counts(tokenizer_json: str, sentences: list[str]) -> np.ndarray:
     return np.array([len(e.ids) for e in tokenizer.encode_batch(sentences)], dtype=np.int64)
 
 
+# the splits a checkpoint may be chosen on, the first a dataset has
+SELECTION_SPLITS = ("select", "val")
+
+
 def _percentiles(counts: np.ndarray) -> dict[str, int]:
     return {"p50": int(np.percentile(counts, 50)), "p99": int(np.percentile(counts, 99)), "max": int(counts.max())}
 
@@ -112,13 +116,19 @@ def _val_dataset(options: GeneratorOptions, datasets: list[Dataset]) -> Dataset:
     if options.val_data is not None:
         return load_dataset(options.val_data)
     for ds in datasets:
-        if "val" in ds.splits():
+        if any(split in ds.splits() for split in SELECTION_SPLITS):
             return ds
-    raise ValueError("no dataset with a val split: give --val-data")
+    raise ValueError("no dataset with a select or val split: give --val-data")
+
+
+def selection_split(dataset: Dataset) -> str:
+    """The split the best checkpoint is chosen on: `select` where the dataset has it (so that val, the reported
+    split, chooses nothing), else `val` (datasets built before the select split)."""
+    return next(split for split in SELECTION_SPLITS if split in dataset.splits())
 
 
 def _fixed_val_subset(dataset: Dataset, tokenizer: HintTokenizer, n: int, seed: int) -> QuerySet:
-    queries = load_queries(dataset, "val", tokenizer)
+    queries = load_queries(dataset, selection_split(dataset), tokenizer)
     pick = np.sort(np.random.default_rng(seed).permutation(len(queries))[:n])
     return QuerySet(queries.token_ids[pick], queries.tile_ids[pick], queries.tile_centres_xy[pick],
                     queries.positions_xy[pick])  # fmt: skip
@@ -220,6 +230,7 @@ def train_generator(
         "context_length": cfg.context_length,
         "tokens_per_hint": token_stats,
         "val_data": str(val_ds.root),
+        "checkpoint_chosen_on": selection_split(val_ds),
         "options": {k: str(v) if isinstance(v, Path) else v for k, v in vars(options).items() if k != "data_dirs"},
         "data_dirs": [str(d) for d in options.data_dirs],
         "config": cfg.to_dict(),
