@@ -112,10 +112,10 @@ class ObserverLikelihood:
 
     @cached_property
     def _positions(self) -> tuple[np.ndarray, np.ndarray]:
-        """(entry of every code position [C] int64, its rank within the entry's list [C] int64)."""
+        """(entry of every code position [C] int32, its rank within the entry's list [C] int8: at most 64)."""
         lengths = np.diff(self.table.starts).astype(np.int64)
-        entry = np.repeat(np.arange(len(lengths), dtype=np.int64), lengths)
-        rank = np.arange(len(self.table.codes), dtype=np.int64) - self.table.starts[entry]
+        entry = np.repeat(np.arange(len(lengths), dtype=np.int32), lengths)
+        rank = (np.arange(len(self.table.codes), dtype=np.int64) - self.table.starts[entry]).astype(np.int8)
         return entry, rank
 
     @cached_property
@@ -123,23 +123,28 @@ class ObserverLikelihood:
         """Code positions sorted by class code then position, with their entries, ranks and per-style gains
         ([styles, C]) in that order, and where each code's run starts [258]: one class's hits are slices, no
         gather."""
-        order = np.argsort(self.table.codes, kind="stable")
-        codes = self.table.codes[order].astype(np.int64)
-        bounds = np.searchsorted(codes, np.arange(258))
+        order = np.argsort(self.table.codes, kind="stable")  # uint8 codes: a radix sort
+        counts = np.bincount(self.table.codes, minlength=257)
+        bounds = np.concatenate([[0], np.cumsum(counts)])
+        codes = np.repeat(np.arange(257), counts)  # the sorted codes, without gathering them
         entry, rank = self._positions
         rank = rank[order]
-        gains = self._gains[:, np.maximum(codes - 1, 0), np.minimum(rank, self._gains.shape[2] - 1)]
-        return order, entry[order], rank, gains, bounds
+        flat = (np.maximum(codes - 1, 0) * self._gains.shape[2] + rank).astype(np.intp)
+        gains = np.stack([style.ravel()[flat] for style in self._gains])
+        return order, entry[order].astype(np.int64), rank.astype(np.int64), gains, bounds
 
     @cached_property
     def _baselines(self) -> np.ndarray:
         """[styles, E] float32: each entry's log-probability that none of its classes is named, per style."""
-        entry, rank = self._positions
-        codes = self.table.codes.astype(np.int64)
+        rank = self._positions[1]
+        starts = self.table.starts
         out = np.zeros((len(self._tables), len(self.table.masks)), dtype=TERM_DTYPE)
-        for s, t in enumerate(self._tables):
-            if len(codes):
-                out[s] = np.bincount(entry, weights=t.log_omit[codes - 1, rank], minlength=out.shape[1])
+        filled = np.flatnonzero(np.diff(starts) > 0)
+        if len(filled):
+            flat = ((self.table.codes.astype(np.intp) - 1) * self._gains.shape[2] + rank).astype(np.intp)
+            for s, t in enumerate(self._tables):
+                per_code = t.log_omit.astype(TERM_DTYPE).ravel()[flat]
+                out[s, filled] = np.add.reduceat(per_code, starts[:-1][filled])
         return out
 
     @cached_property
