@@ -33,10 +33,12 @@ BAND_BUDGET_BYTES = 512 * 1024 * 1024
 # Cost model, measured on the 2-core build machine (docs/results/bundle_build_*.json): bytes of memory per
 # band raster pixel at the peak (raster, packed visibility raster, drawing canvas and their temporaries),
 # seconds per band megapixel, per encoded tile and per described cell, and each tile's stored float32 arrays.
+# The seconds assume the machine's two cores idle (the ray casting uses both): re-measured this round on an idle
+# host, Helsinki 55 s and Monaco 95 s against the earlier constants' 122 and 241 s (taken on a loaded host).
 PEAK_BYTES_PER_PX = 36.0  # Helsinki in one band: 1.23 GB peak RSS for 27 Mpx
-SECONDS_PER_MPX = 0.06
-SECONDS_PER_TILE = 0.005
-SECONDS_PER_CELL = 0.00015
+SECONDS_PER_MPX = 0.026
+SECONDS_PER_TILE = 0.0022
+SECONDS_PER_CELL = 0.000065
 FIXED_BYTES = 300 * 1024 * 1024
 CELL_BYTES = 64  # a described cell's list keys, flat index and description index while bands are merged
 
@@ -83,7 +85,7 @@ class Plan:
         return (
             f"estimate: {int(self.candidates.sum()):,} of {len(self.centres_xy):,} tiles hold mapped elements "
             f"({self.box_km2:.2f} km2 box, raster {self.grid.cols:,} x {self.grid.rows:,} px, {len(self.bands)} "
-            f"bands), {self.cells:,} description cells, about {self.seconds:.0f} s on one idle core and "
+            f"bands), {self.cells:,} description cells, about {self.seconds:.0f} s on two idle cores and "
             f"{self.peak_bytes / 2**30:.1f} GiB"
         )
 
