@@ -91,11 +91,15 @@ def test_every_query_lies_in_its_tiles_central_square_with_five_ordered_hints(cr
 
 def test_tile_crop_is_the_raster_window_and_pads_at_the_edge(crop_dataset_dir: Path) -> None:
     ds = load_dataset(crop_dataset_dir)
-    tile = ds.crop_tile(0)
+    windows = [(t, *ds.grid.window(tuple(ds.tile_centres_xy[t]), 200)) for t in range(len(ds.tile_centres_xy))]
+    inside = [
+        (t, r, c) for t, r, c in windows if r >= 0 and c >= 0 and r + 200 <= ds.grid.rows and c + 200 <= ds.grid.cols
+    ]
+    assert inside, "the crop has no tile whose window lies wholly inside the raster"
+    tile_id, row0, col0 = inside[0]
+    tile = ds.crop_tile(tile_id)
     assert tile.shape == (3, 200, 200) and tile.dtype == np.uint8
-    row0, col0 = ds.grid.window(tuple(ds.tile_centres_xy[0]), 200)
-    if row0 >= 0 and col0 >= 0 and row0 + 200 <= ds.grid.rows and col0 + 200 <= ds.grid.cols:
-        assert np.array_equal(tile, ds.raster[:, row0 : row0 + 200, col0 : col0 + 200])
+    assert np.array_equal(tile, ds.raster[:, row0 : row0 + 200, col0 : col0 + 200])
     corner = ds.crop_at((ds.grid.x_min_m, ds.grid.y_max_m))
     assert not corner[:, :100, :].any() and not corner[:, :, :100].any()
 
@@ -105,7 +109,9 @@ def test_stats_count_queries_classes_and_none_share(crop_dataset_dir: Path) -> N
     ds = load_dataset(crop_dataset_dir)
     assert stats["queries"] == {s: len(ds.queries(s)) for s in ds.splits()}
     assert stats["classes_in_sentences"] == len(stats["sentence_class_counts"]) >= 20
-    assert 0.0 <= stats["none_sentence_share"] < 0.5
+    hints = [h for split in ds.splits() for q in ds.queries(split) for h in q.hints]
+    none_share = sum(h.endswith(" None.") for h in hints) / len(hints)
+    assert stats["none_sentence_share"] == pytest.approx(none_share, abs=1e-4)
     assert stats["trajectory_km"] > 1.0
 
 
