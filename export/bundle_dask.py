@@ -23,11 +23,16 @@ from typing import Any
 
 from dask.distributed import Client, LocalCluster, as_completed
 
+
 from export.bundle_build import BandInputs, BandPart, Progress, band_tiles, build_band
 from export.bundle_plan import CELL_BYTES, FIXED_BYTES, PEAK_BYTES_PER_PX, Plan
 from export.package_reader import MAP_TOWER_GRAPH
 from toloc_edge.errors import InputFileError, UserError
 from toloc_edge.sessions import available_cores, make_session
+
+# A band task is a pure function of its inputs, so one that fails (a worker dying mid-task can leave its
+# replacement's first run failing inside dask's own event loop) is simply run again, up to this many times
+TASK_RETRIES = 2
 
 # Bands per worker a distributed build aims for, so that the last tasks do not leave workers idle for long; a
 # band's Y margins are drawn by both bands beside it, so more bands cost more work in all.
@@ -123,7 +128,9 @@ class BandCluster:
             f"(worker limit {limit})"
         )
         shared = self.client.scatter(inputs, broadcast=True)
-        futures = [self.client.submit(_band_task, shared, i, pure=False) for i in range(len(plan.bands))]
+        futures = [
+            self.client.submit(_band_task, shared, i, pure=False, retries=TASK_RETRIES) for i in range(len(plan.bands))
+        ]
         total, done = int(plan.candidates.sum()), 0
         progress("bands", 0, total)
         for future in as_completed(futures):
