@@ -23,7 +23,6 @@ from typing import Any
 
 from dask.distributed import Client, LocalCluster, as_completed
 
-
 from export.bundle_build import BandInputs, BandPart, Progress, band_tiles, build_band
 from export.bundle_plan import CELL_BYTES, FIXED_BYTES, PEAK_BYTES_PER_PX, Plan
 from export.package_reader import MAP_TOWER_GRAPH
