@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from toloc_edge.answer import Answer
+    from toloc_edge.place_search import Place
     from toloc_edge.walk_path import WalkStep
 
 # 7 decimals of a degree: about 1 cm, below any answer's precision
@@ -43,13 +44,7 @@ def answer_geojson(answer: Answer) -> dict[str, Any]:
         )
     ]
     if found is not None:
-        for rank, (place, (lat, lon)) in enumerate(zip(found.places, answer.place_latlon, strict=True), start=1):
-            features.append(
-                _feature(
-                    _point(lat, lon),
-                    {"kind": "place", "rank": rank, "share": round(place.share, 4), "positions": place.cells},
-                )
-            )
+        features += _place_features(found.places, answer.place_latlon)
     return {"type": "FeatureCollection", "features": features}
 
 
@@ -74,12 +69,13 @@ def walk_geojson(steps: Sequence[WalkStep]) -> dict[str, Any]:
                 },
             )
         )
-    last = steps[-1]
-    for rank, (place, (lat, lon)) in enumerate(zip(last.places, last.place_latlon, strict=True), start=1):
-        features.append(
-            _feature(
-                _point(lat, lon),
-                {"kind": "place", "rank": rank, "share": round(place.share, 4), "positions": place.cells},
-            )
-        )
+    features += _place_features(steps[-1].places, steps[-1].place_latlon)
     return {"type": "FeatureCollection", "features": features}
+
+
+def _place_features(places: Sequence[Place], latlon: Sequence[tuple[float, float]]) -> list[dict[str, Any]]:
+    """Point features of places that still fit (an answer's, or a walk's last belief), best first."""
+    return [
+        _feature(_point(lat, lon), {"kind": "place", "rank": rank, "share": round(p.share, 4), "positions": p.cells})
+        for rank, (p, (lat, lon)) in enumerate(zip(places, latlon, strict=True), start=1)
+    ]

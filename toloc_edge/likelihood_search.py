@@ -10,7 +10,7 @@ confidence.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from functools import cached_property
 
 import numpy as np
@@ -27,16 +27,6 @@ _LEADERS = 8
 # the per-list terms are float32: bounds are widened by this much so that rounding never drops a description
 _FLOAT32_SLACK_NATS = 1e-3
 CONFIDENCE_RADIUS_M = 10.0
-
-
-@dataclass(frozen=True)
-class Posterior:
-    """The posterior around an answer: its mass within CONFIDENCE_RADIUS_M, the runner-up margin in nats, and how
-    many cells carry the mass."""
-
-    mass_near: float
-    margin_nats: float
-    cells: int
 
 
 class DescriptionScorer:
@@ -217,11 +207,9 @@ def search_likelihood(
         float(np.hypot(span[0], span[1])),
         picked_by,
     )
-    posterior = _posterior(index, cand, loglik, best, np.array(result.position_xy))
     return replace(
         result,
-        mass_near=posterior.mass_near,
-        margin_nats=posterior.margin_nats,
+        mass_near=_mass_near(index, cand, loglik, best, np.array(result.position_xy)),
         explains_all=explains(index, statement, int(tied[0])),
     )
 
@@ -240,9 +228,9 @@ def explains(index: DescriptionIndex, statement: Statement, description: int) ->
     return True
 
 
-def _posterior(
+def _mass_near(
     index: DescriptionIndex, cand: np.ndarray, loglik: np.ndarray, best: float, answer_xy: np.ndarray
-) -> Posterior:
+) -> float:
     """The posterior mass within CONFIDENCE_RADIUS_M of the answer, over the descriptions `cand` (those within the
     cutoff of the best, their log-likelihoods `loglik`)."""
     weights = np.exp(loglik - best)
@@ -251,7 +239,4 @@ def _posterior(
     cell_weights = np.repeat(weights, sizes)
     near = np.hypot(xy[:, 0] - answer_xy[0], xy[:, 1] - answer_xy[1]) <= CONFIDENCE_RADIUS_M
     total = float(cell_weights.sum())
-    mass_near = float(cell_weights[near].sum()) / total if total > 0 else 0.0
-    others = loglik < best - TIE_NATS
-    runner_up = float(loglik[others].max()) if others.any() else best - POSTERIOR_CUTOFF_NATS
-    return Posterior(mass_near, min(best - runner_up, POSTERIOR_CUTOFF_NATS), len(xy))
+    return float(cell_weights[near].sum()) / total if total > 0 else 0.0

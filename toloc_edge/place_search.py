@@ -48,7 +48,6 @@ class SearchResult:
     spread_m: float  # diagonal of the box holding every tied cell
     picked_by: str = "only place"  # what chose places[0] among equals: "only place", "learned prior" or "size"
     mass_near: float = 1.0  # posterior mass within 10 m of the answer (the likelihood search's; 1 for others)
-    margin_nats: float = 0.0  # log-likelihood of the answer over the best description that is not tied with it
     explains_all: bool = True  # the answer sees everything the text names where it names it, and nothing denied
 
 

@@ -109,7 +109,7 @@ class SearchPath:
         """What the parsed text states, per direction: the classes named (None where the text says nothing about
         a direction, () for "nothing there") and the classes said to be absent."""
         index = self._class_index
-        denied = getattr(hints, "denied", None) or ((),) * len(hints.classes)
+        denied = hints.denied or ((),) * len(hints.classes)
         return Statement(
             tuple(
                 None if direction in hints.missing else tuple(index[c] for c in classes)
