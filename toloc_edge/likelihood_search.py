@@ -1,22 +1,22 @@
-"""Maximum-likelihood place search: every distinct description of an index scored by the observer model, the best
-cells clustered into places, and the posterior mass near the answer as the raw material of its confidence.
+"""Likelihood place search: every distinct description of an index scored by the observer model, the posterior
+over cells (uniform prior over cells, the observer's likelihood) searched for the places holding the most of it
+within CONFIDENCE_RADIUS_M (toloc_edge.posterior), and that mass as the raw material of the confidence.
 
-The tie rule is place_search's (each tied place's probability is proportional to its size times exp(prior / T);
-the most probable wins); the posterior over cells (uniform prior over cells, the observer's likelihood) gives
-P(the true cell lies within CONFIDENCE_RADIUS_M of the answer), which the bundle's calibration maps to the stated
-confidence.
+The answer maximises P(the true cell lies within CONFIDENCE_RADIUS_M of it), times exp(prior / T) where the
+learned prior is asked; the bundle's calibration maps that probability to the stated confidence. The cells that
+tie for the best likelihood, clustered into places, say how many places fit the description equally well.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
 from functools import cached_property
 
 import numpy as np
 
 from toloc_edge.likelihood import ObserverLikelihood, Statement
 from toloc_edge.place_search import CLUSTER_LINK_M, DescriptionIndex, Place, SearchResult, place_labels
+from toloc_edge.posterior import posterior_modes
 
 # cells whose log-likelihood lies within this many nats of the best carry the posterior (e^-12: negligible)
 POSTERIOR_CUTOFF_NATS = 12.0
@@ -27,6 +27,8 @@ _LEADERS = 8
 # the per-list terms are float32: bounds are widened by this much so that rounding never drops a description
 _FLOAT32_SLACK_NATS = 1e-3
 CONFIDENCE_RADIUS_M = 10.0
+# a posterior's modes are sought among at most this many of its likeliest cells (toloc_edge.posterior)
+MAX_MODE_CELLS = 1 << 17
 
 
 class DescriptionScorer:
@@ -169,10 +171,14 @@ def search_likelihood(
     max_places: int = 5,
     temperature: float = 0.05,
 ) -> SearchResult | None:
-    """The most likely place for a statement, with the posterior around it, or None when the index holds no cell.
+    """The place most likely to hold the truth within CONFIDENCE_RADIUS_M, with the posterior around it, or None
+    when the index holds no cell.
 
-    `prior(centroids [P, 2]) -> [P]` scores equally likely places (higher is better); it decides between them and
-    gives their shares (softmax at `temperature`, weighted by size); without it shares follow size.
+    The places are the posterior's modes (toloc_edge.posterior: the cells with the most posterior mass within
+    the radius, 1.5 radii apart), each weighed by that mass; where several places fit the description equally,
+    `prior(points [P, 2]) -> [P]` (higher is better; asked only then) multiplies the weights by
+    exp(prior / temperature). The heaviest place is the answer. How many places fit
+    the description equally, and their spread, are those of the best cells' clusters at CLUSTER_LINK_M.
     """
     index = scorer.index
     if index.descriptions == 0:
@@ -180,38 +186,54 @@ def search_likelihood(
     cand, loglik = scorer.log_likelihoods(statement)
     best = float(loglik.max())
     tied = cand[loglik >= best - TIE_NATS]
-    xy = index.cells_of(tied)
-    labels = place_labels(xy, CLUSTER_LINK_M)
-    sizes = np.bincount(labels).astype(np.float64)
-    centroids = np.stack([np.bincount(labels, weights=xy[:, k]) for k in range(2)], axis=1) / sizes[:, None]
-    if prior is not None and len(sizes) > 1:
-        p = np.asarray(prior(centroids), dtype=np.float64)
-        logits = np.log(sizes) + (p - p.max()) / temperature
-    else:
-        logits = np.log(sizes)
+    tied_xy = index.cells_of(tied)
+    place_count = int(place_labels(tied_xy, CLUSTER_LINK_M).max()) + 1
+    span = tied_xy.max(axis=0) - tied_xy.min(axis=0)
+    weights = np.exp(loglik - best)
+    sizes = np.diff(index.starts)[cand]
+    total = float(weights @ sizes)
+    kept = _heaviest(loglik, sizes)
+    modes = posterior_modes(
+        index.cells_of(cand[kept]), np.repeat(weights[kept], sizes[kept]), CONFIDENCE_RADIUS_M, max_places
+    )
+    logits = np.log(modes.mass)
+    if prior is not None and place_count > 1 and len(logits) > 1:
+        p = np.asarray(prior(modes.xy), dtype=np.float64)
+        logits = logits + (p - p.max()) / temperature
     order = np.argsort(-logits, kind="stable")
     shares = np.exp(logits - logits.max())
     shares /= shares.sum()
     places = tuple(
-        Place(float(centroids[i, 0]), float(centroids[i, 1]), int(sizes[i]), float(shares[i]))
-        for i in order[:max_places]
+        Place(float(modes.xy[i, 0]), float(modes.xy[i, 1]), int(modes.cells[i]), float(shares[i])) for i in order
     )
-    span = xy.max(axis=0) - xy.min(axis=0)
-    picked_by = "only place" if len(sizes) == 1 else ("learned prior" if prior is not None else "size")
-    result = SearchResult(
+    picked_by = (
+        "only place"
+        if len(places) == 1
+        else ("learned prior" if prior is not None and place_count > 1 else "posterior mass")
+    )
+    return SearchResult(
         (places[0].x_m, places[0].y_m),
         best,
-        len(xy),
+        len(tied_xy),
         places,
-        len(sizes),
+        place_count,
         float(np.hypot(span[0], span[1])),
         picked_by,
-    )
-    return replace(
-        result,
-        mass_near=_mass_near(index, cand, loglik, best, np.array(result.position_xy)),
+        mass_near=float(modes.mass[order[0]]) / total,
         explains_all=explains(index, statement, int(tied[0])),
     )
+
+
+def _heaviest(loglik: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Indices of the most likely descriptions whose cells, together, stay within MAX_MODE_CELLS (all of them
+    when they fit): a vague text's posterior covers much of the map, and its modes are sought among its
+    likeliest cells only (its mass beyond them still counts in the total)."""
+    if int(sizes.sum()) <= MAX_MODE_CELLS:
+        return np.arange(len(loglik))
+    order = np.argsort(-loglik, kind="stable")
+    fits = np.cumsum(sizes[order]) <= MAX_MODE_CELLS
+    fits[0] = True
+    return order[fits]
 
 
 def explains(index: DescriptionIndex, statement: Statement, description: int) -> bool:
@@ -226,17 +248,3 @@ def explains(index: DescriptionIndex, statement: Statement, description: int) ->
         if seen & set(statement.denied[d]):
             return False
     return True
-
-
-def _mass_near(
-    index: DescriptionIndex, cand: np.ndarray, loglik: np.ndarray, best: float, answer_xy: np.ndarray
-) -> float:
-    """The posterior mass within CONFIDENCE_RADIUS_M of the answer, over the descriptions `cand` (those within the
-    cutoff of the best, their log-likelihoods `loglik`)."""
-    weights = np.exp(loglik - best)
-    sizes = np.diff(index.starts)[cand]
-    xy = index.cells_of(cand)
-    cell_weights = np.repeat(weights, sizes)
-    near = np.hypot(xy[:, 0] - answer_xy[0], xy[:, 1] - answer_xy[1]) <= CONFIDENCE_RADIUS_M
-    total = float(cell_weights.sum())
-    return float(cell_weights[near].sum()) / total if total > 0 else 0.0

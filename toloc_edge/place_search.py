@@ -3,9 +3,8 @@
 Candidates (grid cells) are grouped by their description, so a query scores each distinct description once
 (toloc_edge.likelihood_search, by the observer model of toloc_edge.likelihood) and only the best ones are expanded
 to cells. Cells that tie are clustered into places (cells in 8-neighbouring buckets of CLUSTER_LINK_M belong to
-one place). The tie rule, in one home: each place's probability is proportional to its size times exp(prior / T)
-(the prior: the learned similarity of the place's nearest tile; without one, size alone); the most probable place
-wins (ties: the first), and the answer is its centroid.
+one place): how many places fit a description equally. Which place answers is the likelihood search's rule
+(toloc_edge.likelihood_search: the most posterior mass within 10 m, the learned prior between tied places).
 """
 
 from __future__ import annotations
@@ -46,7 +45,7 @@ class SearchResult:
     places: tuple[Place, ...]  # best first; the answer is places[0]
     place_count: int
     spread_m: float  # diagonal of the box holding every tied cell
-    picked_by: str = "only place"  # what chose places[0] among equals: "only place", "learned prior" or "size"
+    picked_by: str = "only place"  # what chose places[0]: "only place", "learned prior" or "posterior mass"
     mass_near: float = 1.0  # posterior mass within 10 m of the answer (the likelihood search's; 1 for others)
     explains_all: bool = True  # the answer sees everything the text names where it names it, and nothing denied
 

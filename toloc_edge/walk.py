@@ -24,6 +24,7 @@ import numpy as np
 from toloc_edge.likelihood_search import CONFIDENCE_RADIUS_M
 from toloc_edge.motion import Kernel
 from toloc_edge.place_search import CLUSTER_LINK_M, DescriptionIndex, GridGeometry, Place, place_labels
+from toloc_edge.posterior import posterior_modes
 
 # a cell whose share of the belief falls below this is dropped (at most cells x this of the mass is lost)
 MIN_CELL_MASS = 1e-7
@@ -31,8 +32,6 @@ MIN_CELL_MASS = 1e-7
 KIDNAP_PRIOR = 1e-3
 # a place (cells linked within CLUSTER_LINK_M) holding at least this share of the belief is one that still fits
 PLACE_MIN_SHARE = 0.01
-# the answer is the belief cell with the most mass within CONFIDENCE_RADIUS_M, sought among this many heaviest
-_ANSWER_CANDIDATES = 64
 # belief cells moved at once by predict
 _PREDICT_CHUNK = 1024
 
@@ -152,14 +151,12 @@ class GridFilter:
     def summary(
         self, belief: Belief, answer_xy: tuple[float, float] | None = None, max_places: int = 5
     ) -> BeliefSummary:
-        """The answer (given, or the belief's cell with the most mass within CONFIDENCE_RADIUS_M), the mass near
+        """The answer (given, or the belief's point with the most mass within CONFIDENCE_RADIUS_M), the mass near
         it, and the places that hold at least PLACE_MIN_SHARE of the belief."""
         xy = self.grid.centres_xy(belief.cells)
         mass = belief.mass
         if answer_xy is None:
-            heavy = np.argsort(-mass, kind="stable")[:_ANSWER_CANDIDATES]
-            near = [self._mass_within(belief.cells, xy, mass, int(i)) for i in heavy]
-            answer = xy[heavy[int(np.argmax(near))]]
+            answer = posterior_modes(xy, mass, CONFIDENCE_RADIUS_M, 1).xy[0]
         else:
             answer = np.asarray(answer_xy, dtype=np.float64)
         mass_near = float(mass[np.hypot(*(xy - answer).T) <= CONFIDENCE_RADIUS_M].sum())
@@ -184,15 +181,6 @@ class GridFilter:
             float(np.hypot(span[0], span[1])),
             len(belief.cells),
         )
-
-    def _mass_within(self, cells: np.ndarray, xy: np.ndarray, mass: np.ndarray, i: int) -> float:
-        """The belief's mass within CONFIDENCE_RADIUS_M of its cell i (cells ascending: rows near i's are a run)."""
-        reach = math.ceil(CONFIDENCE_RADIUS_M / self.grid.grid_m)
-        row = int(cells[i]) // self.grid.cols
-        lo = int(np.searchsorted(cells, (row - reach) * self.grid.cols))
-        hi = int(np.searchsorted(cells, (row + reach + 1) * self.grid.cols))
-        near = np.hypot(*(xy[lo:hi] - xy[i]).T) <= CONFIDENCE_RADIUS_M
-        return float(mass[lo:hi][near].sum())
 
     def _normalised(self, cells: np.ndarray, log_mass: np.ndarray) -> Belief:
         """Cells ascending with their log masses normalised, those under MIN_CELL_MASS dropped."""

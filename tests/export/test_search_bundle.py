@@ -95,7 +95,7 @@ def test_the_model_runs_only_for_ties_and_the_answers_equal_those_with_it_always
             tied = lazy.search.place_count > 1
             ties += tied
             assert ran_model == tied and lazy.candidates == ()
-            assert lazy.search.picked_by == ("learned prior" if tied else "only place")
+            assert lazy.search.picked_by in ({"learned prior"} if tied else {"only place", "posterior mass"})
     assert 0 < ties < len(queries)
 
 
@@ -111,7 +111,8 @@ def test_a_prior_fitted_off_never_runs_the_model_and_the_largest_tied_place_wins
             answer = localizer.localize(" ".join(q.hints))
             assert graph_runs == [0] and answer.search is not None
             assert answer.search == localizer.find(localizer.reader.read(" ".join(q.hints)), None)
-            assert answer.search.picked_by == ("size" if answer.search.place_count > 1 else "only place")
+            tied = answer.search.place_count > 1
+            assert answer.search.picked_by in ({"posterior mass"} if tied else {"only place", "posterior mass"})
 
 
 def test_cli_says_which_answered_and_how_ambiguous_and_method_toa_is_the_papers_path(exported: dict) -> None:

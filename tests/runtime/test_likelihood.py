@@ -8,7 +8,7 @@ import pytest
 from toloc_edge.errors import BundleError
 from toloc_edge.hint_match import encode
 from toloc_edge.likelihood import ObserverLikelihood, Statement
-from toloc_edge.likelihood_search import DescriptionScorer, search_likelihood
+from toloc_edge.likelihood_search import CONFIDENCE_RADIUS_M, DescriptionScorer, search_likelihood
 from toloc_edge.observer import (
     ObserverParams,
     Style,
@@ -100,7 +100,7 @@ def test_terms_of_a_few_lists_equal_the_terms_of_all_lists() -> None:
             np.testing.assert_array_equal(part_lacking, lacking)
 
 
-def test_the_exact_full_listing_is_the_most_likely_description() -> None:
+def test_the_exact_full_listing_is_the_most_likely_description_and_the_answer_lies_by_it() -> None:
     rng = np.random.default_rng(3)
     index, codes = _random_index(rng)
     scorer = _scorer(index)
@@ -114,7 +114,8 @@ def test_the_exact_full_listing_is_the_most_likely_description() -> None:
         cells = index.cells_of(np.array([exact]))
         assert found.tied_cells == len(cells)
         best = np.array(found.position_xy)
-        assert np.min(np.hypot(*(cells - best).T)) < 1e-9 or found.place_count > 1
+        # the answer holds the most posterior mass within the radius: the exact match, or a cell beside it
+        assert np.min(np.hypot(*(cells - best).T)) <= CONFIDENCE_RADIUS_M or found.place_count > 1
 
 
 def test_a_class_said_to_be_absent_lowers_the_cells_that_see_it() -> None:

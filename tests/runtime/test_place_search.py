@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from toloc_edge.grid_payload import index_of_grid, pack_grid
 from toloc_edge.hint_match import distinct_lists, encode, list_keys
 from toloc_edge.likelihood import ObserverLikelihood, Statement
-from toloc_edge.likelihood_search import DescriptionScorer, search_likelihood
+from toloc_edge.likelihood_search import CONFIDENCE_RADIUS_M, DescriptionScorer, search_likelihood
 from toloc_edge.observer import default_search_styles
 from toloc_edge.place_search import DescriptionIndex, NearestTile, SearchResult, distinct_descriptions
 
@@ -61,9 +61,14 @@ def test_the_prior_decides_between_equally_good_places() -> None:
     assert found is not None and np.allclose(found.position_xy, (6.0, 35.0)) and found.places[0].share > 0.99
 
 
-def test_one_place_when_the_best_agreement_is_unique() -> None:
+def test_one_place_when_the_best_agreement_is_unique_and_the_answer_follows_the_mass() -> None:
     found = search(_index(), encode([[6], [0], [], [], [19]], S))
-    assert found is not None and found.place_count == 1 and found.position_xy == (21.0, 19.0)
+    assert found is not None and found.place_count == 1 and found.tied_cells == 1
+    # nine cells that also see class 24 in the east are each nearly as likely as the one exact cell: together
+    # they hold more of the posterior, so the answer is the block's centre and the exact cell the alternative
+    assert found.position_xy == (33.0, 7.0) and found.picked_by == "posterior mass"
+    assert [(p.x_m, p.y_m) for p in found.places[1:]] == [(21.0, 19.0)] + [(p.x_m, p.y_m) for p in found.places[2:]]
+    assert 0.5 < found.mass_near < 0.9
 
 
 def test_grid_payload_round_trips_and_refuses_what_does_not_add_up() -> None:
@@ -164,4 +169,5 @@ def test_a_direction_with_more_than_65536_lists_round_trips_with_wide_entry_ids(
     found = search(index, codes[12_345])
     cell = 12_345
     want = (2.0 * (cell % side) + 1.0, 2.0 * side - 2.0 * (cell // side) - 1.0)
-    assert found is not None and found.tied_cells == 1 and found.position_xy == want and found.explains_all
+    assert found is not None and found.tied_cells == 1 and found.explains_all
+    assert np.hypot(*(np.array(found.position_xy) - want)) <= CONFIDENCE_RADIUS_M

@@ -96,7 +96,7 @@ def test_the_first_step_answers_as_the_single_query(shipped: Localizer) -> None:
     text = text_at(shipped, straight_walk(shipped, 1, 1)[0])
     first = next(iter(shipped.track([{"text": text}])))
     single = shipped.localize(text)
-    assert (first.x_m, first.y_m) == (single.x_m, single.y_m)
+    assert (first.x_m, first.y_m) == pytest.approx((single.x_m, single.y_m), abs=1e-9)
     assert first.started and not first.lost
 
 

@@ -33,7 +33,7 @@ def _queries(text: str) -> Iterator[str]:
 
 _PICKED = {
     "learned prior": "the learned prior picked this one",
-    "size": "this one covers the most positions",
+    "posterior mass": "this one holds the most of the likely positions within 10 m",
     "shard size": "its shard holds the most of the positions that fit",
 }
 

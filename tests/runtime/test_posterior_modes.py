@@ -1,0 +1,49 @@
+"""The posterior's modes: the answer is where the most mass lies within the radius, not the likeliest cell."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from toloc_edge.posterior import posterior_modes
+
+
+def _grid(x0: float, y0: float, side: int, step_m: float = 2.0) -> np.ndarray:
+    xs, ys = np.meshgrid(np.arange(side) * step_m + x0, np.arange(side) * step_m + y0)
+    return np.stack([xs.ravel(), ys.ravel()], axis=1)
+
+
+def _mass_within(xy: np.ndarray, weight: np.ndarray, point: np.ndarray, radius_m: float) -> float:
+    return float(weight[np.hypot(*(xy - point).T) <= radius_m].sum())
+
+
+def test_a_wide_region_of_nearly_as_likely_cells_beats_a_lone_best_cell() -> None:
+    region = _grid(500.0, 500.0, 6)
+    xy = np.concatenate([[[0.0, 0.0]], region])
+    weight = np.concatenate([[1.0], np.full(len(region), 0.2)])
+    modes = posterior_modes(xy, weight, 10.0, 5)
+    assert np.all(np.abs(modes.xy[0] - [505.0, 505.0]) <= 6.0)
+    assert modes.mass[0] > 1.0
+    np.testing.assert_allclose(modes.xy[1], [0.0, 0.0])
+    assert modes.mass[1] == 1.0 and modes.cells[1] == 1
+
+
+def test_modes_are_one_and_a_half_radii_apart_heaviest_first_and_their_mass_is_exact() -> None:
+    rng = np.random.default_rng(7)
+    xy = np.concatenate([_grid(x, y, 8) for x, y in rng.uniform(0, 400, size=(12, 2))])
+    weight = rng.uniform(0.0, 1.0, len(xy))
+    modes = posterior_modes(xy, weight, 10.0, 8)
+    assert len(modes.mass) == 8
+    assert np.all(np.diff(modes.mass) <= 0)
+    for i, point in enumerate(modes.xy):
+        assert np.isclose(modes.mass[i], _mass_within(xy, weight, point, 10.0))
+        assert modes.cells[i] == int((np.hypot(*(xy - point).T) <= 10.0).sum())
+        for other in modes.xy[:i]:
+            assert np.hypot(*(other - point)) > 15.0
+    best = max(_mass_within(xy, weight, p, 10.0) for p in xy)
+    assert modes.mass[0] >= 0.95 * best
+
+
+def test_a_single_cell_is_its_own_mode() -> None:
+    modes = posterior_modes(np.array([[3.0, -4.0]]), np.array([0.5]), 10.0, 5)
+    np.testing.assert_allclose(modes.xy, [[3.0, -4.0]])
+    assert modes.mass.tolist() == [0.5] and modes.cells.tolist() == [1]

@@ -1,0 +1,107 @@
+"""The points of a posterior over cells that hold the most mass within a radius: the answer that maximises
+P(within radius of the truth), which is what SR@radius and the stated confidence are about, rather than the
+single most likely cell (a lone exact match beside a wide region of nearly as likely cells loses to the region).
+
+One home for the single search (toloc_edge.likelihood_search) and the walk's belief (toloc_edge.walk).
+Cells are put in square buckets of side radius / 2; a bucket's mass within the radius is approximated by the
+buckets whose centres lie within it (the disc stencil), the heaviest buckets at least 1.5 radii apart are the
+modes, and each mode is refined to the cell of its 3 x 3 buckets with the most exact mass within the radius (or
+the centroid of that mass, where it holds as much); a refined mode within 1.5 radii of a heavier one is dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# buckets per radius: side radius / 2
+_BUCKETS_PER_RADIUS = 2
+# modes lie at least this many radii apart (their discs overlap by at most half a radius)
+_SEPARATION_RADII = 1.5
+# buckets looked at when picking modes (the heaviest by their stencil sums)
+_MODE_POOL = 4096
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Modes:
+    """Points [M, 2] (local metres), the mass within the radius of each [M] (unnormalised,
+    heaviest first) and how many cells lie within it [M]; no two closer than 1.5 radii."""
+
+    xy: np.ndarray
+    mass: np.ndarray
+    cells: np.ndarray
+
+
+def posterior_modes(xy: np.ndarray, weight: np.ndarray, radius_m: float, max_modes: int) -> Modes:
+    """Up to `max_modes` points among the cells `xy` [n, 2] that hold the most of `weight` [n] within `radius_m`,
+    heaviest first, each at least 1.5 radius_m from a heavier one."""
+    bucket_m = radius_m / _BUCKETS_PER_RADIUS
+    keys = np.floor((xy - xy.min(axis=0)) / bucket_m).astype(np.int64)
+    reach = 2 * _BUCKETS_PER_RADIUS + 1  # buckets a refined candidate's disc can touch, each way
+    width = int(keys[:, 1].max()) + 2 * reach + 1
+    flat = (keys[:, 0] + reach) * width + keys[:, 1] + reach
+    order = np.argsort(flat, kind="stable")
+    flat, xy, weight = flat[order], xy[order], weight[order]
+    run_starts = np.flatnonzero(np.concatenate([[True], flat[1:] != flat[:-1]]))
+    buckets = flat[run_starts]
+    bucket_mass = np.add.reduceat(weight, run_starts)
+    near_mass = np.zeros(len(buckets))
+    for dx, dy in _stencil():
+        at = np.searchsorted(buckets, buckets + dx * width + dy)
+        hit = at < len(buckets)
+        hit[hit] = buckets[at[hit]] == buckets[hit] + dx * width + dy
+        near_mass[hit] += bucket_mass[at[hit]]
+    pool = np.argsort(-near_mass, kind="stable")[:_MODE_POOL]
+    pool_xy = np.stack(np.divmod(buckets[pool], width), axis=1).astype(np.float64)
+    free = np.ones(len(pool), dtype=bool)
+    points: list[np.ndarray] = []
+    masses, counts = [], []
+    separation_m = _SEPARATION_RADII * radius_m
+    while len(points) < max_modes and free.any():
+        i = int(np.flatnonzero(free)[0])
+        free &= np.hypot(*(pool_xy - pool_xy[i]).T) > _BUCKETS_PER_RADIUS  # a bucket within a radius: the same mode
+        point, mass, count = _refine(flat, xy, weight, int(buckets[pool[i]]), width, radius_m)
+        if points and np.min(np.hypot(*(np.array(points) - point).T)) <= separation_m:
+            continue
+        points.append(point)
+        masses.append(mass)
+        counts.append(count)
+    by_mass = np.argsort(-np.array(masses), kind="stable")
+    return Modes(np.array(points)[by_mass], np.array(masses)[by_mass], np.array(counts, dtype=np.int64)[by_mass])
+
+
+def _stencil() -> list[tuple[int, int]]:
+    """Bucket offsets whose centres lie within the radius of a bucket's centre."""
+    r = _BUCKETS_PER_RADIUS
+    return [(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1) if dx * dx + dy * dy <= r * r]
+
+
+def _rows_around(flat: np.ndarray, bucket: int, width: int, reach: int) -> np.ndarray:
+    """Indices of the (sorted) cells in the buckets within `reach` buckets of `bucket` each way."""
+    spans = [
+        np.arange(*np.searchsorted(flat, [bucket + dx * width - reach, bucket + dx * width + reach + 1]))
+        for dx in range(-reach, reach + 1)
+    ]
+    return np.concatenate(spans)
+
+
+def _refine(
+    flat: np.ndarray, xy: np.ndarray, weight: np.ndarray, bucket: int, width: int, radius_m: float
+) -> tuple[np.ndarray, float, int]:
+    """The point near a bucket with the most exact mass within the radius: the best cell of the bucket's 3 x 3
+    neighbourhood, moved to the centroid of the mass within its radius where that holds at least as much (a
+    block of equally likely cells answers at its centre). (The point, that mass, the cells within the radius.)"""
+    candidates = xy[_rows_around(flat, bucket, width, 1)]
+    local = _rows_around(flat, bucket, width, 1 + _BUCKETS_PER_RADIUS + 1)
+    local_xy, local_weight = xy[local], weight[local]
+    gap = candidates[:, None, :] - local_xy[None, :, :]
+    within = np.hypot(gap[..., 0], gap[..., 1]) <= radius_m
+    mass = within.astype(np.float64) @ local_weight
+    best = int(np.argmax(mass))
+    near = within[best]
+    centroid = local_weight[near] @ local_xy[near] / local_weight[near].sum()
+    at_centroid = np.hypot(*(local_xy - centroid).T) <= radius_m
+    if local_weight[at_centroid].sum() >= mass[best]:
+        return centroid, float(local_weight[at_centroid].sum()), int(at_centroid.sum())
+    return candidates[best].copy(), float(mass[best]), int(near.sum())
