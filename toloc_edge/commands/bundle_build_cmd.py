@@ -1,4 +1,5 @@
-"""`toloc-edge bundle build`: a bundle for any town from its OSM extract, with the shipped model, no torch."""
+"""`toloc-edge bundle build`: a bundle for any town from its OSM extract, with the shipped model, no torch;
+several extracts: a region folder of one shard each and its index (export.bundle_region)."""
 
 from __future__ import annotations
 
@@ -14,8 +15,12 @@ from toloc_edge.errors import UsageError
 
 
 def build(
-    osm_file: Path = typer.Argument(..., help="OSM extract (.osm.pbf or .osm, sorted or not)."),
-    out: Path = typer.Option(..., "--out", help="Bundle to write (.tolb)."),
+    osm_files: list[Path] = typer.Argument(
+        ..., help="OSM extract (.osm.pbf or .osm, sorted or not); several make one region (--out FOLDER)."
+    ),
+    out: Path = typer.Option(
+        ..., "--out", help="Bundle to write (.tolb); with several extracts, a new folder for the shards and index."
+    ),
     model: Path | None = typer.Option(None, "--model", help="Model package folder [the shipped default model]."),
     quantize: str = typer.Option(
         "int8",
@@ -39,11 +44,15 @@ def build(
         None, "--scheduler", help="Run the bands on the running dask cluster at this address ([scale])."
     ),
 ) -> None:
-    """Build a bundle for any town from its OSM extract with the shipped model: no torch, no training."""
+    """Build a bundle for any town from its OSM extract with the shipped model: no torch, no training.
+    Several extracts: one shard each (its own local frame, the same model and options) and a region index."""
     from toloc_edge.commands.lazy import import_build_module
     from toloc_edge.commands.progress import StageProgress
 
-    check_out_file(out)
+    regions = import_build_module("export.bundle_region", "maps")
+    region = regions.plan_region(osm_files, out) if len(osm_files) > 1 else None
+    if region is None:
+        check_out_file(out)
     if workers is not None and scheduler is not None:
         raise UsageError("--workers starts a local cluster and --scheduler names a running one: give one of them")
     builder = import_build_module("export.bundle_build", "maps")
@@ -54,10 +63,11 @@ def build(
     except ValueError as exc:
         raise UsageError(f"--grid-stride-m: {exc}") from None
     progress = StageProgress()
-    try:
-        report = builder.build_town_bundle(
+
+    def build_one(osm_file: Path, bundle: Path) -> dict:
+        return builder.build_town_bundle(
             osm_file,
-            out,
+            bundle,
             package_dir=model or builder.DEFAULT_PACKAGE_DIR,
             quantize=quantize,
             rerank_grid_m=rerank_grid_m,
@@ -67,6 +77,11 @@ def build(
             stride_m=grid_stride_m,
             workers=workers,
             scheduler=scheduler,
+        )
+
+    try:
+        report = (
+            build_one(osm_files[0], out) if region is None else regions.build_region(region, build_one, progress.say)
         )
     except BaseException:
         progress.close(finished=False)
