@@ -1,0 +1,132 @@
+"""The region sections of docs/RESULTS.md (issue 28.4): Helsinki val on the Helsinki bundle alone and on the four
+shipped towns as one region index, and a linear projection of build CPU, disk and query time to a country's
+mapped urban area. Every figure is read from docs/results/ (tools/region_bench.py's and `bundle build`'s JSON);
+a section is left out while its files do not exist."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+FOUR_TOWNS = "region_four_towns.json"
+REGION_BENCHES = ("region_helsinki_monaco.json", "region_helsinki_monaco_kotka.json", FOUR_TOWNS)
+TOWNS = ("helsinki", "monaco", "kotka", "boras")
+# A shard's file stem -> the town whose `bundle build` figures it shares (the shipped bundle is Helsinki's).
+TOWN_OF_STEM = {"default": "helsinki"}
+PROJECTED_KM2 = (100.0, 1_000.0, 10_000.0)
+
+
+def _load(path: Path) -> Any:
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _builds(results_dir: Path) -> dict[str, dict[str, Any]]:
+    """Each town's one-process `bundle build` record (CPU, bytes, mapped km2), where it exists."""
+    found = {town: _load(results_dir / f"bundle_build_{town}.json") for town in TOWNS}
+    return {town: record for town, record in found.items() if record}
+
+
+def _shard_km2(bench: dict[str, Any], builds: dict[str, dict[str, Any]]) -> float | None:
+    """The mapped km2 a region bench searched: its shards' towns' as `bundle build` measured them."""
+    towns = [Path(shard["file"]).stem for shard in bench["shards"]]
+    towns = [TOWN_OF_STEM.get(stem, stem) for stem in towns]
+    if not all(town in builds for town in towns):
+        return None
+    return sum(builds[town]["report"]["mapped_km2"] for town in towns)
+
+
+def _load_average(bench: dict[str, Any]) -> str:
+    uptime = bench.get("machine", {}).get("uptime_before", "")
+    return uptime.split("load average:")[-1].split(",")[0].strip() if "load average:" in uptime else "?"
+
+
+def four_towns_table(results_dir: Path) -> list[str]:
+    """Helsinki val on the Helsinki bundle alone and on the four-town region index, same queries and process."""
+    bench = _load(results_dir / FOUR_TOWNS)
+    if not bench:
+        return []
+    alone, region = bench["helsinki"], bench["region"]
+    answered = ", ".join(f"{shard} {count}" for shard, count in sorted(region["answering_shards"].items()))
+    lines = [
+        "## Four towns as one region",
+        "",
+        f"`{bench['command']}`: {bench['queries']['count']} Helsinki val queries ({bench['queries']['hints']}) on",
+        "the Helsinki bundle alone and on the region index of the four shipped towns (one shard each, searched one",
+        "after another), in one process, alternating. A region answer counts for SR@10 only when the Helsinki shard",
+        f"gives it. {bench['machine']['cpu']}, {bench['machine']['cores']} cores, load average "
+        f"{_load_average(bench)} before.",
+        "",
+        "| bundle | SR@10 | ECE (10 bins) | mean confidence | p50 ms | p99 ms | answering shards |",
+        "|---|---|---|---|---|---|---|",
+        f"| Helsinki alone | {alone['sr10']:.2f} | {alone['ece_10m']:.4f} | {alone['mean_confidence_10m']:.3f} | "
+        f"{alone['p50_ms']:.1f} | {alone['p99_ms']:.1f} | - |",
+        f"| four-town region ({len(bench['shards'])} shards) | {region['sr10']:.2f} | {region['ece_10m']:.4f} | "
+        f"{region['mean_confidence_10m']:.3f} | {region['p50_ms']:.1f} | {region['p99_ms']:.1f} | {answered} |",
+        "",
+        f"Region over alone: SR@10 x{bench['ratios']['sr10_region_over_helsinki']:.3f}, p50 "
+        f"x{bench['ratios']['p50_region_over_helsinki']:.2f}, p99 x{bench['ratios']['p99_region_over_helsinki']:.2f};"
+        f" {region['queries_with_several_shards_fitting']} queries had several shards fitting equally; opening the"
+        f" index took {region['open_index_ms']:.2f} ms.",
+        "",
+    ]
+    return lines
+
+
+def _latency_slopes(results_dir: Path, builds: dict[str, dict[str, Any]]) -> tuple[dict[str, float], list[str]]:
+    """Extra query ms per extra mapped km2 searched, p50 and p99: the least-squares slope through the origin of
+    (region ms - Helsinki ms) against (region km2 - Helsinki km2), each pair from one bench's own sitting."""
+    pairs, used = [], []
+    helsinki_km2 = builds["helsinki"]["report"]["mapped_km2"]
+    for name in REGION_BENCHES:
+        bench = _load(results_dir / name)
+        km2 = _shard_km2(bench, builds) if bench else None
+        if bench and km2 is not None and km2 > helsinki_km2:
+            pairs.append((km2 - helsinki_km2, bench))
+            used.append(name)
+    slopes = {}
+    for stat in ("p50_ms", "p99_ms"):
+        num = sum(dk * (b["region"][stat] - b["helsinki"][stat]) for dk, b in pairs)
+        slopes[stat] = num / sum(dk * dk for dk, _ in pairs) if pairs else 0.0
+    return slopes, used
+
+
+def projection_table(results_dir: Path) -> list[str]:
+    """CPU hours, GB on disk and query ms for 100 / 1,000 / 10,000 km2 of mapped urban area, extrapolated linearly
+    from the four towns' build records and the region benches."""
+    builds = _builds(results_dir)
+    four = _load(results_dir / FOUR_TOWNS)
+    if len(builds) < len(TOWNS) or not four:
+        return []
+    km2 = sum(b["report"]["mapped_km2"] for b in builds.values())
+    cpu_s = sum(b["user_s"] + b["system_s"] for b in builds.values())
+    disk_bytes = sum(b["report"]["bundle_bytes"] for b in builds.values())
+    slopes, used = _latency_slopes(results_dir, builds)
+    base = four["helsinki"]
+    base_km2 = builds["helsinki"]["report"]["mapped_km2"]
+    lines = [
+        "## Projection to a country's mapped urban area",
+        "",
+        "A linear extrapolation, not a measurement. Build: the four towns' one-process `bundle build` records",
+        f"(`{builds['helsinki']['command']}` and the same for each town), {cpu_s / km2:.1f} CPU-s and "
+        f"{disk_bytes / km2 / 1e6:.1f} MB per mapped km2 over their {km2:.2f} km2 together; it assumes cost grows",
+        "with mapped area as it did across these four towns, on idle cores of this host's kind, and the same",
+        "settings as those records. Query, all shards: the shards are searched one after another, so the time",
+        f"grows by {slopes['p50_ms']:.2f} ms (p50) and {slopes['p99_ms']:.2f} ms (p99) per extra mapped km2, the",
+        f"paired least-squares slope of region minus Helsinki-alone over {', '.join(used)}; from the four-town",
+        f"bench's Helsinki-alone figures ({base['p50_ms']:.1f} / {base['p99_ms']:.1f} ms on {base_km2:.2f} km2).",
+        "Query, `--near`: only the shards within the radius are searched, so the time is that of the area near the",
+        "user (one town-sized shard: the Helsinki-alone figures), whatever the country's size.",
+        "",
+        "| mapped km2 | build CPU hours | bundles GB | query p50 ms, all shards | query p99 ms, all shards | "
+        "query p50 ms, --near one town |",
+        "|---|---|---|---|---|---|",
+    ]
+    for area in PROJECTED_KM2:
+        p50 = base["p50_ms"] + slopes["p50_ms"] * (area - base_km2)
+        p99 = base["p99_ms"] + slopes["p99_ms"] * (area - base_km2)
+        lines.append(
+            f"| {area:,.0f} | {cpu_s / km2 * area / 3600:,.1f} | {disk_bytes / km2 * area / 1e9:,.1f} | "
+            f"{p50:,.0f} | {p99:,.0f} | {base['p50_ms']:.1f} |"
+        )
+    return [*lines, ""]

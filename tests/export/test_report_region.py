@@ -1,0 +1,60 @@
+"""RESULTS.md's region sections: the projection's figures follow from the build records and region benches it
+reads (linear in mapped km2), and a section is left out while its files do not exist."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from export.report_region import TOWNS, four_towns_table, projection_table
+
+
+def _bench(shards: list[str], alone_p50: float, region_p50: float) -> dict:
+    summary = {"sr10": 90.0, "ece_10m": 0.02, "mean_confidence_10m": 0.9, "p99_ms": 2 * alone_p50}
+    return {
+        "command": "python -m tools.region_bench",
+        "helsinki": {**summary, "p50_ms": alone_p50},
+        "region": {
+            **summary,
+            "p50_ms": region_p50,
+            "p99_ms": 2 * region_p50,
+            "answering_shards": {"default": 9, "monaco": 1},
+            "queries_with_several_shards_fitting": 1,
+            "open_index_ms": 0.3,
+        },
+        "ratios": {"sr10_region_over_helsinki": 1.0, "p50_region_over_helsinki": 2.0, "p99_region_over_helsinki": 2.0},
+        "shards": [{"file": f"runs/{name}.tolb", "bytes": 1} for name in shards],
+        "queries": {"count": 10, "hints": "the five joined"},
+        "machine": {"cpu": "test cpu", "cores": "2", "uptime_before": "up, load average: 1.50, 1.00, 0.50"},
+    }
+
+
+def _results(folder: Path) -> Path:
+    """Four towns of 1 km2 each, each built in 900 CPU-s into 250 MB; the region of all four (3 km2 more than
+    Helsinki alone) answers in 10 + 3 * 2 ms."""
+    for town in TOWNS:
+        record = {
+            "command": f"toloc-edge bundle build maps/data/{town}.osm.pbf --out town.tolb",
+            "user_s": 800.0,
+            "system_s": 100.0,
+            "report": {"mapped_km2": 1.0, "bundle_bytes": 250_000_000},
+        }
+        (folder / f"bundle_build_{town}.json").write_text(json.dumps(record))
+    bench = _bench(["default", "monaco", "kotka", "boras"], 10.0, 16.0)
+    (folder / "region_four_towns.json").write_text(json.dumps(bench))
+    return folder
+
+
+def test_the_projection_is_linear_in_mapped_area_from_the_measured_figures(tmp_path: Path) -> None:
+    rows = [line for line in projection_table(_results(tmp_path)) if line.startswith("| 1")]
+    assert rows == [
+        "| 100 | 25.0 | 25.0 | 208 | 416 | 10.0 |",
+        "| 1,000 | 250.0 | 250.0 | 2,008 | 4,016 | 10.0 |",
+        "| 10,000 | 2,500.0 | 2,500.0 | 20,008 | 40,016 | 10.0 |",
+    ]
+
+
+def test_region_sections_are_left_out_without_their_files(tmp_path: Path) -> None:
+    assert four_towns_table(tmp_path) == [] and projection_table(tmp_path) == []
+    (_results(tmp_path) / "bundle_build_boras.json").unlink()
+    assert projection_table(tmp_path) == [] and four_towns_table(tmp_path)[0] == "## Four towns as one region"
