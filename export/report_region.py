@@ -47,7 +47,9 @@ def four_towns_table(results_dir: Path) -> list[str]:
     if not bench:
         return []
     alone, region = bench["helsinki"], bench["region"]
-    answered = ", ".join(f"{shard} {count}" for shard, count in sorted(region["answering_shards"].items()))
+    answered = ", ".join(
+        f"{TOWN_OF_STEM.get(shard, shard)} {count}" for shard, count in sorted(region["answering_shards"].items())
+    )
     lines = [
         "## Four towns as one region",
         "",
@@ -66,8 +68,8 @@ def four_towns_table(results_dir: Path) -> list[str]:
         "",
         f"Region over alone: SR@10 x{bench['ratios']['sr10_region_over_helsinki']:.3f}, p50 "
         f"x{bench['ratios']['p50_region_over_helsinki']:.2f}, p99 x{bench['ratios']['p99_region_over_helsinki']:.2f};"
-        f" {region['queries_with_several_shards_fitting']} queries had several shards fitting equally; opening the"
-        f" index took {region['open_index_ms']:.2f} ms.",
+        f" queries with several shards fitting equally: {region['queries_with_several_shards_fitting']}; opening"
+        f" the index: {region['open_index_ms']:.2f} ms.",
         "",
     ]
     return lines
@@ -101,6 +103,8 @@ def projection_table(results_dir: Path) -> list[str]:
     km2 = sum(b["report"]["mapped_km2"] for b in builds.values())
     cpu_s = sum(b["user_s"] + b["system_s"] for b in builds.values())
     disk_bytes = sum(b["report"]["bundle_bytes"] for b in builds.values())
+    shard_bytes = sum(shard["bytes"] for shard in four["shards"])
+    shard_km2 = _shard_km2(four, builds) or km2
     slopes, used = _latency_slopes(results_dir, builds)
     base = four["helsinki"]
     base_km2 = builds["helsinki"]["report"]["mapped_km2"]
@@ -108,18 +112,20 @@ def projection_table(results_dir: Path) -> list[str]:
         "## Projection to a country's mapped urban area",
         "",
         "A linear extrapolation, not a measurement. Build: the four towns' one-process `bundle build` records",
-        f"(`{builds['helsinki']['command']}` and the same for each town), {cpu_s / km2:.1f} CPU-s and "
+        f"(`{builds['helsinki']['command']}` and the same for each town), {cpu_s / km2:.1f} CPU-s and",
         f"{disk_bytes / km2 / 1e6:.1f} MB per mapped km2 over their {km2:.2f} km2 together; it assumes cost grows",
-        "with mapped area as it did across these four towns, on idle cores of this host's kind, and the same",
-        "settings as those records. Query, all shards: the shards are searched one after another, so the time",
+        "with mapped area as it did across these four towns, on cores of this host's kind, at those records'",
+        "settings (a denser tile grid costs more CPU). Disk at the region's settings: the four-town bench's",
+        f"shards, {shard_bytes / shard_km2 / 1e6:.1f} MB per mapped km2. Query, all shards: the shards are",
+        "searched one after another, so the time",
         f"grows by {slopes['p50_ms']:.2f} ms (p50) and {slopes['p99_ms']:.2f} ms (p99) per extra mapped km2, the",
         f"paired least-squares slope of region minus Helsinki-alone over {', '.join(used)}; from the four-town",
         f"bench's Helsinki-alone figures ({base['p50_ms']:.1f} / {base['p99_ms']:.1f} ms on {base_km2:.2f} km2).",
         "Query, `--near`: only the shards within the radius are searched, so the time is that of the area near the",
         "user (one town-sized shard: the Helsinki-alone figures), whatever the country's size.",
         "",
-        "| mapped km2 | build CPU hours | bundles GB | query p50 ms, all shards | query p99 ms, all shards | "
-        "query p50 ms, --near one town |",
+        "| mapped km2 | build CPU hours | bundles GB | bundles GB, region's settings | query p50 / p99 ms, all "
+        "shards | query p50 / p99 ms, --near one town |",
         "|---|---|---|---|---|---|",
     ]
     for area in PROJECTED_KM2:
@@ -127,6 +133,7 @@ def projection_table(results_dir: Path) -> list[str]:
         p99 = base["p99_ms"] + slopes["p99_ms"] * (area - base_km2)
         lines.append(
             f"| {area:,.0f} | {cpu_s / km2 * area / 3600:,.1f} | {disk_bytes / km2 * area / 1e9:,.1f} | "
-            f"{p50:,.0f} | {p99:,.0f} | {base['p50_ms']:.1f} |"
+            f"{shard_bytes / shard_km2 * area / 1e9:,.1f} | {p50:,.0f} / {p99:,.0f} | "
+            f"{base['p50_ms']:.1f} / {base['p99_ms']:.1f} |"
         )
     return [*lines, ""]

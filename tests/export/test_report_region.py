@@ -23,15 +23,15 @@ def _bench(shards: list[str], alone_p50: float, region_p50: float) -> dict:
             "open_index_ms": 0.3,
         },
         "ratios": {"sr10_region_over_helsinki": 1.0, "p50_region_over_helsinki": 2.0, "p99_region_over_helsinki": 2.0},
-        "shards": [{"file": f"runs/{name}.tolb", "bytes": 1} for name in shards],
+        "shards": [{"file": f"runs/{name}.tolb", "bytes": 50_000_000} for name in shards],
         "queries": {"count": 10, "hints": "the five joined"},
         "machine": {"cpu": "test cpu", "cores": "2", "uptime_before": "up, load average: 1.50, 1.00, 0.50"},
     }
 
 
 def _results(folder: Path) -> Path:
-    """Four towns of 1 km2 each, each built in 900 CPU-s into 250 MB; the region of all four (3 km2 more than
-    Helsinki alone) answers in 10 + 3 * 2 ms."""
+    """Four towns of 1 km2 each, each built in 900 CPU-s into 250 MB (50 MB as region shards); the region of all
+    four (3 km2 more than Helsinki alone) answers in 10 + 3 * 2 ms."""
     for town in TOWNS:
         record = {
             "command": f"toloc-edge bundle build maps/data/{town}.osm.pbf --out town.tolb",
@@ -48,9 +48,9 @@ def _results(folder: Path) -> Path:
 def test_the_projection_is_linear_in_mapped_area_from_the_measured_figures(tmp_path: Path) -> None:
     rows = [line for line in projection_table(_results(tmp_path)) if line.startswith("| 1")]
     assert rows == [
-        "| 100 | 25.0 | 25.0 | 208 | 416 | 10.0 |",
-        "| 1,000 | 250.0 | 250.0 | 2,008 | 4,016 | 10.0 |",
-        "| 10,000 | 2,500.0 | 2,500.0 | 20,008 | 40,016 | 10.0 |",
+        "| 100 | 25.0 | 25.0 | 5.0 | 208 / 416 | 10.0 / 20.0 |",
+        "| 1,000 | 250.0 | 250.0 | 50.0 | 2,008 / 4,016 | 10.0 / 20.0 |",
+        "| 10,000 | 2,500.0 | 2,500.0 | 500.0 | 20,008 / 40,016 | 10.0 / 20.0 |",
     ]
 
 
