@@ -128,7 +128,7 @@ def _record(positions: int, offset_m: tuple[float, float], explains_all: bool, p
 
 def test_one_grid_position_is_singular_and_a_full_fit_says_so() -> None:
     text = runtime_cmd._format_text(_record(1, (1.0, 2.0), True), tile_size_m=50.0)
-    assert "(1 grid position)" in text and "grid positions" not in text
+    assert "answered by search (1 likely grid position within 10 m)" in text and "grid positions" not in text
     assert "the answer shows everything this description names (1 grid position)" in text
     partial = runtime_cmd._format_text(_record(3, (1.0, 2.0), False), tile_size_m=50.0)
     assert "no place shows everything this description names; the most likely: 1 place (3 grid positions)" in partial

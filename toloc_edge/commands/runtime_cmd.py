@@ -83,10 +83,8 @@ def _answered_line(record: dict[str, Any], tile_size_m: float | None) -> str:
     where = _tile_phrase(record, tile_size_m)
     found = record.get("search")
     if record["answered_by"] == "search" and found:
-        return (
-            f"answered by search: place 1 of {found['places_fitting_equally']} "
-            f"({_count(found['places'][0]['positions'], 'grid position')}) {where}, {offset}"
-        )
+        near = _count(found["places"][0]["positions"], "likely grid position")
+        return f"answered by search ({near} within 10 m) {where}, {offset}"
     return f"answered by {record['answered_by']} {where}: {offset}"
 
 
