@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from itertools import pairwise
 
 import numpy as np
 
@@ -104,7 +105,7 @@ class ObserverLikelihood:
         self._related_count = {
             name_index[c]: sum(r in name_index for r in rel) for c, rel in RELATED_GROUND.items() if c in name_index
         }
-        self._dense_rows: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._dense_rows: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.neighbours = tuple(
             tuple(self.directions.index(n) for n in NEIGHBOURS.get(d, ()) if n in self.directions)
             for d in self.directions
@@ -194,69 +195,83 @@ class ObserverLikelihood:
         if named is not None and not named:
             terms += const["log_say_none"][:, None]
         _, entry, rank, gains, _ = self._by_class
-        slices = [self._hit_slice(cls, entries) for cls in unique]
-        hits = [(entry[at] - entries.start, rank[at]) for at in slices]
         # the named classes' ranks in every list at once (-1 where a list lacks one; a list holds at most 64)
-        ranks = np.full((len(hits), size), -1, dtype=np.int8)
-        for i, ((rel, listed_at), at) in enumerate(zip(hits, slices, strict=True)):
-            if len(rel) * _DENSE_SHARE > size:  # a class most lists hold: its rows, made once, added whole
-                dense_gains, dense_ranks = self._dense(d, unique[i], entries, rel, listed_at, at)
+        ranks = np.full((len(unique), size), -1, dtype=np.int8)
+        present = np.zeros(size, dtype=np.int8)  # how many of the named classes each list holds
+        held: list[np.ndarray] = []  # per named class, the lists (relative) that hold it, or a mask of them
+        for i, cls in enumerate(unique):
+            at = self._hit_slice(cls, entries)
+            if (at.stop - at.start) * _DENSE_SHARE > size:  # a class most lists hold: its rows, made once, added whole
+                dense_gains, dense_ranks, dense_held = self._dense(d, cls, entries, at)
                 terms += dense_gains
                 ranks[i] = dense_ranks
+                present += dense_held
+                held.append(dense_held.view(bool))
                 continue
+            rel, listed_at = entry[at] - entries.start, rank[at]
             ranks[i, rel] = listed_at
+            present[rel] += 1
+            held.append(rel)
             for s, row in enumerate(terms):  # a class is listed once per list: no repeated index
                 row[rel] += gains[s, at]
-        missing = len(unique) - np.count_nonzero(ranks >= 0, axis=0)
+        missing = np.subtract(len(unique), present, dtype=np.int64)
         if unique:
             terms += len(unique) * const["log_far"][:, None]
         if d == 0:
-            self._add_related(terms, unique, hits, entries)
-        if len(hits) > 1:
+            self._add_related(terms, unique, held, entries)
+        if len(unique) > 1:
             self._add_order(terms, ranks)
         for cls in denied:
             rel, _ = self._hits(cls, entries)
             terms[:, rel] += np.log(DENY_ERROR)
         return terms, missing
 
-    def _dense(
-        self, d: int, cls: int, entries: slice, rel: np.ndarray, listed_at: np.ndarray, at: slice
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """([styles, E_d] gains, [E_d] int8 ranks, -1 where absent) of one class over every list of direction d,
-        made on first use and kept (a class most lists hold: adding its row costs less than scattering its hits)."""
+    def _dense(self, d: int, cls: int, entries: slice, at: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """([styles, E_d] gains, [E_d] int8 ranks, -1 where absent, [E_d] int8 1 where listed) of one class over
+        every list of direction d, made on first use and kept (a class most lists hold: adding its row costs less
+        than scattering its hits)."""
         key = (d, cls)
         cached = self._dense_rows.get(key)
         if cached is None:
+            _, entry, rank, by_class_gains, _ = self._by_class
+            rel = entry[at] - entries.start
             size = entries.stop - entries.start
             gains = np.zeros((len(self._tables), size), dtype=TERM_DTYPE)
-            gains[:, rel] = self._by_class[3][:, at]
+            gains[:, rel] = by_class_gains[:, at]
             ranks = np.full(size, -1, dtype=np.int8)
-            ranks[rel] = listed_at
-            cached = self._dense_rows.setdefault(key, (gains, ranks))
+            ranks[rel] = rank[at]
+            cached = self._dense_rows.setdefault(key, (gains, ranks, (ranks >= 0).astype(np.int8)))
         return cached
 
     def _add_order(self, terms: np.ndarray, ranks: np.ndarray) -> None:
         """The order evidence ([styles, E_d] terms): each consecutive pair of named classes that a list holds, in
-        its order or not (`ranks` [k, E_d]: each named class's rank in each list, -1 where a list lacks it)."""
+        its order or not (`ranks` [k, E_d]: each named class's rank in each list, -1 where a list lacks it),
+        counted pair by pair in int8 (a list holds at most 64 classes)."""
         const = self._style_constants
-        before, after = ranks[:-1], ranks[1:]
-        both = (before >= 0) & (after >= 0)
-        ordered = np.count_nonzero(both & (before < after), axis=0).astype(TERM_DTYPE)
-        misordered = np.count_nonzero(both, axis=0).astype(TERM_DTYPE) - ordered  # two classes never share a rank
+        pairs = np.zeros(ranks.shape[1], dtype=np.int8)
+        in_order = np.zeros(ranks.shape[1], dtype=np.int8)
+        for before, after in pairwise(ranks):
+            both = (before >= 0) & (after >= 0)
+            pairs += both
+            in_order += both & (before < after)
+        ordered = in_order.astype(TERM_DTYPE)
+        misordered = pairs.astype(TERM_DTYPE) - ordered  # two classes never share a rank
         terms += const["log_ordered"][:, None] * ordered + const["log_misordered"][:, None] * misordered
 
-    def _add_related(
-        self, terms: np.ndarray, unique: list[int], hits: list[tuple[np.ndarray, np.ndarray]], entries: slice
-    ) -> None:
-        """What is underfoot named as a related ground class: lists that lack the class but hold a related one."""
+    def _add_related(self, terms: np.ndarray, unique: list[int], held: list[np.ndarray], entries: slice) -> None:
+        """What is underfoot named as a related ground class: lists that lack the class but hold a related one
+        (`held`: per named class, the lists that hold it, as relative numbers or a mask)."""
         const = self._style_constants
         masks = self.table.masks[entries]
-        for cls, (rel, _) in zip(unique, hits, strict=True):
+        for cls, listed in zip(unique, held, strict=True):
             related = self._related.get(cls)
             if not related:
                 continue
             near_ground = (masks & related) != 0
-            near_ground[rel] = False
+            if listed.dtype == bool:
+                near_ground &= ~listed
+            else:
+                near_ground[listed] = False
             share = const["related_ground"] / max(self._related_count[cls], 1)
             bonus = np.maximum(clipped_log(share) - const["log_far"], 0.0)
             terms[:, near_ground] += bonus[:, None]
@@ -305,4 +320,10 @@ class ObserverLikelihood:
 
     def near_gains(self) -> np.ndarray:
         """[styles] what a named class gains where a neighbouring direction sees it (instead of the far term)."""
-        return np.array([t.near_gain for t in self._tables])
+        return self._near_gains
+
+    @cached_property
+    def _near_gains(self) -> np.ndarray:
+        gains = np.array([t.near_gain for t in self._tables])
+        gains.flags.writeable = False
+        return gains

@@ -21,6 +21,10 @@ _BUCKETS_PER_RADIUS = 2
 _SEPARATION_RADII = 1.5
 # buckets looked at when picking modes (the heaviest by their stencil sums)
 _MODE_POOL = 4096
+# the stencil sums go through a dense array of every bucket in the box while it holds at most this many per bucket
+# with mass, plus this many (a city's box at radius / 2: some 10^5 buckets), else by binary search
+_DENSE_BUCKETS_PER_BUCKET = 16
+_DENSE_BUCKETS_ANYWAY = 1 << 20
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -40,18 +44,14 @@ def posterior_modes(xy: np.ndarray, weight: np.ndarray, radius_m: float, max_mod
     keys = np.floor((xy - xy.min(axis=0)) / bucket_m).astype(np.int64)
     reach = 2 * _BUCKETS_PER_RADIUS + 1  # buckets a refined candidate's disc can touch, each way
     width = int(keys[:, 1].max()) + 2 * reach + 1
+    rows = int(keys[:, 0].max()) + 2 * reach + 1
     flat = (keys[:, 0] + reach) * width + keys[:, 1] + reach
-    order = np.argsort(flat, kind="stable")
+    order = _stable_order(flat, rows * width)
     flat, xy, weight = flat[order], xy[order], weight[order]
     run_starts = np.flatnonzero(np.concatenate([[True], flat[1:] != flat[:-1]]))
     buckets = flat[run_starts]
     bucket_mass = np.add.reduceat(weight, run_starts)
-    near_mass = np.zeros(len(buckets))
-    for dx, dy in _stencil():
-        at = np.searchsorted(buckets, buckets + dx * width + dy)
-        hit = at < len(buckets)
-        hit[hit] = buckets[at[hit]] == buckets[hit] + dx * width + dy
-        near_mass[hit] += bucket_mass[at[hit]]
+    near_mass = _near_mass(buckets, bucket_mass, width, rows * width)
     pool = np.argsort(-near_mass, kind="stable")[:_MODE_POOL]
     pool_xy = np.stack(np.divmod(buckets[pool], width), axis=1).astype(np.float64)
     free = np.ones(len(pool), dtype=bool)
@@ -69,6 +69,37 @@ def posterior_modes(xy: np.ndarray, weight: np.ndarray, radius_m: float, max_mod
         counts.append(count)
     by_mass = np.argsort(-np.array(masses), kind="stable")
     return Modes(np.array(points)[by_mass], np.array(masses)[by_mass], np.array(counts, dtype=np.int64)[by_mass])
+
+
+def _stable_order(keys: np.ndarray, size: int) -> np.ndarray:
+    """np.argsort(keys, kind="stable") of non-negative keys below `size`: by two stable radix passes over 16-bit
+    halves where they fit in 32 bits (numpy sorts 16-bit keys by radix, wider ones by timsort: 3-4x slower)."""
+    if size > 1 << 32:
+        return np.argsort(keys, kind="stable")
+    if size <= 1 << 16:
+        return np.argsort(keys.astype(np.uint16), kind="stable")
+    order = np.argsort((keys & 0xFFFF).astype(np.uint16), kind="stable")
+    return order[np.argsort((keys[order] >> 16).astype(np.uint16), kind="stable")]
+
+
+def _near_mass(buckets: np.ndarray, bucket_mass: np.ndarray, width: int, size: int) -> np.ndarray:
+    """[B] each bucket's stencil sum: the mass of the buckets whose centres lie within the radius of its centre,
+    added in stencil order (`buckets` sorted flat keys below `size`, rows of `width`). Through a dense array of
+    every bucket where that stays small (an absent bucket adds an exact 0), else by binary search."""
+    offsets = [dx * width + dy for dx, dy in _stencil()]
+    near_mass = np.zeros(len(buckets))
+    if size <= _DENSE_BUCKETS_PER_BUCKET * len(buckets) + _DENSE_BUCKETS_ANYWAY:
+        dense = np.zeros(size)
+        dense[buckets] = bucket_mass
+        for offset in offsets:
+            near_mass += dense[buckets + offset]
+        return near_mass
+    for offset in offsets:
+        at = np.searchsorted(buckets, buckets + offset)
+        hit = at < len(buckets)
+        hit[hit] = buckets[at[hit]] == buckets[hit] + offset
+        near_mass[hit] += bucket_mass[at[hit]]
+    return near_mass
 
 
 def _stencil() -> list[tuple[int, int]]:
