@@ -1,6 +1,7 @@
 """The region sections of docs/RESULTS.md (issue 28.4): Helsinki val on the Helsinki bundle alone and on the four
 shipped towns as one region index, and a linear projection of build CPU, disk and query time to a country's
-mapped urban area. Every figure is read from docs/results/ (tools/region_bench.py's and `bundle build`'s JSON);
+mapped urban area. Every figure is read from docs/results/ (tools/region_bench.py's, tools/region_near_bench.py's
+and `bundle build`'s JSON);
 a section is left out while its files do not exist."""
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 FOUR_TOWNS = "region_four_towns.json"
+FOUR_TOWNS_NEAR = "region_four_towns_near.json"
 REGION_BENCHES = ("region_helsinki_monaco.json", "region_helsinki_monaco_kotka.json", FOUR_TOWNS)
 TOWNS = ("helsinki", "monaco", "kotka", "boras")
 # A shard's file stem -> the town whose `bundle build` figures it shares (the shipped bundle is Helsinki's).
@@ -41,15 +43,18 @@ def _load_average(bench: dict[str, Any]) -> str:
     return uptime.split("load average:")[-1].split(",")[0].strip() if "load average:" in uptime else "?"
 
 
+def _answered(counts: dict[str, int]) -> str:
+    """How many queries each shard answered, shards named by town."""
+    return ", ".join(f"{TOWN_OF_STEM.get(shard, shard)} {count}" for shard, count in sorted(counts.items()))
+
+
 def four_towns_table(results_dir: Path) -> list[str]:
     """Helsinki val on the Helsinki bundle alone and on the four-town region index, same queries and process."""
     bench = _load(results_dir / FOUR_TOWNS)
     if not bench:
         return []
     alone, region = bench["helsinki"], bench["region"]
-    answered = ", ".join(
-        f"{TOWN_OF_STEM.get(shard, shard)} {count}" for shard, count in sorted(region["answering_shards"].items())
-    )
+    answered = _answered(region["answering_shards"])
     lines = [
         "## Four towns as one region",
         "",
@@ -95,10 +100,10 @@ def _latency_slopes(results_dir: Path, builds: dict[str, dict[str, Any]]) -> tup
 
 def projection_table(results_dir: Path) -> list[str]:
     """CPU hours, GB on disk and query ms for 100 / 1,000 / 10,000 km2 of mapped urban area, extrapolated linearly
-    from the four towns' build records and the region benches."""
+    from the four towns' build records and the region benches (all shards, and only those --near the user)."""
     builds = _builds(results_dir)
-    four = _load(results_dir / FOUR_TOWNS)
-    if len(builds) < len(TOWNS) or not four:
+    four, near = _load(results_dir / FOUR_TOWNS), _load(results_dir / FOUR_TOWNS_NEAR)
+    if len(builds) < len(TOWNS) or not four or not near:
         return []
     km2 = sum(b["report"]["mapped_km2"] for b in builds.values())
     cpu_s = sum(b["user_s"] + b["system_s"] for b in builds.values())
@@ -111,21 +116,29 @@ def projection_table(results_dir: Path) -> list[str]:
     lines = [
         "## Projection to a country's mapped urban area",
         "",
-        "A linear extrapolation, not a measurement. Build: the four towns' one-process `bundle build` records",
-        f"(`{builds['helsinki']['command']}` and the same for each town), {cpu_s / km2:.1f} CPU-s and",
-        f"{disk_bytes / km2 / 1e6:.1f} MB per mapped km2 over their {km2:.2f} km2 together; it assumes cost grows",
-        "with mapped area as it did across these four towns, on cores of this host's kind, at those records'",
-        "settings (a denser tile grid costs more CPU). Disk at the region's settings: the four-town bench's",
-        f"shards, {shard_bytes / shard_km2 / 1e6:.1f} MB per mapped km2. Query, all shards: the shards are",
-        "searched one after another, so the time",
-        f"grows by {slopes['p50_ms']:.2f} ms (p50) and {slopes['p99_ms']:.2f} ms (p99) per extra mapped km2, the",
-        f"paired least-squares slope of region minus Helsinki-alone over {', '.join(used)}; from the four-town",
-        f"bench's Helsinki-alone figures ({base['p50_ms']:.1f} / {base['p99_ms']:.1f} ms on {base_km2:.2f} km2).",
-        "Query, `--near`: only the shards within the radius are searched, so the time is that of the area near the",
-        "user (one town-sized shard: the Helsinki-alone figures), whatever the country's size.",
+        "A linear extrapolation from the measurements above, not a measurement. It assumes that cost grows with",
+        "mapped area as it did across the four towns, on cores of this host's kind.",
         "",
-        "| mapped km2 | build CPU hours | bundles GB | bundles GB, region's settings | query p50 / p99 ms, all "
-        "shards | query p50 / p99 ms, --near one town |",
+        f"- Build: {cpu_s / km2:.1f} CPU-s and {disk_bytes / km2 / 1e6:.1f} MB per mapped km2, the four towns'",
+        f"  one-process `bundle build` records together ({km2:.2f} km2; `{builds['helsinki']['command']}` and",
+        "  likewise for each town, at those records' settings; a denser tile grid costs more CPU). On disk at the",
+        f"  region shards' own settings (those of the shipped bundle): {shard_bytes / shard_km2 / 1e6:.1f} MB per",
+        "  mapped km2, the four-town bench's shards.",
+        "- Query over all shards: they are searched one after another, so the time grows by",
+        f"  {slopes['p50_ms']:.2f} ms (p50) and {slopes['p99_ms']:.2f} ms (p99) per extra mapped km2 (the paired",
+        "  least-squares slope of region minus Helsinki alone, each pair from one sitting, over",
+        f"  {', '.join(used)}), from the four-town bench's Helsinki-alone {base['p50_ms']:.1f} /",
+        f"  {base['p99_ms']:.1f} ms on {base_km2:.2f} km2.",
+        f"- Query with `--near`: only the shards within {near['radius_km']:g} km of the user are searched, so the",
+        "  time is that of the area near the user, whatever the country's size: measured on the four-town index",
+        f"  `--near` Helsinki (`{near['command']}`, {near['queries']['count']} queries, answering shards",
+        f"  {_answered(near['answering_shards'])}, load average {_load_average(near)} before),",
+        f"  {near['near']['p50_ms']:.1f} / {near['near']['p99_ms']:.1f} ms against the Helsinki bundle alone's",
+        f"  {near['helsinki']['p50_ms']:.1f} / {near['helsinki']['p99_ms']:.1f} ms in the same run (assumed: shards",
+        "  no larger than a town, so that a radius holds as few of them in a country as here).",
+        "",
+        "| mapped km2 | build CPU hours | bundles GB | bundles GB, shipped settings | query p50 / p99 ms, all "
+        "shards | query p50 / p99 ms, --near |",
         "|---|---|---|---|---|---|",
     ]
     for area in PROJECTED_KM2:
@@ -134,6 +147,6 @@ def projection_table(results_dir: Path) -> list[str]:
         lines.append(
             f"| {area:,.0f} | {cpu_s / km2 * area / 3600:,.1f} | {disk_bytes / km2 * area / 1e9:,.1f} | "
             f"{shard_bytes / shard_km2 * area / 1e9:,.1f} | {p50:,.0f} / {p99:,.0f} | "
-            f"{base['p50_ms']:.1f} / {base['p99_ms']:.1f} |"
+            f"{near['near']['p50_ms']:.1f} / {near['near']['p99_ms']:.1f} |"
         )
     return [*lines, ""]
