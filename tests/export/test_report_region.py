@@ -31,7 +31,7 @@ def _bench(shards: list[str], alone_p50: float, region_p50: float) -> dict:
 
 def _results(folder: Path) -> Path:
     """Four towns of 1 km2 each, each built in 900 CPU-s into 250 MB (50 MB as region shards); the region of all
-    four (3 km2 more than Helsinki alone) answers in 10 + 3 * 2 ms."""
+    four (3 km2 more than Helsinki alone) answers in 10 + 3 * 2 ms, kept --near Helsinki in 11 ms."""
     for town in TOWNS:
         record = {
             "command": f"toloc-edge bundle build maps/data/{town}.osm.pbf --out town.tolb",
@@ -42,15 +42,25 @@ def _results(folder: Path) -> Path:
         (folder / f"bundle_build_{town}.json").write_text(json.dumps(record))
     bench = _bench(["default", "monaco", "kotka", "boras"], 10.0, 16.0)
     (folder / "region_four_towns.json").write_text(json.dumps(bench))
+    near = {
+        "command": "python -m tools.region_near_bench",
+        "radius_km": 5.0,
+        "answering_shards": {"default": 10},
+        "queries": {"count": 10},
+        "machine": bench["machine"],
+        "helsinki": {"p50_ms": 10.0, "p99_ms": 20.0},
+        "near": {"p50_ms": 11.0, "p99_ms": 21.0},
+    }
+    (folder / "region_four_towns_near.json").write_text(json.dumps(near))
     return folder
 
 
 def test_the_projection_is_linear_in_mapped_area_from_the_measured_figures(tmp_path: Path) -> None:
     rows = [line for line in projection_table(_results(tmp_path)) if line.startswith("| 1")]
     assert rows == [
-        "| 100 | 25.0 | 25.0 | 5.0 | 208 / 416 | 10.0 / 20.0 |",
-        "| 1,000 | 250.0 | 250.0 | 50.0 | 2,008 / 4,016 | 10.0 / 20.0 |",
-        "| 10,000 | 2,500.0 | 2,500.0 | 500.0 | 20,008 / 40,016 | 10.0 / 20.0 |",
+        "| 100 | 25.0 | 25.0 | 5.0 | 208 / 416 | 11.0 / 21.0 |",
+        "| 1,000 | 250.0 | 250.0 | 50.0 | 2,008 / 4,016 | 11.0 / 21.0 |",
+        "| 10,000 | 2,500.0 | 2,500.0 | 500.0 | 20,008 / 40,016 | 11.0 / 21.0 |",
     ]
 
 
