@@ -120,3 +120,12 @@ def test_a_region_build_a_user_got_wrong_ends_in_one_line_before_any_build(tmp_p
     assert expected.get(fault, "would both be shard 'helsinki_crop'") in done.stderr
     assert "estimate" not in done.stderr and not list(tmp_path.glob("*.tolb"))
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
+
+
+def test_a_shard_that_fails_leaves_no_region_and_no_partial_folder(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.osm.pbf"
+    bad.write_bytes(b"not an OSM file")
+    done = _cli("bundle", "build", str(CROP), str(bad), "--out", str(tmp_path / "region"))
+    assert done.returncode == 2 and "not a readable OSM file" in done.stderr and "Traceback" not in done.stderr
+    assert "shard 1/2 'helsinki_crop'" in done.stderr and "shard 2/2 'bad'" in done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.osm.pbf"]
