@@ -140,19 +140,36 @@ class DescriptionScorer:
     def _near_count(self, statement: Statement, d: int, desc: np.ndarray | None) -> np.ndarray | None:
         """[m] float32 how many of the classes named in direction d each description lacks there but sees in a
         neighbouring direction (None when the term cannot apply); `desc` None: every description."""
-        named = statement.named[d]
-        if not named or not self.likelihood.neighbours[d] or not np.any(self.likelihood.near_gains() > 0):
+        if not self._near_applies(statement, d):
             return None
+        named = statement.named[d] or ()
         q_mask = np.uint64(sum(1 << c for c in set(named) if c < 64))
         near_only = self._near_only[d] if desc is None else self._near_only[d][desc]
         return np.bitwise_count(near_only & q_mask).astype(np.float32)
+
+    def _near_applies(self, statement: Statement, d: int) -> bool:
+        """Whether the neighbouring-direction term can apply to direction d: it names classes, has neighbours,
+        and the term gains something."""
+        return (
+            bool(statement.named[d])
+            and bool(self.likelihood.neighbours[d])
+            and bool(np.any(self.likelihood.near_gains() > 0))
+        )
 
     def _mixture(
         self, statement: Statement, parts: dict[int, tuple[np.ndarray, np.ndarray]], desc: np.ndarray
     ) -> np.ndarray:
         """[m] float64 log P(statement | description) of the descriptions `desc`: each style's sum of its
-        directions' terms (and the neighbouring-direction term), logsumexp over the styles with their weights."""
+        directions' terms (and the neighbouring-direction term), logsumexp over the styles with their weights.
+        One stated direction without that term depends on the list only: where the descriptions outnumber the
+        lists, each list is mixed once and gathered (the same arithmetic per column)."""
         lik, ids = self.likelihood, self.index.local_ids
+        if len(parts) == 1:
+            ((d, (terms, lacking)),) = parts.items()
+            if terms.shape[1] < len(desc) and not (lacking.any() and self._near_applies(statement, d)):
+                total = np.repeat(lik.log_weights[:, None], terms.shape[1], axis=1)
+                total += terms
+                return _logsumexp(total)[ids[d][desc]]
         near_gain = lik.near_gains()
         total = np.repeat(lik.log_weights[:, None], len(desc), axis=1)
         for d, (terms, lacking) in parts.items():
@@ -160,8 +177,13 @@ class DescriptionScorer:
             near = self._near_count(statement, d, desc) if lacking.any() else None
             if near is not None:
                 total += near_gain[:, None] * near[None, :]
-        top = total.max(axis=0)
-        return top + np.log(np.exp(total - top).sum(axis=0))
+        return _logsumexp(total)
+
+
+def _logsumexp(total: np.ndarray) -> np.ndarray:
+    """[m] logsumexp over the first axis of `total` [styles, m]."""
+    top = total.max(axis=0)
+    return top + np.log(np.exp(total - top).sum(axis=0))
 
 
 def search_likelihood(

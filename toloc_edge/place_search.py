@@ -166,7 +166,19 @@ class DescriptionIndex:
             return np.zeros((0, 2))
         idx = np.repeat(lo - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths) + np.arange(lengths.sum())
         found = self.cells[idx]
-        return found if self.grid is None else self.grid.centres_xy(found)
+        if self.grid is None:
+            return found
+        x_of_col, y_of_row = self._grid_axes
+        rows, cols = np.divmod(found, self.grid.cols)
+        return np.stack([x_of_col[cols], y_of_row[rows]], axis=1)
+
+    @cached_property
+    def _grid_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(x of each grid column, y of each grid row), local metres: cells_of reads a cell's centre from them
+        (GridGeometry.centres_xy's arithmetic, done once per column and row instead of once per cell)."""
+        assert self.grid is not None
+        g = self.grid
+        return g.centres_xy(np.arange(g.cols))[:, 0], g.centres_xy(np.arange(g.rows) * g.cols)[:, 1]
 
 
 def entry_id_dtype(entries_per_direction: Sequence[int]) -> np.dtype:

@@ -52,7 +52,7 @@ def posterior_modes(xy: np.ndarray, weight: np.ndarray, radius_m: float, max_mod
     buckets = flat[run_starts]
     bucket_mass = np.add.reduceat(weight, run_starts)
     near_mass = _near_mass(buckets, bucket_mass, width, rows * width)
-    pool = np.argsort(-near_mass, kind="stable")[:_MODE_POOL]
+    pool = _heaviest_first(near_mass, _MODE_POOL)
     pool_xy = np.stack(np.divmod(buckets[pool], width), axis=1).astype(np.float64)
     free = np.ones(len(pool), dtype=bool)
     points: list[np.ndarray] = []
@@ -69,6 +69,16 @@ def posterior_modes(xy: np.ndarray, weight: np.ndarray, radius_m: float, max_mod
         counts.append(count)
     by_mass = np.argsort(-np.array(masses), kind="stable")
     return Modes(np.array(points)[by_mass], np.array(masses)[by_mass], np.array(counts, dtype=np.int64)[by_mass])
+
+
+def _heaviest_first(values: np.ndarray, count: int) -> np.ndarray:
+    """np.argsort(-values, kind="stable")[:count]: the values at least as large as the count-th largest, found by
+    a partition, then only those sorted (ties stay in index order, as in the stable sort)."""
+    if len(values) <= count:
+        return np.argsort(-values, kind="stable")
+    threshold = np.partition(values, len(values) - count)[len(values) - count]
+    top = np.flatnonzero(values >= threshold)
+    return top[np.argsort(-values[top], kind="stable")][:count]
 
 
 def _stable_order(keys: np.ndarray, size: int) -> np.ndarray:
