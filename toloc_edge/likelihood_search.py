@@ -24,6 +24,8 @@ POSTERIOR_CUTOFF_NATS = 12.0
 TIE_NATS = 1e-6
 # descriptions scored exactly, by their bound, to find a first lower bound of the best
 _LEADERS = 8
+# ... among the descriptions whose partial bound lies within this of the best one's
+_LEAD_NATS = 2.0
 # the per-list terms are float32: bounds are widened by this much so that rounding never drops a description
 _FLOAT32_SLACK_NATS = 1e-3
 CONFIDENCE_RADIUS_M = 10.0
@@ -106,8 +108,7 @@ class DescriptionScorer:
         part = added(order[0], None)
         if len(order) > 1:
             part += added(order[1], None)
-        lead = min(_LEADERS, len(part))
-        leaders = np.argpartition(-part, lead - 1)[:lead]
+        leaders = _leaders(part)
         floor = float(self._mixture(statement, parts, leaders).max()) - cutoff_nats - _FLOAT32_SLACK_NATS
         rest = sum(most[d] for d in order[2:])
         cand = np.flatnonzero(part >= floor - rest)
@@ -178,6 +179,15 @@ class DescriptionScorer:
             if near is not None:
                 total += near_gain[:, None] * near[None, :]
         return _logsumexp(total)
+
+
+def _leaders(part: np.ndarray) -> np.ndarray:
+    """Up to _LEADERS descriptions with the best partial bounds, among those within _LEAD_NATS of the best (a
+    threshold and a partition of the few near the top, not of every description)."""
+    near_top = np.flatnonzero(part >= part.max() - _LEAD_NATS)
+    if len(near_top) <= _LEADERS:
+        return near_top
+    return near_top[np.argpartition(-part[near_top], _LEADERS - 1)[:_LEADERS]]
 
 
 def _logsumexp(total: np.ndarray) -> np.ndarray:

@@ -18,6 +18,10 @@ import numpy as np
 from toloc_edge.hint_match import ListTable, distinct_lists
 
 CLUSTER_LINK_M = 6.0
+# place_labels numbers its buckets through a dense array of the box while that holds at most this many keys per
+# cell, plus this many (a city at CLUSTER_LINK_M: some 10^5), else by sorting
+_DENSE_KEYS_PER_KEY = 16
+_DENSE_KEYS_ANYWAY = 1 << 20
 PRIOR_TEMPERATURE = 0.05
 # A fitted temperature this large switches the prior off: size alone decides between equally good places and the
 # learned model is not consulted (bundle calibrate's sweep offers it beside the finite temperatures).
@@ -231,7 +235,7 @@ def place_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
     buckets -= buckets.min(axis=0)
     width = int(buckets[:, 1].max()) + 3  # a margin so that neighbours' keys never wrap a row
     keys = (buckets[:, 0] + 1) * width + buckets[:, 1] + 1
-    unique, inverse = np.unique(keys, return_inverse=True)
+    unique, inverse = _unique_keys(keys, (int(buckets[:, 0].max()) + 3) * width)
     parent = np.arange(len(unique))
     sources, targets = [], []
     for step in (width, 1, width + 1, width - 1):  # +x, +y, +x+y, +x-y: each neighbour pair once
@@ -252,11 +256,26 @@ def place_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
             if np.array_equal(grand, parent):
                 break
             parent = grand
-    roots = parent[inverse.ravel()]
-    _, first, labels = np.unique(roots, return_index=True, return_inverse=True)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
-    return rank[labels.ravel()]
+    roots = parent[inverse]
+    first = np.full(len(unique), len(roots), dtype=np.int64)  # each root's first cell (len: no cell)
+    first[roots[::-1]] = np.arange(len(roots) - 1, -1, -1)  # the last write, the lowest cell, wins
+    used = np.flatnonzero(first < len(roots))
+    rank = np.empty(len(unique), dtype=np.int64)
+    rank[used[np.argsort(first[used], kind="stable")]] = np.arange(len(used))
+    return rank[roots]
+
+
+def _unique_keys(keys: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """np.unique(keys, return_inverse=True) of non-negative keys below `size`: by marking a dense array where
+    that stays small (bucket keys of a city: no sort), else by np.unique."""
+    if size > _DENSE_KEYS_PER_KEY * len(keys) + _DENSE_KEYS_ANYWAY:
+        unique, inverse = np.unique(keys, return_inverse=True)
+        return unique, inverse.ravel()
+    seen = np.zeros(size, dtype=bool)
+    seen[keys] = True
+    unique = np.flatnonzero(seen)
+    number = np.cumsum(seen) - 1
+    return unique, number[keys]
 
 
 def grid_cell_centres_xy(rows: int, cols: int, x_min_m: float, y_max_m: float, grid_m: float) -> np.ndarray:

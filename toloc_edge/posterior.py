@@ -119,12 +119,13 @@ def _stencil() -> list[tuple[int, int]]:
 
 
 def _rows_around(flat: np.ndarray, bucket: int, width: int, reach: int) -> np.ndarray:
-    """Indices of the (sorted) cells in the buckets within `reach` buckets of `bucket` each way."""
-    spans = [
-        np.arange(*np.searchsorted(flat, [bucket + dx * width - reach, bucket + dx * width + reach + 1]))
-        for dx in range(-reach, reach + 1)
-    ]
-    return np.concatenate(spans)
+    """Indices of the (sorted) cells in the buckets within `reach` buckets of `bucket` each way, ascending (one
+    run of `flat` per row of buckets, found by one binary search of all their bounds)."""
+    firsts = bucket + np.arange(-reach, reach + 1) * width - reach
+    lo, hi = np.searchsorted(flat, np.stack([firsts, firsts + 2 * reach + 1]))
+    lengths = hi - lo
+    shift = np.repeat(lo - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
+    return shift + np.arange(int(lengths.sum()))
 
 
 def _refine(
