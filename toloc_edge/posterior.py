@@ -21,6 +21,8 @@ _BUCKETS_PER_RADIUS = 2
 _SEPARATION_RADII = 1.5
 # buckets looked at when picking modes (the heaviest by their stencil sums)
 _MODE_POOL = 4096
+# squared distances within this relative margin of the radius' square are settled by hypot
+_UNSURE = 1e-9
 # the stencil sums go through a dense array of every bucket in the box while it holds at most this many per bucket
 # with mass, plus this many (a city's box at radius / 2: some 10^5 buckets), else by binary search
 _DENSE_BUCKETS_PER_BUCKET = 16
@@ -138,12 +140,25 @@ def _refine(
     local = _rows_around(flat, bucket, width, 1 + _BUCKETS_PER_RADIUS + 1)
     local_xy, local_weight = xy[local], weight[local]
     gap = candidates[:, None, :] - local_xy[None, :, :]
-    within = np.hypot(gap[..., 0], gap[..., 1]) <= radius_m
+    within = _within(gap[..., 0], gap[..., 1], radius_m)
     mass = within.astype(np.float64) @ local_weight
     best = int(np.argmax(mass))
     near = within[best]
     centroid = local_weight[near] @ local_xy[near] / local_weight[near].sum()
-    at_centroid = np.hypot(*(local_xy - centroid).T) <= radius_m
+    at_centroid = _within(*(local_xy - centroid).T, radius_m)
     if local_weight[at_centroid].sum() >= mass[best]:
         return centroid, float(local_weight[at_centroid].sum()), int(at_centroid.sum())
     return candidates[best].copy(), float(mass[best]), int(near.sum())
+
+
+def _within(dx: np.ndarray, dy: np.ndarray, radius_m: float) -> np.ndarray:
+    """np.hypot(dx, dy) <= radius_m, hypot evaluated only where the squared distance lies within a relative
+    _UNSURE of the radius' square (elsewhere the squares decide the same: their rounding is far smaller), as a
+    lattice's cells often lie exactly on the circle."""
+    squared = dx * dx + dy * dy
+    radius_sq = radius_m * radius_m
+    within = squared <= radius_sq
+    unsure = np.abs(squared - radius_sq) <= _UNSURE * radius_sq
+    if unsure.any():
+        within[unsure] = np.hypot(dx[unsure], dy[unsure]) <= radius_m
+    return within
