@@ -145,7 +145,8 @@ def _refine(
     best = int(np.argmax(mass))
     near = within[best]
     centroid = local_weight[near] @ local_xy[near] / local_weight[near].sum()
-    at_centroid = _within(*(local_xy - centroid).T, radius_m)
+    offset = local_xy - centroid
+    at_centroid = _within(offset[:, 0], offset[:, 1], radius_m)
     if local_weight[at_centroid].sum() >= mass[best]:
         return centroid, float(local_weight[at_centroid].sum()), int(at_centroid.sum())
     return candidates[best].copy(), float(mass[best]), int(near.sum())
