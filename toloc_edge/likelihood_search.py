@@ -10,7 +10,7 @@ tie for the best likelihood, clustered into places, say how many places fit the 
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -143,19 +143,18 @@ class DescriptionScorer:
         neighbouring direction (None when the term cannot apply); `desc` None: every description."""
         if not self._near_applies(statement, d):
             return None
-        named = statement.named[d] or ()
-        q_mask = np.uint64(sum(1 << c for c in set(named) if c < 64))
+        q_mask = _class_mask(statement.named[d] or ())
         near_only = self._near_only[d] if desc is None else self._near_only[d][desc]
         return np.bitwise_count(near_only & q_mask).astype(np.float32)
 
     def _near_applies(self, statement: Statement, d: int) -> bool:
         """Whether the neighbouring-direction term can apply to direction d: it names classes, has neighbours,
         and the term gains something."""
-        return (
-            bool(statement.named[d])
-            and bool(self.likelihood.neighbours[d])
-            and bool(np.any(self.likelihood.near_gains() > 0))
-        )
+        return bool(statement.named[d]) and bool(self.likelihood.neighbours[d]) and self._near_gains_anything
+
+    @cached_property
+    def _near_gains_anything(self) -> bool:
+        return bool(np.any(self.likelihood.near_gains() > 0))
 
     def _mixture(
         self, statement: Statement, parts: dict[int, tuple[np.ndarray, np.ndarray]], desc: np.ndarray
@@ -179,6 +178,12 @@ class DescriptionScorer:
             if near is not None:
                 total += near_gain[:, None] * near[None, :]
         return _logsumexp(total)
+
+
+@lru_cache(maxsize=256)
+def _class_mask(named: tuple[int, ...]) -> np.uint64:
+    """The bitmask of the named classes (those below 64), made once per distinct named tuple."""
+    return np.uint64(sum(1 << c for c in set(named) if c < 64))
 
 
 def _leaders(part: np.ndarray) -> np.ndarray:
