@@ -225,7 +225,7 @@ def search_likelihood(
     tied = cand[loglik >= best - TIE_NATS]
     tied_xy = index.cells_of(tied)
     place_count = int(place_labels(tied_xy, CLUSTER_LINK_M).max()) + 1
-    span = tied_xy.max(axis=0) - tied_xy.min(axis=0)
+    span = np.array([np.ptp(tied_xy[:, 0]), np.ptp(tied_xy[:, 1])])  # per column: axis 0 of [n, 2] is slow
     weights = np.exp(loglik - best)
     sizes = np.diff(index.starts)[cand]
     total = float(weights @ sizes)

@@ -229,10 +229,11 @@ def place_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
     hooking and pointer jumping: no Python loop over cells, no coarsening)."""
     if len(xy) == 0:
         return np.zeros(0, dtype=np.int64)
-    if np.all(np.ptp(xy, axis=0) < link_m):  # every bucket touches every other: one place
+    # per column: numpy's axis-0 reductions of [n, 2] arrays are some 20x slower
+    if np.ptp(xy[:, 0]) < link_m and np.ptp(xy[:, 1]) < link_m:  # every bucket touches every other: one place
         return np.zeros(len(xy), dtype=np.int64)
     buckets = np.floor(xy / link_m).astype(np.int64)
-    buckets -= buckets.min(axis=0)
+    buckets -= np.array([buckets[:, 0].min(), buckets[:, 1].min()])
     width = int(buckets[:, 1].max()) + 3  # a margin so that neighbours' keys never wrap a row
     keys = (buckets[:, 0] + 1) * width + buckets[:, 1] + 1
     unique, inverse = _unique_keys(keys, (int(buckets[:, 0].max()) + 3) * width)

@@ -43,7 +43,8 @@ def posterior_modes(xy: np.ndarray, weight: np.ndarray, radius_m: float, max_mod
     """Up to `max_modes` points among the cells `xy` [n, 2] that hold the most of `weight` [n] within `radius_m`,
     heaviest first, each at least 1.5 radius_m from a heavier one."""
     bucket_m = radius_m / _BUCKETS_PER_RADIUS
-    keys = np.floor((xy - xy.min(axis=0)) / bucket_m).astype(np.int64)
+    low = np.array([xy[:, 0].min(), xy[:, 1].min()])  # per column: numpy's axis-0 reduction of [n, 2] is 20x slower
+    keys = np.floor((xy - low) / bucket_m).astype(np.int64)
     reach = 2 * _BUCKETS_PER_RADIUS + 1  # buckets a refined candidate's disc can touch, each way
     width = int(keys[:, 1].max()) + 2 * reach + 1
     rows = int(keys[:, 0].max()) + 2 * reach + 1
