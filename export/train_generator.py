@@ -32,7 +32,7 @@ from export.symmetry import IDENTITY, SYMMETRIES
 from export.tokenizer import HintTokenizer, train_wordlevel
 from export.train import pe_loss
 from export.train_data import QuerySet, TileInputs, load_queries
-from export.train_sampler import Batch, Sampler, city_sources
+from export.train_sampler import OBSERVER_FAMILY, Batch, Sampler, city_sources
 from maps.dataset import Dataset, load_dataset
 from maps.directions import DIRECTIONS
 from maps.taxonomy import ALL_CLASSES
@@ -74,6 +74,7 @@ class GeneratorOptions:
     threads: int = 2
     resume: bool = False
     init_from: Path | None = None
+    observed_share: float = 0.0  # share of samples an observer of export.train_sampler.OBSERVER_FAMILY describes
 
 
 def pr_loss_excluding(logits: torch.Tensor, exclude: torch.Tensor) -> torch.Tensor:
@@ -208,7 +209,8 @@ def train_generator(
     val_ds = _val_dataset(options, datasets)
     listing = Listing.parse(options.listing or val_ds.meta.get("listing", DEFAULT_LISTING.name))
     cities = city_sources([(Path(d).name, ds) for d, ds in zip(options.data_dirs, datasets, strict=True)], listing)
-    probe_sampler = Sampler(cities, HintTokenizer(vocabulary_tokenizer(256)), 4, options.seed)
+    probe_sampler = Sampler(cities, HintTokenizer(vocabulary_tokenizer(256)), 4, options.seed,
+                            observed_share=options.observed_share)  # fmt: skip
     probe_sampler.refresh_pool(CONTEXT_PROBE_SAMPLES)
     probe_hints = [s for five in probe_sampler.batch(CONTEXT_PROBE_SAMPLES).hints for s in five]
     val_hints = [s for q in val_ds.queries("val") for s in q.hints]
@@ -234,6 +236,8 @@ def train_generator(
         "options": {k: str(v) if isinstance(v, Path) else v for k, v in vars(options).items() if k != "data_dirs"},
         "data_dirs": [str(d) for d in options.data_dirs],
         "config": cfg.to_dict(),
+        "observed_share": options.observed_share,
+        "observer_family": [list(kind) for kind in OBSERVER_FAMILY] if options.observed_share > 0 else [],
     }
     if options.init_from is not None and options.init_from.is_dir():  # a package may be replaced by this run's own
         run_info["init_package_lineage"] = init_package_lineage(options.init_from)
@@ -245,7 +249,8 @@ def train_generator(
             f"L={cfg.context_length}); estimated {estimate_s / 60:.0f} min on 2 cores")  # fmt: skip
 
     sampler = Sampler(cities, tokenizer, cfg.histogram_pool_px, options.seed * 7919 + state["steps"],
-                      options.hard_negatives, SYMMETRIES if options.symmetries else (IDENTITY,))  # fmt: skip
+                      options.hard_negatives, SYMMETRIES if options.symmetries else (IDENTITY,),
+                      options.observed_share)  # fmt: skip
     val_q = _fixed_val_subset(val_ds, tokenizer, options.val_queries, VAL_SUBSET_SEED)
     val_ids = np.unique(val_q.tile_ids)
     val_tiles = TileInputs(val_ds, val_ids, cfg)

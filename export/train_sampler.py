@@ -12,6 +12,13 @@ description), and a random pool entry. Every sample carries its position and til
 city and symmetry, placed FRAME_SPACING_M apart from the others, so distances between samples of different
 frames are huge: the loss's exclusion (a tile whose centre is within eta of another sample's position is no
 negative for it) and the PE validity then need no extra bookkeeping.
+
+With an `observed_share` P > 0, each sample is, with probability P, described by an observer instead of the full
+listing (issue 25 item 4: the model sees what people say, not only the generator's exact listing): a kind drawn
+uniformly from OBSERVER_FAMILY, then one of its maps/observer.py presets uniformly, draws a description from the
+sample's visible classes (maps.observer.observe, the one observer), and the runtime's HintReader rewrites its
+sentences as the runtime feeds the model (a sentence left out becomes its None sentence). P = 0 draws nothing
+more, so every sample and every random draw stays as without the option.
 """
 
 from __future__ import annotations
@@ -26,11 +33,13 @@ from export.symmetry import SYMMETRIES, Symmetry
 from export.tokenizer import HintTokenizer, special_ids
 from export.tower_input import class_counts
 from maps.dataset import Dataset
+from maps.observer import observe, preset, sentences_of
 from maps.queries import hints_for_positions, semantic_mask, standable_mask
-from maps.templates import Listing
+from maps.templates import Listing, template_manifest
 from maps.tiles import TILE_SIZE_M, crop
-from maps.visibility import RADIUS_M, PackedRaster, PolarGrid, polar_grid, seen_classes
+from maps.visibility import NUM_CLASSES, RADIUS_M, PackedRaster, PolarGrid, ordered_codes, polar_grid, seen_classes
 from toloc_edge.errors import InputFileError
+from toloc_edge.hints import HintReader
 
 GROUP_SIZE = 4
 NEAR_RANGE_M = (30.0, 60.0)
@@ -39,6 +48,14 @@ LOOKALIKE_TOP = 3  # the look-alike is drawn among this many most similar pool e
 FRAME_SPACING_M = 1.0e4  # cities span a few km; float32 keeps 2 cm at 24 frames
 _TRIES = 32
 CODE_CHUNK = 256  # positions per seen_classes call (bounded memory)
+# the observers an observed sample is described by: a kind drawn uniformly, then one of its presets uniformly
+OBSERVER_FAMILY: tuple[tuple[str, ...], ...] = (
+    ("drop",),
+    ("casual",),
+    ("mix",),
+    ("omit-one",),
+    tuple(f"nearest-{k}" for k in range(1, 6)),
+)
 
 
 @dataclass
@@ -157,6 +174,16 @@ class CitySource:
         ]
         return np.concatenate(chunks).reshape(len(positions_rc), -1).astype(np.float32)
 
+    def visible_codes(self, positions_rc: np.ndarray) -> np.ndarray:
+        """What each position sees, uint8 [n, 5, 49]: class index + 1 nearest first, every class (the codes
+        maps.oracle.describe_positions writes for maps.observer)."""
+        xy = self.xy_of_pixels(positions_rc)
+        chunks = [
+            ordered_codes(*seen_classes(self.packed, xy[i : i + CODE_CHUNK], self.polar), NUM_CLASSES)
+            for i in range(0, len(xy), CODE_CHUNK)
+        ]
+        return np.concatenate(chunks) if chunks else np.zeros((0, 5, NUM_CLASSES), dtype=np.uint8)
+
     def hints(self, positions_rc: np.ndarray) -> list[list[str]]:
         """The generator's five sentences per position."""
         return hints_for_positions(self.packed, self.xy_of_pixels(positions_rc), self.polar, self.listing)
@@ -186,6 +213,7 @@ class Sampler:
         seed: int,
         hard_negatives: bool = True,
         symmetries: Sequence[Symmetry] = SYMMETRIES,
+        observed_share: float = 0.0,
     ) -> None:
         self.cities = list(cities)
         self.tokenizer = tokenizer
@@ -198,6 +226,9 @@ class Sampler:
         self.pool: Pool | None = None
         self.pad_id = special_ids(tokenizer.json)[1]
         self.hints_at_context_limit = 0  # hints filling all L tokens (the context length has no room left)
+        self.observed_share = observed_share
+        self.observed_samples = 0  # samples described by an observer rather than the full listing
+        self.reader = HintReader(template_manifest(self.cities[0].listing)) if self.cities else None
 
     def refresh_pool(self, size: int) -> None:
         """Draw this epoch's anchors and their hint codes."""
@@ -232,6 +263,20 @@ class Sampler:
             members[2] = self._lookalike(city_index, int(picks[0]))
         return members
 
+    def _observe(self, city: CitySource, positions_rc: np.ndarray, hints: list[list[str]]) -> None:
+        """Replace, with probability observed_share each, a position's full listing by an observer's description,
+        read by the runtime's HintReader (its canonical sentences: a direction not said is its None sentence)."""
+        assert self.reader is not None
+        chosen = np.flatnonzero(self.rng.random(len(positions_rc)) < self.observed_share)
+        if len(chosen) == 0:
+            return
+        for i, visible in zip(chosen, city.visible_codes(positions_rc[chosen]), strict=True):
+            kind = OBSERVER_FAMILY[int(self.rng.integers(len(OBSERVER_FAMILY)))]
+            params = preset(kind[int(self.rng.integers(len(kind)))])
+            said = [s for s in sentences_of(observe(params, visible, self.rng)) if s]
+            hints[i] = list(self.reader.read(" ".join(said)).sentences)
+        self.observed_samples += len(chosen)
+
     def batch(self, batch_size: int) -> Batch:
         """A fresh batch of batch_size (a multiple of GROUP_SIZE) samples."""
         if self.pool is None:
@@ -244,7 +289,10 @@ class Sampler:
         for c, city in enumerate(self.cities):
             mine = np.flatnonzero(city_of_group == c)
             if len(mine):
-                said = city.hints(np.concatenate([members[g] for g in mine]))
+                rc = np.concatenate([members[g] for g in mine])
+                said = city.hints(rc)
+                if self.observed_share > 0:
+                    self._observe(city, rc, said)
                 for i, g in enumerate(mine):
                     hints_of_group[g] = said[i * GROUP_SIZE : (i + 1) * GROUP_SIZE]
         hints: list[list[str]] = []

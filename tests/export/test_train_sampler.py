@@ -27,8 +27,9 @@ from maps.dataset import Dataset, load_dataset
 from maps.directions import DIRECTIONS
 from maps.queries import hints_for_positions
 from maps.taxonomy import ALL_CLASSES, BUILDING_VALUE
-from maps.templates import Listing, sentence
+from maps.templates import Listing, sentence, template_manifest
 from maps.tiles import crop
+from toloc_edge.hints import HintReader
 
 CROP = Path(__file__).resolve().parents[1] / "data" / "helsinki_crop.osm.pbf"
 
@@ -87,6 +88,28 @@ def test_groups_hold_a_near_tile_and_a_far_look_alike_in_one_frame(crop_dataset:
     alike = np.hypot(*(positions[:, 2] - positions[:, 0]).T)
     assert (near >= NEAR_RANGE_M[0] - 0.5).mean() > 0.9 and (near <= NEAR_RANGE_M[1] + 0.5).mean() > 0.9
     assert (alike > LOOKALIKE_MIN_DISTANCE_M).all()
+
+
+def test_observed_samples_say_less_than_the_full_listing_in_words_the_runtime_reads(crop_dataset: Dataset) -> None:
+    full = _sampler(crop_dataset, symmetries=(IDENTITY,))
+    default = full.batch(64)
+    assert _sampler(crop_dataset, symmetries=(IDENTITY,), observed_share=0.0).batch(64).hints == default.hints
+    observed = _sampler(crop_dataset, symmetries=(IDENTITY,), observed_share=1.0)
+    batch = observed.batch(64)
+    assert torch.equal(batch.positions_xy, default.positions_xy)  # the same places, described otherwise
+    city = full.cities[0]
+    listing = hints_for_positions(city.packed, batch.positions_xy.double().numpy(), city.polar, Listing.parse("all"))
+    assert default.hints == listing
+    assert observed.observed_samples == 64
+    assert sum(h != f for h, f in zip(batch.hints, listing, strict=True)) > 32
+    reader = HintReader(template_manifest(Listing.parse("all")))
+    assert all(list(reader.read(" ".join(five)).sentences) == five for five in batch.hints)
+    said_none = [
+        " ".join(h).count("None") > " ".join(f).count("None") for h, f in zip(batch.hints, listing, strict=True)
+    ]
+    assert any(said_none)  # a sentence left out reads as its None sentence
+    again = _sampler(crop_dataset, symmetries=(IDENTITY,), observed_share=1.0).batch(64)
+    assert again.hints == batch.hints  # seeded
 
 
 def test_exclusion_marks_tiles_that_also_answer_a_query_and_identical_texts(crop_dataset: Dataset) -> None:

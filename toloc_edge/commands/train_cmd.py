@@ -29,7 +29,17 @@ def _peak_rss_mib() -> float:
 
 # Options that only one mode reads: given to the other, they are refused rather than silently ignored.
 QUERIES_ONLY = ("epochs_pr", "epochs_joint", "steps_per_epoch", "pretrained")
-GENERATOR_ONLY = ("minutes", "samples", "pr_share", "val_data", "listing", "eval_every", "hard_negatives", "symmetries")
+GENERATOR_ONLY = (
+    "minutes",
+    "samples",
+    "pr_share",
+    "val_data",
+    "listing",
+    "eval_every",
+    "hard_negatives",
+    "symmetries",
+    "observed_share",
+)
 
 
 def _refuse_other_mode(ctx: typer.Context, from_queries: bool) -> None:
@@ -75,6 +85,12 @@ def train(
     seed: int = typer.Option(0, "--seed", help="Seed of initialization and sampling."),
     threads: int = typer.Option(2, "--threads", help="torch intra-op threads."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last.pt."),
+    observed_share: float = typer.Option(
+        0.0,
+        "--observed-share",
+        help="Share of generator samples described by an observer (drop, casual, mix, omit-one or nearest-1..5, "
+        "maps/observer.py) instead of the full listing (0: full listing only).",
+    ),
 ) -> None:
     """Train TOLoc in two stages on fresh generator samples; one JSON line per evaluation on stdout."""
     _refuse_other_mode(ctx, from_queries)
@@ -120,6 +136,8 @@ def train(
             raise UsageError("--batch-size must be a positive multiple of 4 (groups of anchor and negatives)")
         if not 0.0 <= pr_share <= 1.0:
             raise UsageError("--pr-share must lie in [0, 1]")
+        if not 0.0 <= observed_share <= 1.0:
+            raise UsageError("--observed-share must lie in [0, 1]")
         # idle OpenMP threads sleep instead of spinning: on 2 shared cores spinning made each step 5x slower
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
         gen = import_build_module("export.train_generator", "train")
@@ -128,7 +146,7 @@ def train(
             samples=samples, minutes=minutes, pr_share=pr_share, batch_size=batch_size, lr=lr,
             warmup_steps=warmup_steps, epsilon_m=epsilon_m, eval_every=eval_every, val_queries=val_queries,
             listing=listing, hard_negatives=hard_negatives, symmetries=symmetries, seed=seed, threads=threads,
-            resume=resume, init_from=init_from,
+            resume=resume, init_from=init_from, observed_share=observed_share,
         )  # fmt: skip
         with Heartbeat("train"):
             checkpoint = gen.train_generator(options, _emit, lambda line: typer.echo(line, err=True))
