@@ -221,25 +221,36 @@ def evaluate_walks(
 
 
 def _memory(localizer: Localizer, walks: list[Walk]) -> dict[str, Any]:
-    """Peak traced allocation (tracemalloc: numpy's arrays included) of a single query and of a whole walk."""
-    single, walk = [], []
+    """Peak traced allocation (tracemalloc: numpy's arrays included) of single queries and of a whole walk: against
+    its first description alone, and against the heaviest of its descriptions asked alone (a step may search the
+    whole map, as a single query of its text does; what the walk adds beyond that is its belief)."""
+    first, heaviest, walk = [], [], []
     for w in walks:
-        tracemalloc.start()
-        localizer.localize(w.texts[0])
-        single.append(tracemalloc.get_traced_memory()[1])
-        tracemalloc.stop()
+        singles = []
+        for text in w.texts:
+            tracemalloc.start()
+            localizer.localize(text)
+            singles.append(tracemalloc.get_traced_memory()[1])
+            tracemalloc.stop()
+        first.append(singles[0])
+        heaviest.append(max(singles))
         tracemalloc.start()
         list(localizer.track(w.steps()))
         walk.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
-    ratio = np.array(walk) / np.array(single)
+    over_first = np.array(walk) / np.array(first)
+    over_heaviest = np.array(walk) / np.array(heaviest)
     return {
         "walks": len(walks),
-        "single_query_peak_mib_p50": round(float(np.median(single)) / 2**20, 2),
+        "single_query_peak_mib_p50": round(float(np.median(first)) / 2**20, 2),
+        "heaviest_single_query_peak_mib_p50": round(float(np.median(heaviest)) / 2**20, 2),
         "walk_peak_mib_p50": round(float(np.median(walk)) / 2**20, 2),
-        "ratio_p50": round(float(np.median(ratio)), 3),
-        "ratio_max": round(float(ratio.max()), 3),
-        "how": "tracemalloc peak after warm-up, per query / per walk of every step",
+        "ratio_p50": round(float(np.median(over_first)), 3),
+        "ratio_max": round(float(over_first.max()), 3),
+        "ratio_to_heaviest_step_p50": round(float(np.median(over_heaviest)), 3),
+        "ratio_to_heaviest_step_max": round(float(over_heaviest.max()), 3),
+        "how": "tracemalloc peak after warm-up: a whole walk over its first description alone (ratio_*) and over "
+        "the heaviest of its descriptions alone (ratio_to_heaviest_step_*)",
     }
 
 

@@ -89,8 +89,31 @@ def walks_table(results_dir: Path) -> list[str]:
                 f"{m['places_fitting_mean']:.2f} | {_ece(m)} | {m.get('step_ms_p50', '-')} |"
             )
     if lines:
-        lines += ["", "![A Helsinki walk's belief after each step](figures/walk_helsinki.png)", ""]
+        lines += [
+            "",
+            *_walk_memory_lines(results_dir),
+            "![A Helsinki walk's belief after each step](figures/walk_helsinki.png)",
+            "",
+        ]
     return lines
+
+
+def _walk_memory_lines(results_dir: Path) -> list[str]:
+    """One line per city on a walk's peak memory against single queries of its descriptions."""
+    lines = []
+    for city, label in CITIES:
+        record = _load(results_dir / f"walks_{city}_casual.json")
+        memory = None if record is None else record.get("memory")
+        if not memory or "ratio_to_heaviest_step_max" not in memory:
+            continue
+        m = memory
+        lines.append(
+            f"- {label}, memory (tracemalloc peak, {m['walks']} walks of 5 steps): a walk {m['walk_peak_mib_p50']} MiB "
+            f"p50; over its first description asked alone {m['ratio_p50']}x p50, {m['ratio_max']}x max; over the "
+            f"heaviest of its descriptions asked alone {m['ratio_to_heaviest_step_p50']}x p50, "
+            f"{m['ratio_to_heaviest_step_max']}x max."
+        )
+    return [*lines, ""] if lines else []
 
 
 def free_text_table(results_dir: Path) -> list[str]:

@@ -4,8 +4,8 @@ This module wires three parts that know nothing of each other (nav2_amcl's shape
 text at a description (toloc_edge.likelihood_search, through the search path), the motion model of a move
 (toloc_edge.motion) and the histogram filter over the grid (toloc_edge.walk). The first step, and any step whose
 text fits nowhere near the belief (lost), starts from that description alone: its answer is the single query's
-(the same search). Later steps answer with the belief's cell that holds the most mass within 10 m, and that
-mass is the stated confidence: the belief is a proper posterior.
+(the same search, with its calibrated confidence). Later steps answer with the belief's point that holds the
+most mass within 10 m, and that mass is the stated confidence: the belief is a proper posterior.
 
 The lost test needs the text's likelihood over the whole map (a full search); it runs only when the text fits
 the belief poorly (its log-evidence under CHECK_NATS_PER_DIRECTION per stated direction), so a walk that goes
@@ -79,7 +79,8 @@ def step_of_record(record: object) -> Step:
 
 @dataclass(frozen=True)
 class WalkStep:
-    """The answer after one step of a walk: position, the mass within 10 m of it (`confidence_10m`), the places
+    """The answer after one step of a walk: position, P(within 10 m) (`confidence_10m`: the search's calibrated
+    confidence where the walk starts, else the belief's mass within 10 m), the places
     that still fit (shares of the belief) and their spread, whether the text fit nowhere near the belief
     (`lost`: the walk started again from it), and the single search when this step started the walk."""
 
@@ -195,6 +196,9 @@ class Tracker:
         """The WalkStep of the belief: the search's answer where the walk starts, else the belief's own."""
         assert self.belief is not None
         summary = self.filter.summary(self.belief, None if search is None else search.position_xy)
+        # where the walk starts, its answer is the single search's, and so is its calibrated confidence; later
+        # steps state the belief's own mass within 10 m
+        stated = None if search is None else self.search_path.confidence(search)
         xy = np.array([summary.position_xy] + [(p.x_m, p.y_m) for p in summary.places], dtype=np.float64)
         latlon = [(float(lat), float(lon)) for lat, lon in self.frame.to_latlon(xy)]
         return WalkStep(
@@ -203,7 +207,7 @@ class Tracker:
             lon_deg=latlon[0][1],
             x_m=summary.position_xy[0],
             y_m=summary.position_xy[1],
-            confidence_10m=summary.mass_near,
+            confidence_10m=summary.mass_near if stated is None else stated,
             places=summary.places,
             place_latlon=tuple(latlon[1:]),
             place_count=summary.place_count,

@@ -97,6 +97,7 @@ def test_the_first_step_answers_as_the_single_query(shipped: Localizer) -> None:
     first = next(iter(shipped.track([{"text": text}])))
     single = shipped.localize(text)
     assert (first.x_m, first.y_m) == pytest.approx((single.x_m, single.y_m), abs=1e-9)
+    assert single.confidence_10m is not None and first.confidence_10m == single.confidence_10m
     assert first.started and not first.lost
 
 
