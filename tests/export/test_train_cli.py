@@ -123,12 +123,21 @@ def test_minutes_budget_stops_before_the_sample_count_with_a_checkpoint(
     run = tmp_path / "budget"
     args = ["train", "--data", str(crop_dir), "--out", str(run), "--batch-size", "16", "--val-queries", "16",
             "--eval-every", "64", "--threads", "1", "--samples", "10000000", "--minutes", "0.05",
-            "--text-layers", "1"]  # fmt: skip
+            "--text-layers", "1", "--observed-share", "0.5"]  # fmt: skip
     trained = CliRunner().invoke(build_app(), args)
     assert trained.exit_code == 0, trained.output
     curve = [json.loads(line) for line in (run / "curve.jsonl").read_text().splitlines()]
     assert 0 < curve[-1]["samples_seen"] <= 3 * 16 and (run / "last.pt").is_file()
     assert read_checkpoint(run / "last.pt")["config"]["text_layers"] == 1
+    run_info = json.loads((run / "run.json").read_text())
+    assert run_info["observed_share"] == 0.5 and ["casual"] in run_info["observer_family"]
+
+
+def test_generator_refuses_an_observed_share_outside_zero_to_one(crop_dir: Path, tmp_path: Path) -> None:
+    result = CliRunner().invoke(
+        build_app(), ["train", "--data", str(crop_dir), "--out", str(tmp_path), "--observed-share", "1.5"]
+    )
+    assert result.exit_code != 0 and "--observed-share" in result.output + str(result.exception)
 
 
 def test_train_refuses_a_text_tower_without_layers(crop_dir: Path, tmp_path: Path) -> None:
