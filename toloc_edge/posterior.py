@@ -5,8 +5,9 @@ single most likely cell (a lone exact match beside a wide region of nearly as li
 One home for the single search (toloc_edge.likelihood_search) and the walk's belief (toloc_edge.walk).
 Cells are put in square buckets of side radius / 2; a bucket's mass within the radius is approximated by the
 buckets whose centres lie within it (the disc stencil), the heaviest buckets at least 1.5 radii apart are the
-modes, and each mode is refined to the cell of its 3 x 3 buckets with the most exact mass within the radius (or
-the centroid of that mass, where it holds as much); a refined mode within 1.5 radii of a heavier one is dropped.
+modes, and each mode is refined to the cell of its 3 x 3 buckets with the most exact mass within the radius (within
+2 %: of those, the one with the most mass within half the radius, so that a flat top answers at its sharpest
+point, not anywhere 10 m from the truth); a refined mode within 1.5 radii of a heavier one is dropped.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import numpy as np
 _BUCKETS_PER_RADIUS = 2
 # modes lie at least this many radii apart (their discs overlap by at most half a radius)
 _SEPARATION_RADII = 1.5
+# points holding within this share of the most mass within the radius count as equally good; the sharpest wins
+_FLAT_TOP = 0.02
 # buckets looked at when picking modes (the heaviest by their stencil sums)
 _MODE_POOL = 4096
 # squared distances within this relative margin of the radius' square are settled by hypot
@@ -134,23 +137,30 @@ def _rows_around(flat: np.ndarray, bucket: int, width: int, reach: int) -> np.nd
 def _refine(
     flat: np.ndarray, xy: np.ndarray, weight: np.ndarray, bucket: int, width: int, radius_m: float
 ) -> tuple[np.ndarray, float, int]:
-    """The point near a bucket with the most exact mass within the radius: the best cell of the bucket's 3 x 3
-    neighbourhood, moved to the centroid of the mass within its radius where that holds at least as much (a
-    block of equally likely cells answers at its centre). (The point, that mass, the cells within the radius.)"""
+    """The point near a bucket with (within _FLAT_TOP) the most exact mass within the radius: among the cells of the
+    bucket's 3 x 3 neighbourhood that hold that much, the one with the most mass within half the radius (the
+    sharpest point of a flat top: an exact match rather than a point 8 m beside it), moved to the centroid of that
+    inner mass where the centroid holds as much of both (a block of equally likely cells answers at its centre).
+    (The point, its mass within the radius, the cells within the radius.)"""
     candidates = xy[_rows_around(flat, bucket, width, 1)]
     local = _rows_around(flat, bucket, width, 1 + _BUCKETS_PER_RADIUS + 1)
     local_xy, local_weight = xy[local], weight[local]
     gap = candidates[:, None, :] - local_xy[None, :, :]
     within = _within(gap[..., 0], gap[..., 1], radius_m)
     mass = within.astype(np.float64) @ local_weight
-    best = int(np.argmax(mass))
-    near = within[best]
+    enough = (1.0 - _FLAT_TOP) * float(mass.max())
+    inner_within = _within(gap[..., 0], gap[..., 1], radius_m / 2)
+    inner = inner_within.astype(np.float64) @ local_weight
+    best = int(np.argmax(np.where(mass >= enough, inner, -np.inf)))
+    near = inner_within[best]
     centroid = local_weight[near] @ local_xy[near] / local_weight[near].sum()
     offset = local_xy - centroid
     at_centroid = _within(offset[:, 0], offset[:, 1], radius_m)
-    if local_weight[at_centroid].sum() >= mass[best]:
-        return centroid, float(local_weight[at_centroid].sum()), int(at_centroid.sum())
-    return candidates[best].copy(), float(mass[best]), int(near.sum())
+    centroid_mass = float(local_weight[at_centroid].sum())
+    centroid_inner = float(local_weight[_within(offset[:, 0], offset[:, 1], radius_m / 2)].sum())
+    if centroid_mass >= enough and centroid_inner >= inner[best]:
+        return centroid, centroid_mass, int(at_centroid.sum())
+    return candidates[best].copy(), float(mass[best]), int(within[best].sum())
 
 
 def _within(dx: np.ndarray, dy: np.ndarray, radius_m: float) -> np.ndarray:

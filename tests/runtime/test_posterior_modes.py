@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from toloc_edge.posterior import posterior_modes
 
@@ -47,3 +48,13 @@ def test_a_single_cell_is_its_own_mode() -> None:
     modes = posterior_modes(np.array([[3.0, -4.0]]), np.array([0.5]), 10.0, 5)
     np.testing.assert_allclose(modes.xy, [[3.0, -4.0]])
     assert modes.mass.tolist() == [0.5] and modes.cells.tolist() == [1]
+
+
+def test_a_flat_top_answers_at_its_sharpest_point_not_beside_it() -> None:
+    # C (6 m east of the exact match A) holds 2 % more mass within 10 m than A, by two faint cells beyond it: the
+    # answer stays at A, which holds nearly as much within 10 m and far more within 5 m
+    xy = np.array([[0.0, 0.0], [6.0, 0.0], [14.0, 0.0], [16.0, 0.0]])
+    weight = np.array([1.0, 0.01, 0.01, 0.01])
+    modes = posterior_modes(xy, weight, 10.0, 1)
+    np.testing.assert_allclose(modes.xy[0], [0.0, 0.0])
+    assert modes.mass[0] == pytest.approx(1.01)
