@@ -3,8 +3,9 @@
 Candidates lie on a regular grid (grid_m) over the split's region, the union of its 50 m tile windows, never
 inside a building (no query stands there). Each candidate is described by the very generator that wrote the
 queries (maps.visibility) under the dataset's listing protocol, so nothing is written twice. Matching is the
-runtime's search without a learned prior (toloc_edge.place_search: score of toloc_edge.hint_match, places of tied
-cells, the largest place wins), so the limit and `localize` share one scoring and one tie rule.
+runtime's search without a learned prior (toloc_edge.likelihood_search: the observer likelihood, the answer at the
+posterior's point with the most mass within 10 m), so the limit and `localize` share one scoring and one answer
+rule.
 """
 
 from __future__ import annotations

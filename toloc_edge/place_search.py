@@ -23,8 +23,8 @@ CLUSTER_LINK_M = 6.0
 _DENSE_KEYS_PER_KEY = 16
 _DENSE_KEYS_ANYWAY = 1 << 20
 PRIOR_TEMPERATURE = 0.05
-# A fitted temperature this large switches the prior off: size alone decides between equally good places and the
-# learned model is not consulted (bundle calibrate's sweep offers it beside the finite temperatures).
+# A fitted temperature this large switches the prior off: posterior mass alone decides between equally good places
+# and the learned model is not consulted (bundle calibrate's sweep offers it beside the finite temperatures).
 PRIOR_OFF_TEMPERATURE = 1e6
 _HASH_PRIME = np.uint64(0x9E3779B97F4A7C15)
 

@@ -194,9 +194,10 @@ class Localizer:
     def localize(self, text: str, top_k_tiles: int = 0, method: str = "search") -> Answer:
         """Localize one query text; refuses text without a hint (UsageError).
 
-        method "search" (the default, when the bundle has a description grid): the place of the whole grid whose
-        description agrees best with the query, the learned similarity deciding between equally good places
-        (toloc_edge.place_search); the text graph runs only when several places tie or tiles are asked for.
+        method "search" (the default, when the bundle has a description grid): the point of the whole grid with
+        the most posterior mass within 10 m under the observer model, the learned similarity weighing the
+        candidates where several places fit equally (toloc_edge.likelihood_search); the text graph runs only
+        when several places tie or tiles are asked for.
         "toa": the paper's path, retrieval then TOA on the top-1 tile. `top_k_tiles`: the learned top-K tiles
         to report in Answer.candidates (0: none). A text that is not a str, an unknown method or a negative
         `top_k_tiles` is refused (UsageError), as is any call after close().

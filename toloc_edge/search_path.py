@@ -122,7 +122,7 @@ class SearchPath:
         """The place search over the whole grid, the learned similarity of each place's nearest tile its prior.
 
         `text_descriptor` gives the query's d_T [D]; it is called only when several places tie (None, or a bundle
-        whose fitted temperature is PRIOR_OFF_TEMPERATURE: no prior, the largest equally good place wins).
+        whose fitted temperature is PRIOR_OFF_TEMPERATURE: no prior, the place with the most posterior mass wins).
         """
 
         prior = None
