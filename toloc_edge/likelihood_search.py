@@ -222,17 +222,22 @@ def search_likelihood(
         return None
     cand, loglik = scorer.log_likelihoods(statement)
     best = float(loglik.max())
-    tied = cand[loglik >= best - TIE_NATS]
-    tied_xy = index.cells_of(tied)
-    place_count = int(place_labels(tied_xy, CLUSTER_LINK_M).max()) + 1
-    span = np.array([np.ptp(tied_xy[:, 0]), np.ptp(tied_xy[:, 1])])  # per column: axis 0 of [n, 2] is slow
+    is_tied = loglik >= best - TIE_NATS
+    tied = cand[is_tied]
     weights = np.exp(loglik - best)
     sizes = np.diff(index.starts)[cand]
     total = float(weights @ sizes)
     kept = _heaviest(loglik, sizes)
-    modes = posterior_modes(
-        index.cells_of(cand[kept]), np.repeat(weights[kept], sizes[kept]), CONFIDENCE_RADIUS_M, max_places
-    )
+    kept_xy = index.cells_of(cand[kept])
+    kept_tied = is_tied[kept]
+    # the tied cells are among the kept ones (expanded once) unless the tie alone passes MAX_MODE_CELLS
+    if np.count_nonzero(kept_tied) == len(tied):
+        tied_xy = kept_xy[np.repeat(kept_tied, sizes[kept])]
+    else:
+        tied_xy = index.cells_of(tied)
+    place_count = int(place_labels(tied_xy, CLUSTER_LINK_M).max()) + 1
+    span = np.array([np.ptp(tied_xy[:, 0]), np.ptp(tied_xy[:, 1])])  # per column: axis 0 of [n, 2] is slow
+    modes = posterior_modes(kept_xy, np.repeat(weights[kept], sizes[kept]), CONFIDENCE_RADIUS_M, max_places)
     logits = np.log(modes.mass)
     if prior is not None and place_count > 1 and len(logits) > 1:
         p = np.asarray(prior(modes.xy), dtype=np.float64)
