@@ -59,8 +59,10 @@ def four_towns_table(results_dir: Path) -> list[str]:
         "## Four towns as one region",
         "",
         f"`{bench['command']}`: {bench['queries']['count']} Helsinki val queries ({bench['queries']['hints']}) on",
-        "the Helsinki bundle alone and on the region index of the four shipped towns (one shard each, searched one",
-        "after another), in one process, alternating. A region answer counts for SR@10 only when the Helsinki shard",
+        "the Helsinki bundle alone and on the region index of the four shipped towns (one shard each), in one",
+        "process, in rotating order. The region bounds each shard's best log-likelihood first (one pass over its",
+        "lists) and searches the shards from the highest bound down, skipping those whose bound cannot reach the",
+        "answer; `--exhaustive` searches every shard. A region answer counts for SR@10 only when the Helsinki shard",
         f"gives it. {bench['machine']['cpu']}, {bench['machine']['cores']} cores, load average "
         f"{_load_average(bench)} before.",
         "",
@@ -70,19 +72,48 @@ def four_towns_table(results_dir: Path) -> list[str]:
         f"{alone['p50_ms']:.1f} | {alone['p99_ms']:.1f} | - |",
         f"| four-town region ({len(bench['shards'])} shards) | {region['sr10']:.2f} | {region['ece_10m']:.4f} | "
         f"{region['mean_confidence_10m']:.3f} | {region['p50_ms']:.1f} | {region['p99_ms']:.1f} | {answered} |",
+        *_exhaustive_row(bench),
         "",
         f"Region over alone: SR@10 x{bench['ratios']['sr10_region_over_helsinki']:.3f}, p50 "
         f"x{bench['ratios']['p50_region_over_helsinki']:.2f}, p99 x{bench['ratios']['p99_region_over_helsinki']:.2f};"
         f" queries with several shards fitting equally: {region['queries_with_several_shards_fitting']}; opening"
         f" the index: {region['open_index_ms']:.2f} ms.",
+        *_bound_line(bench),
         "",
     ]
     return lines
 
 
+def _exhaustive_row(bench: dict[str, Any]) -> list[str]:
+    """The table row of the same region searched exhaustively, where the bench measured it."""
+    every = bench.get("region_exhaustive")
+    if not every:
+        return []
+    return [
+        f"| four-town region, `--exhaustive` | {every['sr10']:.2f} | {every['ece_10m']:.4f} | "
+        f"{every['mean_confidence_10m']:.3f} | {every['p50_ms']:.1f} | {every['p99_ms']:.1f} | "
+        f"{_answered(every['answering_shards'])} |"
+    ]
+
+
+def _bound_line(bench: dict[str, Any]) -> list[str]:
+    """What the bound skipped and what it cost, where the bench measured the exhaustive scan beside it."""
+    every, region, ratios = bench.get("region_exhaustive"), bench["region"], bench["ratios"]
+    if not every:
+        return []
+    return [
+        f"Shards searched per query: {region['searched_shards_mean']:.2f} of {len(bench['shards'])} with the bound,"
+        f" {every['searched_shards_mean']:.0f} exhaustively; answers that differ from the exhaustive scan's: "
+        f"{region['answers_other_than_exhaustive']} of {bench['queries']['count']} (SR@10 "
+        f"{ratios['sr10_points_bound_minus_exhaustive']:+.2f} points); exhaustive over alone: p50 "
+        f"x{ratios['p50_exhaustive_over_helsinki']:.2f}, p99 x{ratios['p99_exhaustive_over_helsinki']:.2f}."
+    ]
+
+
 def _latency_slopes(results_dir: Path, builds: dict[str, dict[str, Any]]) -> tuple[dict[str, float], list[str]]:
     """Extra query ms per extra mapped km2 searched, p50 and p99: the least-squares slope through the origin of
-    (region ms - Helsinki ms) against (region km2 - Helsinki km2), each pair from one bench's own sitting."""
+    (region ms - Helsinki ms) against (region km2 - Helsinki km2), each pair from one bench's own sitting, with
+    every shard searched (the exhaustive scan: the benches before the bound measured only that)."""
     pairs, used = [], []
     helsinki_km2 = builds["helsinki"]["report"]["mapped_km2"]
     for name in REGION_BENCHES:
@@ -93,7 +124,7 @@ def _latency_slopes(results_dir: Path, builds: dict[str, dict[str, Any]]) -> tup
             used.append(name)
     slopes = {}
     for stat in ("p50_ms", "p99_ms"):
-        num = sum(dk * (b["region"][stat] - b["helsinki"][stat]) for dk, b in pairs)
+        num = sum(dk * (b.get("region_exhaustive", b["region"])[stat] - b["helsinki"][stat]) for dk, b in pairs)
         slopes[stat] = num / sum(dk * dk for dk, _ in pairs) if pairs else 0.0
     return slopes, used
 
@@ -124,8 +155,10 @@ def projection_table(results_dir: Path) -> list[str]:
         "  likewise for each town, at those records' settings; a denser tile grid costs more CPU). On disk at the",
         f"  region shards' own settings (those of the shipped bundle): {shard_bytes / shard_km2 / 1e6:.1f} MB per",
         "  mapped km2, the four-town bench's shards.",
-        "- Query over all shards: they are searched one after another, so the time grows by",
-        f"  {slopes['p50_ms']:.2f} ms (p50) and {slopes['p99_ms']:.2f} ms (p99) per extra mapped km2 (the paired",
+        "- Query over all shards, every shard searched (`--exhaustive`; an upper bound, since the default skips",
+        "  the shards whose bound cannot reach the answer, see above): they are searched one after another, so the",
+        f"  time grows by {slopes['p50_ms']:.2f} ms (p50) and {slopes['p99_ms']:.2f} ms (p99) per extra mapped km2"
+        " (the paired",
         "  least-squares slope of region minus Helsinki alone, each pair from one sitting, over",
         f"  {', '.join(used)}), from the four-town bench's Helsinki-alone {base['p50_ms']:.1f} /",
         f"  {base['p99_ms']:.1f} ms on {base_km2:.2f} km2.",
@@ -138,7 +171,7 @@ def projection_table(results_dir: Path) -> list[str]:
         "  no larger than a town, so that a radius holds as few of them in a country as here).",
         "",
         "| mapped km2 | build CPU hours | bundles GB | bundles GB, shipped settings | query p50 / p99 ms, all "
-        "shards | query p50 / p99 ms, --near |",
+        "shards, exhaustive | query p50 / p99 ms, --near |",
         "|---|---|---|---|---|---|",
     ]
     for area in PROJECTED_KM2:

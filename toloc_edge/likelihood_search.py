@@ -9,7 +9,9 @@ tie for the best likelihood, clustered into places, say how many places fit the 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import numpy as np
@@ -31,6 +33,26 @@ _FLOAT32_SLACK_NATS = 1e-3
 CONFIDENCE_RADIUS_M = 10.0
 # a posterior's modes are sought among at most this many of its likeliest cells (toloc_edge.posterior)
 MAX_MODE_CELLS = 1 << 17
+
+
+@dataclass(frozen=True, eq=False)
+class StatementTerms:
+    """A statement's per-list terms over one index (DescriptionScorer.terms): `parts[d]` ([styles, E_d] terms, [E_d]
+    named classes each list lacks), `best_style[d]` [E_d] each list's best style, `most[d]` the direction's best."""
+
+    statement: Statement
+    parts: dict[int, tuple[np.ndarray, np.ndarray]]
+    best_style: dict[int, np.ndarray]
+    most: dict[int, float]
+
+    @property
+    def best_bound(self) -> float:
+        """An upper bound of the best log-likelihood of any description of the index: each stated direction at
+        its best list, each at its best style (the styles' weights sum to one), widened for float32 rounding;
+        +inf when nothing is stated (every description then scores the same)."""
+        if not self.most:
+            return math.inf
+        return sum(self.most.values()) + _FLOAT32_SLACK_NATS * len(self.most)
 
 
 class DescriptionScorer:
@@ -67,33 +89,44 @@ class DescriptionScorer:
         call otherwise)."""
         return self.index.local_ids.astype(np.intp)
 
+    def terms(self, statement: Statement) -> StatementTerms:
+        """Every list's exact terms per style in each stated direction (likelihood.direction_terms), with each
+        direction's best list: one pass over the lists, O(lists), before any description is gathered."""
+        lik = self.likelihood
+        parts = {d: lik.direction_terms(d, statement.named[d], statement.denied[d]) for d in statement.stated}
+        near = np.float32(lik.near_gains().max())
+        best_style = {d: t.max(axis=0) for d, (t, _) in parts.items()}
+        # a direction's best: its lists' best style with every lacking class explained by a neighbouring direction
+        most = {
+            d: float((best_style[d] + (near * m.astype(np.float32) if lik.neighbours[d] else 0.0)).max())
+            for d, (_, m) in parts.items()
+        }
+        return StatementTerms(statement, parts, best_style, most)
+
     def log_likelihoods(
-        self, statement: Statement, cutoff_nats: float = POSTERIOR_CUTOFF_NATS
+        self, statement: Statement, cutoff_nats: float = POSTERIOR_CUTOFF_NATS, terms: StatementTerms | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """(descriptions [m], their log P(statement | description) [m] float64): exactly those within `cutoff_nats`
-        of the best (every other one is less likely by more than that).
+        of the best (every other one is less likely by more than that). `terms`: the statement's terms, made
+        already (`terms(statement)`).
 
-        Every list of each stated direction gets its exact terms per style (likelihood.direction_terms); a
-        description's bound in a direction is its list's best style plus the neighbouring-direction term of the
+        A description's bound in a direction is its list's best style plus the neighbouring-direction term of the
         classes its neighbours really see (a bitmask per description). The two directions with the most lists are
         gathered for every description; the best few by that partial bound are scored exactly (a lower
         bound of the best); then the rest of the directions are added only for the descriptions whose bound,
         every direction not yet added at its best, still reaches that lower bound minus the cutoff; the
         survivors are scored exactly (logsumexp over the styles)."""
+        if terms is None:
+            terms = self.terms(statement)
+        elif terms.statement != statement:
+            raise ValueError("the terms were made for another statement")
         lik = self.likelihood
         stated = statement.stated
-        parts = {d: lik.direction_terms(d, statement.named[d], statement.denied[d]) for d in stated}
+        parts, best_style, most = terms.parts, terms.best_style, terms.most
         if not stated:
             everything = np.arange(self.index.descriptions)
             return everything, self._mixture(statement, parts, everything)
         near = np.float32(lik.near_gains().max())
-        best_style = {d: t.max(axis=0) for d, (t, _) in parts.items()}
-        # a direction not yet added to a description's bound is bounded by its lists' best with every lacking class
-        # explained by a neighbouring direction; once added, by the classes its neighbours really see
-        most = {
-            d: float((best_style[d] + (near * m.astype(np.float32) if lik.neighbours[d] else 0.0)).max())
-            for d, (_, m) in parts.items()
-        }
         order = sorted(stated, key=lambda d: -len(best_style[d]))
         ids = self._wide_ids
 
@@ -207,6 +240,7 @@ def search_likelihood(
     prior: Callable[[np.ndarray], np.ndarray] | None = None,
     max_places: int = 5,
     temperature: float = 0.05,
+    terms: StatementTerms | None = None,
 ) -> SearchResult | None:
     """The place most likely to hold the truth within CONFIDENCE_RADIUS_M, with the posterior around it, or None
     when the index holds no cell.
@@ -216,11 +250,12 @@ def search_likelihood(
     `prior(points [P, 2]) -> [P]` (higher is better; asked only then) multiplies the weights by
     exp(prior / temperature). The heaviest place is the answer. How many places fit
     the description equally, and their spread, are those of the best cells' clusters at CLUSTER_LINK_M.
+    `terms`: the statement's terms, made already (DescriptionScorer.terms).
     """
     index = scorer.index
     if index.descriptions == 0:
         return None
-    cand, loglik = scorer.log_likelihoods(statement)
+    cand, loglik = scorer.log_likelihoods(statement, terms=terms)
     best = float(loglik.max())
     is_tied = loglik >= best - TIE_NATS
     tied = cand[is_tied]

@@ -31,7 +31,7 @@ from toloc_edge.answer import Answer
 from toloc_edge.bundle.region import RegionIndex, Shard, open_shard, read_index
 from toloc_edge.errors import BundleError, UsageError
 from toloc_edge.likelihood_search import TIE_NATS
-from toloc_edge.runtime import BATCH_ERRORS, Localizer
+from toloc_edge.runtime import BATCH_ERRORS, Localizer, PreparedQuery
 from toloc_edge.sessions import DEFAULT_THREADS
 
 EARTH_RADIUS_KM = 6371.0088
@@ -55,11 +55,13 @@ class ShardFit:
 @dataclass(frozen=True)
 class RegionFit:
     """What a region answer adds to a shard's Answer: the answering shard, every shard fitting equally (the
-    answering one first), and the shards skipped as missing or corrupt (`skip_bad_shards`)."""
+    answering one first), the shards skipped as missing or corrupt (`skip_bad_shards`) and how many shards were
+    searched (the others' bounds could not reach the answer)."""
 
     shard: str
     fitting: tuple[ShardFit, ...]
     skipped_shards: tuple[str, ...]
+    searched_shards: int
 
     def record(self) -> dict[str, Any]:
         """The JSON keys a region answer adds to `localize --json`'s record."""
@@ -77,6 +79,7 @@ class RegionFit:
                 for f in self.fitting
             ],
             "skipped_shards": list(self.skipped_shards),
+            "searched_shards": self.searched_shards,
         }
 
 
@@ -117,8 +120,10 @@ class RegionLocalizer:
         shards: Sequence[Shard] | None = None,
         threads: int = DEFAULT_THREADS,
         skip_bad_shards: bool = False,
+        exhaustive: bool = False,
     ) -> None:
         self.index = index
+        self.exhaustive = exhaustive
         self.shards = tuple(index.shards if shards is None else shards)
         self.threads = threads
         self.skip_bad_shards = skip_bad_shards
@@ -136,14 +141,15 @@ class RegionLocalizer:
         near: tuple[float, float] | None = None,
         radius_km: float | None = None,
         skip_bad_shards: bool = False,
+        exhaustive: bool = False,
     ) -> RegionLocalizer:
         """Read the index at `path` (no shard is opened yet); `near` (lat, lon) with `radius_km` keeps only the
-        shards whose bounds come that close."""
+        shards whose bounds come that close; `exhaustive` searches every shard (no bound skips one)."""
         index = read_index(path)
         if (near is None) != (radius_km is None):
             raise UsageError("--near LAT,LON and --radius-km R go together")
         shards = None if near is None or radius_km is None else shards_near(index, *near, radius_km)
-        return cls(index, shards, threads=threads, skip_bad_shards=skip_bad_shards)
+        return cls(index, shards, threads=threads, skip_bad_shards=skip_bad_shards, exhaustive=exhaustive)
 
     def close(self) -> None:
         """Close every opened shard; later localize calls are refused."""
@@ -180,25 +186,45 @@ class RegionLocalizer:
 
     def localize(self, text: str, top_k_tiles: int = 0, method: str = "search") -> Answer:
         """Localize one query over the shards (see the module docstring for how their answers combine); the
-        arguments and refusals are Localizer.localize's."""
-        answers: list[tuple[Shard, Answer]] = []
-        for shard, localizer in self._usable():
-            k = top_k_tiles if method == "search" else max(top_k_tiles, 1)  # toa shards compare by top-1 cosine
+        arguments and refusals are Localizer.localize's.
+
+        Every shard first bounds the best log-likelihood it could give (Localizer.prepare: one pass over its
+        lists); the shards are searched from the highest bound down, and a shard whose bound lies below the best
+        found so far by more than TIE_NATS cannot fit as well as the answer, so it is not searched (the answer is
+        the exhaustive scan's; `exhaustive` searches every shard anyway)."""
+        k = top_k_tiles if method == "search" else max(top_k_tiles, 1)  # toa shards compare by top-1 cosine
+        prepared: list[tuple[int, Shard, Localizer, PreparedQuery]] = []
+        for i, (shard, localizer) in enumerate(self._usable()):
             try:
-                answer = localizer.localize(text, top_k_tiles=k, method=method)
+                prepared.append((i, shard, localizer, localizer.prepare(text, top_k_tiles=k, method=method)))
             except BundleError as exc:  # a payload found corrupt on first use
                 self._bad(shard, f"region shard {shard.id!r}: {exc}")
+        prepared.sort(key=lambda p: -p[3].best_bound)  # stable: index order among equal bounds
+        answers: list[tuple[int, Shard, Answer]] = []
+        best = -math.inf
+        pruned = 0
+        for i, shard, localizer, query in prepared:
+            if not self.exhaustive and query.best_bound < best - TIE_NATS:
+                pruned += 1
                 continue
-            answers.append((shard, replace(answer, candidates=answer.candidates[:top_k_tiles])))
+            try:
+                answer = localizer.answer(query)
+            except BundleError as exc:
+                self._bad(shard, f"region shard {shard.id!r}: {exc}")
+                continue
+            if answer.search is not None:
+                best = max(best, answer.search.score)
+            answers.append((i, shard, replace(answer, candidates=answer.candidates[:top_k_tiles])))
         if not answers:
             raise self._none_usable()
+        answers.sort(key=lambda a: a[0])
         skipped = tuple(self.skipped)
-        searched = [(s, a) for s, a in answers if a.search is not None]
+        searched = [(s, a) for _, s, a in answers if a.search is not None]
         if not searched:
-            shard, answer = max(answers, key=lambda sa: sa[1].top.score if sa[1].top else -math.inf)
+            _, shard, answer = max(answers, key=lambda a: a[2].top.score if a[2].top else -math.inf)
             fit = ShardFit(shard.id, 1, 1, 1.0, answer.lat_deg, answer.lon_deg)
-            return replace(answer, region=RegionFit(shard.id, (fit,), skipped))
-        return combine_answers(searched, skipped)
+            return replace(answer, region=RegionFit(shard.id, (fit,), skipped, len(answers)))
+        return combine_answers(searched, skipped, len(answers))
 
     def localize_batch(
         self, texts: Sequence[str], top_k_tiles: int = 0, method: str = "search", errors: str = "raise"
@@ -270,9 +296,9 @@ class RegionLocalizer:
         return BundleError(f"no shard of {self.index.path} could be used: {'; '.join(self.skipped.values())}")
 
 
-def combine_answers(searched: list[tuple[Shard, Answer]], skipped: tuple[str, ...]) -> Answer:
+def combine_answers(searched: list[tuple[Shard, Answer]], skipped: tuple[str, ...], searched_shards: int) -> Answer:
     """The region answer from the shards' search answers, in index order (the rule in the module docstring);
-    `skipped`: the shards left out, as the answer lists them."""
+    `skipped`: the shards left out, as the answer lists them; `searched_shards`: how many were searched."""
     best = max(a.search.score for _, a in searched if a.search is not None)
     tied = [(s, a, a.search) for s, a in searched if a.search is not None and a.search.score >= best - TIE_NATS]
     mass = sum(found.tied_cells for _, _, found in tied)
@@ -298,5 +324,5 @@ def combine_answers(searched: list[tuple[Shard, Answer]], skipped: tuple[str, ..
         answer,
         search=region_found,
         confidence_10m=confidence,
-        region=RegionFit(shard.id, fitting, skipped),
+        region=RegionFit(shard.id, fitting, skipped, searched_shards),
     )

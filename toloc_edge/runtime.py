@@ -9,7 +9,9 @@ thread-safe.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, Literal, overload
@@ -23,6 +25,7 @@ from toloc_edge.bundle.region import is_index
 from toloc_edge.errors import BundleError, UsageError
 from toloc_edge.hints import HintReader, Hints
 from toloc_edge.learned_path import LearnedPath
+from toloc_edge.likelihood_search import StatementTerms
 from toloc_edge.motion import MotionModel
 from toloc_edge.place_search import DescriptionIndex, SearchResult
 from toloc_edge.search_path import SearchPath, confidence_features
@@ -49,6 +52,23 @@ __all__ = [
 
 
 BATCH_ERRORS = ("raise", "return")
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedQuery:
+    """A query read by Localizer.prepare, for Localizer.answer: its hints, the answer's arguments, the search's
+    per-list terms (None when the query is not answered by search) and the clock its stages are timed on."""
+
+    hints: Hints
+    top_k_tiles: int
+    method: str
+    terms: StatementTerms | None
+    clock: StageClock
+
+    @property
+    def best_bound(self) -> float:
+        """An upper bound of the best log-likelihood the search can find on this map (+inf without a search)."""
+        return math.inf if self.terms is None else self.terms.best_bound
 
 
 class Localizer:
@@ -202,14 +222,31 @@ class Localizer:
         to report in Answer.candidates (0: none). A text that is not a str, an unknown method or a negative
         `top_k_tiles` is refused (UsageError), as is any call after close().
         """
+        return self.answer(self.prepare(text, top_k_tiles, method))
+
+    def prepare(self, text: str, top_k_tiles: int = 0, method: str = "search") -> PreparedQuery:
+        """The first half of localize: the text read and, for the search, its per-list terms with the upper bound
+        of its best log-likelihood on this map (what a region compares before it searches a shard); refused as
+        localize refuses."""
         self._check_query(text, top_k_tiles, method)
         clock = StageClock()
         hints = self.reader.read(text)
         clock.lap("hints")
+        terms = self.search_path.terms(hints) if method == "search" and self.can_search else None
+        clock.lap("search")
+        return PreparedQuery(hints, top_k_tiles, method, terms, clock)
+
+    def answer(self, query: PreparedQuery) -> Answer:
+        """The second half of localize: the answer of a prepared query (made by this Localizer's prepare, answered
+        once). The time between the two halves counts in no stage, only in the total."""
+        hints, top_k_tiles, clock = query.hints, query.top_k_tiles, query.clock
+        if self.closed:
+            raise UsageError("this Localizer is closed; open the bundle again")
+        clock.lap(None)
         stages = self.learned_path.stages(hints, clock)
         found = (
-            self.search_path.find(hints, lambda: stages.text(during="search")[0][0])
-            if method == "search" and self.can_search
+            self.search_path.find(hints, lambda: stages.text(during="search")[0][0], query.terms)
+            if query.terms is not None
             else None
         )
         clock.lap("search")

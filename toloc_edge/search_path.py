@@ -20,7 +20,7 @@ from toloc_edge.errors import BundleError
 from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
 from toloc_edge.hints import HintReader, Hints
 from toloc_edge.likelihood import ObserverLikelihood, Statement
-from toloc_edge.likelihood_search import DescriptionScorer, search_likelihood
+from toloc_edge.likelihood_search import DescriptionScorer, StatementTerms, search_likelihood
 from toloc_edge.observer import default_search_styles, styles_from_manifest
 from toloc_edge.place_search import (
     PRIOR_OFF_TEMPERATURE,
@@ -118,11 +118,22 @@ class SearchPath:
             tuple(tuple(index[c] for c in per_dir if c in index) for per_dir in denied),
         )
 
-    def find(self, hints: Hints, text_descriptor: Callable[[], np.ndarray] | None) -> SearchResult | None:
+    def terms(self, hints: Hints) -> StatementTerms:
+        """The parsed text's per-list terms over the grid (DescriptionScorer.terms), with the upper bound of its
+        best log-likelihood here: what a region compares before it searches a shard."""
+        return self.scorer().terms(self.statement(hints))
+
+    def find(
+        self,
+        hints: Hints,
+        text_descriptor: Callable[[], np.ndarray] | None,
+        terms: StatementTerms | None = None,
+    ) -> SearchResult | None:
         """The place search over the whole grid, the learned similarity of each place's nearest tile its prior.
 
         `text_descriptor` gives the query's d_T [D]; it is called only when several places tie (None, or a bundle
         whose fitted temperature is PRIOR_OFF_TEMPERATURE: no prior, the place with the most posterior mass wins).
+        `terms`: the text's terms, made already (`terms(hints)`).
         """
 
         prior = None
@@ -132,7 +143,8 @@ class SearchPath:
             def prior(centroids: np.ndarray) -> np.ndarray:
                 return self._tile_descriptors()[self.nearest_tile(centroids)] @ descriptor()
 
-        return search_likelihood(self.scorer(), self.statement(hints), prior, temperature=self.prior_temperature)
+        statement = self.statement(hints) if terms is None else terms.statement
+        return search_likelihood(self.scorer(), statement, prior, temperature=self.prior_temperature, terms=terms)
 
     def confidence(self, found: SearchResult) -> float | None:
         """Calibrated P(within 10 m) of a search answer from the bundle's fit (None when it has none)."""

@@ -4,10 +4,12 @@
         --out docs/results/region_helsinki_monaco.json
 
 The shards are hard-linked (else copied) into --workdir beside the Helsinki bundle and joined by `bundle index`'s
-writer. Each query runs on both localizers in the same process, in alternating order, after both are warmed up
-(the region searches its shards one after another):
-SR@10 (a region answer counts only when the Helsinki shard answers within 10 m), the answering shards, the ECE
-of the stated confidence in 10 bins, and p50/p99 latency; CPU and load beside them.
+writer. Each query runs on three localizers in the same process, in rotating order, after all are warmed up: the
+Helsinki bundle alone, the region index (shards searched one after another from the highest bound of their best
+log-likelihood down, those that cannot reach the answer skipped) and the same index with `exhaustive` (every shard
+searched): SR@10 (a region answer counts only when the Helsinki shard answers within 10 m), the answering shards,
+the shards searched, the ECE of the stated confidence in 10 bins, p50/p99 latency, and how many answers the bound
+changed against the exhaustive scan; CPU and load beside them.
 """
 
 from __future__ import annotations
@@ -109,13 +111,14 @@ def main() -> None:
     t0 = time.perf_counter()
     region = RegionLocalizer.open(index)
     open_ms = (time.perf_counter() - t0) * 1e3
-    localizers = {"helsinki": single, "region": region}
+    exhaustive = RegionLocalizer.open(index, exhaustive=True)
+    localizers = {"helsinki": single, "region": region, "region_exhaustive": exhaustive}
     for localizer in localizers.values():
         localizer.warm_up()
     runs: dict[str, tuple[list[Answer], list[float]]] = {name: ([], []) for name in localizers}
     for i, text in enumerate(texts):
         order = list(localizers.items())
-        for name, localizer in order if i % 2 == 0 else order[::-1]:
+        for name, localizer in order[i % 3 :] + order[: i % 3]:
             answer, ms = _timed(localizer, text)
             runs[name][0].append(answer)
             runs[name][1].append(ms)
@@ -127,10 +130,17 @@ def main() -> None:
     report: dict[str, Any] = {"command": "python -m tools.region_bench " + " ".join(f"--shard {p}" for p in args.shard)}
     for name, (answers, ms) in runs.items():
         report[name] = _summary(answers, ms, [hit(a, q) for q, a in enumerate(answers)])
-    answered_by = [a.region.shard for a in runs["region"][0] if a.region is not None]
-    report["region"]["answering_shards"] = {s: answered_by.count(s) for s in sorted(set(answered_by))}
-    report["region"]["queries_with_several_shards_fitting"] = sum(
-        1 for a in runs["region"][0] if a.region is not None and len(a.region.fitting) > 1
+    for name in ("region", "region_exhaustive"):
+        answered_by = [a.region.shard for a in runs[name][0] if a.region is not None]
+        report[name]["answering_shards"] = {s: answered_by.count(s) for s in sorted(set(answered_by))}
+        report[name]["queries_with_several_shards_fitting"] = sum(
+            1 for a in runs[name][0] if a.region is not None and len(a.region.fitting) > 1
+        )
+        searched = [a.region.searched_shards for a in runs[name][0] if a.region is not None]
+        report[name]["searched_shards_mean"] = round(float(np.mean(searched)), 3)
+    report["region"]["answers_other_than_exhaustive"] = sum(
+        (a.x_m, a.y_m, a.confidence_10m) != (b.x_m, b.y_m, b.confidence_10m)
+        for a, b in zip(runs["region"][0], runs["region_exhaustive"][0], strict=True)
     )
     report["region"]["open_index_ms"] = round(open_ms, 3)
     report["region"]["write_index_s"] = round(index_s, 2)
@@ -138,6 +148,9 @@ def main() -> None:
         "sr10_region_over_helsinki": round(report["region"]["sr10"] / report["helsinki"]["sr10"], 4),
         "p50_region_over_helsinki": round(report["region"]["p50_ms"] / report["helsinki"]["p50_ms"], 3),
         "p99_region_over_helsinki": round(report["region"]["p99_ms"] / report["helsinki"]["p99_ms"], 3),
+        "p50_exhaustive_over_helsinki": round(report["region_exhaustive"]["p50_ms"] / report["helsinki"]["p50_ms"], 3),
+        "p99_exhaustive_over_helsinki": round(report["region_exhaustive"]["p99_ms"] / report["helsinki"]["p99_ms"], 3),
+        "sr10_points_bound_minus_exhaustive": round(report["region"]["sr10"] - report["region_exhaustive"]["sr10"], 2),
     }
     report["shards"] = [{"file": str(p), "bytes": p.stat().st_size} for p in (args.helsinki, *args.shard)]
     report["queries"] = {"data": str(args.data), "split": "val", "count": len(texts), "hints": "the five joined"}

@@ -84,6 +84,8 @@ def test_pruned_search_returns_exactly_the_descriptions_within_the_cutoff() -> N
         want = np.flatnonzero(full >= full.max() - 8.0)
         assert sorted(cand.tolist()) == want.tolist(), q
         np.testing.assert_allclose(loglik[np.argsort(cand)], full[want], atol=1e-9)
+        # the bound a region compares shards by never lies below the best description
+        assert scorer.terms(statement).best_bound >= full.max(), q
 
 
 def test_terms_of_a_few_lists_equal_the_terms_of_all_lists() -> None:

@@ -9,10 +9,12 @@ import shutil
 import subprocess
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
 from tests.runtime.conftest import REPO, run_cli
+from toloc_edge.answer import Answer
 from toloc_edge.bundle.region import read_index, write_index
 from toloc_edge.grid_payload import GRID_BLOB
 from toloc_edge.region_localizer import RegionLocalizer, combine_answers
@@ -24,7 +26,7 @@ QUERY = (
     "the east a building with a street lamp."
 )
 HELSINKI, MONACO = (60.1716, 24.9443), (43.7375, 7.4289)
-REGION_KEYS = ("shard", "shards_fitting_equally", "skipped_shards")
+REGION_KEYS = ("shard", "shards_fitting_equally", "skipped_shards", "searched_shards")
 
 
 @pytest.fixture(scope="session")
@@ -140,8 +142,50 @@ def test_the_shard_whose_best_description_is_most_likely_answers_alone(region: P
     a, b = (Localizer.open(region.parent / f"{s.id}.tolb").localize(QUERY) for s in (crop, far))
     assert a.search is not None and b.search is not None
     worse = replace(b, search=replace(b.search, score=b.search.score - 0.5))
-    answer = combine_answers([(crop, a), (far, worse)], ())
+    answer = combine_answers([(crop, a), (far, worse)], (), 2)
     assert answer.region is not None and answer.region.shard == "crop" and len(answer.region.fitting) == 1
     assert answer.confidence_10m == a.confidence_10m and answer.search == a.search
-    better = combine_answers([(crop, replace(a, search=replace(a.search, score=a.search.score - 0.5))), (far, b)], ())
+    lower = replace(a, search=replace(a.search, score=a.search.score - 0.5))
+    better = combine_answers([(crop, lower), (far, b)], (), 2)
     assert better.region is not None and better.region.shard == "far"
+
+
+class _FakeShardLocalizer:
+    """A shard's Localizer reduced to what the region's bound-first loop asks of it: a prepared query with a
+    fixed bound, and an answer whose best log-likelihood is `score` (counting the calls)."""
+
+    def __init__(self, template: Answer, bound: float, score: float) -> None:
+        assert template.search is not None
+        self.template, self.bound, self.score = template, bound, score
+        self.answered = 0
+
+    def prepare(self, text: str, top_k_tiles: int = 0, method: str = "search") -> SimpleNamespace:
+        return SimpleNamespace(best_bound=self.bound)
+
+    def answer(self, query: object) -> Answer:
+        self.answered += 1
+        assert self.template.search is not None
+        return replace(self.template, search=replace(self.template.search, score=self.score))
+
+
+@pytest.mark.parametrize("exhaustive", [False, True])
+def test_a_shard_whose_bound_cannot_reach_the_answer_is_not_searched(region: Path, exhaustive: bool) -> None:
+    template = Localizer.open(region.parent / "crop.tolb").localize(QUERY)
+    shards = [replace(read_index(region).shards[0], id=name) for name in ("low", "high", "near")]
+    fakes = {
+        "low": _FakeShardLocalizer(template, bound=-50.0, score=-60.0),
+        "high": _FakeShardLocalizer(template, bound=-5.0, score=-8.0),
+        "near": _FakeShardLocalizer(template, bound=-9.0, score=-9.5),  # bound below the answer's -8
+    }
+    localizer = RegionLocalizer(read_index(region), shards, exhaustive=exhaustive)
+    localizer._usable = lambda: [(s, fakes[s.id]) for s in shards]  # type: ignore[method-assign,assignment]
+    answer = localizer.localize(QUERY)
+    assert answer.region is not None and answer.region.shard == "high"
+    assert [f.answered for f in fakes.values()] == ([1, 1, 1] if exhaustive else [0, 1, 0])
+    assert answer.region.searched_shards == (3 if exhaustive else 1)
+
+
+def test_exhaustive_gives_the_same_answer(region: Path) -> None:
+    _, bounded = _json("--bundle", str(region))
+    _, every = _json("--bundle", str(region), "--exhaustive")
+    assert bounded == every and every["searched_shards"] == 2

@@ -134,7 +134,12 @@ def _near(near: str | None) -> tuple[float, float] | None:
 
 
 def _open_localizer(
-    bundle: Path | None, threads: int, near: str | None, radius_km: float | None, skip_bad_shards: bool
+    bundle: Path | None,
+    threads: int,
+    near: str | None,
+    radius_km: float | None,
+    skip_bad_shards: bool,
+    exhaustive: bool = False,
 ) -> tuple[Any, float]:
     """The Localizer of a bundle, or of a region index with its shard options, and its tile size."""
     from toloc_edge.bundle.reader import open_bundle
@@ -144,11 +149,13 @@ def _open_localizer(
 
     path = resolve_bundle(bundle)
     if not is_index(path):
-        if near is not None or radius_km is not None or skip_bad_shards:
-            raise UsageError("--near, --radius-km and --skip-bad-shards need --bundle INDEX (a region index)")
+        if near is not None or radius_km is not None or skip_bad_shards or exhaustive:
+            raise UsageError(
+                "--near, --radius-km, --skip-bad-shards and --exhaustive need --bundle INDEX (a region index)"
+            )
         localizer = Localizer(open_bundle(path), threads=threads)
         return localizer, float(localizer.bundle.manifest["tile_size_m"])
-    region = RegionLocalizer.open(path, threads, _near(near), radius_km, skip_bad_shards)
+    region = RegionLocalizer.open(path, threads, _near(near), radius_km, skip_bad_shards, exhaustive)
     return region, region.tile_size_m
 
 
@@ -211,13 +218,19 @@ def localize(
     skip_bad_shards: bool = typer.Option(
         False, "--skip-bad-shards", help="Region index: answer from the other shards when one is missing or corrupt."
     ),
+    exhaustive: bool = typer.Option(
+        False,
+        "--exhaustive",
+        help="Region index: search every shard, also those whose bound shows they cannot fit as well as the answer "
+        "(the same answer, slower: the check of the bound).",
+    ),
 ) -> None:
     """Localize hint text on the bundle's map: latitude/longitude, local x/y, top-1 tile, top-K tiles."""
     from toloc_edge.runtime import answer_record
 
     if (walk is None) == (text is None):
         raise UsageError("give a query TEXT or --walk FILE (not both)")
-    localizer, tile_size_m = _open_localizer(bundle, threads, near, radius_km, skip_bad_shards)
+    localizer, tile_size_m = _open_localizer(bundle, threads, near, radius_km, skip_bad_shards, exhaustive)
     if walk is not None:
         return _walk(localizer, walk, as_geojson)
     assert text is not None
