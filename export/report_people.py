@@ -17,8 +17,13 @@ def _load(path: Path) -> Any:
 
 
 def _ece(record: dict[str, Any]) -> str:
+    """The confidence's ECE, with (where the JSON has it) what a perfectly calibrated confidence would show on as
+    many queries by chance."""
     cal = record.get("calibration_10m")
-    return f"{cal['ece']:.3f}" if cal else "-"
+    if not cal:
+        return "-"
+    chance = cal.get("ece_if_calibrated")
+    return f"{cal['ece']:.3f}" + ("" if chance is None else f" ({chance:.3f})")
 
 
 def observer_table(results_dir: Path) -> list[str]:
@@ -54,7 +59,8 @@ def observer_table(results_dir: Path) -> list[str]:
         "the default path (the observer likelihood with the bundle's own broad styles, not told who wrote them) "
         "beside the oracle (`oracle --bundle --observer`: the same search space scored with the true observer's "
         "parameters) and the learned path (`--method toa`). `bash tools/measure_observers.sh`; confidence: the "
-        "bundle's fit (select split, five observers), its expected calibration error over ten bins.",
+        "bundle's fit (select split, five observers), its expected calibration error over ten bins (in brackets, "
+        "where the JSON has it: the ECE a perfectly calibrated confidence shows on as many queries by chance).",
         "",
         "| data | observer | queries | SR@5 m | SR@10 m | SR@25 m | confidence ECE | oracle SR@10 m | "
         "default / oracle | TOA SR@10 m |",
@@ -77,8 +83,9 @@ def walks_table(results_dir: Path) -> list[str]:
                 "",
                 "Walks along roads and paths (steps of 15-30 m, odometry with 5 % noise), each step described by "
                 "the `casual` observer, fused by the grid filter over the bundle's 2 m cells "
-                "(`toloc-edge evaluate --walks 200 --observer casual`); after one description a walk answers as "
-                "`localize` does.",
+                f"(`toloc-edge evaluate --walks {record['walks']} --observer casual`); after one description a walk "
+                "answers as `localize` does. In brackets beside each ECE: the ECE a perfectly calibrated confidence "
+                "shows on as many walks by chance alone (outcomes drawn with the stated probabilities).",
                 "",
                 "| data | after | SR@5 m | SR@10 m | SR@25 m | places fitting (mean) | confidence ECE | step p50 ms |",
                 "|---|---|---|---|---|---|---|---|",

@@ -91,4 +91,27 @@ def reliability(confidence: np.ndarray, correct: np.ndarray, bins: int = 10) -> 
                 "observed": round(rate, 4),
             }
         )
-    return {"bins": table, "ece": round(float(ece), 4), "queries": len(confidence)}
+    return {
+        "bins": table,
+        "ece": round(float(ece), 4),
+        "ece_if_calibrated": chance_ece(confidence, bins),
+        "queries": len(confidence),
+    }
+
+
+def chance_ece(confidence: np.ndarray, bins: int = 10, draws: int = 200, seed: int = 0) -> float:
+    """The ECE a perfectly calibrated confidence shows on this many queries by chance alone: the mean over
+    `draws` of the ECE of outcomes drawn true with exactly the stated probabilities (seeded). An ECE near it
+    says nothing against the calibration; a few hundred queries give 0.03-0.07 whatever the fit."""
+    confidence = np.asarray(confidence, dtype=np.float64)
+    if len(confidence) == 0:
+        return 0.0
+    rng = np.random.default_rng(seed)
+    which = np.minimum((confidence * bins).astype(np.int64), bins - 1)
+    counts = np.bincount(which, minlength=bins)
+    conf_sum = np.bincount(which, weights=confidence, minlength=bins)
+    outcomes = rng.random((draws, len(confidence))) < confidence
+    hit_sum = np.stack([np.bincount(which, weights=row, minlength=bins) for row in outcomes])
+    filled = counts > 0
+    gap = np.abs(conf_sum[filled] - hit_sum[:, filled]) / len(confidence)
+    return round(float(gap.sum(axis=1).mean()), 4)

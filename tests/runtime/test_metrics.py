@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from toloc_edge.metrics import (
+    chance_ece,
     localization_error_percentiles,
     localization_report,
     recall_at_k,
+    reliability,
     success_rate,
     top_k_indices,
 )
@@ -58,3 +60,15 @@ def test_report_uses_top1_prediction_for_localization() -> None:
 def test_top_k_orders_by_similarity_then_index() -> None:
     similarity = np.array([[0.1, 0.9, 0.5, 0.9], [0.3, 0.2, 0.1, 0.0]])
     assert top_k_indices(similarity, 3).tolist() == [[1, 3, 2], [0, 1, 2]]
+
+
+def test_the_chance_ece_is_what_a_calibrated_confidence_shows_and_falls_with_the_queries() -> None:
+    rng = np.random.default_rng(7)
+    confidence = rng.random(4000)
+    calibrated = [reliability(confidence[:n], rng.random(n) < confidence[:n]) for n in (200, 4000)]
+    small, large = (r["ece_if_calibrated"] for r in calibrated)
+    assert large < small / 2  # about 1 / sqrt(n)
+    for report in calibrated:
+        assert abs(report["ece"] - report["ece_if_calibrated"]) < 2 * report["ece_if_calibrated"]
+    # a confidence that is always 0 or 1 and right: nothing left to chance
+    assert chance_ece(np.array([0.0, 1.0, 1.0])) == 0.0
