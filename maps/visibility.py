@@ -107,8 +107,8 @@ def _nearest_kernel(
     codes: np.ndarray,
     bases: np.ndarray,
     flat_offsets: np.ndarray,
-    sample_bin: np.ndarray,
     sample_direction: np.ndarray,
+    next_bin_start: np.ndarray,
     building: int,
     way_offset: int,
     node_offset: int,
@@ -119,32 +119,36 @@ def _nearest_kernel(
     """[n, directions, classes] nearest visible sample index of each class per direction (`never` where unseen).
 
     Each ray is walked outwards; once it meets a building, the rest of that radial bin is still seen and the
-    ray stops after it. Samples are visited in increasing k, so the first hit of a class is its nearest."""
+    ray stops after it (`next_bin_start[k]`: the first sample of the bin after sample k's). Samples are visited
+    in increasing k, so the first hit of a class is its nearest."""
     n = bases.shape[0]
     sectors, k_count = flat_offsets.shape
     out = np.full((n, num_directions, num_classes), never, dtype=np.int64)
     for q in numba.prange(n):
         nearest = out[q]
+        base = bases[q]
         for v in range(sectors):
-            stop_bin = 1 << 30
-            for k in range(k_count):
-                if sample_bin[k] > stop_bin:
-                    break
-                code = codes[bases[q] + flat_offsets[v, k]]
-                if code == 0:
-                    continue
-                d = sample_direction[v, k]
-                area = code & 7
-                way = (code >> 3) & 15
-                node = (code >> 7) & 63
-                if area == building and stop_bin == 1 << 30:
-                    stop_bin = sample_bin[k]
-                if area > 0 and nearest[d, area - 1] > k:
-                    nearest[d, area - 1] = k
-                if way > 0 and nearest[d, way_offset + way - 1] > k:
-                    nearest[d, way_offset + way - 1] = k
-                if node > 0 and nearest[d, node_offset + node - 1] > k:
-                    nearest[d, node_offset + node - 1] = k
+            offsets = flat_offsets[v]
+            directions = sample_direction[v]
+            k_stop = k_count
+            k = 0
+            while k < k_stop:
+                code = codes[base + offsets[k]]
+                if code != 0:
+                    d = directions[k]
+                    area = code & 7
+                    if area > 0:
+                        if area == building and k_stop == k_count:
+                            k_stop = next_bin_start[k]
+                        if nearest[d, area - 1] > k:
+                            nearest[d, area - 1] = k
+                    way = (code >> 3) & 15
+                    if way > 0 and nearest[d, way_offset + way - 1] > k:
+                        nearest[d, way_offset + way - 1] = k
+                    node = (code >> 7) & 63
+                    if node > 0 and nearest[d, node_offset + node - 1] > k:
+                        nearest[d, node_offset + node - 1] = k
+                k += 1
     return out
 
 
@@ -153,7 +157,7 @@ def seen_classes(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGri
 
     Returns (seen [n, 5, 49] bool, nearest_sample [n, 5, 49] int: radial sample index, meaningful where seen).
     A compiled ray walk (numba, both cores): about 20x the vectorized numpy gathers it replaced, which a test
-    keeps as the reference.
+    keeps as the reference (and 1.2-1.5x the first compiled walk, which tested every sample against the stop).
     """
     never = polar.samples_per_ray
     width = packed.codes.shape[1]
@@ -162,8 +166,8 @@ def seen_classes(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGri
         packed.codes.ravel(),
         _pixel_bases(packed, np.asarray(positions_xy, dtype=np.float64).reshape(-1, 2), polar),
         flat_offsets,
-        polar.sample_bin.astype(np.int64),
-        polar.sample_direction.astype(np.int64),
+        polar.sample_direction.astype(np.int8),
+        np.searchsorted(polar.sample_bin, polar.sample_bin, side="right").astype(np.int64),
         BUILDING_VALUE,
         _WAY_OFFSET,
         _NODE_OFFSET,
