@@ -144,6 +144,8 @@ def projection_table(results_dir: Path) -> list[str]:
     slopes, used = _latency_slopes(results_dir, builds)
     base = four["helsinki"]
     base_km2 = builds["helsinki"]["report"]["mapped_km2"]
+    extra_km2 = shard_km2 - base_km2
+    bounded = {stat: (four["region"][stat] - base[stat]) / extra_km2 for stat in ("p50_ms", "p99_ms")}
     lines = [
         "## Projection to a country's mapped urban area",
         "",
@@ -162,6 +164,11 @@ def projection_table(results_dir: Path) -> list[str]:
         "  least-squares slope of region minus Helsinki alone, each pair from one sitting, over",
         f"  {', '.join(used)}), from the four-town bench's Helsinki-alone {base['p50_ms']:.1f} /",
         f"  {base['p99_ms']:.1f} ms on {base_km2:.2f} km2.",
+        "- Query over all shards, each bounded first (the default): the four-town bench's region minus Helsinki",
+        f"  alone per extra mapped km2, {bounded['p50_ms']:.2f} ms (p50) and {bounded['p99_ms']:.2f} ms (p99): every",
+        "  shard's bound is one pass over its lists, and a shard is searched only where its bound reaches the answer",
+        "  (assumed: as few shards pass it in a country as among the four towns, where they fit one text alike"
+        " rarely).",
         f"- Query with `--near`: only the shards within {near['radius_km']:g} km of the user are searched, so the",
         "  time is that of the area near the user, whatever the country's size: measured on the four-town index",
         f"  `--near` Helsinki (`{near['command']}`, {near['queries']['count']} queries, answering shards",
@@ -171,15 +178,16 @@ def projection_table(results_dir: Path) -> list[str]:
         "  no larger than a town, so that a radius holds as few of them in a country as here).",
         "",
         "| mapped km2 | build CPU hours | bundles GB | bundles GB, shipped settings | query p50 / p99 ms, all "
-        "shards, exhaustive | query p50 / p99 ms, --near |",
-        "|---|---|---|---|---|---|",
+        "shards, exhaustive | query p50 / p99 ms, all shards, bounded | query p50 / p99 ms, --near |",
+        "|---|---|---|---|---|---|---|",
     ]
     for area in PROJECTED_KM2:
         p50 = base["p50_ms"] + slopes["p50_ms"] * (area - base_km2)
         p99 = base["p99_ms"] + slopes["p99_ms"] * (area - base_km2)
+        b50, b99 = (base[stat] + bounded[stat] * (area - base_km2) for stat in ("p50_ms", "p99_ms"))
         lines.append(
             f"| {area:,.0f} | {cpu_s / km2 * area / 3600:,.1f} | {disk_bytes / km2 * area / 1e9:,.1f} | "
-            f"{shard_bytes / shard_km2 * area / 1e9:,.1f} | {p50:,.0f} / {p99:,.0f} | "
+            f"{shard_bytes / shard_km2 * area / 1e9:,.1f} | {p50:,.0f} / {p99:,.0f} | {b50:,.0f} / {b99:,.0f} | "
             f"{near['near']['p50_ms']:.1f} / {near['near']['p99_ms']:.1f} |"
         )
     return [*lines, ""]
