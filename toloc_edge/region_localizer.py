@@ -5,6 +5,10 @@ entry (toloc_edge.bundle.region.open_shard). A query runs each shard's default s
 log-likelihood of the shard's best description under the observer model, comparable across shards because they
 share the model, the templates and the observer styles (checked as each shard opens).
 
+Each shard first bounds the best log-likelihood its descriptions could reach (Localizer.prepare); the shards are
+searched from the highest bound down, and one whose bound lies more than TIE_NATS below the best found so far is
+not searched, as it could neither answer nor fit equally (so the answer is the exhaustive scan's).
+
 How the shards' answers combine (the one home of this rule):
 - the shard whose best log-likelihood is highest answers; shards within TIE_NATS of it fit equally well;
 - among those, each shard's posterior mass is its count of tied grid positions (a uniform prior over positions,
@@ -202,10 +206,8 @@ class RegionLocalizer:
         prepared.sort(key=lambda p: -p[3].best_bound)  # stable: index order among equal bounds
         answers: list[tuple[int, Shard, Answer]] = []
         best = -math.inf
-        pruned = 0
         for i, shard, localizer, query in prepared:
             if not self.exhaustive and query.best_bound < best - TIE_NATS:
-                pruned += 1
                 continue
             try:
                 answer = localizer.answer(query)
