@@ -56,12 +56,12 @@ BATCH_ERRORS = ("raise", "return")
 
 @dataclass(frozen=True, eq=False)
 class PreparedQuery:
-    """A query read by Localizer.prepare, for Localizer.answer: its hints, the answer's arguments, the search's
-    per-list terms (None when the query is not answered by search) and the clock its stages are timed on."""
+    """A query read by Localizer.prepare, for Localizer.answer: its hints, the learned top-K tiles to report, the
+    search's per-list terms (None when the query is not answered by search: method "toa", or no description
+    grid) and the clock its stages are timed on."""
 
     hints: Hints
     top_k_tiles: int
-    method: str
     terms: StatementTerms | None
     clock: StageClock
 
@@ -234,7 +234,7 @@ class Localizer:
         clock.lap("hints")
         terms = self.search_path.terms(hints) if method == "search" and self.can_search else None
         clock.lap("search")
-        return PreparedQuery(hints, top_k_tiles, method, terms, clock)
+        return PreparedQuery(hints, top_k_tiles, terms, clock)
 
     def answer(self, query: PreparedQuery) -> Answer:
         """The second half of localize: the answer of a prepared query (made by this Localizer's prepare, answered
