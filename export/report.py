@@ -232,7 +232,7 @@ def extra_sections(results_dir: Path, figures: Path) -> list[str]:
     """Descriptions as people give them (observer presets, walks, free English), learning curve, training-city
     ablation, nearest-3 listing, model sizing, the 10 m confidence's reliability, the cross-city table, bundle
     build costs, the four towns as one region and the projection to a country's mapped urban area."""
-    from export.report_people import free_text_table, observer_table, walks_table
+    from export.report_people import every_query_table, free_text_table, observer_table, walks_table
     from export.report_region import four_towns_table, projection_table
     from export.report_sections import (
         ablation_table,
@@ -247,6 +247,7 @@ def extra_sections(results_dir: Path, figures: Path) -> list[str]:
     parts: list[str] = []
     for section in (
         observer_table(results_dir),
+        every_query_table(results_dir),
         walks_table(results_dir),
         free_text_table(results_dir),
         learning_curve_section(results_dir, figures),

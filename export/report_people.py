@@ -70,6 +70,36 @@ def observer_table(results_dir: Path) -> list[str]:
     ]
 
 
+def every_query_table(results_dir: Path) -> list[str]:
+    """The default path on every query of each city's split under each observer (tools/summarize_observers.py's
+    JSON), where the 600-query table above is a sample: the figures an issue's floor is held to."""
+    rows = []
+    for city, label in CITIES:
+        record = _load(results_dir / f"observers_all_{city}.json")
+        for row in [] if record is None else record["rows"]:
+            chance = row.get("ece_if_calibrated")
+            ece = "-" if row["ece_10m"] is None else f"{row['ece_10m']:.3f}"
+            rows.append(
+                f"| {label} | {row['observer']} | {row['queries']:,} | {row['SR@5m']:.2f} | {row['SR@10m']:.2f} | "
+                f"{row['SR@25m']:.2f} | {ece}{'' if chance is None else f' ({chance:.3f})'} |"
+            )
+    if not rows:
+        return []
+    return [
+        "### Every query of the split",
+        "",
+        "The same observers on every Helsinki val query and on 4,000 Monaco queries (evenly spaced), default path "
+        "only (`toloc-edge evaluate --bundle B --data D --split S --observer PRESET --out F`, summed up by "
+        "`python -m tools.summarize_observers`): the table above samples 600. In brackets: the ECE a perfectly "
+        "calibrated confidence shows on as many queries by chance.",
+        "",
+        "| data | observer | queries | SR@5 m | SR@10 m | SR@25 m | confidence ECE |",
+        "|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
 def walks_table(results_dir: Path) -> list[str]:
     """SR, places still fitting and confidence ECE after 1, 2, 3 and 5 descriptions of a walk."""
     lines: list[str] = []
