@@ -9,20 +9,33 @@ from pathlib import Path
 from export.report_region import TOWNS, four_towns_table, projection_table
 
 
-def _bench(shards: list[str], alone_p50: float, region_p50: float) -> dict:
+def _bench(shards: list[str], alone_p50: float, exhaustive_p50: float, bounded_p50: float) -> dict:
     summary = {"sr10": 90.0, "ece_10m": 0.02, "mean_confidence_10m": 0.9, "p99_ms": 2 * alone_p50}
+    region = {
+        **summary,
+        "answering_shards": {"default": 9, "monaco": 1},
+        "queries_with_several_shards_fitting": 1,
+        "searched_shards_mean": 1.2,
+    }
     return {
         "command": "python -m tools.region_bench",
         "helsinki": {**summary, "p50_ms": alone_p50},
         "region": {
-            **summary,
-            "p50_ms": region_p50,
-            "p99_ms": 2 * region_p50,
-            "answering_shards": {"default": 9, "monaco": 1},
-            "queries_with_several_shards_fitting": 1,
+            **region,
+            "p50_ms": bounded_p50,
+            "p99_ms": 2 * bounded_p50,
             "open_index_ms": 0.3,
+            "answers_other_than_exhaustive": 0,
         },
-        "ratios": {"sr10_region_over_helsinki": 1.0, "p50_region_over_helsinki": 2.0, "p99_region_over_helsinki": 2.0},
+        "region_exhaustive": {**region, "p50_ms": exhaustive_p50, "p99_ms": 2 * exhaustive_p50},
+        "ratios": {
+            "sr10_region_over_helsinki": 1.0,
+            "p50_region_over_helsinki": 1.1,
+            "p99_region_over_helsinki": 1.1,
+            "p50_exhaustive_over_helsinki": 1.6,
+            "p99_exhaustive_over_helsinki": 1.6,
+            "sr10_points_bound_minus_exhaustive": 0.0,
+        },
         "shards": [{"file": f"runs/{name}.tolb", "bytes": 50_000_000} for name in shards],
         "queries": {"count": 10, "hints": "the five joined"},
         "machine": {"cpu": "test cpu", "cores": "2", "uptime_before": "up, load average: 1.50, 1.00, 0.50"},
@@ -31,7 +44,8 @@ def _bench(shards: list[str], alone_p50: float, region_p50: float) -> dict:
 
 def _results(folder: Path) -> Path:
     """Four towns of 1 km2 each, each built in 900 CPU-s into 250 MB (50 MB as region shards); the region of all
-    four (3 km2 more than Helsinki alone) answers in 10 + 3 * 2 ms, kept --near Helsinki in 11 ms."""
+    four (3 km2 more than Helsinki alone) answers in 10 + 3 * 2 ms searching every shard, 10 + 3 * 1 / 3 ms with the
+    bound first, kept --near Helsinki in 11 ms."""
     for town in TOWNS:
         record = {
             "command": f"toloc-edge bundle build maps/data/{town}.osm.pbf --out town.tolb",
@@ -40,7 +54,7 @@ def _results(folder: Path) -> Path:
             "report": {"mapped_km2": 1.0, "bundle_bytes": 250_000_000},
         }
         (folder / f"bundle_build_{town}.json").write_text(json.dumps(record))
-    bench = _bench(["default", "monaco", "kotka", "boras"], 10.0, 16.0)
+    bench = _bench(["default", "monaco", "kotka", "boras"], 10.0, 16.0, 11.0)
     (folder / "region_four_towns.json").write_text(json.dumps(bench))
     near = {
         "command": "python -m tools.region_near_bench",
@@ -58,9 +72,9 @@ def _results(folder: Path) -> Path:
 def test_the_projection_is_linear_in_mapped_area_from_the_measured_figures(tmp_path: Path) -> None:
     rows = [line for line in projection_table(_results(tmp_path)) if line.startswith("| 1")]
     assert rows == [
-        "| 100 | 25.0 | 25.0 | 5.0 | 208 / 416 | 11.0 / 21.0 |",
-        "| 1,000 | 250.0 | 250.0 | 50.0 | 2,008 / 4,016 | 11.0 / 21.0 |",
-        "| 10,000 | 2,500.0 | 2,500.0 | 500.0 | 20,008 / 40,016 | 11.0 / 21.0 |",
+        "| 100 | 25.0 | 25.0 | 5.0 | 208 / 416 | 43 / 86 | 11.0 / 21.0 |",
+        "| 1,000 | 250.0 | 250.0 | 50.0 | 2,008 / 4,016 | 343 / 686 | 11.0 / 21.0 |",
+        "| 10,000 | 2,500.0 | 2,500.0 | 500.0 | 20,008 / 40,016 | 3,343 / 6,686 | 11.0 / 21.0 |",
     ]
 
 
@@ -68,3 +82,9 @@ def test_region_sections_are_left_out_without_their_files(tmp_path: Path) -> Non
     assert four_towns_table(tmp_path) == [] and projection_table(tmp_path) == []
     (_results(tmp_path) / "bundle_build_boras.json").unlink()
     assert projection_table(tmp_path) == [] and four_towns_table(tmp_path)[0] == "## Four towns as one region"
+
+
+def test_the_four_town_table_shows_the_exhaustive_scan_beside_the_bound(tmp_path: Path) -> None:
+    lines = four_towns_table(_results(tmp_path))
+    assert any(line.startswith("| four-town region, `--exhaustive` | 90.00") for line in lines)
+    assert any("1.20 of 4 with the bound" in line and "0 of 10" in line for line in lines)
