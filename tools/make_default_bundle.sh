@@ -3,14 +3,12 @@
 # training in four wall-clock-budgeted runs (50 + 14 + 30 + 15 minutes: one from scratch with a 1-layer text tower,
 # then three restarts of the learning-rate schedule from the best checkpoint so far, the last at batch 128), then
 # packaging, the torch-free bundle build and calibration. Helsinki (train/val bands), Kotka and Borås (whole maps)
-# -> tiny TOLoc trained on the generator over Helsinki train + Kotka + Borås (stage 1 PR, stage 2 PR + TOA, best val
+# -> tiny TOLoc trained on the generator over Helsinki train + Kotka + Borås (stage 1 PR, stage 2 PR + TOA, best select
 # SR@10 checkpoint) -> bundle. Run in the background (`nohup bash tools/make_default_bundle.sh > recipe.log 2>&1 &`,
-# 2-core AMD EPYC). Wall time: the recipe up to the third run, run as a whole, took 5,924 s (datasets 67 s,
-# training 5,731 s, packaging, bundle build and calibration 126 s); the fourth run took 927 s; the last stage
-# (package 7 s; build, calibrate and verify 120 s), re-run alone for the shipped bundle: about 6,850 s, 1 h 54 min,
-# in all. Not re-run end to end since the fourth run was added (2026-12-18): that run started from the model
-# package of the third run's best checkpoint (its float16-rounded weights; the checkpoint itself was lost with an
-# earlier machine), where this script starts it from the checkpoint.
+# 2-core AMD EPYC). Wall time: run end to end on a clean clone on 2026-12-20 (2-core Intel Xeon, other work
+# beside it, load 1.5-4): 7,109 s (datasets 66 s, training 6,685 s, packaging, bundle build, calibration and verify
+# 358 s); the runs are budgeted in minutes, so a loaded host trains fewer samples (that run: 0.84x the shipped
+# model's, and below it on every learned row: docs/results/recipe_end_to_end.json).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 stage() { echo "[$(date -u +%H:%M:%S)] $*" >&2; }
