@@ -354,10 +354,11 @@ class Localizer:
         read, find = self.reader.read, self._find_as_localize
         return Tracker(self.search_path, self.frame, read, find, motion, self._grid_filter)
 
-    def _find_as_localize(self, hints: Hints) -> SearchResult | None:
-        """The search of parsed hints with the prior `localize` gives it (the text graph runs only on a tie)."""
+    def _find_as_localize(self, hints: Hints, terms: StatementTerms | None = None) -> SearchResult | None:
+        """The search of parsed hints with the prior `localize` gives it (the text graph runs only on a tie);
+        `terms`: the hints' per-list terms, made already."""
         stages = self.learned_path.stages(hints, StageClock())
-        return self.search_path.find(hints, lambda: stages.text(during="search")[0][0])
+        return self.search_path.find(hints, lambda: stages.text(during="search")[0][0], terms)
 
     def places_geo(self, found: SearchResult) -> tuple[list[int], tuple[tuple[float, float], ...]]:
         """Each place's nearest tile (database row) and its (lat, lon) by the expansion around that tile."""

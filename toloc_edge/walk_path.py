@@ -26,6 +26,7 @@ from toloc_edge.answer import place_records
 from toloc_edge.errors import UsageError
 from toloc_edge.geo import LocalFrame
 from toloc_edge.hints import Hints
+from toloc_edge.likelihood_search import StatementTerms
 from toloc_edge.motion import MotionModel, check_move, parse_moved
 from toloc_edge.place_search import Place, SearchResult
 from toloc_edge.search_path import SearchPath
@@ -125,15 +126,15 @@ class WalkStep:
 
 
 class Tracker:
-    """One walk on one search path, step by step; `find` is the single search of parsed hints (the façade's, so
-    the first step answers as `localize` does)."""
+    """One walk on one search path, step by step; `find` is the single search of parsed hints and, where made
+    already, their per-list terms (the façade's, so the first step answers as `localize` does)."""
 
     def __init__(
         self,
         search_path: SearchPath,
         frame: LocalFrame,
         read: Callable[[str], Hints],
-        find: Callable[[Hints], SearchResult | None],
+        find: Callable[[Hints, StatementTerms | None], SearchResult | None],
         motion: MotionModel | None = None,
         grid_filter: GridFilter | None = None,
     ) -> None:
@@ -177,12 +178,14 @@ class Tracker:
             posterior, evidence = self.filter.update(predicted, scorer.score(statement, desc)[inverse])
             if evidence >= CHECK_NATS_PER_DIRECTION * max(len(statement.stated), 1):
                 return posterior, False, False, None
-            cand, loglik = scorer.log_likelihoods(statement)
+            terms = scorer.terms(statement)
+            cand, loglik = scorer.log_likelihoods(statement, terms=terms)
             if not self.filter.lost(evidence, self.filter.map_evidence(cand, loglik)):
                 return posterior, True, False, None
-            return self.filter.start(cand, loglik), True, True, self.find(hints)
-        cand, loglik = scorer.log_likelihoods(statement)
-        return self.filter.start(cand, loglik), True, False, self.find(hints)
+            return self.filter.start(cand, loglik), True, True, self.find(hints, terms)
+        terms = scorer.terms(statement)  # made once: the map's likelihoods and the single search share them
+        cand, loglik = scorer.log_likelihoods(statement, terms=terms)
+        return self.filter.start(cand, loglik), True, False, self.find(hints, terms)
 
     def _answer(
         self,
