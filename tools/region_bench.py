@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from toloc_edge import metrics
 from toloc_edge.bundle.region import write_index
 from toloc_edge.region_localizer import RegionLocalizer
 from toloc_edge.runtime import Answer, Localizer
@@ -65,13 +66,6 @@ def _queries(data: Path, count: int) -> tuple[list[str], np.ndarray]:
     return texts, np.asarray(positions, dtype=np.float64)
 
 
-def _ece(confidence: list[float], hit: list[bool], bins: int = 10) -> float:
-    conf, ok = np.asarray(confidence), np.asarray(hit, dtype=np.float64)
-    which = np.minimum((conf * bins).astype(int), bins - 1)
-    return float(sum(abs(conf[which == b].mean() - ok[which == b].mean()) * (which == b).mean()
-                     for b in range(bins) if (which == b).any()))  # fmt: skip
-
-
 def _timed(localizer: Localizer | RegionLocalizer, text: str) -> tuple[Answer, float]:
     t0 = time.perf_counter()
     answer = localizer.localize(text)
@@ -82,7 +76,7 @@ def _summary(answers: list[Answer], ms: list[float], hits: list[bool]) -> dict[s
     conf = [a.confidence_10m if a.confidence_10m is not None else 0.0 for a in answers]
     return {
         "sr10": round(100.0 * float(np.mean(hits)), 2),
-        "ece_10m": round(_ece(conf, hits), 4),
+        "ece_10m": metrics.reliability(np.asarray(conf), np.asarray(hits))["ece"],
         "mean_confidence_10m": round(float(np.mean(conf)), 4),
         "p50_ms": round(float(np.percentile(ms, 50)), 3),
         "p99_ms": round(float(np.percentile(ms, 99)), 3),
