@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterator
 from types import TracebackType
 from typing import Any
 
+import dask
 from dask.distributed import Client, LocalCluster, as_completed
 
 from export.bundle_build import BandInputs, BandPart, Progress, band_tiles, build_band
@@ -82,14 +83,18 @@ class BandCluster:
                 self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
             else:
                 count = workers or 1
-                self._cluster = LocalCluster(
-                    n_workers=count,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
-                    silence_logs=logging.ERROR,
-                    env={THREADS_ENV: str(max(1, available_cores() // count))},
-                )
+                # dask starts workers with MALLOC_TRIM_THRESHOLD_=65536 and one OpenMP thread; the band's numpy
+                # temporaries then go back to the OS and fault in again (5-9 s of system time in 40 s of bands
+                # on Monaco), and its threads are set by THREADS_ENV: a local cluster's workers get neither
+                with dask.config.set({"distributed.nanny.pre-spawn-environ": {}}):
+                    self._cluster = LocalCluster(
+                        n_workers=count,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                        silence_logs=logging.ERROR,
+                        env={THREADS_ENV: str(max(1, available_cores() // count))},
+                    )
                 self.client = Client(self._cluster)
         except OSError as exc:
             self.close()

@@ -1,6 +1,7 @@
 """Wall time of `toloc-edge bundle build --workers 1` against `--workers 2` on one extract, or on several as one
 region (`bundle build A B ... --out REGION/`), taking turns (1, 2, 2, 1, or --order), then one build without dask
-(unless --no-one-process); each run with the CPU model and the `uptime` load before and after it, and whether every
+(unless --no-one-process); each run with the CPU model, its CPU seconds and the `uptime` load before and after it, what
+2 workers would reach keeping every core busy, and whether every
 build is byte-identical to the one-process one (a region: every shard and the index), or with
 --no-one-process to the last run.
 
@@ -13,6 +14,7 @@ import argparse
 import hashlib
 import json
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -37,19 +39,26 @@ def _sha256(out: Path) -> str:
 
 
 def _build(extracts: list[Path], out: Path, workers: int | None) -> dict[str, Any]:
-    """One CLI build: its wall seconds, the load around it, the output's sha256 and the build's own report."""
+    """One CLI build: its wall seconds, its CPU seconds (the CLI and every process it started and waited for: the
+    dask workers), the cores that kept busy on average, the load around it, the output's sha256 and the build's own
+    report."""
     command = [sys.executable, "-m", "toloc_edge", "bundle", "build", *map(str, extracts), "--out", str(out)]
     if workers is not None:
         command += ["--workers", str(workers)]
     before = _uptime()
+    used0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True)
     wall_s = time.perf_counter() - t0
+    used1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_s = (used1.ru_utime - used0.ru_utime) + (used1.ru_stime - used0.ru_stime)
     if done.returncode != 0:
         raise SystemExit(f"build failed ({done.returncode}): {done.stderr.strip().splitlines()[-1:]}")
     return {
         "workers": workers,
         "wall_s": round(wall_s, 2),
+        "cpu_s": round(cpu_s, 2),
+        "cores_busy": round(cpu_s / wall_s, 3),
         "uptime_before": before,
         "uptime_after": _uptime(),
         "sha256": _sha256(out),
@@ -89,6 +98,11 @@ def main() -> None:
         "runs": runs,
         "wall_s_by_workers": walls,
         "two_over_one_workers": round(sum(walls[2]) / sum(walls[1]), 3),
+        # the ratio 2 workers would reach by keeping every core busy the whole time, from the CPU seconds 1 worker
+        # needed: a floor below it asks 2 workers for less CPU work than 1, not better parallelism
+        "two_over_one_if_every_core_busy": round(
+            sum(r["cpu_s"] for r in runs if r["workers"] == 1) / sum(walls[1]) / len(os.sched_getaffinity(0)), 3
+        ),
         "bundles_identical_to_one_process" if not args.no_one_process else "bundles_identical_to_each_other": all(
             r["sha256"] == runs[-1]["sha256"] for r in runs
         ),
