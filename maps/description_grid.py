@@ -58,11 +58,17 @@ def _box_any(mask: np.ndarray, radius: int) -> np.ndarray:
 def _mapped_nearby(ds: Dataset, rows: int, cols: int, grid_m: float) -> np.ndarray:
     """[rows, cols] bool: cells with a mapped raster pixel within the visibility radius of their centre."""
     px = ds.grid.px_per_m * grid_m
+    raster = ds.raster
+    mapped = (raster[0] | raster[1] | raster[2]) != 0
+    # each cell's raster rows (and columns) are contiguous: or-reduce them in runs, not pixel by pixel
+    cell_rows = np.minimum((np.arange(mapped.shape[0]) / px).astype(np.int64), rows - 1)
+    cell_cols = np.minimum((np.arange(mapped.shape[1]) / px).astype(np.int64), cols - 1)
+    held_rows, row_starts = np.unique(cell_rows, return_index=True)
+    held_cols, col_starts = np.unique(cell_cols, return_index=True)
     occupied = np.zeros((rows, cols), dtype=bool)
-    r_idx, c_idx = np.nonzero(ds.raster.any(axis=0))
-    occupied[
-        np.minimum((r_idx / px).astype(np.int64), rows - 1), np.minimum((c_idx / px).astype(np.int64), cols - 1)
-    ] = True
+    if mapped.size:
+        by_rows = np.logical_or.reduceat(mapped, row_starts, axis=0)
+        occupied[np.ix_(held_rows, held_cols)] = np.logical_or.reduceat(by_rows, col_starts, axis=1)
     return _box_any(occupied, int(np.ceil(RADIUS_M / grid_m)) + 1)
 
 

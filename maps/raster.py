@@ -61,10 +61,13 @@ def _fill_polygon(canvas: np.ndarray, grid: RasterGrid, polygon: Polygon, value:
     r1, c1 = min(int(r1) + 1, grid.rows), min(int(c1) + 1, grid.cols)
     if r1 <= r0 or c1 <= c0:
         return
-    rr, cc = np.mgrid[r0:r1, c0:c1]
-    centres = grid.pixel_centre_xy(np.stack([rr, cc], axis=-1))
+    # the centres of the box's columns and rows, broadcast against each other (no [rows, cols, 2] grid of them)
+    cols = np.arange(c0, c1)
+    rows = np.arange(r0, r1)
+    xs = grid.pixel_centre_xy(np.stack([np.full_like(cols, r0), cols], axis=-1))[:, 0]
+    ys = grid.pixel_centre_xy(np.stack([rows, np.full_like(rows, c0)], axis=-1))[:, 1]
     shapely.prepare(shape)
-    inside = shapely.contains_xy(shape, centres[..., 0], centres[..., 1])
+    inside = shapely.contains_xy(shape, xs[None, :], ys[:, None])
     canvas[r0:r1, c0:c1][inside] = value
 
 

@@ -182,10 +182,13 @@ def seen_classes(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGri
 def ordered_codes(seen: np.ndarray, nearest: np.ndarray, slots: int) -> np.ndarray:
     """uint8 [n, 5, slots] codes (class index + 1, 0 empty) of the seen classes, nearest first (ties in
     taxonomy order), the first `slots` of them: the one ordering rule of the listing."""
-    keys = np.where(seen, nearest * NUM_CLASSES + np.arange(seen.shape[-1]), np.iinfo(np.int64).max)
-    order = np.argsort(keys, axis=-1, kind="stable")[..., :slots]
-    named = np.take_along_axis(seen, order, axis=-1)
-    return np.where(named, order + 1, 0).astype(np.uint8)
+    # one key per seen class, distinct within a direction (nearest * classes + class), sorted as values: the class
+    # is the key's remainder (half the time of an argsort and its gathers)
+    unseen = np.iinfo(np.int32).max
+    keys = np.where(seen, nearest * NUM_CLASSES + np.arange(seen.shape[-1], dtype=np.int32), unseen).astype(np.int32)
+    keys.sort(axis=-1)
+    keys = keys[..., :slots]
+    return np.where(keys < unseen, keys % NUM_CLASSES + 1, 0).astype(np.uint8)
 
 
 def ordered_classes(seen: np.ndarray, nearest: np.ndarray, cap: int | None = None) -> list[list[list[str]]]:
