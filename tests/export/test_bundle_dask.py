@@ -74,3 +74,15 @@ def test_a_worker_killed_mid_build_costs_only_its_tasks(tmp_path: Path, one_proc
         assert killed, "no worker was busy when the first band finished"
         assert killed[0] not in client.run(os.getpid).values()
     assert (tmp_path / "killed.tolb").read_bytes() == one_process
+
+
+def test_a_local_clusters_workers_keep_the_allocator_and_threads_of_one_process() -> None:
+    """dask's pre-spawn environment (glibc trimming freed memory above 64 KiB, one OpenMP thread) made each band
+    of a worker 1.2-1.5x slower than in one process; a build's own local cluster starts its workers without it."""
+    from export.bundle_dask import THREADS_ENV, BandCluster
+
+    with BandCluster(1, None, lambda line: None) as cluster:
+        seen = cluster.client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", THREADS_ENV)})
+    (env,) = seen.values()
+    assert env["MALLOC_TRIM_THRESHOLD_"] == os.environ.get("MALLOC_TRIM_THRESHOLD_")  # inherited, not dask's
+    assert env[THREADS_ENV] == str(max(1, len(os.sched_getaffinity(0))))
