@@ -139,10 +139,12 @@ def build_town_bundle(
     stride_m: float = DEFAULT_GRID_STRIDE_M,
     workers: int | None = None,
     scheduler: str | None = None,
+    cluster: Any = None,
 ) -> dict[str, Any]:
     """Build a bundle for one extract with a model package, its tiles every stride_m; returns timings, counts and
     the plan's estimate. With `workers` (a local cluster of that many processes) or `scheduler` (the address of
-    a running one) the bands run as dask.distributed tasks; the bundle is the same."""
+    a running one) the bands run as dask.distributed tasks; the bundle is the same. `cluster`: an open
+    export.bundle_dask.BandCluster to run them on instead (a region's shards share one; it stays open)."""
     t0 = time.perf_counter()
     package = read_model_package(package_dir)
     cfg = package.model_config
@@ -158,12 +160,13 @@ def build_town_bundle(
         )
     tile_bytes = 4 * (cfg.embed_dim + cfg.f_o_grid**2 * max(cfg.toa_width, cfg.map_token_dim))
     with contextlib.ExitStack() as stack:
-        cluster, distributed = None, None
-        if workers is not None or scheduler is not None:
+        distributed = None
+        if cluster is None and (workers is not None or scheduler is not None):
             from export.bundle_dask import BandCluster
 
             cluster = stack.enter_context(BandCluster(workers, scheduler, announce))
-            distributed = {"worker_threads": cluster.threads, "local_cluster": scheduler is None}
+        if cluster is not None:
+            distributed = {"worker_threads": cluster.threads, "local_cluster": cluster.local}
 
         def replan(budget_bytes: int) -> Plan:
             return plan_build(osm, rerank_grid_m, tile_bytes, budget_bytes, stride_m)

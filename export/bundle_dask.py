@@ -105,6 +105,11 @@ class BandCluster:
         limits = [int(w.get("memory_limit") or 0) for w in info["workers"].values()]
         self.memory_limit = min((m for m in limits if m > 0), default=0)
 
+    @property
+    def local(self) -> bool:
+        """Whether this build started the cluster (a LocalCluster) rather than joined a running one."""
+        return self._cluster is not None
+
     def plan(self, replan: Callable[[int], Plan], budget_bytes: int) -> Plan:
         """The build's plan with its band budget halved until every worker thread has TASKS_PER_WORKER bands (or
         the budget reaches MIN_TASK_BUDGET_BYTES): a map in one band leaves all but one worker idle."""

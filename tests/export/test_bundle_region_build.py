@@ -75,6 +75,23 @@ def test_the_folder_holds_one_shard_per_extract_and_their_index(
     assert not [p for p in folder.parent.iterdir() if p.name.endswith(".part")]
 
 
+def test_a_region_on_dask_workers_is_the_one_process_region_from_one_cluster(
+    region: tuple[Path, subprocess.CompletedProcess], tmp_path: Path
+) -> None:
+    pytest.importorskip("dask.distributed")
+    folder, _ = region
+    west = folder.parent / "west.osm.pbf"
+    out = tmp_path / "region"
+    done = _cli("bundle", "build", str(CROP), str(west), "--out", str(out), "--grid-stride-m", "12.5", "--workers", "2")
+    assert done.returncode == 0, done.stderr
+    for name in ("helsinki_crop.tolb", "west.tolb", "region.json"):
+        assert (out / name).read_bytes() == (folder / name).read_bytes(), name
+    announced = [line for line in done.stderr.splitlines() if "distributed: " in line]
+    assert len(announced) == 2  # each shard's bands, both on the one cluster's scheduler
+    assert len({line.rsplit("(", 1)[1].split(")")[0] for line in announced}) == 1
+    assert all(r["distributed"]["local_cluster"] for r in json.loads(done.stdout)["shards"])
+
+
 def test_each_shard_keeps_its_own_frame_and_the_same_options(region: tuple[Path, subprocess.CompletedProcess]) -> None:
     folder, _ = region
     with open_bundle(folder / "helsinki_crop.tolb") as crop, open_bundle(folder / "west.tolb") as west:

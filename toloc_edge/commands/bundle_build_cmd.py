@@ -3,6 +3,7 @@ several extracts: a region folder of one shard each and its index (export.bundle
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -56,13 +57,19 @@ def build(
     if workers is not None and scheduler is not None:
         raise UsageError("--workers starts a local cluster and --scheduler names a running one: give one of them")
     builder = import_build_module("export.bundle_build", "maps")
+    dask_build = None
     if workers is not None or scheduler is not None:
-        import_build_module("export.bundle_dask", "scale")
+        dask_build = import_build_module("export.bundle_dask", "scale")
     try:
         import_build_module("export.bundle_plan", "maps").check_stride(grid_stride_m)
     except ValueError as exc:
         raise UsageError(f"--grid-stride-m: {exc}") from None
     progress = StageProgress()
+    stack = contextlib.ExitStack()
+    # a region's shards share one cluster: its workers start, load the map tower and compile once
+    shared = None
+    if region is not None and dask_build is not None:
+        shared = stack.enter_context(dask_build.BandCluster(workers, scheduler, progress.say))
 
     def build_one(osm_file: Path, bundle: Path) -> dict:
         return builder.build_town_bundle(
@@ -77,12 +84,16 @@ def build(
             stride_m=grid_stride_m,
             workers=workers,
             scheduler=scheduler,
+            cluster=shared,
         )
 
     try:
-        report = (
-            build_one(osm_files[0], out) if region is None else regions.build_region(region, build_one, progress.say)
-        )
+        with stack:
+            report = (
+                build_one(osm_files[0], out)
+                if region is None
+                else regions.build_region(region, build_one, progress.say)
+            )
     except BaseException:
         progress.close(finished=False)
         raise
