@@ -298,6 +298,7 @@ def search_likelihood(
         picked_by,
         mass_near=float(modes.mass[order[0]]) / total,
         explains_all=explains(index, statement, int(tied[0])),
+        named_classes=sum(len(set(named)) for named in statement.named if named),
     )
 
 

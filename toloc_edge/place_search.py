@@ -52,6 +52,7 @@ class SearchResult:
     picked_by: str = "only place"  # what chose places[0]: "only place", "learned prior" or "posterior mass"
     mass_near: float = 1.0  # posterior mass within 10 m of the answer (the likelihood search's; 1 for others)
     explains_all: bool = True  # the answer sees everything the text names where it names it, and nothing denied
+    named_classes: int = 0  # distinct classes the text names, summed over its directions (the likelihood search's)
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from toloc_edge.bundle.reader import Bundle
-from toloc_edge.bundle.schema import CONFIDENCE_FEATURES
+from toloc_edge.bundle.schema import CONFIDENCE_FEATURES, SHORT_CONFIDENCE_FEATURES
 from toloc_edge.errors import BundleError
 from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
 from toloc_edge.hints import HintReader, Hints
@@ -67,7 +67,8 @@ class SearchPath:
         self.nearest_tile = NearestTile(centres_xy_m)
         self._confidence = manifest.get("confidence")  # checked by the bundle contract on open
         fitted = self._confidence.get("prior_temperature") if isinstance(self._confidence, dict) else None
-        if isinstance(self._confidence, dict) and self._confidence.get("features") != list(CONFIDENCE_FEATURES):
+        usable = (list(CONFIDENCE_FEATURES), list(SHORT_CONFIDENCE_FEATURES))
+        if isinstance(self._confidence, dict) and self._confidence.get("features") not in usable:
             self._confidence = None  # a fit of an earlier search's features: this search has no fitted confidence
         self.prior_temperature = float(fitted) if fitted is not None else PRIOR_TEMPERATURE
 
@@ -151,7 +152,7 @@ class SearchPath:
         if not isinstance(self._confidence, dict):
             return None
         weights = np.asarray(self._confidence["weights"], dtype=np.float64)
-        return float(1.0 / (1.0 + np.exp(-(weights @ confidence_features(found)))))
+        return float(1.0 / (1.0 + np.exp(-(weights @ confidence_features(found)[: len(weights)]))))
 
     def place_rows(self, found: SearchResult) -> tuple[np.ndarray, np.ndarray]:
         """Each place's nearest database row [P] and the place's offset from that row's centre [P, 2] (metres)."""
@@ -161,10 +162,22 @@ class SearchPath:
 
 
 def confidence_features(found: SearchResult) -> np.ndarray:
-    """What the 10 m confidence is fitted on (schema.CONFIDENCE_FEATURES): bias, the logit of the posterior mass
-    within 10 m of the answer, the log of the places that fit equally and of their spread, and the answer's share."""
+    """What the 10 m confidence is fitted on (schema.CONFIDENCE_FEATURES; a fit of SHORT_CONFIDENCE_FEATURES reads
+    the first five): bias, the logit of the posterior mass within 10 m of the answer, the log of the places that
+    fit equally and of their spread, the answer's share, and how much the text names with how well the best cell
+    explains it per class named (the broad observer's posterior is too sure of a short listing and too unsure of
+    one with a wrong class in it: these tell them apart)."""
     mass = min(max(found.mass_near, 1e-6), 1.0 - 1e-6)
+    named = found.named_classes
     return np.array(
-        [1.0, np.log(mass / (1.0 - mass)), np.log(found.place_count), np.log1p(found.spread_m), found.places[0].share],
+        [
+            1.0,
+            np.log(mass / (1.0 - mass)),
+            np.log(found.place_count),
+            np.log1p(found.spread_m),
+            found.places[0].share,
+            np.log1p(named),
+            found.score / max(named, 1),
+        ],
         dtype=np.float64,
     )

@@ -11,16 +11,17 @@ import numpy as np
 import onnxruntime as ort
 import pytest
 
-from export.calibrate import calibrate_bundle, copy_confidence, fit_logistic
-from export.evaluate_bundle import evaluate_bundle
+from export.calibrate import calibrate_bundle, copy_confidence, fit_logistic, write_with_confidence
+from export.evaluate_bundle import evaluate_bundle, read_queries
 from export.export_bundle import build_bundle
 from maps.oracle import dataset_listing, describe_positions
 from tests.export.crop_model import crop_dataset_and_checkpoint
+from toloc_edge.bundle import schema
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
 from toloc_edge.hint_match import list_keys
 from toloc_edge.place_search import PRIOR_OFF_TEMPERATURE
-from toloc_edge.runtime import Localizer
+from toloc_edge.runtime import Localizer, confidence_features
 
 GRID_M = 4.0
 
@@ -140,7 +141,8 @@ def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: di
     observers = ("full", "casual")
     report = calibrate_bundle(exported["bundle"], exported["data_dir"], "train", out, select_split="val",
                               observers=observers)  # fmt: skip
-    assert len(report["confidence"]["weights"]) == 5 and report["confidence"]["observers"] == list(observers)
+    assert report["confidence"]["features"] == list(schema.CONFIDENCE_FEATURES)
+    assert len(report["confidence"]["weights"]) == 7 and report["confidence"]["observers"] == list(observers)
     assert report["confidence"]["temperature_chosen_on"]["split"] == "val"
     assert report["confidence"]["fitted_on"]["split"] == "train"
     # The bias is not regularized, so on the queries it was fitted on the mean confidence is the share within 10 m.
@@ -156,3 +158,12 @@ def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: di
     copy_confidence(out, exported["bundle"], copied)
     with open_bundle(copied) as bundle:
         assert bundle.manifest["confidence"] == report["confidence"]
+    # a bundle calibrated before the fit knew how much a text names keeps its confidence, from the first five
+    short = {**report["confidence"], "features": list(schema.SHORT_CONFIDENCE_FEATURES)}
+    short["weights"] = report["confidence"]["weights"][:5]
+    write_with_confidence(exported["bundle"], short, exported["root"] / "short.tolb")
+    hints, _ = read_queries(exported["data_dir"], "train", None, 1)
+    answer = Localizer.open(exported["root"] / "short.tolb").localize(" ".join(hints[0]))
+    assert answer.search is not None
+    expected = 1.0 / (1.0 + np.exp(-(np.array(short["weights"]) @ confidence_features(answer.search)[:5])))
+    assert answer.confidence_10m == pytest.approx(expected)

@@ -124,6 +124,16 @@ MAX_PX_PER_M = 1_000.0
 NUM_DIRECTIONS = 5
 MAX_CLASSES = 64
 # The optional "confidence" fit: one weight per feature, in this order (toloc_edge.runtime.confidence_features).
-CONFIDENCE_FEATURES = ("bias", "logit_posterior_near", "log_place_count", "log1p_spread_m", "answer_share")
+CONFIDENCE_FEATURES = (
+    "bias",
+    "logit_posterior_near",
+    "log_place_count",
+    "log1p_spread_m",
+    "answer_share",
+    "log1p_named_classes",
+    "loglik_per_named_class",
+)
+# the likelihood search's first fit (without how much the text names and how well it fits): still used as fitted
+SHORT_CONFIDENCE_FEATURES = CONFIDENCE_FEATURES[:5]
 # the features of the Jaccard search's fit (bundles before the observer model): still readable, not used
 LEGACY_CONFIDENCE_FEATURES = ("bias", "log_place_count", "log1p_spread_m", "answer_share", "score")
