@@ -33,6 +33,8 @@ _FLOAT32_SLACK_NATS = 1e-3
 CONFIDENCE_RADIUS_M = 10.0
 # a posterior's modes are sought among at most this many of its likeliest cells (toloc_edge.posterior)
 MAX_MODE_CELLS = 1 << 17
+# descriptions the first partition of _likeliest_holding takes (a vague text's likeliest hold some 10 cells each)
+_FIRST_TRY = 1 << 14
 
 
 @dataclass(frozen=True, eq=False)
@@ -308,10 +310,26 @@ def _heaviest(loglik: np.ndarray, sizes: np.ndarray) -> np.ndarray:
     likeliest cells only (its mass beyond them still counts in the total)."""
     if int(sizes.sum()) <= MAX_MODE_CELLS:
         return np.arange(len(loglik))
-    order = np.argsort(-loglik, kind="stable")
+    top = _likeliest_holding(loglik, sizes, MAX_MODE_CELLS)
+    order = top[np.argsort(-loglik[top], kind="stable")]
     fits = np.cumsum(sizes[order]) <= MAX_MODE_CELLS
     fits[0] = True
     return order[fits]
+
+
+def _likeliest_holding(loglik: np.ndarray, sizes: np.ndarray, cells: int) -> np.ndarray:
+    """The descriptions at least as likely as some threshold whose cells, together, exceed `cells` (all of them
+    when none does), in index order: the stably sorted order of every description begins with these, in their
+    stable order, for longer than `cells` cells, so _heaviest sorts only them (a partition per try, the count
+    tried growing fourfold, instead of a sort of every description)."""
+    count = len(loglik)
+    k = min(count, _FIRST_TRY)
+    while True:
+        threshold = np.partition(loglik, count - k)[count - k]  # the k-th largest
+        top = np.flatnonzero(loglik >= threshold)
+        if k == count or int(sizes[top].sum()) > cells:
+            return top
+        k = min(count, 4 * k)
 
 
 def explains(index: DescriptionIndex, statement: Statement, description: int) -> bool:
