@@ -151,3 +151,19 @@ def test_a_bundle_with_a_malformed_observer_entry_is_refused() -> None:
     with pytest.raises(BundleError, match="observer"):
         _check_observer({"styles": [{"weight": 1.0, "name": "x", "spurious": -1}]})
     _check_observer(styles_to_manifest([Style(1.0, ObserverParams("only"))]))
+
+
+def test_the_likeliest_descriptions_of_a_vague_text_are_those_a_full_stable_sort_keeps() -> None:
+    """_heaviest sorts only the descriptions a partition finds at the top; the kept ones, and their order, are
+    those of the stable sort of every description, ties (a vague text's many equal likelihoods) included."""
+    from toloc_edge.likelihood_search import MAX_MODE_CELLS, _heaviest
+
+    rng = np.random.default_rng(11)
+    for trial in range(6):
+        count = 40_000 + 20_000 * trial
+        loglik = -rng.integers(0, 3 + trial * 20, size=count).astype(np.float64)  # few distinct values: ties
+        sizes = rng.integers(1, 12, size=count)
+        order = np.argsort(-loglik, kind="stable")
+        fits = np.cumsum(sizes[order]) <= MAX_MODE_CELLS
+        fits[0] = True
+        assert np.array_equal(_heaviest(loglik, sizes), order[fits])
