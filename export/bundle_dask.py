@@ -83,9 +83,9 @@ class BandCluster:
                 self.client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
             else:
                 count = workers or 1
-                # dask starts workers with MALLOC_TRIM_THRESHOLD_=65536 and one OpenMP thread; the band's numpy
-                # temporaries then go back to the OS and fault in again (5-9 s of system time in 40 s of bands
-                # on Monaco), and its threads are set by THREADS_ENV: a local cluster's workers get neither
+                # dask starts workers with MALLOC_TRIM_THRESHOLD_=65536 and one OpenMP thread: the band's numpy
+                # temporaries then go back to the OS and fault in again (5-9 s of system time in 40 s of bands on
+                # Monaco). A local cluster's workers start without that environment (THREADS_ENV sets the threads)
                 with dask.config.set({"distributed.nanny.pre-spawn-environ": {}}):
                     self._cluster = LocalCluster(
                         n_workers=count,

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from toloc_edge.bundle.reader import Bundle
-from toloc_edge.bundle.schema import CONFIDENCE_FEATURES, SHORT_CONFIDENCE_FEATURES
+from toloc_edge.bundle.schema import USABLE_CONFIDENCE_FEATURES
 from toloc_edge.errors import BundleError
 from toloc_edge.grid_payload import GRID_BLOB, index_of_grid
 from toloc_edge.hints import HintReader, Hints
@@ -67,7 +67,7 @@ class SearchPath:
         self.nearest_tile = NearestTile(centres_xy_m)
         self._confidence = manifest.get("confidence")  # checked by the bundle contract on open
         fitted = self._confidence.get("prior_temperature") if isinstance(self._confidence, dict) else None
-        usable = (list(CONFIDENCE_FEATURES), list(SHORT_CONFIDENCE_FEATURES))
+        usable = [list(names) for names in USABLE_CONFIDENCE_FEATURES]
         if isinstance(self._confidence, dict) and self._confidence.get("features") not in usable:
             self._confidence = None  # a fit of an earlier search's features: this search has no fitted confidence
         self.prior_temperature = float(fitted) if fitted is not None else PRIOR_TEMPERATURE

@@ -1,9 +1,8 @@
 """Wall time of `toloc-edge bundle build --workers 1` against `--workers 2` on one extract, or on several as one
 region (`bundle build A B ... --out REGION/`), taking turns (1, 2, 2, 1, or --order), then one build without dask
-(unless --no-one-process); each run with the CPU model, its CPU seconds and the `uptime` load before and after it, what
-2 workers would reach keeping every core busy, and whether every
-build is byte-identical to the one-process one (a region: every shard and the index), or with
---no-one-process to the last run.
+(unless --no-one-process); each run with the CPU model, its CPU seconds and the `uptime` load before and after it;
+what 2 workers would reach keeping every core busy; and whether every build is byte-identical to the one-process
+one (a region: every shard and the index), or with --no-one-process to the last run.
 
 Usage: python -m tools.dask_build_bench EXTRACT [EXTRACT ...] OUT.json [--workdir DIR] [--order 1,2]
 """

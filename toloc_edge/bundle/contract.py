@@ -209,8 +209,7 @@ def _check_confidence(entry: object) -> None:
     if not (_is_number(temperature) and 0.0 < temperature <= 1e6):
         raise BundleError("bundle confidence 'prior_temperature' must be a number in (0, 1e6]")
     features = entry.get("features") if isinstance(entry, dict) else None
-    known = (s.CONFIDENCE_FEATURES, s.SHORT_CONFIDENCE_FEATURES, s.LEGACY_CONFIDENCE_FEATURES)
-    if features not in [list(names) for names in known]:
+    if features not in [list(names) for names in (*s.USABLE_CONFIDENCE_FEATURES, s.LEGACY_CONFIDENCE_FEATURES)]:
         raise BundleError(f"bundle confidence must be fitted on the features {', '.join(s.CONFIDENCE_FEATURES)}")
     weights = entry.get("weights") if isinstance(entry, dict) else None
     count = len(features)

@@ -135,5 +135,7 @@ CONFIDENCE_FEATURES = (
 )
 # the likelihood search's first fit (without how much the text names and how well it fits): still used as fitted
 SHORT_CONFIDENCE_FEATURES = CONFIDENCE_FEATURES[:5]
+# the fits the search states a confidence from
+USABLE_CONFIDENCE_FEATURES = (CONFIDENCE_FEATURES, SHORT_CONFIDENCE_FEATURES)
 # the features of the Jaccard search's fit (bundles before the observer model): still readable, not used
 LEGACY_CONFIDENCE_FEATURES = ("bias", "log_place_count", "log1p_spread_m", "answer_share", "score")

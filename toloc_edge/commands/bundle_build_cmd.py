@@ -65,30 +65,29 @@ def build(
     except ValueError as exc:
         raise UsageError(f"--grid-stride-m: {exc}") from None
     progress = StageProgress()
-    stack = contextlib.ExitStack()
-    # a region's shards share one cluster: its workers start, load the map tower and compile once
-    shared = None
-    if region is not None and dask_build is not None:
-        shared = stack.enter_context(dask_build.BandCluster(workers, scheduler, progress.say))
-
-    def build_one(osm_file: Path, bundle: Path) -> dict:
-        return builder.build_town_bundle(
-            osm_file,
-            bundle,
-            package_dir=model or builder.DEFAULT_PACKAGE_DIR,
-            quantize=quantize,
-            rerank_grid_m=rerank_grid_m,
-            memory_limit_bytes=None if max_memory_gb is None else int(max_memory_gb * 2**30),
-            progress=progress,
-            announce=progress.say,
-            stride_m=grid_stride_m,
-            workers=workers,
-            scheduler=scheduler,
-            cluster=shared,
-        )
-
     try:
-        with stack:
+        with contextlib.ExitStack() as stack:
+            # a region's shards share one cluster: its workers start, load the map tower and compile once
+            shared = None
+            if region is not None and dask_build is not None:
+                shared = stack.enter_context(dask_build.BandCluster(workers, scheduler, progress.say))
+
+            def build_one(osm_file: Path, bundle: Path) -> dict:
+                return builder.build_town_bundle(
+                    osm_file,
+                    bundle,
+                    package_dir=model or builder.DEFAULT_PACKAGE_DIR,
+                    quantize=quantize,
+                    rerank_grid_m=rerank_grid_m,
+                    memory_limit_bytes=None if max_memory_gb is None else int(max_memory_gb * 2**30),
+                    progress=progress,
+                    announce=progress.say,
+                    stride_m=grid_stride_m,
+                    workers=workers,
+                    scheduler=scheduler,
+                    cluster=shared,
+                )
+
             report = (
                 build_one(osm_files[0], out)
                 if region is None
