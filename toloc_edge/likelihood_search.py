@@ -28,6 +28,9 @@ TIE_NATS = 1e-6
 _LEADERS = 8
 # ... among the descriptions whose partial bound lies within this of the best one's
 _LEAD_NATS = 2.0
+# while more descriptions than this are left, the leaders by the bound so far are scored after each direction
+# added, to raise the lower bound of the best (a text that many descriptions nearly fit: 90,000 left, 4 kept)
+_RAISE_FLOOR_ABOVE = 1 << 11
 # the per-list terms are float32: bounds are widened by this much so that rounding never drops a description
 _FLOAT32_SLACK_NATS = 1e-3
 CONFIDENCE_RADIUS_M = 10.0
@@ -116,8 +119,9 @@ class DescriptionScorer:
         classes its neighbours really see (a bitmask per description). The two directions with the most lists are
         gathered for every description; the best few by that partial bound are scored exactly (a lower
         bound of the best); then the rest of the directions are added only for the descriptions whose bound,
-        every direction not yet added at its best, still reaches that lower bound minus the cutoff; the
-        survivors are scored exactly (logsumexp over the styles)."""
+        every direction not yet added at its best, still reaches that lower bound minus the cutoff (raised, while
+        many are left, by scoring the best few by the bound so far); the survivors are scored exactly (logsumexp
+        over the styles)."""
         if terms is None:
             terms = self.terms(statement)
         elif terms.statement != statement:
@@ -140,17 +144,23 @@ class DescriptionScorer:
             near_count = self._near_count(statement, d, desc)
             return value if near_count is None else value + near * near_count
 
+        def floor_of(desc: np.ndarray) -> float:
+            """What no description within the cutoff of the best falls below: the best exact score among `desc`
+            (a lower bound of the best), less the cutoff."""
+            return float(self._mixture(statement, parts, desc).max()) - cutoff_nats - _FLOAT32_SLACK_NATS
+
         part = added(order[0], None)
         if len(order) > 1:
             part += added(order[1], None)
-        leaders = _leaders(part)
-        floor = float(self._mixture(statement, parts, leaders).max()) - cutoff_nats - _FLOAT32_SLACK_NATS
+        floor = floor_of(_leaders(part))
         rest = sum(most[d] for d in order[2:])
         cand = np.flatnonzero(part >= floor - rest)
         part = part[cand]
         for d in order[2:]:
             part += added(d, cand)
             rest -= most[d]
+            if len(cand) > _RAISE_FLOOR_ABOVE:  # the first leaders, ranked by two directions, may lie far below
+                floor = max(floor, floor_of(cand[_leaders(part)]))
             keep = part >= floor - rest
             cand, part = cand[keep], part[keep]
         loglik = self._mixture(statement, parts, cand)

@@ -145,11 +145,13 @@ def _refine(
     candidates = xy[_rows_around(flat, bucket, width, 1)]
     local = _rows_around(flat, bucket, width, 1 + _BUCKETS_PER_RADIUS + 1)
     local_xy, local_weight = xy[local], weight[local]
-    gap = candidates[:, None, :] - local_xy[None, :, :]
-    within = _within(gap[..., 0], gap[..., 1], radius_m)
+    dx = candidates[:, 0, None] - local_xy[None, :, 0]
+    dy = candidates[:, 1, None] - local_xy[None, :, 1]
+    squared = dx * dx + dy * dy
+    within = _within(dx, dy, radius_m, squared)
     mass = within.astype(np.float64) @ local_weight
     enough = (1.0 - _FLAT_TOP) * float(mass.max())
-    inner_within = _within(gap[..., 0], gap[..., 1], radius_m / 2)
+    inner_within = _within(dx, dy, radius_m / 2, squared)
     inner = inner_within.astype(np.float64) @ local_weight
     best = int(np.argmax(np.where(mass >= enough, inner, -np.inf)))
     near = inner_within[best]
@@ -163,11 +165,12 @@ def _refine(
     return candidates[best].copy(), float(mass[best]), int(within[best].sum())
 
 
-def _within(dx: np.ndarray, dy: np.ndarray, radius_m: float) -> np.ndarray:
+def _within(dx: np.ndarray, dy: np.ndarray, radius_m: float, squared: np.ndarray | None = None) -> np.ndarray:
     """np.hypot(dx, dy) <= radius_m, hypot evaluated only where the squared distance lies within a relative
     _UNSURE of the radius' square (elsewhere the squares decide the same: their rounding is far smaller), as a
-    lattice's cells often lie exactly on the circle."""
-    squared = dx * dx + dy * dy
+    lattice's cells often lie exactly on the circle. `squared`: dx * dx + dy * dy, when made already."""
+    if squared is None:
+        squared = dx * dx + dy * dy
     radius_sq = radius_m * radius_m
     within = squared <= radius_sq
     unsure = np.abs(squared - radius_sq) <= _UNSURE * radius_sq

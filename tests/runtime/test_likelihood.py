@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from toloc_edge import likelihood_search
 from toloc_edge.errors import BundleError
 from toloc_edge.hint_match import encode
 from toloc_edge.likelihood import ObserverLikelihood, Statement
@@ -65,7 +66,12 @@ def test_a_direction_not_mentioned_adds_nothing_while_nothing_there_is_evidence(
     assert not np.allclose(empty_north - silent, (empty_north - silent)[0])
 
 
-def test_pruned_search_returns_exactly_the_descriptions_within_the_cutoff() -> None:
+@pytest.mark.parametrize("raise_floor", [False, True])
+def test_pruned_search_returns_exactly_the_descriptions_within_the_cutoff(
+    raise_floor: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if raise_floor:  # the lower bound raised after every direction, as for a text that many descriptions nearly fit
+        monkeypatch.setattr(likelihood_search, "_RAISE_FLOOR_ABOVE", 0)
     rng = np.random.default_rng(1)
     index, codes = _random_index(rng)
     scorer = _scorer(index)
