@@ -33,6 +33,7 @@ from maps.templates import DEFAULT_LISTING
 from maps.tiles import TILE_SIZE_M
 from toloc_edge import metrics
 from toloc_edge.errors import InputFileError
+from toloc_edge.observer import Style
 from toloc_edge.runtime import Localizer
 from toloc_edge.walk_path import Step
 
@@ -153,11 +154,16 @@ def evaluate_walks(
     steps: int = 5,
     observer: str = "casual",
     seed: int = 0,
+    oracle: bool = False,
 ) -> dict[str, Any]:
-    """The walk report: per step count, SR@d, places fitting, ECE, lost share, time; the single-query check."""
+    """The walk report: per step count, SR@d, places fitting, ECE, lost share, time; the single-query check.
+    `oracle`: every step is scored with the true parameters of the observer who wrote it (the walk's limit over
+    the bundle's search space and motion model; its confidence is not calibrated, so its ECE means little)."""
     ds = load_dataset(data_dir)
     generated = generate_walks(ds, split, walks, steps, observer, seed)
     localizer = Localizer.open(bundle)
+    if oracle:
+        localizer.search_path.styles = [Style(1.0, preset(observer))]
     localizer.warm_up()
     errors = np.zeros((len(generated), steps))
     confidence = np.zeros_like(errors)
@@ -196,6 +202,7 @@ def evaluate_walks(
         "data": str(data_dir),
         "split": split,
         "observer": observer,
+        "scored_with": "the true observer (oracle)" if oracle else "the bundle's observer styles",
         "walks": len(generated),
         "steps": steps,
         "seed": seed,

@@ -107,6 +107,8 @@ def walks_table(results_dir: Path) -> list[str]:
         record = _load(results_dir / f"walks_{city}_casual.json")
         if record is None:
             continue
+        oracle = _load(results_dir / f"walks_{city}_casual_oracle.json")
+        oracle_steps = {} if oracle is None else oracle["after_steps"]
         if not lines:
             lines = [
                 "## Walks",
@@ -115,14 +117,22 @@ def walks_table(results_dir: Path) -> list[str]:
                 "the `casual` observer, fused by the grid filter over the bundle's 2 m cells "
                 f"(`toloc-edge evaluate --walks {record['walks']} --observer casual`); after one description a walk "
                 "answers as `localize` does. In brackets beside each ECE: the ECE a perfectly calibrated confidence "
-                "shows on as many walks by chance alone (outcomes drawn with the stated probabilities).",
+                "shows on as many walks by chance alone (outcomes drawn with the stated probabilities). The oracle "
+                "column: the same walks fused by the same filter with every step scored by the casual observer's "
+                "own parameters (`toloc-edge oracle DATA --bundle B --walks N`). It is not an upper bound: from the "
+                "second step on it lies below the bundle's broad styles (one preset's likelihood only approximates "
+                "its sampler: order evidence pair by pair, spurious classes per sentence, and over several steps "
+                "what it gets wrong adds up).",
                 "",
-                "| data | after | SR@5 m | SR@10 m | SR@25 m | places fitting (mean) | confidence ECE | step p50 ms |",
-                "|---|---|---|---|---|---|---|---|",
+                "| data | after | SR@5 m | SR@10 m | SR@25 m | oracle SR@10 m | places fitting (mean) | confidence ECE "
+                "| step p50 ms |",
+                "|---|---|---|---|---|---|---|---|---|",
             ]
         for step, m in sorted(record["after_steps"].items(), key=lambda kv: int(kv[0])):
+            limit = oracle_steps.get(step)
             lines.append(
                 f"| {label} | {step} | {m['SR@5m']:.1f} | {m['SR@10m']:.1f} | {m['SR@25m']:.1f} | "
+                f"{'-' if limit is None else format(limit['SR@10m'], '.1f')} | "
                 f"{m['places_fitting_mean']:.2f} | {_ece(m)} | {m.get('step_ms_p50', '-')} |"
             )
     if lines:

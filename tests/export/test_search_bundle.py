@@ -167,3 +167,26 @@ def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: di
     assert answer.search is not None
     expected = 1.0 / (1.0 + np.exp(-(np.array(short["weights"]) @ confidence_features(answer.search)[:5])))
     assert answer.confidence_10m == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("oracle", [False, True])
+def test_walks_are_scored_after_each_step_and_their_first_step_answers_as_localize(
+    exported: dict, oracle: bool
+) -> None:
+    from export.evaluate_walks import evaluate_walks
+
+    report = evaluate_walks(exported["bundle"], exported["data_dir"], "train", 3, steps=2, oracle=oracle)
+    assert report["walks"] == 3 and sorted(report["after_steps"]) == ["1", "2"]
+    assert report["single_query"]["first_step_equal"]
+    assert report["scored_with"] == ("the true observer (oracle)" if oracle else "the bundle's observer styles")
+    assert np.asarray(report["errors_m"]).shape == (3, 2)
+
+
+def test_oracle_walks_need_a_bundle(exported: dict) -> None:
+    run = subprocess.run(
+        [sys.executable, "-m", "toloc_edge", "oracle", str(exported["data_dir"]), "--walks", "2"],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 2 and "--walks needs --bundle" in run.stderr
+    assert "Traceback" not in run.stderr

@@ -30,11 +30,25 @@ def oracle(
         help="The split's positions as this observer says them (full, nearest-K, drop, casual, mix), scored with "
         "that observer's own parameters: the best any search can do on those descriptions.",
     ),
+    walks: int = typer.Option(
+        0,
+        "--walks",
+        min=0,
+        help="With --bundle: N generated walks (as `evaluate --walks`: worded by --observer, default casual), each "
+        "step scored with that observer's own parameters: the best a walk over this bundle can do.",
+    ),
 ) -> None:
     """The information limit: every query scored by the likelihood of the observer who wrote it, over a grid on
     the split's region (or, with --bundle, the bundle's whole description grid); print the metrics."""
     from toloc_edge.errors import UsageError
 
+    if walks and bundle is None:
+        raise UsageError("--walks needs --bundle (walks are fused over a bundle's description grid)")
+    if walks:
+        walk_mod = import_build_module("export.evaluate_walks", "maps")
+        with Heartbeat("oracle"):
+            report = walk_mod.evaluate_walks(bundle, data_dir, split, walks, observer=observer or "casual", oracle=True)
+        return emit_report(report, as_json, out, walk_mod.format_walks, per_query)
     if bundle is not None:
         from toloc_edge.commands.runtime_cmd import evaluate_bundle
 
