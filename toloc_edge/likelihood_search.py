@@ -34,10 +34,12 @@ _RAISE_FLOOR_ABOVE = 1 << 11
 # the per-list terms are float32: bounds are widened by this much so that rounding never drops a description
 _FLOAT32_SLACK_NATS = 1e-3
 CONFIDENCE_RADIUS_M = 10.0
-# a posterior's modes are sought among at most this many of its likeliest cells (toloc_edge.posterior)
-MAX_MODE_CELLS = 1 << 17
+# a posterior's modes are sought among at most this many of its likeliest cells (toloc_edge.posterior): a text
+# that many more cells fit nearly equally (one sentence: "on top of road") has no place worth 10 m among them,
+# and its confidence says so; its mass beyond them still counts in the total, its ties in the places that fit
+MAX_MODE_CELLS = 1 << 15
 # descriptions the first partition of _likeliest_holding takes (a vague text's likeliest hold some 10 cells each)
-_FIRST_TRY = 1 << 14
+_FIRST_TRY = 1 << 12
 
 
 @dataclass(frozen=True, eq=False)
