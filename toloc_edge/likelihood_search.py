@@ -311,9 +311,20 @@ def search_likelihood(
         float(np.hypot(span[0], span[1])),
         picked_by,
         mass_near=float(modes.mass[order[0]]) / total,
-        explains_all=explains(index, statement, int(tied[0])),
+        explains_all=explains(
+            index, statement, _likeliest_near(cand[kept], loglik[kept], sizes[kept], kept_xy, places[0])
+        ),
         named_classes=sum(len(set(named)) for named in statement.named if named),
     )
+
+
+def _likeliest_near(desc: np.ndarray, loglik: np.ndarray, sizes: np.ndarray, xy: np.ndarray, answer: Place) -> int:
+    """The most likely of the descriptions `desc` (their cells `xy`, `sizes` each, in order) with a cell within
+    CONFIDENCE_RADIUS_M of the answer (the likeliest of all when none has): what the answer is said to show."""
+    owner = np.repeat(np.arange(len(desc)), sizes)
+    near = owner[np.hypot(xy[:, 0] - answer.x_m, xy[:, 1] - answer.y_m) <= CONFIDENCE_RADIUS_M]
+    pool = near if len(near) else np.arange(len(desc))
+    return int(desc[pool[np.argmax(loglik[pool])]])
 
 
 def _heaviest(loglik: np.ndarray, sizes: np.ndarray) -> np.ndarray:

@@ -66,7 +66,7 @@ def test_one_place_when_the_best_agreement_is_unique_and_the_answer_follows_the_
     assert found is not None and found.place_count == 1 and found.tied_cells == 1
     # nine cells that also see class 24 in the east are each nearly as likely as the one exact cell: together
     # they hold more of the posterior, so the answer is the block's centre and the exact cell the alternative
-    assert found.position_xy == (33.0, 7.0) and found.picked_by == "posterior mass"
+    assert found.position_xy == pytest.approx((33.0, 7.0)) and found.picked_by == "posterior mass"
     assert [(p.x_m, p.y_m) for p in found.places[1:]] == [(21.0, 19.0)] + [(p.x_m, p.y_m) for p in found.places[2:]]
     assert 0.5 < found.mass_near < 0.9
 
