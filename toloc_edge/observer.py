@@ -159,9 +159,8 @@ class Style:
 
 def default_search_styles() -> list[Style]:
     """The broad observer family the search assumes when it is not told who wrote a description (every bundle's
-    manifest carries it; bundles without one get this): a careful lister, a short one, a loose one and a terse one
-    (names the nearest thing or two a direction and stops), each with room for every imperfection at a low rate.
-    Written down, not fitted: no split's queries chose them (the terse style was checked on Helsinki select)."""
+    manifest carries it; bundles without one get this): a careful lister, a short one and a loose one, each with
+    room for every imperfection at a low rate. Written down, not fitted: no split's queries chose them."""
     careful = ObserverParams(
         "careful",
         keep_first=0.98,
@@ -195,18 +194,7 @@ def default_search_styles() -> list[Style]:
         shuffle=0.8,
         related_ground=0.2,
     )
-    terse = ObserverParams(
-        "terse",
-        keep_first=0.95,
-        keep_decay=0.3,
-        keep_floor=0.0,
-        spurious=0.2,
-        neighbour_share=0.5,
-        say_none=0.5,
-        shuffle=0.5,
-        related_ground=0.15,
-    )
-    return [Style(1.0, careful), Style(1.0, short), Style(1.0, loose), Style(1.0, terse)]
+    return [Style(1.0, careful), Style(1.0, short), Style(1.0, loose)]
 
 
 def styles_from_manifest(entry: object) -> list[Style]:
