@@ -71,6 +71,18 @@ def test_one_place_when_the_best_agreement_is_unique_and_the_answer_follows_the_
     assert 0.5 < found.mass_near < 0.9
 
 
+def test_the_answer_shows_everything_named_when_the_cells_at_it_do_though_the_likeliest_lone_cell_does_not() -> None:
+    named = [[6], [0], [1], [2], [19, 24]]
+    codes = np.zeros((20, 20, 5, S), dtype=np.uint8)
+    codes[15:18, 15:18] = encode([named[d] + [30 + 4 * d, 31 + 4 * d] for d in range(5)], S)  # all of it, and more
+    codes[2, 2] = encode([[6], [0], [1], [2], [19]], S)  # a closer listing everywhere, but no class 24 in the east
+    ii, jj = np.mgrid[0:20, 0:20]
+    xy = np.stack([(jj + 0.5) * 2.0, 40.0 - (ii + 0.5) * 2.0], axis=-1)
+    found = search(DescriptionIndex.of_codes(codes.reshape(-1, 5, S), xy.reshape(-1, 2)), encode(named, S))
+    assert found is not None and found.tied_cells == 1  # the lone cell is the single likeliest
+    assert found.position_xy == pytest.approx((33.0, 7.0)) and found.explains_all
+
+
 def test_grid_payload_round_trips_and_refuses_what_does_not_add_up() -> None:
     codes, _ = _grid()
     lists, list_ids = distinct_lists(codes.reshape(-1, 5, S))
