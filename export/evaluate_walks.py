@@ -157,8 +157,8 @@ def evaluate_walks(
     oracle: bool = False,
 ) -> dict[str, Any]:
     """The walk report: per step count, SR@d, places fitting, ECE, lost share, time; the single-query check.
-    `oracle`: every step is scored with the true parameters of the observer who wrote it (the walk's limit over
-    the bundle's search space and motion model; its confidence is not calibrated, so its ECE means little)."""
+    `oracle`: every step is scored with the true parameters of the observer who wrote it (a reference, not an upper
+    bound: one preset's likelihood only approximates its sampler; its confidence is not calibrated)."""
     ds = load_dataset(data_dir)
     generated = generate_walks(ds, split, walks, steps, observer, seed)
     localizer = Localizer.open(bundle)

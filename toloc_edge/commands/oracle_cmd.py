@@ -35,7 +35,7 @@ def oracle(
         "--walks",
         min=0,
         help="With --bundle: N generated walks (as `evaluate --walks`: worded by --observer, default casual), each "
-        "step scored with that observer's own parameters: the best a walk over this bundle can do.",
+        "step scored with that observer's own parameters (a reference: for walks it is no upper bound).",
     ),
 ) -> None:
     """The information limit: every query scored by the likelihood of the observer who wrote it, over a grid on
