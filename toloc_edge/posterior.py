@@ -22,6 +22,8 @@ _BUCKETS_PER_RADIUS = 2
 _SEPARATION_RADII = 1.5
 # points holding within this share of the most mass within the radius count as equally good; the sharpest wins
 _FLAT_TOP = 0.02
+# masses within this relative margin are the same (sums of the same cells, in another order)
+_SAME_MASS = 1e-9
 # buckets looked at when picking modes (the heaviest by their stencil sums)
 _MODE_POOL = 4096
 # squared distances within this relative margin of the radius' square are settled by hypot
@@ -142,25 +144,33 @@ def _refine(
     sharpest point of a flat top: an exact match rather than a point 8 m beside it), moved to the centroid of that
     inner mass where the centroid holds as much of both (a block of equally likely cells answers at its centre).
     (The point, its mass within the radius, the cells within the radius.)"""
-    candidates = xy[_rows_around(flat, bucket, width, 1)]
-    local = _rows_around(flat, bucket, width, 1 + _BUCKETS_PER_RADIUS + 1)
+    reach = 1 + _BUCKETS_PER_RADIUS + 1  # a centroid's disc: within half a radius of a candidate, plus a radius
+    local = _rows_around(flat, bucket, width, reach)
     local_xy, local_weight = xy[local], weight[local]
-    dx = candidates[:, 0, None] - local_xy[None, :, 0]
-    dy = candidates[:, 1, None] - local_xy[None, :, 1]
+    # each local cell's bucket row and column from the bucket's (both ascending: the subsets keep their order)
+    row, col = np.divmod(flat[local] - bucket + reach * width + reach, width)
+    row, col = np.abs(row - reach), np.abs(col - reach)
+    candidates = local_xy[(row <= 1) & (col <= 1)]
+    # a candidate's disc lies in the buckets within 1 + _BUCKETS_PER_RADIUS of the bucket
+    disc = (row <= 1 + _BUCKETS_PER_RADIUS) & (col <= 1 + _BUCKETS_PER_RADIUS)
+    disc_xy, disc_weight = local_xy[disc], local_weight[disc]
+    dx = candidates[:, 0, None] - disc_xy[None, :, 0]
+    dy = candidates[:, 1, None] - disc_xy[None, :, 1]
     squared = dx * dx + dy * dy
     within = _within(dx, dy, radius_m, squared)
-    mass = within.astype(np.float64) @ local_weight
+    mass = within.astype(np.float64) @ disc_weight
     enough = (1.0 - _FLAT_TOP) * float(mass.max())
     inner_within = _within(dx, dy, radius_m / 2, squared)
-    inner = inner_within.astype(np.float64) @ local_weight
+    inner = inner_within.astype(np.float64) @ disc_weight
     best = int(np.argmax(np.where(mass >= enough, inner, -np.inf)))
     near = inner_within[best]
-    centroid = local_weight[near] @ local_xy[near] / local_weight[near].sum()
+    centroid = disc_weight[near] @ disc_xy[near] / disc_weight[near].sum()
     offset = local_xy - centroid
     at_centroid = _within(offset[:, 0], offset[:, 1], radius_m)
     centroid_mass = float(local_weight[at_centroid].sum())
     centroid_inner = float(local_weight[_within(offset[:, 0], offset[:, 1], radius_m / 2)].sum())
-    if centroid_mass >= enough and centroid_inner >= inner[best]:
+    # the centroid's discs often hold exactly the cells of the candidate's: a tie, however the sums round
+    if centroid_mass >= enough and centroid_inner >= (1.0 - _SAME_MASS) * inner[best]:
         return centroid, centroid_mass, int(at_centroid.sum())
     return candidates[best].copy(), float(mass[best]), int(within[best].sum())
 

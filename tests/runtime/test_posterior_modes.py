@@ -58,3 +58,18 @@ def test_a_flat_top_answers_at_its_sharpest_point_not_beside_it() -> None:
     modes = posterior_modes(xy, weight, 10.0, 1)
     np.testing.assert_allclose(modes.xy[0], [0.0, 0.0])
     assert modes.mass[0] == pytest.approx(1.01)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_a_block_of_cells_that_every_disc_holds_whole_answers_at_its_weighted_centre(seed: int) -> None:
+    # every point of the 4 x 2 m block holds all six cells within 5 m and 10 m, and the faint cells around lie beyond
+    # both: the candidates and the block's centroid tie exactly, however the sums round, and the centroid wins
+    rng = np.random.default_rng(seed)
+    block = np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0], [0.0, 2.0], [2.0, 2.0], [4.0, 2.0]])
+    around = _grid(-16.0, -16.0, 19)
+    around = around[np.hypot(*(around - [2.0, 1.0]).T) > 14.0]
+    xy = np.concatenate([block, around])
+    weight = np.concatenate([rng.uniform(0.3, 1.0, len(block)), np.full(len(around), 1e-4)])
+    modes = posterior_modes(xy, weight, 10.0, 1)
+    np.testing.assert_allclose(modes.xy[0], weight[:6] @ block / weight[:6].sum(), atol=1e-9)
+    assert modes.cells[0] == 6
