@@ -106,6 +106,7 @@ class ObserverLikelihood:
             name_index[c]: sum(r in name_index for r in rel) for c, rel in RELATED_GROUND.items() if c in name_index
         }
         self._dense_rows: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._hit_bounds: dict[int, np.ndarray] = {}
         self.neighbours = tuple(
             tuple(self.directions.index(n) for n in NEIGHBOURS.get(d, ()) if n in self.directions)
             for d in self.directions
@@ -167,24 +168,36 @@ class ObserverLikelihood:
         count = entries.stop - entries.start if isinstance(entries, slice) else len(entries)
         return np.zeros((len(self._tables), count), dtype=TERM_DTYPE)
 
-    def _hit_slice(self, cls: int, entries: slice) -> slice:
-        """Where class `cls`'s positions among the entries lie in _by_class's arrays."""
-        order, _, _, _, bounds = self._by_class
-        lo, hi = int(bounds[cls + 1]), int(bounds[cls + 2])
-        starts = self.table.starts
-        a, b = np.searchsorted(order[lo:hi], [starts[entries.start], starts[entries.stop]])
-        return slice(lo + int(a), lo + int(b))
+    def _hit_slice(self, cls: int, d: int) -> slice:
+        """Where class `cls`'s positions among direction d's lists lie in _by_class's arrays."""
+        bounds = self._direction_hit_bounds(d)
+        return slice(int(bounds[cls, 0]), int(bounds[cls, 1]))
 
-    def _hits(self, cls: int, entries: slice) -> tuple[np.ndarray, np.ndarray]:
-        """(entries relative to `entries`.start, ranks) where class `cls` is listed among the entries, by entry."""
+    def _direction_hit_bounds(self, d: int) -> np.ndarray:
+        """[classes, 2] each class's run of positions among direction d's lists in _by_class's arrays, found on
+        first use of the direction (a binary search per class, not per query)."""
+        cached = self._hit_bounds.get(d)
+        if cached is None:
+            order, _, _, _, bounds = self._by_class
+            entries = self.table.direction_entries(d)
+            first, end = self.table.starts[entries.start], self.table.starts[entries.stop]
+            cached = np.empty((len(bounds) - 2, 2), dtype=np.int64)
+            for cls in range(len(bounds) - 2):
+                lo, hi = int(bounds[cls + 1]), int(bounds[cls + 2])
+                cached[cls] = lo + np.searchsorted(order[lo:hi], [first, end])
+            cached = self._hit_bounds.setdefault(d, cached)
+        return cached
+
+    def _hits(self, cls: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+        """(entries relative to direction d's first, ranks) where class `cls` is listed among its lists, by entry."""
         _, entry, rank, _, _ = self._by_class
-        at = self._hit_slice(cls, entries)
-        return entry[at] - entries.start, rank[at]
+        at = self._hit_slice(cls, d)
+        return entry[at] - self.table.direction_entries(d).start, rank[at]
 
     def direction_terms(
         self, d: int, named: tuple[int, ...] | None, denied: tuple[int, ...]
     ) -> tuple[np.ndarray, np.ndarray]:
-        """([styles, E_d] float32 terms of every list of direction d, [E_d] int how many named classes each list
+        """([styles, E_d] float32 terms of every list of direction d, [E_d] int8 how many named classes each list
         lacks: where a neighbouring direction may still explain them). O(E_d + hits): one pass over the lists,
         then the positions of the named classes (an inverted list per class)."""
         entries = self.table.direction_entries(d)
@@ -200,7 +213,7 @@ class ObserverLikelihood:
         present = np.zeros(size, dtype=np.int8)  # how many of the named classes each list holds
         held: list[np.ndarray] = []  # per named class, the lists (relative) that hold it, or a mask of them
         for i, cls in enumerate(unique):
-            at = self._hit_slice(cls, entries)
+            at = self._hit_slice(cls, d)
             if (at.stop - at.start) * _DENSE_SHARE > size:  # a class most lists hold: its rows, made once, added whole
                 dense_gains, dense_ranks, dense_held = self._dense(d, cls, entries, at)
                 terms += dense_gains
@@ -214,7 +227,7 @@ class ObserverLikelihood:
             held.append(rel)
             for s, row in enumerate(terms):  # a class is listed once per list: no repeated index
                 row[rel] += gains[s, at]
-        missing = np.subtract(len(unique), present, dtype=np.int64)
+        missing = np.subtract(len(unique), present, dtype=np.int8)  # at most 64 classes a list
         if unique:
             terms += len(unique) * const["log_far"][:, None]
         if d == 0:
@@ -222,7 +235,7 @@ class ObserverLikelihood:
         if len(unique) > 1:
             self._add_order(terms, ranks)
         for cls in denied:
-            rel, _ = self._hits(cls, entries)
+            rel, _ = self._hits(cls, d)
             terms[:, rel] += np.log(DENY_ERROR)
         return terms, missing
 

@@ -140,9 +140,13 @@ class DescriptionScorer:
 
         def added(d: int, desc: np.ndarray | None) -> np.ndarray:
             """One direction's exact best-style term plus the most its neighbouring-direction term gives, for the
-            descriptions `desc` (None: all)."""
-            lists = ids[d] if desc is None else ids[d][desc]
-            value = np.take(best_style[d], lists)
+            descriptions `desc`; for every description (`desc` None) that term is bounded by the list's lacking
+            classes instead (a gather from the lists, not a pass over every description's neighbours)."""
+            if desc is None:
+                if not self._near_applies(statement, d):
+                    return np.take(best_style[d], ids[d])
+                return np.take(best_style[d] + near * parts[d][1].astype(np.float32), ids[d])
+            value = np.take(best_style[d], ids[d][desc])
             near_count = self._near_count(statement, d, desc)
             return value if near_count is None else value + near * near_count
 
