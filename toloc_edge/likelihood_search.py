@@ -10,9 +10,12 @@ tie for the best likelihood, clustered into places, say how many places fit the 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -40,6 +43,9 @@ CONFIDENCE_RADIUS_M = 10.0
 MAX_MODE_CELLS = 1 << 15
 # descriptions the first partition of _likeliest_holding takes (a vague text's likeliest hold some 10 cells each)
 _FIRST_TRY = 1 << 12
+# the terms of the directional sentences scored lately are kept within this many bytes (some 500 KB each on the
+# default bundle: its 29,000 lists a direction, three styles): a repeated sentence is not scored again
+TERMS_CACHE_BYTES = 24 << 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,9 +72,12 @@ class DescriptionScorer:
     """An index and the observer likelihood over its list table, with the per-description masks the
     neighbouring-direction term needs (built on first use)."""
 
-    def __init__(self, index: DescriptionIndex, likelihood: ObserverLikelihood) -> None:
+    def __init__(
+        self, index: DescriptionIndex, likelihood: ObserverLikelihood, cache_bytes: int = TERMS_CACHE_BYTES
+    ) -> None:
         self.index = index
         self.likelihood = likelihood
+        self._cache = _DirectionTermsCache(cache_bytes)
 
     @cached_property
     def _own_masks(self) -> np.ndarray:
@@ -98,17 +107,31 @@ class DescriptionScorer:
 
     def terms(self, statement: Statement) -> StatementTerms:
         """Every list's exact terms per style in each stated direction (likelihood.direction_terms), with each
-        direction's best list: one pass over the lists, O(lists), before any description is gathered."""
-        lik = self.likelihood
-        parts = {d: lik.direction_terms(d, statement.named[d], statement.denied[d]) for d in statement.stated}
-        near = np.float32(lik.near_gains().max())
-        best_style = {d: t.max(axis=0) for d, (t, _) in parts.items()}
-        # a direction's best: its lists' best style with every lacking class explained by a neighbouring direction
-        most = {
-            d: float((best_style[d] + (near * m.astype(np.float32) if lik.neighbours[d] else 0.0)).max())
-            for d, (_, m) in parts.items()
-        }
+        direction's best list: one pass over the lists, O(lists), before any description is gathered; a
+        direction's sentence seen lately is not scored again (_DirectionTermsCache)."""
+        parts, best_style, most = {}, {}, {}
+        for d in statement.stated:
+            parts[d], best_style[d], most[d] = self._direction(d, statement.named[d], statement.denied[d])
         return StatementTerms(statement, parts, best_style, most)
+
+    def _direction(
+        self, d: int, named: tuple[int, ...] | None, denied: tuple[int, ...]
+    ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, float]:
+        """One stated direction's (terms, lacking), its lists' best style and the direction's best (every lacking
+        class explained by a neighbouring direction), read-only, from the cache or made and kept."""
+        key = (d, named, denied)
+        kept = self._cache.get(key)
+        if kept is not None:
+            return kept
+        lik = self.likelihood
+        terms, lacking = lik.direction_terms(d, named, denied)
+        best_style = terms.max(axis=0)
+        near = np.float32(lik.near_gains().max())
+        most = float((best_style + (near * lacking.astype(np.float32) if lik.neighbours[d] else 0.0)).max())
+        for array in (terms, lacking, best_style):
+            array.flags.writeable = False
+        nbytes = terms.nbytes + lacking.nbytes + best_style.nbytes
+        return self._cache.put(key, ((terms, lacking), best_style, most), nbytes)
 
     def log_likelihoods(
         self, statement: Statement, cutoff_nats: float = POSTERIOR_CUTOFF_NATS, terms: StatementTerms | None = None
@@ -229,6 +252,41 @@ class DescriptionScorer:
             if near is not None:
                 total += near_gain[:, None] * near[None, :]
         return _logsumexp(total)
+
+
+class _DirectionTermsCache:
+    """The terms of the directional sentences scored lately, least recently used dropped first, within a byte
+    budget (thread-safe): people repeat "north of building", and a walk repeats most of its sentences."""
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+        self._entries: OrderedDict[Hashable, tuple[Any, int]] = OrderedDict()
+        self._bytes = 0
+        self._lock = threading.Lock()
+
+    def get(self, key: Hashable) -> Any | None:
+        """The value kept under `key` (now the most recently used), None when none is."""
+        with self._lock:
+            entry = self._entries.get(key)
+            if entry is None:
+                return None
+            self._entries.move_to_end(key)
+            return entry[0]
+
+    def put(self, key: Hashable, value: Any, nbytes: int) -> Any:
+        """Keep `value` (of `nbytes`) unless it alone exceeds the budget, dropping the least recently used to make
+        room; returns the value kept under `key` (another thread's, where it came first)."""
+        with self._lock:
+            if key in self._entries:
+                return self._entries[key][0]
+            if nbytes > self.max_bytes:
+                return value
+            while self._bytes + nbytes > self.max_bytes:
+                _, (_, dropped) = self._entries.popitem(last=False)
+                self._bytes -= dropped
+            self._entries[key] = (value, nbytes)
+            self._bytes += nbytes
+            return value
 
 
 @lru_cache(maxsize=256)

@@ -94,6 +94,31 @@ def test_pruned_search_returns_exactly_the_descriptions_within_the_cutoff(
         assert scorer.terms(statement).best_bound >= full.max(), q
 
 
+@pytest.mark.parametrize("cache_bytes", [0, 200, 1 << 20])  # nothing kept, about two directions, all of them
+def test_a_sentence_scored_again_equals_its_first_scoring_whatever_the_cache_keeps(cache_bytes: int) -> None:
+    rng = np.random.default_rng(3)
+    index, _ = _random_index(rng)
+    likelihood = _scorer(index).likelihood
+    cached = DescriptionScorer(index, likelihood, cache_bytes=cache_bytes)
+    texts = [
+        _statement([[1], [0, 2], None, [3], []]),
+        _statement([[1], [2], [4, 0], None, [0]], [[], [], [1], [5], []]),
+        _statement([[2], [0, 2], [4, 0], [3], None]),
+    ]
+    for statement in texts + texts[::-1] + texts:  # sentences shared between texts, texts repeated
+        fresh = DescriptionScorer(index, likelihood, cache_bytes=0)
+        want, got = fresh.log_likelihoods(statement), cached.log_likelihoods(statement)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+        terms, fresh_terms = cached.terms(statement), fresh.terms(statement)
+        assert terms.best_bound == fresh_terms.best_bound
+        for d, (kept, lacking) in terms.parts.items():
+            np.testing.assert_array_equal(kept, fresh_terms.parts[d][0])
+            np.testing.assert_array_equal(lacking, fresh_terms.parts[d][1])
+            with pytest.raises(ValueError):  # what the cache hands out cannot be changed by its users
+                kept[0, 0] = 0.0
+
+
 def test_terms_of_a_few_lists_equal_the_terms_of_all_lists() -> None:
     rng = np.random.default_rng(2)
     index, _ = _random_index(rng)
