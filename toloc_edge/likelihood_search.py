@@ -41,8 +41,8 @@ CONFIDENCE_RADIUS_M = 10.0
 # that many more cells fit nearly equally (one sentence: "on top of road") has no place worth 10 m among them,
 # and its confidence says so; its mass beyond them still counts in the total, its ties in the places that fit
 MAX_MODE_CELLS = 1 << 15
-# descriptions the first partition of _likeliest_holding takes (a vague text's likeliest hold some 10 cells each)
-_FIRST_TRY = 1 << 12
+# likelihood bins below the best by which _heaviest finds the likeliest MAX_MODE_CELLS cells without a sort
+_SELECTION_BINS = 1 << 12
 # the terms of the directional sentences scored lately are kept within this many bytes (some 500 KB each on the
 # default bundle: its 29,000 lists a direction, three styles): a repeated sentence is not scored again
 TERMS_CACHE_BYTES = 24 << 20
@@ -78,6 +78,7 @@ class DescriptionScorer:
         self.index = index
         self.likelihood = likelihood
         self._cache = _DirectionTermsCache(cache_bytes)
+        self._used: dict[int, np.ndarray] = {}
 
     @cached_property
     def _own_masks(self) -> np.ndarray:
@@ -157,6 +158,8 @@ class DescriptionScorer:
         if not stated:
             everything = np.arange(self.index.descriptions)
             return everything, self._mixture(statement, parts, everything)
+        if len(stated) == 1 and not self._near_applies(statement, stated[0]):
+            return self._of_one_list(stated[0], parts[stated[0]][0], cutoff_nats)
         near = np.float32(lik.near_gains().max())
         order = sorted(stated, key=lambda d: -len(best_style[d]))
         ids = self._wide_ids
@@ -195,6 +198,28 @@ class DescriptionScorer:
         loglik = self._mixture(statement, parts, cand)
         within = loglik >= loglik.max() - cutoff_nats
         return cand[within], loglik[within]
+
+    def _of_one_list(self, d: int, terms: np.ndarray, cutoff_nats: float) -> tuple[np.ndarray, np.ndarray]:
+        """log_likelihoods of a statement about one direction only, without the neighbouring-direction term: a
+        description's score is its list's (each list mixed once, as _mixture does), so the lists within the
+        cutoff of the best used one pick the descriptions, with no bound to gather."""
+        total = np.repeat(self.likelihood.log_weights[:, None], terms.shape[1], axis=1)
+        total += terms
+        per_list = _logsumexp(total)
+        best = float(per_list[self._used_lists(d)].max())
+        ids = self._wide_ids[d]
+        cand = np.flatnonzero((per_list >= best - cutoff_nats)[ids])
+        return cand, per_list[ids[cand]]
+
+    def _used_lists(self, d: int) -> np.ndarray:
+        """[E_d] bool: the lists of direction d that some description uses (all of them in a built index)."""
+        used = self._used.get(d)
+        if used is None:
+            entries = self.index.table.direction_entries(d)
+            used = np.zeros(entries.stop - entries.start, dtype=bool)
+            used[self._wide_ids[d]] = True
+            used = self._used.setdefault(d, used)
+        return used
 
     def score(self, statement: Statement, desc: np.ndarray) -> np.ndarray:
         """[m] float64 log P(statement | description) of the descriptions `desc`, as log_likelihoods scores them,
@@ -336,7 +361,7 @@ def search_likelihood(
     is_tied = loglik >= best - TIE_NATS
     tied = cand[is_tied]
     weights = np.exp(loglik - best)
-    sizes = np.diff(index.starts)[cand]
+    sizes = index.cell_counts[cand]
     total = float(weights @ sizes)
     kept = _heaviest(loglik, sizes)
     kept_xy = index.cells_of(cand[kept])
@@ -391,30 +416,31 @@ def _likeliest_near(desc: np.ndarray, loglik: np.ndarray, sizes: np.ndarray, xy:
 
 def _heaviest(loglik: np.ndarray, sizes: np.ndarray) -> np.ndarray:
     """Indices of the most likely descriptions whose cells, together, stay within MAX_MODE_CELLS (all of them
-    when they fit): a vague text's posterior covers much of the map, and its modes are sought among its
-    likeliest cells only (its mass beyond them still counts in the total)."""
-    if int(sizes.sum()) <= MAX_MODE_CELLS:
+    when they fit), in the stable order of decreasing likelihood: a vague text's posterior covers much of the map,
+    and its modes are sought among its likeliest cells only (its mass beyond them still counts in the total).
+
+    The descriptions are put in _SELECTION_BINS equal bins of likelihood below the best (each bin's members less
+    likely than any earlier bin's); the bins before the one where the cells pass MAX_MODE_CELLS are kept whole,
+    that bin's members by their stable order, so only the kept ones are sorted (the same indices and order as the
+    stable sort of every description)."""
+    total = int(sizes.sum())
+    if total <= MAX_MODE_CELLS:
         return np.arange(len(loglik))
-    top = _likeliest_holding(loglik, sizes, MAX_MODE_CELLS)
-    order = top[np.argsort(-loglik[top], kind="stable")]
-    fits = np.cumsum(sizes[order]) <= MAX_MODE_CELLS
-    fits[0] = True
-    return order[fits]
-
-
-def _likeliest_holding(loglik: np.ndarray, sizes: np.ndarray, cells: int) -> np.ndarray:
-    """The descriptions at least as likely as some threshold whose cells, together, exceed `cells` (all of them
-    when none does), in index order: the stably sorted order of every description begins with these, in their
-    stable order, for longer than `cells` cells, so _heaviest sorts only them (a partition per try, the count
-    tried growing fourfold, instead of a sort of every description)."""
-    count = len(loglik)
-    k = min(count, _FIRST_TRY)
-    while True:
-        threshold = np.partition(loglik, count - k)[count - k]  # the k-th largest
-        top = np.flatnonzero(loglik >= threshold)
-        if k == count or int(sizes[top].sum()) > cells:
-            return top
-        k = min(count, 4 * k)
+    best = float(loglik.max())
+    span = best - float(loglik.min())
+    scale = (_SELECTION_BINS - 1) / span if span > 0 else 0.0
+    bins = np.minimum(((best - loglik) * scale).astype(np.intp), _SELECTION_BINS - 1)
+    cells_before = np.concatenate([[0], np.cumsum(np.bincount(bins, weights=sizes, minlength=_SELECTION_BINS))])
+    last = int(np.searchsorted(cells_before, MAX_MODE_CELLS, side="right")) - 1  # the bin where they pass it
+    kept = bins < last
+    in_last = np.flatnonzero(bins == last)
+    in_last = in_last[np.argsort(-loglik[in_last], kind="stable")]
+    fits = np.cumsum(sizes[in_last]) <= MAX_MODE_CELLS - int(cells_before[last])
+    if last == 0:
+        fits[0] = True  # the likeliest description alone holds more: it is kept whole
+    kept[in_last[fits]] = True
+    kept_at = np.flatnonzero(kept)
+    return kept_at[np.argsort(-loglik[kept_at], kind="stable")]
 
 
 def explains(index: DescriptionIndex, statement: Statement, description: int) -> bool:

@@ -123,6 +123,13 @@ class DescriptionIndex:
     def descriptions(self) -> int:
         return len(self.starts) - 1
 
+    @cached_property
+    def cell_counts(self) -> np.ndarray:
+        """[D] how many cells each description holds (made once: every search weighs its candidates by them)."""
+        counts = np.diff(self.starts)
+        counts.flags.writeable = False
+        return counts
+
     def exact(self, query_codes: np.ndarray) -> int | None:
         """The description identical to the query's, or None: the entry of the most selective direction that
         lists the query's classes in its order (lists are distinct within a direction), then, among the

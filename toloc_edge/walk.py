@@ -86,9 +86,7 @@ class GridFilter:
     def cell_description(self) -> np.ndarray:
         """[rows * cols] int32: each cell's description, -1 where the cell is not standable (built once)."""
         out = np.full(self.grid.rows * self.grid.cols, -1, dtype=np.int32)
-        out[self.index.cells] = np.repeat(
-            np.arange(self.index.descriptions, dtype=np.int32), np.diff(self.index.starts)
-        )
+        out[self.index.cells] = np.repeat(np.arange(self.index.descriptions, dtype=np.int32), self.index.cell_counts)
         return out
 
     def descriptions_of(self, cells: np.ndarray) -> np.ndarray:
@@ -98,7 +96,7 @@ class GridFilter:
     def start(self, desc: np.ndarray, loglik: np.ndarray) -> Belief:
         """The belief from one description alone: uniform prior over standable cells, the descriptions `desc` with
         their log-likelihoods `loglik` (those within the search's cutoff: the rest are negligible)."""
-        sizes = np.diff(self.index.starts)[desc]
+        sizes = self.index.cell_counts[desc]
         lo = self.index.starts[desc]
         cells = self.index.cells[np.repeat(lo - np.cumsum(sizes) + sizes, sizes) + np.arange(int(sizes.sum()))]
         return self._normalised(cells.astype(np.int64), np.repeat(loglik, sizes))
@@ -141,7 +139,7 @@ class GridFilter:
     def map_evidence(self, desc: np.ndarray, loglik: np.ndarray) -> float:
         """log P(text | anywhere): the mean likelihood over every standable cell, from the descriptions within the
         search's cutoff (the others add under e^-cutoff of it)."""
-        sizes = np.diff(self.index.starts)[desc].astype(np.float64)
+        sizes = self.index.cell_counts[desc].astype(np.float64)
         return logsumexp(loglik + np.log(sizes)) - math.log(len(self.index.cells))
 
     def lost(self, evidence: float, map_evidence: float) -> bool:

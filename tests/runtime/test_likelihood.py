@@ -92,6 +92,15 @@ def test_pruned_search_returns_exactly_the_descriptions_within_the_cutoff(
         np.testing.assert_allclose(loglik[np.argsort(cand)], full[want], atol=1e-9)
         # the bound a region compares shards by never lies below the best description
         assert scorer.terms(statement).best_bound >= full.max(), q
+        # one direction alone (what is underfoot, or a direction said to be empty): its lists pick the descriptions
+        d = q % len(DIRECTIONS)
+        alone = _statement([named[d] if i == d else None for i in range(len(DIRECTIONS))])
+        if alone.stated:
+            full = _all_descriptions(scorer, alone)
+            cand, loglik = scorer.log_likelihoods(alone, cutoff_nats=8.0)
+            want = np.flatnonzero(full >= full.max() - 8.0)
+            assert cand.tolist() == want.tolist(), q
+            np.testing.assert_allclose(loglik, full[want], atol=1e-9)
 
 
 @pytest.mark.parametrize("cache_bytes", [0, 200, 1 << 20])  # nothing kept, about two directions, all of them
@@ -185,15 +194,19 @@ def test_a_bundle_with_a_malformed_observer_entry_is_refused() -> None:
 
 
 def test_the_likeliest_descriptions_of_a_vague_text_are_those_a_full_stable_sort_keeps() -> None:
-    """_heaviest sorts only the descriptions a partition finds at the top; the kept ones, and their order, are
-    those of the stable sort of every description, ties (a vague text's many equal likelihoods) included."""
+    """_heaviest sorts only the descriptions its likelihood bins keep; the kept ones, and their order, are those of
+    the stable sort of every description, ties (a vague text's many equal likelihoods) included."""
     from toloc_edge.likelihood_search import MAX_MODE_CELLS, _heaviest
 
     rng = np.random.default_rng(11)
-    for trial in range(6):
-        count = 40_000 + 20_000 * trial
+    for trial in range(9):
+        count = 40_000 + 20_000 * (trial % 6)
         loglik = -rng.integers(0, 3 + trial * 20, size=count).astype(np.float64)  # few distinct values: ties
+        if trial >= 6:  # a continuum, ties within a bin, and the likeliest alone holding more than the budget
+            loglik = -rng.exponential(2.0, size=count) if trial < 8 else np.round(-rng.exponential(2.0, count), 6)
         sizes = rng.integers(1, 12, size=count)
+        if trial == 7:
+            sizes[np.argmax(loglik)] = MAX_MODE_CELLS + 5
         order = np.argsort(-loglik, kind="stable")
         fits = np.cumsum(sizes[order]) <= MAX_MODE_CELLS
         fits[0] = True
