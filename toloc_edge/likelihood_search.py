@@ -368,7 +368,7 @@ def search_likelihood(
     kept_tied = is_tied[kept]
     # the tied cells are among the kept ones (expanded once) unless the tie alone passes MAX_MODE_CELLS
     if np.count_nonzero(kept_tied) == len(tied):
-        tied_xy = kept_xy[np.repeat(kept_tied, sizes[kept])]
+        tied_xy = np.compress(np.repeat(kept_tied, sizes[kept]), kept_xy, axis=0)
     else:
         tied_xy = index.cells_of(tied)
     place_count = int(place_labels(tied_xy, CLUSTER_LINK_M).max()) + 1

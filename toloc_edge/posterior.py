@@ -55,7 +55,8 @@ def posterior_modes(xy: np.ndarray, weight: np.ndarray, radius_m: float, max_mod
     rows = int(keys[:, 0].max()) + 2 * reach + 1
     flat = (keys[:, 0] + reach) * width + keys[:, 1] + reach
     order = _stable_order(flat, rows * width)
-    flat, xy, weight = flat[order], xy[order], weight[order]
+    # np.take / np.compress along axis 0: numpy's fancy and boolean indexing of [n, 2] rows is some 10x slower
+    flat, xy, weight = flat[order], np.take(xy, order, axis=0), weight[order]
     run_starts = np.flatnonzero(np.concatenate([[True], flat[1:] != flat[:-1]]))
     buckets = flat[run_starts]
     bucket_mass = np.add.reduceat(weight, run_starts)
@@ -68,7 +69,9 @@ def posterior_modes(xy: np.ndarray, weight: np.ndarray, radius_m: float, max_mod
     separation_m = _SEPARATION_RADII * radius_m
     while len(points) < max_modes and free.any():
         i = int(np.flatnonzero(free)[0])
-        free &= np.hypot(*(pool_xy - pool_xy[i]).T) > _BUCKETS_PER_RADIUS  # a bucket within a radius: the same mode
+        # a bucket within a radius: the same mode (whole bucket numbers: their squares are exact)
+        offset = pool_xy - pool_xy[i]
+        free &= offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] > _BUCKETS_PER_RADIUS * _BUCKETS_PER_RADIUS
         point, mass, count = _refine(flat, xy, weight, int(buckets[pool[i]]), width, radius_m)
         if points and np.min(np.hypot(*(np.array(points) - point).T)) <= separation_m:
             continue
@@ -146,14 +149,14 @@ def _refine(
     (The point, its mass within the radius, the cells within the radius.)"""
     reach = 1 + _BUCKETS_PER_RADIUS + 1  # a centroid's disc: within half a radius of a candidate, plus a radius
     local = _rows_around(flat, bucket, width, reach)
-    local_xy, local_weight = xy[local], weight[local]
+    local_xy, local_weight = np.take(xy, local, axis=0), weight[local]
     # each local cell's bucket row and column from the bucket's (both ascending: the subsets keep their order)
     row, col = np.divmod(flat[local] - bucket + reach * width + reach, width)
     row, col = np.abs(row - reach), np.abs(col - reach)
-    candidates = local_xy[(row <= 1) & (col <= 1)]
+    candidates = np.compress((row <= 1) & (col <= 1), local_xy, axis=0)
     # a candidate's disc lies in the buckets within 1 + _BUCKETS_PER_RADIUS of the bucket
     disc = (row <= 1 + _BUCKETS_PER_RADIUS) & (col <= 1 + _BUCKETS_PER_RADIUS)
-    disc_xy, disc_weight = local_xy[disc], local_weight[disc]
+    disc_xy, disc_weight = np.compress(disc, local_xy, axis=0), local_weight[disc]
     dx = candidates[:, 0, None] - disc_xy[None, :, 0]
     dy = candidates[:, 1, None] - disc_xy[None, :, 1]
     squared = dx * dx + dy * dy
@@ -164,7 +167,7 @@ def _refine(
     inner = inner_within.astype(np.float64) @ disc_weight
     best = int(np.argmax(np.where(mass >= enough, inner, -np.inf)))
     near = inner_within[best]
-    centroid = disc_weight[near] @ disc_xy[near] / disc_weight[near].sum()
+    centroid = disc_weight[near] @ np.compress(near, disc_xy, axis=0) / disc_weight[near].sum()
     offset = local_xy - centroid
     at_centroid = _within(offset[:, 0], offset[:, 1], radius_m)
     centroid_mass = float(local_weight[at_centroid].sum())
@@ -183,7 +186,7 @@ def _within(dx: np.ndarray, dy: np.ndarray, radius_m: float, squared: np.ndarray
         squared = dx * dx + dy * dy
     radius_sq = radius_m * radius_m
     within = squared <= radius_sq
-    unsure = np.abs(squared - radius_sq) <= _UNSURE * radius_sq
-    if unsure.any():
-        within[unsure] = np.hypot(dx[unsure], dy[unsure]) <= radius_m
+    unsure = np.flatnonzero(np.abs(squared - radius_sq) <= _UNSURE * radius_sq)  # positions: no mask passes
+    if len(unsure):
+        np.put(within, unsure, np.hypot(np.take(dx, unsure), np.take(dy, unsure)) <= radius_m)
     return within

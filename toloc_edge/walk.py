@@ -167,9 +167,9 @@ class GridFilter:
         places = []
         for label in fitting[:max_places]:
             at = labels == label
-            centre = (mass[at] @ xy[at]) / mass[at].sum()
+            centre = (mass[at] @ np.compress(at, xy, axis=0)) / mass[at].sum()
             places.append(Place(float(centre[0]), float(centre[1]), int(at.sum()), float(shares[label])))
-        in_play = xy[np.isin(labels, fitting)]
+        in_play = np.compress(np.isin(labels, fitting), xy, axis=0)
         span = in_play.max(axis=0) - in_play.min(axis=0)
         return BeliefSummary(
             (float(answer[0]), float(answer[1])),
