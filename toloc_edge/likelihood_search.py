@@ -34,6 +34,10 @@ _LEAD_NATS = 2.0
 # while more descriptions than this are left, the leaders by the bound so far are scored after each direction
 # added, to raise the lower bound of the best (a text that many descriptions nearly fit: 90,000 left, 4 kept)
 _RAISE_FLOOR_ABOVE = 1 << 11
+# where more than 1 / this of the descriptions pass the first two directions' bound, the other directions' bounds
+# are gathered for every description at once (a loose text: 70 % pass two directions, 1 % all five), not per
+# direction over the survivors
+_LOOSE_SHARE = 8
 # the per-list terms are float32: bounds are widened by this much so that rounding never drops a description
 _FLOAT32_SLACK_NATS = 1e-3
 CONFIDENCE_RADIUS_M = 10.0
@@ -187,6 +191,14 @@ class DescriptionScorer:
         floor = floor_of(_leaders(part))
         rest = sum(most[d] for d in order[2:])
         cand = np.flatnonzero(part >= floor - rest)
+        if len(cand) * _LOOSE_SHARE > len(part):  # a loose text (a wrong class, a silent direction): every bound now
+            for d in order[2:]:
+                part += added(d, None)
+            floor = max(floor, floor_of(_leaders(part)))
+            cand = np.flatnonzero(part >= floor)
+            loglik = self._mixture(statement, parts, cand)
+            within = loglik >= loglik.max() - cutoff_nats
+            return cand[within], loglik[within]
         part = part[cand]
         for d in order[2:]:
             part += added(d, cand)

@@ -66,12 +66,14 @@ def test_a_direction_not_mentioned_adds_nothing_while_nothing_there_is_evidence(
     assert not np.allclose(empty_north - silent, (empty_north - silent)[0])
 
 
-@pytest.mark.parametrize("raise_floor", [False, True])
+@pytest.mark.parametrize("path", ["per direction", "raise floor", "every bound at once"])
 def test_pruned_search_returns_exactly_the_descriptions_within_the_cutoff(
-    raise_floor: bool, monkeypatch: pytest.MonkeyPatch
+    path: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    if raise_floor:  # the lower bound raised after every direction, as for a text that many descriptions nearly fit
+    if path == "raise floor":  # the lower bound raised after every direction, as for a text many descriptions fit
         monkeypatch.setattr(likelihood_search, "_RAISE_FLOOR_ABOVE", 0)
+    # every direction's bound gathered for every description (a loose text), or never
+    monkeypatch.setattr(likelihood_search, "_LOOSE_SHARE", 1 << 40 if path == "every bound at once" else 0)
     rng = np.random.default_rng(1)
     index, codes = _random_index(rng)
     scorer = _scorer(index)
