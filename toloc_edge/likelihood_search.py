@@ -385,7 +385,8 @@ def search_likelihood(
         tied_xy = index.cells_of(tied)
     place_count = int(place_labels(tied_xy, CLUSTER_LINK_M).max()) + 1
     span = np.array([np.ptp(tied_xy[:, 0]), np.ptp(tied_xy[:, 1])])  # per column: axis 0 of [n, 2] is slow
-    modes = posterior_modes(kept_xy, np.repeat(weights[kept], sizes[kept]), CONFIDENCE_RADIUS_M, max_places)
+    lattice_m = index.grid.grid_m if index.grid is not None else None
+    modes = posterior_modes(kept_xy, np.repeat(weights[kept], sizes[kept]), CONFIDENCE_RADIUS_M, max_places, lattice_m)
     logits = np.log(modes.mass)
     if prior is not None and place_count > 1 and len(logits) > 1:
         p = np.asarray(prior(modes.xy), dtype=np.float64)

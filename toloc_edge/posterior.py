@@ -13,6 +13,7 @@ point, not anywhere 10 m from the truth); a refined mode within 1.5 radii of a h
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -44,9 +45,12 @@ class Modes:
     cells: np.ndarray
 
 
-def posterior_modes(xy: np.ndarray, weight: np.ndarray, radius_m: float, max_modes: int) -> Modes:
+def posterior_modes(
+    xy: np.ndarray, weight: np.ndarray, radius_m: float, max_modes: int, lattice_m: float | None = None
+) -> Modes:
     """Up to `max_modes` points among the cells `xy` [n, 2] that hold the most of `weight` [n] within `radius_m`,
-    heaviest first, each at least 1.5 radius_m from a heavier one."""
+    heaviest first, each at least 1.5 radius_m from a heavier one. `lattice_m`: the cells are the centres of a
+    square grid of that spacing (a description grid's), so a candidate's disc is a fixed set of grid offsets."""
     bucket_m = radius_m / _BUCKETS_PER_RADIUS
     low = np.array([xy[:, 0].min(), xy[:, 1].min()])  # per column: numpy's axis-0 reduction of [n, 2] is 20x slower
     keys = np.floor((xy - low) / bucket_m).astype(np.int64)
@@ -72,7 +76,7 @@ def posterior_modes(xy: np.ndarray, weight: np.ndarray, radius_m: float, max_mod
         # a bucket within a radius: the same mode (whole bucket numbers: their squares are exact)
         offset = pool_xy - pool_xy[i]
         free &= offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] > _BUCKETS_PER_RADIUS * _BUCKETS_PER_RADIUS
-        point, mass, count = _refine(flat, xy, weight, int(buckets[pool[i]]), width, radius_m)
+        point, mass, count = _refine(flat, xy, weight, int(buckets[pool[i]]), width, radius_m, lattice_m)
         if points and np.min(np.hypot(*(np.array(points) - point).T)) <= separation_m:
             continue
         points.append(point)
@@ -140,7 +144,13 @@ def _rows_around(flat: np.ndarray, bucket: int, width: int, reach: int) -> np.nd
 
 
 def _refine(
-    flat: np.ndarray, xy: np.ndarray, weight: np.ndarray, bucket: int, width: int, radius_m: float
+    flat: np.ndarray,
+    xy: np.ndarray,
+    weight: np.ndarray,
+    bucket: int,
+    width: int,
+    radius_m: float,
+    lattice_m: float | None = None,
 ) -> tuple[np.ndarray, float, int]:
     """The point near a bucket with (within _FLAT_TOP) the most exact mass within the radius: among the cells of the
     bucket's 3 x 3 neighbourhood that hold that much, the one with the most mass within half the radius (the
@@ -157,16 +167,14 @@ def _refine(
     # a candidate's disc lies in the buckets within 1 + _BUCKETS_PER_RADIUS of the bucket
     disc = (row <= 1 + _BUCKETS_PER_RADIUS) & (col <= 1 + _BUCKETS_PER_RADIUS)
     disc_xy, disc_weight = np.compress(disc, local_xy, axis=0), local_weight[disc]
-    dx = candidates[:, 0, None] - disc_xy[None, :, 0]
-    dy = candidates[:, 1, None] - disc_xy[None, :, 1]
-    squared = dx * dx + dy * dy
-    within = _within(dx, dy, radius_m, squared)
-    mass = within.astype(np.float64) @ disc_weight
+    if lattice_m is None:
+        mass, inner = _disc_masses(candidates, disc_xy, disc_weight, radius_m)
+    else:
+        mass, inner = _lattice_disc_masses(candidates, disc_xy, disc_weight, radius_m, lattice_m)
     enough = (1.0 - _FLAT_TOP) * float(mass.max())
-    inner_within = _within(dx, dy, radius_m / 2, squared)
-    inner = inner_within.astype(np.float64) @ disc_weight
     best = int(np.argmax(np.where(mass >= enough, inner, -np.inf)))
-    near = inner_within[best]
+    to_best = disc_xy - candidates[best]
+    near = _within(to_best[:, 0], to_best[:, 1], radius_m / 2)
     centroid = disc_weight[near] @ np.compress(near, disc_xy, axis=0) / disc_weight[near].sum()
     offset = local_xy - centroid
     at_centroid = _within(offset[:, 0], offset[:, 1], radius_m)
@@ -175,7 +183,49 @@ def _refine(
     # the centroid's discs often hold exactly the cells of the candidate's: a tie, however the sums round
     if centroid_mass >= enough and centroid_inner >= (1.0 - _SAME_MASS) * inner[best]:
         return centroid, centroid_mass, int(at_centroid.sum())
-    return candidates[best].copy(), float(mass[best]), int(within[best].sum())
+    return candidates[best].copy(), float(mass[best]), int(_within(to_best[:, 0], to_best[:, 1], radius_m).sum())
+
+
+def _disc_masses(
+    candidates: np.ndarray, xy: np.ndarray, weight: np.ndarray, radius_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each candidate's mass of `weight` within the radius and within half of it, by the distance of every pair."""
+    dx = candidates[:, 0, None] - xy[None, :, 0]
+    dy = candidates[:, 1, None] - xy[None, :, 1]
+    squared = dx * dx + dy * dy
+    mass = _within(dx, dy, radius_m, squared).astype(np.float64) @ weight
+    inner = _within(dx, dy, radius_m / 2, squared).astype(np.float64) @ weight
+    return mass, inner
+
+
+def _lattice_disc_masses(
+    candidates: np.ndarray, xy: np.ndarray, weight: np.ndarray, radius_m: float, lattice_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """_disc_masses of cells on a square grid of spacing `lattice_m`: the cells' weights laid on a small dense
+    patch, each candidate's discs gathered at the grid offsets that lie within them (some 80 and 20 at 2 m)."""
+    reach = int(radius_m // lattice_m) + 1
+    origin = candidates.min(axis=0)
+    at = np.rint((xy - origin) / lattice_m).astype(np.int64) + reach
+    spots = np.rint((candidates - origin) / lattice_m).astype(np.int64) + reach
+    rows, cols = int(spots[:, 0].max()) + reach + 1, int(spots[:, 1].max()) + reach + 1
+    inside = (at[:, 0] >= 0) & (at[:, 0] < rows) & (at[:, 1] >= 0) & (at[:, 1] < cols)
+    patch = np.zeros(rows * cols)
+    patch[at[inside, 0] * cols + at[inside, 1]] = weight[inside]
+    spot = spots[:, 0] * cols + spots[:, 1]
+    disc, half = _lattice_offsets(radius_m, lattice_m, reach)
+    return (
+        patch[spot[:, None] + (disc[:, 0] * cols + disc[:, 1])[None, :]].sum(axis=1),
+        patch[spot[:, None] + (half[:, 0] * cols + half[:, 1])[None, :]].sum(axis=1),
+    )
+
+
+@lru_cache(maxsize=16)
+def _lattice_offsets(radius_m: float, lattice_m: float, reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """The grid offsets [k, 2] (x steps, y steps) within the radius and within half of it, as _within decides."""
+    steps = np.arange(-reach, reach + 1)
+    grid = np.stack(np.meshgrid(steps, steps, indexing="ij"), axis=-1).reshape(-1, 2)
+    dx, dy = grid[:, 0] * lattice_m, grid[:, 1] * lattice_m
+    return grid[_within(dx, dy, radius_m)], grid[_within(dx, dy, radius_m / 2)]
 
 
 def _within(dx: np.ndarray, dy: np.ndarray, radius_m: float, squared: np.ndarray | None = None) -> np.ndarray:

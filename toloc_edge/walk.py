@@ -154,7 +154,7 @@ class GridFilter:
         xy = self.grid.centres_xy(belief.cells)
         mass = belief.mass
         if answer_xy is None:
-            answer = posterior_modes(xy, mass, CONFIDENCE_RADIUS_M, 1).xy[0]
+            answer = posterior_modes(xy, mass, CONFIDENCE_RADIUS_M, 1, self.grid.grid_m).xy[0]
         else:
             answer = np.asarray(answer_xy, dtype=np.float64)
         mass_near = float(mass[np.hypot(*(xy - answer).T) <= CONFIDENCE_RADIUS_M].sum())

@@ -94,3 +94,15 @@ def test_one_named_direction_is_mixed_per_list_exactly_as_per_description() -> N
             top = total.max(axis=0)
             by_description = top + np.log(np.exp(total - top).sum(axis=0))
             np.testing.assert_array_equal(scorer._mixture(statement, {d: (terms, lacking)}, every), by_description)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_posterior_modes_on_a_grid_are_those_of_every_pair(seed: int) -> None:
+    """A candidate's discs gathered at the grid offsets within them hold what the distance of every pair says."""
+    xy, weight = _posterior(np.random.default_rng(seed), 300.0)
+    xy, first = np.unique(xy + 1.0, axis=0, return_index=True)  # cell centres of a 2 m grid, each cell once
+    weight = weight[first]
+    on_grid, by_pairs = posterior_modes(xy, weight, 10.0, 6, lattice_m=2.0), posterior_modes(xy, weight, 10.0, 6)
+    np.testing.assert_array_equal(on_grid.xy, by_pairs.xy)
+    np.testing.assert_array_equal(on_grid.cells, by_pairs.cells)
+    np.testing.assert_allclose(on_grid.mass, by_pairs.mass, rtol=1e-12)  # the same cells, summed in another order
