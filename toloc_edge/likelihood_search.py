@@ -9,6 +9,7 @@ tie for the best likelihood, clustered into places, say how many places fit the 
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 from collections import OrderedDict
@@ -47,8 +48,9 @@ CONFIDENCE_RADIUS_M = 10.0
 MAX_MODE_CELLS = 1 << 15
 # likelihood bins below the best by which _heaviest finds the likeliest MAX_MODE_CELLS cells without a sort
 _SELECTION_BINS = 1 << 12
-# the terms of the directional sentences scored lately are kept within this many bytes (some 500 KB each on the
-# default bundle: its 29,000 lists a direction, three styles): a repeated sentence is not scored again
+# the terms of the directional sentences scored lately are kept within this many bytes in all, whatever the number
+# of indexes (a region's shards share it; some 500 KB a sentence on the default bundle: its 29,000 lists a
+# direction, three styles): a repeated sentence is not scored again
 TERMS_CACHE_BYTES = 24 << 20
 
 
@@ -77,11 +79,12 @@ class DescriptionScorer:
     neighbouring-direction term needs (built on first use)."""
 
     def __init__(
-        self, index: DescriptionIndex, likelihood: ObserverLikelihood, cache_bytes: int = TERMS_CACHE_BYTES
+        self, index: DescriptionIndex, likelihood: ObserverLikelihood, cache: _DirectionTermsCache | None = None
     ) -> None:
         self.index = index
         self.likelihood = likelihood
-        self._cache = _DirectionTermsCache(cache_bytes)
+        self._cache = _SHARED_TERMS if cache is None else cache
+        self._token = next(_SCORERS)  # this scorer's part of a shared cache's keys (never reused, unlike id())
         self._used: dict[int, np.ndarray] = {}
 
     @cached_property
@@ -124,7 +127,7 @@ class DescriptionScorer:
     ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, float]:
         """One stated direction's (terms, lacking), its lists' best style and the direction's best (every lacking
         class explained by a neighbouring direction), read-only, from the cache or made and kept."""
-        key = (d, named, denied)
+        key = (self._token, d, named, denied)
         kept = self._cache.get(key)
         if kept is not None:
             return kept
@@ -137,6 +140,23 @@ class DescriptionScorer:
             array.flags.writeable = False
         nbytes = terms.nbytes + lacking.nbytes + best_style.nbytes
         return self._cache.put(key, ((terms, lacking), best_style, most), nbytes)
+
+    def description_bound(self, terms: StatementTerms) -> float:
+        """An upper bound of the best log-likelihood of any description of the index, tighter than
+        terms.best_bound: each description's lists at their best style (the neighbouring-direction term bounded by
+        the classes they lack), summed per description, the largest (one gather per stated direction); +inf when
+        nothing is stated."""
+        statement = terms.statement
+        if not statement.stated:
+            return math.inf
+        near = np.float32(self.likelihood.near_gains().max())
+        total = np.zeros(self.index.descriptions, dtype=np.float32)
+        for d in statement.stated:
+            bound = terms.best_style[d]
+            if self._near_applies(statement, d):
+                bound = bound + near * terms.parts[d][1].astype(np.float32)
+            total += np.take(bound, self._wide_ids[d])
+        return min(float(total.max()) + _FLOAT32_SLACK_NATS * len(statement.stated), terms.best_bound)
 
     def log_likelihoods(
         self, statement: Statement, cutoff_nats: float = POSTERIOR_CUTOFF_NATS, terms: StatementTerms | None = None
@@ -324,6 +344,10 @@ class _DirectionTermsCache:
             self._entries[key] = (value, nbytes)
             self._bytes += nbytes
             return value
+
+
+_SHARED_TERMS = _DirectionTermsCache(TERMS_CACHE_BYTES)
+_SCORERS = itertools.count()
 
 
 @lru_cache(maxsize=256)

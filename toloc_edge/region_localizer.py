@@ -209,6 +209,14 @@ class RegionLocalizer:
         for i, shard, localizer, query in prepared:
             if not self.exhaustive and query.best_bound < best - TIE_NATS:
                 continue
+            # a shard after the first: its descriptions' own bound, tighter, before its whole search
+            if (
+                not self.exhaustive
+                and answers
+                and query.terms is not None
+                and localizer.search_path.scorer().description_bound(query.terms) < best - TIE_NATS
+            ):
+                continue
             try:
                 answer = localizer.answer(query)
             except BundleError as exc:

@@ -9,7 +9,12 @@ from toloc_edge import likelihood_search
 from toloc_edge.errors import BundleError
 from toloc_edge.hint_match import encode
 from toloc_edge.likelihood import ObserverLikelihood, Statement
-from toloc_edge.likelihood_search import CONFIDENCE_RADIUS_M, DescriptionScorer, search_likelihood
+from toloc_edge.likelihood_search import (
+    CONFIDENCE_RADIUS_M,
+    DescriptionScorer,
+    _DirectionTermsCache,
+    search_likelihood,
+)
 from toloc_edge.observer import (
     ObserverParams,
     Style,
@@ -92,8 +97,10 @@ def test_pruned_search_returns_exactly_the_descriptions_within_the_cutoff(
         want = np.flatnonzero(full >= full.max() - 8.0)
         assert sorted(cand.tolist()) == want.tolist(), q
         np.testing.assert_allclose(loglik[np.argsort(cand)], full[want], atol=1e-9)
-        # the bound a region compares shards by never lies below the best description
-        assert scorer.terms(statement).best_bound >= full.max(), q
+        # the bounds a region compares shards by never lie below the best description; the descriptions' own
+        # bound is the tighter
+        terms = scorer.terms(statement)
+        assert terms.best_bound >= scorer.description_bound(terms) >= full.max(), q
         # one direction alone (what is underfoot, or a direction said to be empty): its lists pick the descriptions
         d = q % len(DIRECTIONS)
         alone = _statement([named[d] if i == d else None for i in range(len(DIRECTIONS))])
@@ -110,14 +117,14 @@ def test_a_sentence_scored_again_equals_its_first_scoring_whatever_the_cache_kee
     rng = np.random.default_rng(3)
     index, _ = _random_index(rng)
     likelihood = _scorer(index).likelihood
-    cached = DescriptionScorer(index, likelihood, cache_bytes=cache_bytes)
+    cached = DescriptionScorer(index, likelihood, _DirectionTermsCache(cache_bytes))
     texts = [
         _statement([[1], [0, 2], None, [3], []]),
         _statement([[1], [2], [4, 0], None, [0]], [[], [], [1], [5], []]),
         _statement([[2], [0, 2], [4, 0], [3], None]),
     ]
     for statement in texts + texts[::-1] + texts:  # sentences shared between texts, texts repeated
-        fresh = DescriptionScorer(index, likelihood, cache_bytes=0)
+        fresh = DescriptionScorer(index, likelihood, _DirectionTermsCache(0))
         want, got = fresh.log_likelihoods(statement), cached.log_likelihoods(statement)
         np.testing.assert_array_equal(got[0], want[0])
         np.testing.assert_array_equal(got[1], want[1])
@@ -128,6 +135,19 @@ def test_a_sentence_scored_again_equals_its_first_scoring_whatever_the_cache_kee
             np.testing.assert_array_equal(lacking, fresh_terms.parts[d][1])
             with pytest.raises(ValueError):  # what the cache hands out cannot be changed by its users
                 kept[0, 0] = 0.0
+
+
+def test_scorers_sharing_one_cache_each_get_their_own_index_terms() -> None:
+    """A region's shards share one cache budget: the same sentence over two indexes is two entries."""
+    shared = _DirectionTermsCache(1 << 20)
+    statement = _statement([[1], [0, 2], None, [3], []])
+    for seed in (4, 5, 4):
+        index, _ = _random_index(np.random.default_rng(seed))
+        likelihood = _scorer(index).likelihood
+        got = DescriptionScorer(index, likelihood, shared).log_likelihoods(statement)
+        want = DescriptionScorer(index, likelihood, _DirectionTermsCache(0)).log_likelihoods(statement)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
 
 
 def test_terms_of_a_few_lists_equal_the_terms_of_all_lists() -> None:
