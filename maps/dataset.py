@@ -139,15 +139,21 @@ class Dataset:
         g = self.meta["grid"]
         self.grid = RasterGrid(g["x_min_m"], g["y_max_m"], g["px_per_m"], g["rows"], g["cols"])
         self.frame = LocalFrame(self.meta["origin_lat_deg"], self.meta["origin_lon_deg"])
-        with np.load(root / "tiles.npz", allow_pickle=False) as tiles:
-            self.tile_centres_xy = tiles["centre_xy"]
-            self.tile_split = tiles["split"]
+        try:
+            with np.load(root / "tiles.npz", allow_pickle=False) as tiles:
+                self.tile_centres_xy = tiles["centre_xy"]
+                self.tile_split = tiles["split"]
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+            raise InputFileError(f"missing or corrupt tiles.npz in dataset folder {root}: {exc}") from None
 
     @cached_property
     def raster(self) -> np.ndarray:
         """The city raster, uint8 [3, rows, cols]."""
-        with gzip.open(self.root / "raster.npy.gz", "rb") as gz:
-            return np.lib.format.read_array(gz, allow_pickle=False)
+        try:
+            with gzip.open(self.root / "raster.npy.gz", "rb") as gz:
+                return np.lib.format.read_array(gz, allow_pickle=False)
+        except (OSError, EOFError, ValueError) as exc:
+            raise InputFileError(f"missing or corrupt raster.npy.gz in dataset folder {self.root}: {exc}") from None
 
     @property
     def tile_size_px(self) -> int:

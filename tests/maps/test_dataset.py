@@ -139,3 +139,21 @@ def test_the_full_listing_is_the_default_and_recorded_with_its_sentence_lengths(
     assert ds.meta["listing"] == "all"
     assert stats["classes_per_hint"]["max"] > 3
     assert stats["tokens_per_hint"]["max"] >= stats["tokens_per_hint"]["p99"] >= stats["tokens_per_hint"]["p50"] > 0
+
+
+@pytest.mark.parametrize("broken", ["tiles.npz", "raster.npy.gz"])
+def test_a_dataset_folder_missing_or_corrupt_in_part_is_refused_in_one_line(
+    crop_dataset_dir: Path, tmp_path: Path, broken: str
+) -> None:
+    from toloc_edge.errors import InputFileError
+
+    folder = tmp_path / "ds"
+    folder.mkdir()
+    for name in ("meta.json", "tiles.npz", "raster.npy.gz"):
+        (folder / name).write_bytes((crop_dataset_dir / name).read_bytes())
+    (folder / broken).write_bytes(b"not what it says")
+    with pytest.raises(InputFileError, match=broken):
+        _ = load_dataset(folder).raster
+    (folder / broken).unlink()
+    with pytest.raises(InputFileError, match=broken):
+        _ = load_dataset(folder).raster
