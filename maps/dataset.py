@@ -176,13 +176,15 @@ class Dataset:
             raise InputFileError(f"dataset {self.root} has no split {split!r}; it has {self.splits()}")
         out = []
         with open(path) as fh:
-            for line in fh:
-                d = json.loads(line)
-                out.append(
-                    QueryRecord(
+            for number, line in enumerate(fh, start=1):
+                try:
+                    d = json.loads(line)
+                    record = QueryRecord(
                         d["query_id"], d["tile_id"], tuple(d["tile_centre"]), tuple(d["position"]), tuple(d["hints"])
                     )
-                )
+                except (json.JSONDecodeError, KeyError, TypeError) as exc:
+                    raise InputFileError(f"{path}:{number}: not a dataset query record ({exc!r})") from None
+                out.append(record)
         return out
 
     def crop_at(self, centre_xy: tuple[float, float]) -> np.ndarray:

@@ -157,3 +157,18 @@ def test_a_dataset_folder_missing_or_corrupt_in_part_is_refused_in_one_line(
     (folder / broken).unlink()
     with pytest.raises(InputFileError, match=broken):
         _ = load_dataset(folder).raster
+
+
+def test_a_query_record_lacking_a_field_is_refused_with_its_line(crop_dataset_dir: Path, tmp_path: Path) -> None:
+    from toloc_edge.errors import InputFileError
+
+    folder = tmp_path / "ds"
+    folder.mkdir()
+    for name in ("meta.json", "tiles.npz"):
+        (folder / name).write_bytes((crop_dataset_dir / name).read_bytes())
+    lines = (crop_dataset_dir / "queries_val.jsonl").read_text().splitlines()[:3]
+    broken = json.loads(lines[1])
+    del broken["tile_id"]
+    (folder / "queries_val.jsonl").write_text("\n".join([lines[0], json.dumps(broken), lines[2]]) + "\n")
+    with pytest.raises(InputFileError, match=r"queries_val.jsonl:2: .*tile_id"):
+        load_dataset(folder).queries("val")
