@@ -76,10 +76,11 @@ class StatementTerms:
 
 class DescriptionScorer:
     """An index and the observer likelihood over its list table, with the per-description masks the
-    neighbouring-direction term needs (built on first use)."""
+    neighbouring-direction term needs (built on first use). `cache`: where its directional terms are kept (by
+    default the process's one budget, TERMS_CACHE_BYTES, shared by every scorer)."""
 
     def __init__(
-        self, index: DescriptionIndex, likelihood: ObserverLikelihood, cache: _DirectionTermsCache | None = None
+        self, index: DescriptionIndex, likelihood: ObserverLikelihood, cache: DirectionTermsCache | None = None
     ) -> None:
         self.index = index
         self.likelihood = likelihood
@@ -116,7 +117,7 @@ class DescriptionScorer:
     def terms(self, statement: Statement) -> StatementTerms:
         """Every list's exact terms per style in each stated direction (likelihood.direction_terms), with each
         direction's best list: one pass over the lists, O(lists), before any description is gathered; a
-        direction's sentence seen lately is not scored again (_DirectionTermsCache)."""
+        direction's sentence seen lately is not scored again (DirectionTermsCache)."""
         parts, best_style, most = {}, {}, {}
         for d in statement.stated:
             parts[d], best_style[d], most[d] = self._direction(d, statement.named[d], statement.denied[d])
@@ -311,7 +312,7 @@ class DescriptionScorer:
         return _logsumexp(total)
 
 
-class _DirectionTermsCache:
+class DirectionTermsCache:
     """The terms of the directional sentences scored lately, least recently used dropped first, within a byte
     budget (thread-safe): people repeat "north of building", and a walk repeats most of its sentences."""
 
@@ -346,7 +347,7 @@ class _DirectionTermsCache:
             return value
 
 
-_SHARED_TERMS = _DirectionTermsCache(TERMS_CACHE_BYTES)
+_SHARED_TERMS = DirectionTermsCache(TERMS_CACHE_BYTES)
 _SCORERS = itertools.count()
 
 

@@ -12,7 +12,7 @@ from toloc_edge.likelihood import ObserverLikelihood, Statement
 from toloc_edge.likelihood_search import (
     CONFIDENCE_RADIUS_M,
     DescriptionScorer,
-    _DirectionTermsCache,
+    DirectionTermsCache,
     search_likelihood,
 )
 from toloc_edge.observer import (
@@ -117,14 +117,14 @@ def test_a_sentence_scored_again_equals_its_first_scoring_whatever_the_cache_kee
     rng = np.random.default_rng(3)
     index, _ = _random_index(rng)
     likelihood = _scorer(index).likelihood
-    cached = DescriptionScorer(index, likelihood, _DirectionTermsCache(cache_bytes))
+    cached = DescriptionScorer(index, likelihood, DirectionTermsCache(cache_bytes))
     texts = [
         _statement([[1], [0, 2], None, [3], []]),
         _statement([[1], [2], [4, 0], None, [0]], [[], [], [1], [5], []]),
         _statement([[2], [0, 2], [4, 0], [3], None]),
     ]
     for statement in texts + texts[::-1] + texts:  # sentences shared between texts, texts repeated
-        fresh = DescriptionScorer(index, likelihood, _DirectionTermsCache(0))
+        fresh = DescriptionScorer(index, likelihood, DirectionTermsCache(0))
         want, got = fresh.log_likelihoods(statement), cached.log_likelihoods(statement)
         np.testing.assert_array_equal(got[0], want[0])
         np.testing.assert_array_equal(got[1], want[1])
@@ -139,13 +139,13 @@ def test_a_sentence_scored_again_equals_its_first_scoring_whatever_the_cache_kee
 
 def test_scorers_sharing_one_cache_each_get_their_own_index_terms() -> None:
     """A region's shards share one cache budget: the same sentence over two indexes is two entries."""
-    shared = _DirectionTermsCache(1 << 20)
+    shared = DirectionTermsCache(1 << 20)
     statement = _statement([[1], [0, 2], None, [3], []])
     for seed in (4, 5, 4):
         index, _ = _random_index(np.random.default_rng(seed))
         likelihood = _scorer(index).likelihood
         got = DescriptionScorer(index, likelihood, shared).log_likelihoods(statement)
-        want = DescriptionScorer(index, likelihood, _DirectionTermsCache(0)).log_likelihoods(statement)
+        want = DescriptionScorer(index, likelihood, DirectionTermsCache(0)).log_likelihoods(statement)
         np.testing.assert_array_equal(got[0], want[0])
         np.testing.assert_array_equal(got[1], want[1])
 
