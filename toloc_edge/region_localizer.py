@@ -7,7 +7,9 @@ share the model, the templates and the observer styles (checked as each shard op
 
 Each shard first bounds the best log-likelihood its descriptions could reach (Localizer.prepare); the shards are
 searched from the highest bound down, and one whose bound lies more than TIE_NATS below the best found so far is
-not searched, as it could neither answer nor fit equally (so the answer is the exhaustive scan's).
+not searched, as it could neither answer nor fit equally (so the answer is the exhaustive scan's). Before a shard
+after the first is searched, its descriptions' own bound (DescriptionScorer.description_bound: tighter, one gather
+per direction) is compared the same way.
 
 How the shards' answers combine (the one home of this rule):
 - the shard whose best log-likelihood is highest answers; shards within TIE_NATS of it fit equally well;
@@ -193,9 +195,10 @@ class RegionLocalizer:
         arguments and refusals are Localizer.localize's.
 
         Every shard first bounds the best log-likelihood it could give (Localizer.prepare: one pass over its
-        lists); the shards are searched from the highest bound down, and a shard whose bound lies below the best
-        found so far by more than TIE_NATS cannot fit as well as the answer, so it is not searched (the answer is
-        the exhaustive scan's; `exhaustive` searches every shard anyway)."""
+        lists); the shards are searched from the highest bound down, and a shard whose bound (or, after the first,
+        its descriptions' own bound) lies below the best found so far by more than TIE_NATS cannot fit as well as
+        the answer, so it is not searched (the answer is the exhaustive scan's; `exhaustive` searches every shard
+        anyway)."""
         k = top_k_tiles if method == "search" else max(top_k_tiles, 1)  # toa shards compare by top-1 cosine
         prepared: list[tuple[int, Shard, Localizer, PreparedQuery]] = []
         for i, (shard, localizer) in enumerate(self._usable()):
