@@ -23,6 +23,7 @@ from typing import Any
 
 import dask
 from dask.distributed import Client, LocalCluster, as_completed
+from distributed.scheduler import KilledWorker
 
 from export.bundle_build import BandInputs, BandPart, Progress, band_tiles, build_band
 from export.bundle_plan import CELL_BYTES, FIXED_BYTES, PEAK_BYTES_PER_PX, Plan
@@ -33,6 +34,10 @@ from toloc_edge.sessions import available_cores, make_session
 # A band task is a pure function of its inputs, so one that fails (a worker dying mid-task can leave its
 # replacement's first run failing inside dask's own event loop) is simply run again, up to this many times
 TASK_RETRIES = 2
+# A band whose future is lost with a worker (cancelled as "already forgotten", its worker killed, its result
+# unreadable) is submitted again, with its inputs scattered again, up to this many times; one whose own code
+# raised is not.
+RESUBMITS = 3
 
 # Bands per worker a distributed build aims for, so that the last tasks do not leave workers idle for long; a
 # band's Y margins are drawn by both bands beside it, so more bands cost more work in all.
@@ -120,7 +125,8 @@ class BandCluster:
         return plan
 
     def run(self, inputs: BandInputs, tile_bytes: int, progress: Progress) -> Iterator[BandPart]:
-        """Every band's part, in the order they finish (merge_bands orders them), progress on the way."""
+        """Every band's part, in the order they finish (merge_bands orders them), progress on the way; a band
+        lost with a worker is submitted again (RESUBMITS), one whose own code raised ends the build (UserError)."""
         plan = inputs.plan
         grid_m = 0.0 if inputs.merger is None else inputs.merger.grid_m
         estimates = [task_bytes(plan, i, tile_bytes, grid_m) for i in range(len(plan.bands))]
@@ -136,20 +142,34 @@ class BandCluster:
             f"memory per task about {min(estimates, default=0) / 2**30:.2f}-{largest / 2**30:.2f} GiB "
             f"(worker limit {limit})"
         )
-        shared = self.client.scatter(inputs, broadcast=True)
-        futures = [
-            self.client.submit(_band_task, shared, i, pure=False, retries=TASK_RETRIES) for i in range(len(plan.bands))
-        ]
+        shared = [self.client.scatter(inputs, broadcast=True)]
+        band_of: dict[Any, int] = {}  # by future key
+
+        def submit(index: int) -> Any:
+            future = self.client.submit(_band_task, shared[0], index, pure=False, retries=TASK_RETRIES)
+            band_of[future.key] = index
+            return future
+
+        pending = as_completed([submit(i) for i in range(len(plan.bands))])
+        resubmitted = [0] * len(plan.bands)
         total, done = int(plan.candidates.sum()), 0
         progress("bands", 0, total)
-        for future in as_completed(futures):
+        for future in pending:
+            index = band_of.pop(future.key)
             try:
                 part: BandPart = future.result()
             except UserError:
                 raise
             except Exception as exc:
                 first = (str(exc).splitlines() or [""])[0]
-                raise UserError(f"a band task failed on the dask cluster: {type(exc).__name__}: {first}") from None
+                lost = future.status != "error" or isinstance(exc, KilledWorker)
+                if not lost or resubmitted[index] >= RESUBMITS:
+                    raise UserError(f"a band task failed on the dask cluster: {type(exc).__name__}: {first}") from None
+                resubmitted[index] += 1
+                self.announce(f"distributed: band {index} lost with a worker ({type(exc).__name__}); submitted again")
+                shared[0] = self.client.scatter(inputs, broadcast=True)  # its inputs may have gone with the worker
+                pending.add(submit(index))
+                continue
             future.release()
             done += band_tiles(plan, part.index)
             progress("bands", done, total)
