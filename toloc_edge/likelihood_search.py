@@ -57,7 +57,8 @@ TERMS_CACHE_BYTES = 24 << 20
 @dataclass(frozen=True, eq=False)
 class StatementTerms:
     """A statement's per-list terms over one index (DescriptionScorer.terms): `parts[d]` ([styles, E_d] terms, [E_d]
-    named classes each list lacks), `best_style[d]` [E_d] each list's best style, `most[d]` the direction's best."""
+    named classes each list lacks), `best_style[d]` [E_d] each list's best style, `most[d]` the direction's best
+    list bound (DescriptionScorer.list_bound)."""
 
     statement: Statement
     parts: dict[int, tuple[np.ndarray, np.ndarray]]
@@ -126,38 +127,39 @@ class DescriptionScorer:
     def _direction(
         self, d: int, named: tuple[int, ...] | None, denied: tuple[int, ...]
     ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, float]:
-        """One stated direction's (terms, lacking), its lists' best style and the direction's best (every lacking
-        class explained by a neighbouring direction), read-only, from the cache or made and kept."""
+        """One stated direction's (terms, lacking), its lists' best style and the direction's best list bound,
+        read-only, from the cache or made and kept."""
         key = (self._token, d, named, denied)
         kept = self._cache.get(key)
         if kept is not None:
             return kept
-        lik = self.likelihood
-        terms, lacking = lik.direction_terms(d, named, denied)
+        terms, lacking = self.likelihood.direction_terms(d, named, denied)
         best_style = terms.max(axis=0)
-        near = np.float32(lik.near_gains().max())
-        most = float((best_style + (near * lacking.astype(np.float32) if lik.neighbours[d] else 0.0)).max())
+        most = float(self.list_bound(d, best_style, lacking).max())
         for array in (terms, lacking, best_style):
             array.flags.writeable = False
         nbytes = terms.nbytes + lacking.nbytes + best_style.nbytes
         return self._cache.put(key, ((terms, lacking), best_style, most), nbytes)
 
+    def list_bound(self, d: int, best_style: np.ndarray, lacking: np.ndarray) -> np.ndarray:
+        """[E_d] float32 each list's bound in direction d, the one home of it: its best style with every class it
+        lacks explained by a neighbouring direction (lacking is 0 where nothing is named, the gain 0 where nothing
+        can be gained: the same as the best style there)."""
+        if not self.likelihood.neighbours[d]:
+            return best_style
+        return best_style + np.float32(self.likelihood.near_gains().max()) * lacking.astype(np.float32)
+
     def description_bound(self, terms: StatementTerms) -> float:
         """An upper bound of the best log-likelihood of any description of the index, tighter than
-        terms.best_bound: each description's lists at their best style (the neighbouring-direction term bounded by
-        the classes they lack), summed per description, the largest (one gather per stated direction); +inf when
-        nothing is stated."""
-        statement = terms.statement
-        if not statement.stated:
+        terms.best_bound: each description's list bounds (list_bound), summed per description, the largest (one
+        gather per stated direction); +inf when nothing is stated."""
+        stated = terms.statement.stated
+        if not stated:
             return math.inf
-        near = np.float32(self.likelihood.near_gains().max())
         total = np.zeros(self.index.descriptions, dtype=np.float32)
-        for d in statement.stated:
-            bound = terms.best_style[d]
-            if self._near_applies(statement, d):
-                bound = bound + near * terms.parts[d][1].astype(np.float32)
-            total += np.take(bound, self._wide_ids[d])
-        return min(float(total.max()) + _FLOAT32_SLACK_NATS * len(statement.stated), terms.best_bound)
+        for d in stated:
+            total += np.take(self.list_bound(d, terms.best_style[d], terms.parts[d][1]), self._wide_ids[d])
+        return min(float(total.max()) + _FLOAT32_SLACK_NATS * len(stated), terms.best_bound)
 
     def log_likelihoods(
         self, statement: Statement, cutoff_nats: float = POSTERIOR_CUTOFF_NATS, terms: StatementTerms | None = None
@@ -194,9 +196,7 @@ class DescriptionScorer:
             descriptions `desc`; for every description (`desc` None) that term is bounded by the list's lacking
             classes instead (a gather from the lists, not a pass over every description's neighbours)."""
             if desc is None:
-                if not self._near_applies(statement, d):
-                    return np.take(best_style[d], ids[d])
-                return np.take(best_style[d] + near * parts[d][1].astype(np.float32), ids[d])
+                return np.take(self.list_bound(d, best_style[d], parts[d][1]), ids[d])
             value = np.take(best_style[d], ids[d][desc])
             near_count = self._near_count(statement, d, desc)
             return value if near_count is None else value + near * near_count
@@ -217,17 +217,15 @@ class DescriptionScorer:
                 part += added(d, None)
             floor = max(floor, floor_of(_leaders(part)))
             cand = np.flatnonzero(part >= floor)
-            loglik = self._mixture(statement, parts, cand)
-            within = loglik >= loglik.max() - cutoff_nats
-            return cand[within], loglik[within]
-        part = part[cand]
-        for d in order[2:]:
-            part += added(d, cand)
-            rest -= most[d]
-            if len(cand) > _RAISE_FLOOR_ABOVE:  # the first leaders, ranked by two directions, may lie far below
-                floor = max(floor, floor_of(cand[_leaders(part)]))
-            keep = part >= floor - rest
-            cand, part = cand[keep], part[keep]
+        else:
+            part = part[cand]
+            for d in order[2:]:
+                part += added(d, cand)
+                rest -= most[d]
+                if len(cand) > _RAISE_FLOOR_ABOVE:  # the first leaders, ranked by two directions, may lie far below
+                    floor = max(floor, floor_of(cand[_leaders(part)]))
+                keep = part >= floor - rest
+                cand, part = cand[keep], part[keep]
         loglik = self._mixture(statement, parts, cand)
         within = loglik >= loglik.max() - cutoff_nats
         return cand[within], loglik[within]
@@ -236,13 +234,18 @@ class DescriptionScorer:
         """log_likelihoods of a statement about one direction only, without the neighbouring-direction term: a
         description's score is its list's (each list mixed once, as _mixture does), so the lists within the
         cutoff of the best used one pick the descriptions, with no bound to gather."""
-        total = np.repeat(self.likelihood.log_weights[:, None], terms.shape[1], axis=1)
-        total += terms
-        per_list = _logsumexp(total)
+        per_list = self._per_list(terms)
         best = float(per_list[self._used_lists(d)].max())
         ids = self._wide_ids[d]
         cand = np.flatnonzero((per_list >= best - cutoff_nats)[ids])
         return cand, per_list[ids[cand]]
+
+    def _per_list(self, terms: np.ndarray) -> np.ndarray:
+        """[E_d] float64 each list's mixture over the styles (`terms` [styles, E_d]): a description's score where
+        its statement is about that direction alone, without the neighbouring-direction term."""
+        total = np.repeat(self.likelihood.log_weights[:, None], terms.shape[1], axis=1)
+        total += terms
+        return _logsumexp(total)
 
     def _used_lists(self, d: int) -> np.ndarray:
         """[E_d] bool: the lists of direction d that some description uses (all of them in a built index)."""
@@ -299,9 +302,7 @@ class DescriptionScorer:
         if len(parts) == 1:
             ((d, (terms, lacking)),) = parts.items()
             if terms.shape[1] < len(desc) and not (lacking.any() and self._near_applies(statement, d)):
-                total = np.repeat(lik.log_weights[:, None], terms.shape[1], axis=1)
-                total += terms
-                return _logsumexp(total)[ids[d][desc]]
+                return self._per_list(terms)[ids[d][desc]]
         near_gain = lik.near_gains()
         total = np.repeat(lik.log_weights[:, None], len(desc), axis=1)
         for d, (terms, lacking) in parts.items():
