@@ -75,6 +75,25 @@ class StatementTerms:
         return sum(self.most.values()) + _FLOAT32_SLACK_NATS * len(self.most)
 
 
+@dataclass(frozen=True, eq=False)
+class Selection:
+    """What the search keeps of a statement's candidates (the descriptions within POSTERIOR_CUTOFF_NATS of the
+    best): the best log-likelihood, the posterior's total weight (exp(loglik - best) over every candidate's cells),
+    the likeliest descriptions whose cells stay within MAX_MODE_CELLS (_heaviest's indices and order) with their
+    log-likelihoods, and how many descriptions tie for the best (`tied()`: which, made only when asked)."""
+
+    best: float
+    total: float
+    kept: np.ndarray
+    kept_loglik: np.ndarray
+    tied_count: int
+    _tied: Callable[[], np.ndarray]
+
+    def tied(self) -> np.ndarray:
+        """The descriptions within TIE_NATS of the best, in index order."""
+        return self._tied()
+
+
 class DescriptionScorer:
     """An index and the observer likelihood over its list table, with the per-description masks the
     neighbouring-direction term needs (built on first use). `cache`: where its directional terms are kept (by
@@ -88,6 +107,7 @@ class DescriptionScorer:
         self._cache = _SHARED_TERMS if cache is None else cache
         self._token = next(_SCORERS)  # this scorer's part of a shared cache's keys (never reused, unlike id())
         self._used: dict[int, np.ndarray] = {}
+        self._counts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @cached_property
     def _own_masks(self) -> np.ndarray:
@@ -239,6 +259,81 @@ class DescriptionScorer:
         ids = self._wide_ids[d]
         cand = np.flatnonzero((per_list >= best - cutoff_nats)[ids])
         return cand, per_list[ids[cand]]
+
+    def select(self, statement: Statement, terms: StatementTerms | None = None) -> Selection:
+        """The statement's Selection. A statement about one direction only, without the neighbouring-direction
+        term, scores each description by its list: its candidates are chosen, weighed and ranked list by list, and
+        only the kept ones are gathered (a vague text: "on top of road" makes nearly every description a
+        candidate); any other is scored by log_likelihoods. The same descriptions, order and log-likelihoods."""
+        if terms is None:
+            terms = self.terms(statement)
+        elif terms.statement != statement:
+            raise ValueError("the terms were made for another statement")
+        stated = statement.stated
+        if len(stated) == 1 and not self._near_applies(statement, stated[0]):
+            return self._select_by_list(stated[0], terms.parts[stated[0]][0])
+        cand, loglik = self.log_likelihoods(statement, terms=terms)
+        return _select_among(cand, loglik, self.index.cell_counts[cand])
+
+    def _select_by_list(self, d: int, terms: np.ndarray) -> Selection:
+        """select for a statement scored by its direction-d list alone: the lists within the cutoff, their
+        cells and likelihood bins counted per list (_heaviest's rule), the kept descriptions gathered once and
+        ordered by their list's likelihood, ties in index order."""
+        per_list = self._per_list(terms)
+        used = self._used_lists(d)
+        best = float(per_list[used].max())
+        ids = self._wide_ids[d]
+        cells, descriptions = self._list_counts(d)
+        within = used & (per_list >= best - POSTERIOR_CUTOFF_NATS)
+        lists = np.flatnonzero(within)
+        values = per_list[lists]
+        total = float(np.exp(values - best) @ cells[lists])
+        tie = np.zeros_like(within)
+        tie[lists[values >= best - TIE_NATS]] = True
+        tied_count = int(descriptions[tie].sum())
+
+        def tied() -> np.ndarray:
+            return np.flatnonzero(tie[ids])
+
+        if int(cells[lists].sum()) <= MAX_MODE_CELLS:
+            kept = np.flatnonzero(within[ids])
+            return Selection(best, total, kept, per_list[ids[kept]], tied_count, tied)
+        span = best - float(values.min())
+        scale = (_SELECTION_BINS - 1) / span if span > 0 else 0.0
+        bins = np.minimum(((best - values) * scale).astype(np.intp), _SELECTION_BINS - 1)
+        cells_before = np.concatenate(
+            [[0], np.cumsum(np.bincount(bins, weights=cells[lists], minlength=_SELECTION_BINS))]
+        )
+        last = int(np.searchsorted(cells_before, MAX_MODE_CELLS, side="right")) - 1
+        # each candidate list's rank among the distinct likelihoods, best first: equal likelihoods share a rank
+        distinct, rank = np.unique(-values, return_inverse=True)
+        list_rank = np.zeros(len(per_list), dtype=np.uint16 if len(distinct) <= 1 << 16 else np.int64)
+        list_rank[lists] = rank.ravel()
+        whole = np.zeros_like(within)
+        whole[lists[bins < last]] = True
+        partly = np.zeros_like(within)
+        partly[lists[bins == last]] = True
+        kept_mask = whole[ids]
+        in_last = np.flatnonzero(partly[ids])
+        in_last = in_last[np.argsort(list_rank[ids[in_last]], kind="stable")]
+        fits = np.cumsum(self.index.cell_counts[in_last]) <= MAX_MODE_CELLS - int(cells_before[last])
+        if last == 0:
+            fits[0] = True  # the likeliest description alone holds more: it is kept whole
+        kept_mask[in_last[fits]] = True
+        kept_at = np.flatnonzero(kept_mask)
+        kept = kept_at[np.argsort(list_rank[ids[kept_at]], kind="stable")]
+        return Selection(best, total, kept, per_list[ids[kept]], tied_count, tied)
+
+    def _list_counts(self, d: int) -> tuple[np.ndarray, np.ndarray]:
+        """([E_d] cells, [E_d] descriptions) that use each list of direction d (made once per direction)."""
+        counts = self._counts.get(d)
+        if counts is None:
+            entries = self.index.table.direction_entries(d)
+            size = entries.stop - entries.start
+            ids = self._wide_ids[d]
+            cells = np.bincount(ids, weights=self.index.cell_counts, minlength=size).astype(np.int64)
+            counts = self._counts.setdefault(d, (cells, np.bincount(ids, minlength=size)))
+        return counts
 
     def _per_list(self, terms: np.ndarray) -> np.ndarray:
         """[E_d] float64 each list's mixture over the styles (`terms` [styles, E_d]): a description's score where
@@ -394,25 +489,21 @@ def search_likelihood(
     index = scorer.index
     if index.descriptions == 0:
         return None
-    cand, loglik = scorer.log_likelihoods(statement, terms=terms)
-    best = float(loglik.max())
-    is_tied = loglik >= best - TIE_NATS
-    tied = cand[is_tied]
-    weights = np.exp(loglik - best)
-    sizes = index.cell_counts[cand]
-    total = float(weights @ sizes)
-    kept = _heaviest(loglik, sizes)
-    kept_xy = index.cells_of(cand[kept])
-    kept_tied = is_tied[kept]
+    selection = scorer.select(statement, terms)
+    best = selection.best
+    sizes = index.cell_counts[selection.kept]
+    kept_xy = index.cells_of(selection.kept)
+    kept_tied = selection.kept_loglik >= best - TIE_NATS
     # the tied cells are among the kept ones (expanded once) unless the tie alone passes MAX_MODE_CELLS
-    if np.count_nonzero(kept_tied) == len(tied):
-        tied_xy = np.compress(np.repeat(kept_tied, sizes[kept]), kept_xy, axis=0)
+    if np.count_nonzero(kept_tied) == selection.tied_count:
+        tied_xy = np.compress(np.repeat(kept_tied, sizes), kept_xy, axis=0)
     else:
-        tied_xy = index.cells_of(tied)
+        tied_xy = index.cells_of(selection.tied())
     place_count = int(place_labels(tied_xy, CLUSTER_LINK_M).max()) + 1
     span = np.array([np.ptp(tied_xy[:, 0]), np.ptp(tied_xy[:, 1])])  # per column: axis 0 of [n, 2] is slow
     lattice_m = index.grid.grid_m if index.grid is not None else None
-    modes = posterior_modes(kept_xy, np.repeat(weights[kept], sizes[kept]), CONFIDENCE_RADIUS_M, max_places, lattice_m)
+    weights = np.exp(selection.kept_loglik - best)
+    modes = posterior_modes(kept_xy, np.repeat(weights, sizes), CONFIDENCE_RADIUS_M, max_places, lattice_m)
     logits = np.log(modes.mass)
     if prior is not None and place_count > 1 and len(logits) > 1:
         p = np.asarray(prior(modes.xy), dtype=np.float64)
@@ -436,12 +527,20 @@ def search_likelihood(
         place_count,
         float(np.hypot(span[0], span[1])),
         picked_by,
-        mass_near=float(modes.mass[order[0]]) / total,
+        mass_near=float(modes.mass[order[0]]) / selection.total,
         explains_all=explains(
-            index, statement, _likeliest_near(cand[kept], loglik[kept], sizes[kept], kept_xy, places[0])
+            index, statement, _likeliest_near(selection.kept, selection.kept_loglik, sizes, kept_xy, places[0])
         ),
         named_classes=sum(len(set(named)) for named in statement.named if named),
     )
+
+
+def _select_among(cand: np.ndarray, loglik: np.ndarray, sizes: np.ndarray) -> Selection:
+    """The Selection of scored candidates (descriptions `cand`, their log-likelihoods and cells)."""
+    best = float(loglik.max())
+    tied = cand[loglik >= best - TIE_NATS]
+    kept = _heaviest(loglik, sizes)
+    return Selection(best, float(np.exp(loglik - best) @ sizes), cand[kept], loglik[kept], len(tied), lambda: tied)
 
 
 def _likeliest_near(desc: np.ndarray, loglik: np.ndarray, sizes: np.ndarray, xy: np.ndarray, answer: Place) -> int:

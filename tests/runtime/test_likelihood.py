@@ -233,3 +233,34 @@ def test_the_likeliest_descriptions_of_a_vague_text_are_those_a_full_stable_sort
         fits = np.cumsum(sizes[order]) <= MAX_MODE_CELLS
         fits[0] = True
         assert np.array_equal(_heaviest(loglik, sizes), order[fits])
+
+
+@pytest.mark.parametrize("max_mode_cells", [10_000, 300, 40, 3])  # all kept, cut in a bin, the best alone passes
+def test_a_one_direction_text_selected_list_by_list_equals_its_descriptions_scored_one_by_one(
+    max_mode_cells: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A statement about one direction alone is selected by its lists (DescriptionScorer.select); the kept
+    descriptions, their order and log-likelihoods, the tie and the total weight are those of scoring every
+    candidate description and ranking them (_select_among), whatever MAX_MODE_CELLS cuts."""
+    monkeypatch.setattr(likelihood_search, "MAX_MODE_CELLS", max_mode_cells)
+    rng = np.random.default_rng(17)
+    index, codes = _random_index(rng, cells=1200)
+    scorer = _scorer(index)
+    tried = 0
+    for q in range(40):
+        d = q % len(DIRECTIONS)
+        listed = [int(c) - 1 for c in codes[rng.integers(len(codes))][d] if c]
+        named = [c for c in listed if rng.random() < 0.6] if q % 7 else []
+        statement = _statement([named if i == d else None for i in range(len(DIRECTIONS))])
+        if scorer._near_applies(statement, d):
+            continue  # a named direction with neighbours: scored description by description anyway
+        tried += 1
+        got = scorer.select(statement)
+        cand, loglik = scorer.log_likelihoods(statement)
+        want = likelihood_search._select_among(cand, loglik, index.cell_counts[cand])
+        np.testing.assert_array_equal(got.kept, want.kept)
+        np.testing.assert_array_equal(got.kept_loglik, want.kept_loglik)
+        assert (got.best, got.tied_count) == (want.best, want.tied_count), q
+        np.testing.assert_array_equal(got.tied(), want.tied())
+        assert got.total == pytest.approx(want.total, rel=1e-12)
+    assert tried >= 10
