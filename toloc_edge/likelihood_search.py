@@ -22,7 +22,7 @@ import numpy as np
 
 from toloc_edge.likelihood import ObserverLikelihood, Statement
 from toloc_edge.place_search import CLUSTER_LINK_M, DescriptionIndex, Place, SearchResult, place_labels
-from toloc_edge.posterior import posterior_modes
+from toloc_edge.posterior import posterior_modes, within_radius
 
 # cells whose log-likelihood lies within this many nats of the best carry the posterior (e^-12: negligible)
 POSTERIOR_CUTOFF_NATS = 12.0
@@ -309,12 +309,13 @@ class DescriptionScorer:
         distinct, rank = np.unique(-values, return_inverse=True)
         list_rank = np.zeros(len(per_list), dtype=np.uint16 if len(distinct) <= 1 << 16 else np.int64)
         list_rank[lists] = rank.ravel()
-        whole = np.zeros_like(within)
-        whole[lists[bins < last]] = True
-        partly = np.zeros_like(within)
-        partly[lists[bins == last]] = True
-        kept_mask = whole[ids]
-        in_last = np.flatnonzero(partly[ids])
+        # per list: 0 not kept, 1 kept whole (an earlier bin), 2 in the bin where the cells pass MAX_MODE_CELLS
+        part = np.zeros(len(per_list), dtype=np.uint8)
+        part[lists[bins < last]] = 1
+        part[lists[bins == last]] = 2
+        of_desc = part[ids]
+        kept_mask = of_desc == 1
+        in_last = np.flatnonzero(of_desc == 2)
         in_last = in_last[np.argsort(list_rank[ids[in_last]], kind="stable")]
         fits = np.cumsum(self.index.cell_counts[in_last]) <= MAX_MODE_CELLS - int(cells_before[last])
         if last == 0:
@@ -546,8 +547,8 @@ def _select_among(cand: np.ndarray, loglik: np.ndarray, sizes: np.ndarray) -> Se
 def _likeliest_near(desc: np.ndarray, loglik: np.ndarray, sizes: np.ndarray, xy: np.ndarray, answer: Place) -> int:
     """The most likely of the descriptions `desc` (their cells `xy`, `sizes` each, in order) with a cell within
     CONFIDENCE_RADIUS_M of the answer (the likeliest of all when none has): what the answer is said to show."""
-    owner = np.repeat(np.arange(len(desc)), sizes)
-    near = owner[np.hypot(xy[:, 0] - answer.x_m, xy[:, 1] - answer.y_m) <= CONFIDENCE_RADIUS_M]
+    near_cells = np.flatnonzero(within_radius(xy[:, 0] - answer.x_m, xy[:, 1] - answer.y_m, CONFIDENCE_RADIUS_M))
+    near = np.searchsorted(np.cumsum(sizes), near_cells, side="right")  # each near cell's description
     pool = near if len(near) else np.arange(len(desc))
     return int(desc[pool[np.argmax(loglik[pool])]])
 

@@ -174,16 +174,16 @@ def _refine(
     enough = (1.0 - _FLAT_TOP) * float(mass.max())
     best = int(np.argmax(np.where(mass >= enough, inner, -np.inf)))
     to_best = disc_xy - candidates[best]
-    near = _within(to_best[:, 0], to_best[:, 1], radius_m / 2)
+    near = within_radius(to_best[:, 0], to_best[:, 1], radius_m / 2)
     centroid = disc_weight[near] @ np.compress(near, disc_xy, axis=0) / disc_weight[near].sum()
     offset = local_xy - centroid
-    at_centroid = _within(offset[:, 0], offset[:, 1], radius_m)
+    at_centroid = within_radius(offset[:, 0], offset[:, 1], radius_m)
     centroid_mass = float(local_weight[at_centroid].sum())
-    centroid_inner = float(local_weight[_within(offset[:, 0], offset[:, 1], radius_m / 2)].sum())
+    centroid_inner = float(local_weight[within_radius(offset[:, 0], offset[:, 1], radius_m / 2)].sum())
     # the centroid's discs often hold exactly the cells of the candidate's: a tie, however the sums round
     if centroid_mass >= enough and centroid_inner >= (1.0 - _SAME_MASS) * inner[best]:
         return centroid, centroid_mass, int(at_centroid.sum())
-    return candidates[best].copy(), float(mass[best]), int(_within(to_best[:, 0], to_best[:, 1], radius_m).sum())
+    return candidates[best].copy(), float(mass[best]), int(within_radius(to_best[:, 0], to_best[:, 1], radius_m).sum())
 
 
 def _disc_masses(
@@ -193,8 +193,8 @@ def _disc_masses(
     dx = candidates[:, 0, None] - xy[None, :, 0]
     dy = candidates[:, 1, None] - xy[None, :, 1]
     squared = dx * dx + dy * dy
-    mass = _within(dx, dy, radius_m, squared).astype(np.float64) @ weight
-    inner = _within(dx, dy, radius_m / 2, squared).astype(np.float64) @ weight
+    mass = within_radius(dx, dy, radius_m, squared).astype(np.float64) @ weight
+    inner = within_radius(dx, dy, radius_m / 2, squared).astype(np.float64) @ weight
     return mass, inner
 
 
@@ -221,14 +221,14 @@ def _lattice_disc_masses(
 
 @lru_cache(maxsize=16)
 def _lattice_offsets(radius_m: float, lattice_m: float, reach: int) -> tuple[np.ndarray, np.ndarray]:
-    """The grid offsets [k, 2] (x steps, y steps) within the radius and within half of it, as _within decides."""
+    """The grid offsets [k, 2] (x steps, y steps) within the radius and within half of it, as within_radius decides."""
     steps = np.arange(-reach, reach + 1)
     grid = np.stack(np.meshgrid(steps, steps, indexing="ij"), axis=-1).reshape(-1, 2)
     dx, dy = grid[:, 0] * lattice_m, grid[:, 1] * lattice_m
-    return grid[_within(dx, dy, radius_m)], grid[_within(dx, dy, radius_m / 2)]
+    return grid[within_radius(dx, dy, radius_m)], grid[within_radius(dx, dy, radius_m / 2)]
 
 
-def _within(dx: np.ndarray, dy: np.ndarray, radius_m: float, squared: np.ndarray | None = None) -> np.ndarray:
+def within_radius(dx: np.ndarray, dy: np.ndarray, radius_m: float, squared: np.ndarray | None = None) -> np.ndarray:
     """np.hypot(dx, dy) <= radius_m, hypot evaluated only where the squared distance lies within a relative
     _UNSURE of the radius' square (elsewhere the squares decide the same: their rounding is far smaller), as a
     lattice's cells often lie exactly on the circle. `squared`: dx * dx + dy * dy, when made already."""
