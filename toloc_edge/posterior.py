@@ -72,16 +72,25 @@ def posterior_modes(
     masses, counts = [], []
     separation_m = _SEPARATION_RADII * radius_m
     while len(points) < max_modes and free.any():
-        i = int(np.flatnonzero(free)[0])
-        # a bucket within a radius: the same mode (whole bucket numbers: their squares are exact)
-        offset = pool_xy - pool_xy[i]
-        free &= offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] > _BUCKETS_PER_RADIUS * _BUCKETS_PER_RADIUS
-        point, mass, count = _refine(flat, xy, weight, int(buckets[pool[i]]), width, radius_m, lattice_m)
-        if points and np.min(np.hypot(*(np.array(points) - point).T)) <= separation_m:
-            continue
-        points.append(point)
-        masses.append(mass)
-        counts.append(count)
+        # the next buckets in turn, as many as modes are still wanted (which buckets come next does not depend on
+        # what their refinement gives, so they are refined together; no more than that many can be taken)
+        chosen = []
+        while len(chosen) < max_modes - len(points) and free.any():
+            i = int(np.flatnonzero(free)[0])
+            # a bucket within a radius: the same mode (whole bucket numbers: their squares are exact)
+            offset = pool_xy - pool_xy[i]
+            free &= offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] > _BUCKETS_PER_RADIUS**2
+            chosen.append(int(buckets[pool[i]]))
+        if lattice_m is None:
+            refined = [_refine(flat, xy, weight, bucket, width, radius_m) for bucket in chosen]
+        else:
+            refined = _refine_on_lattice(flat, xy, weight, np.array(chosen), width, radius_m, lattice_m)
+        for point, mass, count in refined:
+            if points and np.min(np.hypot(*(np.array(points) - point).T)) <= separation_m:
+                continue
+            points.append(point)
+            masses.append(mass)
+            counts.append(count)
     by_mass = np.argsort(-np.array(masses), kind="stable")
     return Modes(np.array(points)[by_mass], np.array(masses)[by_mass], np.array(counts, dtype=np.int64)[by_mass])
 
@@ -133,47 +142,128 @@ def _stencil() -> list[tuple[int, int]]:
     return [(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1) if dx * dx + dy * dy <= r * r]
 
 
-def _rows_around(flat: np.ndarray, bucket: int, width: int, reach: int) -> np.ndarray:
-    """Indices of the (sorted) cells in the buckets within `reach` buckets of `bucket` each way, ascending (one
-    run of `flat` per row of buckets, found by one binary search of all their bounds)."""
-    firsts = bucket + np.arange(-reach, reach + 1) * width - reach
+def _rows_around(flat: np.ndarray, buckets: np.ndarray, width: int, reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """(indices [L] of the (sorted) cells in the buckets within `reach` buckets of each of `buckets` each way,
+    ascending per bucket, bucket after bucket; where each bucket's run of them starts [B + 1]): one run of `flat`
+    per row of buckets, found by one binary search of all their bounds."""
+    firsts = (np.asarray(buckets)[:, None] + np.arange(-reach, reach + 1)[None, :] * width - reach).ravel()
     lo, hi = np.searchsorted(flat, np.stack([firsts, firsts + 2 * reach + 1]))
     lengths = hi - lo
     shift = np.repeat(lo - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
-    return shift + np.arange(int(lengths.sum()))
+    per_bucket = lengths.reshape(len(buckets), 2 * reach + 1).sum(axis=1)
+    return shift + np.arange(int(lengths.sum())), np.concatenate([[0], np.cumsum(per_bucket)])
+
+
+def _neighbourhood(
+    flat: np.ndarray, buckets: np.ndarray, width: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The cells a refinement of each bucket reads: (their indices [L], where each bucket's start [B + 1],
+    whether each is a candidate (in the bucket's 3 x 3 neighbourhood), whether it may lie in a candidate's disc
+    (within 1 + _BUCKETS_PER_RADIUS buckets of it))."""
+    reach = 1 + _BUCKETS_PER_RADIUS + 1  # a centroid's disc: within half a radius of a candidate, plus a radius
+    local, starts = _rows_around(flat, buckets, width, reach)
+    owner = np.repeat(np.asarray(buckets), np.diff(starts))
+    # each local cell's bucket row and column from its bucket's (both ascending: the subsets keep their order)
+    row, col = np.divmod(flat[local] - owner + reach * width + reach, width)
+    row, col = np.abs(row - reach), np.abs(col - reach)
+    return local, starts, (row <= 1) & (col <= 1), (row <= 1 + _BUCKETS_PER_RADIUS) & (col <= 1 + _BUCKETS_PER_RADIUS)
 
 
 def _refine(
+    flat: np.ndarray, xy: np.ndarray, weight: np.ndarray, bucket: int, width: int, radius_m: float
+) -> tuple[np.ndarray, float, int]:
+    """The point near a bucket with (within _FLAT_TOP) the most exact mass within the radius (see _settle), for
+    cells anywhere: each candidate's discs by the distance of every pair. (The point, its mass within the radius,
+    the cells within the radius.)"""
+    local, _, is_candidate, in_disc = _neighbourhood(flat, np.array([bucket]), width)
+    local_xy, local_weight = np.take(xy, local, axis=0), weight[local]
+    candidates = np.compress(is_candidate, local_xy, axis=0)
+    disc_xy, disc_weight = np.compress(in_disc, local_xy, axis=0), local_weight[in_disc]
+    mass, inner = _disc_masses(candidates, disc_xy, disc_weight, radius_m)
+    enough = (1.0 - _FLAT_TOP) * float(mass.max())
+    best = int(np.argmax(np.where(mass >= enough, inner, -np.inf)))
+    best_masses = (enough, float(mass[best]), float(inner[best]))
+    return _settle(local_xy, local_weight, disc_xy, disc_weight, candidates[best], best_masses, radius_m)
+
+
+def _refine_on_lattice(
     flat: np.ndarray,
     xy: np.ndarray,
     weight: np.ndarray,
-    bucket: int,
+    buckets: np.ndarray,
     width: int,
     radius_m: float,
-    lattice_m: float | None = None,
-) -> tuple[np.ndarray, float, int]:
-    """The point near a bucket with (within _FLAT_TOP) the most exact mass within the radius: among the cells of the
-    bucket's 3 x 3 neighbourhood that hold that much, the one with the most mass within half the radius (the
-    sharpest point of a flat top: an exact match rather than a point 8 m beside it), moved to the centroid of that
-    inner mass where the centroid holds as much of both (a block of equally likely cells answers at its centre).
-    (The point, its mass within the radius, the cells within the radius.)"""
-    reach = 1 + _BUCKETS_PER_RADIUS + 1  # a centroid's disc: within half a radius of a candidate, plus a radius
-    local = _rows_around(flat, bucket, width, reach)
+    lattice_m: float,
+) -> list[tuple[np.ndarray, float, int]]:
+    """_refine of several buckets at once, for cells on a square grid of spacing `lattice_m`: each bucket's disc
+    cells laid on its own small dense patch (one array for all), each candidate's discs gathered at the grid
+    offsets that lie within them (some 80 and 20 at 2 m), the best candidate per bucket found by segment
+    reductions; the same sums, in the same order, as one bucket at a time."""
+    local, starts, is_candidate, in_disc = _neighbourhood(flat, buckets, width)
     local_xy, local_weight = np.take(xy, local, axis=0), weight[local]
-    # each local cell's bucket row and column from the bucket's (both ascending: the subsets keep their order)
-    row, col = np.divmod(flat[local] - bucket + reach * width + reach, width)
-    row, col = np.abs(row - reach), np.abs(col - reach)
-    candidates = np.compress((row <= 1) & (col <= 1), local_xy, axis=0)
-    # a candidate's disc lies in the buckets within 1 + _BUCKETS_PER_RADIUS of the bucket
-    disc = (row <= 1 + _BUCKETS_PER_RADIUS) & (col <= 1 + _BUCKETS_PER_RADIUS)
-    disc_xy, disc_weight = np.compress(disc, local_xy, axis=0), local_weight[disc]
-    if lattice_m is None:
-        mass, inner = _disc_masses(candidates, disc_xy, disc_weight, radius_m)
-    else:
-        mass, inner = _lattice_disc_masses(candidates, disc_xy, disc_weight, radius_m, lattice_m)
-    enough = (1.0 - _FLAT_TOP) * float(mass.max())
-    best = int(np.argmax(np.where(mass >= enough, inner, -np.inf)))
-    to_best = disc_xy - candidates[best]
+    owner = np.repeat(np.arange(len(buckets)), np.diff(starts))
+    reach = int(radius_m // lattice_m) + 1
+    # grid steps from the lowest cell read: whole numbers, whatever the origin (cells lie on the grid)
+    steps = np.rint((local_xy - local_xy.min(axis=0)) / lattice_m).astype(np.int64)
+    cand_at = np.flatnonzero(is_candidate)
+    cand_owner = owner[cand_at]
+    cand_starts = np.searchsorted(cand_owner, np.arange(len(buckets)))
+    origin = np.stack(
+        [np.minimum.reduceat(steps[cand_at, 0], cand_starts), np.minimum.reduceat(steps[cand_at, 1], cand_starts)],
+        axis=1,
+    )
+    spots = steps[cand_at] - origin[cand_owner] + reach
+    side = int(spots.max()) + reach + 1
+    disc_at = np.flatnonzero(in_disc)
+    at = steps[disc_at] - origin[owner[disc_at]] + reach
+    inside = (at[:, 0] >= 0) & (at[:, 0] < side) & (at[:, 1] >= 0) & (at[:, 1] < side)
+    patch = np.zeros(len(buckets) * side * side)
+    base = owner[disc_at] * side * side
+    patch[(base + at[:, 0] * side + at[:, 1])[inside]] = local_weight[disc_at][inside]
+    spot = cand_owner * side * side + spots[:, 0] * side + spots[:, 1]
+    disc, half = _lattice_offsets(radius_m, lattice_m, reach)
+    mass = patch[spot[:, None] + (disc[:, 0] * side + disc[:, 1])[None, :]].sum(axis=1)
+    inner = patch[spot[:, None] + (half[:, 0] * side + half[:, 1])[None, :]].sum(axis=1)
+    enough = (1.0 - _FLAT_TOP) * np.maximum.reduceat(mass, cand_starts)
+    score = np.where(mass >= enough[cand_owner], inner, -np.inf)
+    top = np.flatnonzero(score == np.maximum.reduceat(score, cand_starts)[cand_owner])
+    best = top[np.searchsorted(cand_owner[top], np.arange(len(buckets)))]  # the first of each bucket's best
+    disc_starts = np.searchsorted(owner[disc_at], np.arange(len(buckets) + 1))
+    out = []
+    for b in range(len(buckets)):
+        cells = slice(int(starts[b]), int(starts[b + 1]))
+        discs = disc_at[disc_starts[b] : disc_starts[b + 1]]
+        out.append(
+            _settle(
+                local_xy[cells],
+                local_weight[cells],
+                np.take(local_xy, discs, axis=0),
+                local_weight[discs],
+                local_xy[cand_at[best[b]]],
+                (float(enough[b]), float(mass[best[b]]), float(inner[best[b]])),
+                radius_m,
+            )
+        )
+    return out
+
+
+def _settle(
+    local_xy: np.ndarray,
+    local_weight: np.ndarray,
+    disc_xy: np.ndarray,
+    disc_weight: np.ndarray,
+    best_xy: np.ndarray,
+    best_masses: tuple[float, float, float],
+    radius_m: float,
+) -> tuple[np.ndarray, float, int]:
+    """A refinement's end: the best of a bucket's candidates (of those that hold within _FLAT_TOP of the most mass
+    within the radius, the one with the most within half the radius: the sharpest point of a flat top, an exact
+    match rather than a point 8 m beside it; `best_masses`: that share of the most, its mass within the radius and
+    its mass within half of it), moved to the centroid of that inner mass where the centroid holds as much of both
+    (a block of equally likely cells answers at its centre). (The point, its mass within the radius, the cells
+    within the radius.)"""
+    enough, best_mass, best_inner = best_masses
+    to_best = disc_xy - best_xy
     near = within_radius(to_best[:, 0], to_best[:, 1], radius_m / 2)
     centroid = disc_weight[near] @ np.compress(near, disc_xy, axis=0) / disc_weight[near].sum()
     offset = local_xy - centroid
@@ -181,9 +271,9 @@ def _refine(
     centroid_mass = float(local_weight[at_centroid].sum())
     centroid_inner = float(local_weight[within_radius(offset[:, 0], offset[:, 1], radius_m / 2)].sum())
     # the centroid's discs often hold exactly the cells of the candidate's: a tie, however the sums round
-    if centroid_mass >= enough and centroid_inner >= (1.0 - _SAME_MASS) * inner[best]:
+    if centroid_mass >= enough and centroid_inner >= (1.0 - _SAME_MASS) * best_inner:
         return centroid, centroid_mass, int(at_centroid.sum())
-    return candidates[best].copy(), float(mass[best]), int(within_radius(to_best[:, 0], to_best[:, 1], radius_m).sum())
+    return best_xy.copy(), best_mass, int(within_radius(to_best[:, 0], to_best[:, 1], radius_m).sum())
 
 
 def _disc_masses(
@@ -196,27 +286,6 @@ def _disc_masses(
     mass = within_radius(dx, dy, radius_m, squared).astype(np.float64) @ weight
     inner = within_radius(dx, dy, radius_m / 2, squared).astype(np.float64) @ weight
     return mass, inner
-
-
-def _lattice_disc_masses(
-    candidates: np.ndarray, xy: np.ndarray, weight: np.ndarray, radius_m: float, lattice_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """_disc_masses of cells on a square grid of spacing `lattice_m`: the cells' weights laid on a small dense
-    patch, each candidate's discs gathered at the grid offsets that lie within them (some 80 and 20 at 2 m)."""
-    reach = int(radius_m // lattice_m) + 1
-    origin = candidates.min(axis=0)
-    at = np.rint((xy - origin) / lattice_m).astype(np.int64) + reach
-    spots = np.rint((candidates - origin) / lattice_m).astype(np.int64) + reach
-    rows, cols = int(spots[:, 0].max()) + reach + 1, int(spots[:, 1].max()) + reach + 1
-    inside = (at[:, 0] >= 0) & (at[:, 0] < rows) & (at[:, 1] >= 0) & (at[:, 1] < cols)
-    patch = np.zeros(rows * cols)
-    patch[at[inside, 0] * cols + at[inside, 1]] = weight[inside]
-    spot = spots[:, 0] * cols + spots[:, 1]
-    disc, half = _lattice_offsets(radius_m, lattice_m, reach)
-    return (
-        patch[spot[:, None] + (disc[:, 0] * cols + disc[:, 1])[None, :]].sum(axis=1),
-        patch[spot[:, None] + (half[:, 0] * cols + half[:, 1])[None, :]].sum(axis=1),
-    )
 
 
 @lru_cache(maxsize=16)
