@@ -22,7 +22,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from itertools import pairwise
 
 import numpy as np
 
@@ -259,14 +258,12 @@ class ObserverLikelihood:
     def _add_order(self, terms: np.ndarray, ranks: np.ndarray) -> None:
         """The order evidence ([styles, E_d] terms): each consecutive pair of named classes that a list holds, in
         its order or not (`ranks` [k, E_d]: each named class's rank in each list, -1 where a list lacks it),
-        counted pair by pair in int8 (a list holds at most 64 classes)."""
+        counted for all pairs at once in int8 (a list holds at most 64 classes)."""
         const = self._style_constants
-        pairs = np.zeros(ranks.shape[1], dtype=np.int8)
-        in_order = np.zeros(ranks.shape[1], dtype=np.int8)
-        for before, after in pairwise(ranks):
-            both = (before >= 0) & (after >= 0)
-            pairs += both
-            in_order += both & (before < after)
+        before, after = ranks[:-1], ranks[1:]
+        both = (before | after) >= 0  # -1 (absent) is the only rank with the sign bit set
+        pairs = np.add.reduce(both.view(np.int8), axis=0, dtype=np.int8)
+        in_order = np.add.reduce((both & (before < after)).view(np.int8), axis=0, dtype=np.int8)
         ordered = in_order.astype(TERM_DTYPE)
         misordered = pairs.astype(TERM_DTYPE) - ordered  # two classes never share a rank
         terms += const["log_ordered"][:, None] * ordered + const["log_misordered"][:, None] * misordered
