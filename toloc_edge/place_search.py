@@ -244,13 +244,17 @@ def place_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
     buckets -= np.array([buckets[:, 0].min(), buckets[:, 1].min()])
     width = int(buckets[:, 1].max()) + 3  # a margin so that neighbours' keys never wrap a row
     keys = (buckets[:, 0] + 1) * width + buckets[:, 1] + 1
-    unique, inverse = _unique_keys(keys, (int(buckets[:, 0].max()) + 3) * width)
+    unique, inverse, slots = _unique_keys(keys, (int(buckets[:, 0].max()) + 3) * width)
     parent = np.arange(len(unique))
     sources, targets = [], []
     for step in (width, 1, width + 1, width - 1):  # +x, +y, +x+y, +x-y: each neighbour pair once
-        at = np.searchsorted(unique, unique + step)
-        found = at < len(unique)
-        found[found] = unique[at[found]] == unique[found] + step
+        if slots is not None:
+            at = slots[unique + step]
+            found = at >= 0
+        else:
+            at = np.searchsorted(unique, unique + step)
+            found = at < len(unique)
+            found[found] = unique[at[found]] == unique[found] + step
         sources.append(np.flatnonzero(found))
         targets.append(at[found])
     a, b = np.concatenate(sources), np.concatenate(targets)
@@ -274,17 +278,19 @@ def place_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
     return rank[roots]
 
 
-def _unique_keys(keys: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
-    """np.unique(keys, return_inverse=True) of non-negative keys below `size`: by marking a dense array where
-    that stays small (bucket keys of a city: no sort), else by np.unique."""
+def _unique_keys(keys: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """np.unique(keys, return_inverse=True) of non-negative keys below `size`, and each key's number in `unique`
+    ([size], -1 where absent) or None: by marking a dense array where that stays small (bucket keys of a city: no
+    sort, and a neighbour's number is one lookup), else by np.unique."""
     if size > _DENSE_KEYS_PER_KEY * len(keys) + _DENSE_KEYS_ANYWAY:
         unique, inverse = np.unique(keys, return_inverse=True)
-        return unique, inverse.ravel()
+        return unique, inverse.ravel(), None
     seen = np.zeros(size, dtype=bool)
     seen[keys] = True
     unique = np.flatnonzero(seen)
     number = np.cumsum(seen) - 1
-    return unique, number[keys]
+    slots = np.where(seen, number, -1)
+    return unique, number[keys], slots
 
 
 def grid_cell_centres_xy(rows: int, cols: int, x_min_m: float, y_max_m: float, grid_m: float) -> np.ndarray:
