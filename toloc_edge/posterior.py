@@ -74,7 +74,7 @@ def posterior_modes(
     while len(points) < max_modes and free.any():
         # the next buckets in turn, as many as modes are still wanted (which buckets come next does not depend on
         # what their refinement gives, so they are refined together; no more than that many can be taken)
-        chosen = []
+        chosen: list[int] = []
         while len(chosen) < max_modes - len(points) and free.any():
             i = int(np.flatnonzero(free)[0])
             # a bucket within a radius: the same mode (whole bucket numbers: their squares are exact)
