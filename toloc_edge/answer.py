@@ -113,6 +113,7 @@ def answer_record(answer: Answer, profile: bool) -> dict[str, Any]:
         "missing_hints": list(hints.missing),
         "merged_hints": list(hints.merged),
         "unknown_words": list(hints.unknown_words),
+        "unplaced_words": list(hints.unplaced),
         "dropped_classes": list(hints.dropped_classes),
         "denied": {d: list(c) for d, c in zip(hints.directions, hints.denied or (), strict=False) if c},
         "read_as": hints.read_as(),

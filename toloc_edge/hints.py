@@ -12,7 +12,9 @@ Decisions (see docs/RUNTIME.md):
 - Repeated hints for one direction are merged: the union of their classes (None adds nothing), reported in
   `merged`.
 - Unknown words in a class list are ignored and reported in `unknown_words`. A hint made only of unknown words
-  says nothing about that direction: it is treated as missing (reported in `missing`), not as None.
+  says nothing about that direction: it is treated as missing (reported in `missing`), not as None. Class words
+  of free English named where no direction can be read ("on my left" with no facing, "next to a river") are
+  left out too and reported apart, in `unplaced`.
 - Classes keep the order the text gives them (training lists them nearest first), without repeats, capped at
   the manifest's `max_classes_per_hint` when the bundle's listing has a cap (None: any number); classes beyond
   the cap are dropped and reported in `dropped_classes`.
@@ -52,6 +54,7 @@ class Hints:
     dropped_classes: tuple[str, ...]
     denied: tuple[tuple[str, ...], ...] = ()  # per direction, classes stated absent; () when none anywhere
     directions: tuple[str, ...] = ("top", "north", "south", "west", "east")
+    unplaced: tuple[str, ...] = ()  # class words named where no direction can be read, as written
 
     def read_as(self) -> str:
         """What was understood, in one line: "read as: on top of path; north: road; west: nothing; ..."."""
@@ -146,6 +149,7 @@ class HintReader:
         found: dict[str, list[str]] = {}
         seen_count: dict[str, int] = {}
         unknown: list[str] = []
+        unplaced: list[str] = []
         free: list[tuple[int, str]] = []
         for index, sentence in enumerate(self._sentences(text)):
             hit = self._match(sentence.strip())
@@ -161,7 +165,7 @@ class HintReader:
             seen_count[direction] = seen_count.get(direction, 0) + 1
             found.setdefault(direction, []).extend(named)
         template_unknown = len(unknown)
-        denied = self._read_free(free, found, seen_count, unknown) if free else {}
+        denied = self._read_free(free, found, seen_count, unknown, unplaced) if free else {}
         if not seen_count and template_unknown:
             raise UsageError(f"no hint with a known class in the query text (unknown: {', '.join(unknown[:5])})")
         if not seen_count and any(denied.values()):
@@ -169,6 +173,8 @@ class HintReader:
             raise UsageError(f"only absences were read ({absent}): say what lies in some direction too")
         if not seen_count:
             unread = f" (words not read: {', '.join(unknown[:5])})" if unknown else ""
+            if unplaced:
+                unread += f" (no direction read for: {', '.join(unplaced[:5])}; 'a tree to the west' names one)"
             raise UsageError(f"no hint found in the query text{unread}; {_HINT_SHAPE}")
         dropped: list[str] = []
         classes = tuple(self._canonical_classes(found.get(d, []), dropped) for d in self.directions)
@@ -181,12 +187,19 @@ class HintReader:
             dropped_classes=tuple(dropped),
             denied=tuple(tuple(dict.fromkeys(denied.get(d, []))) for d in self.directions) if denied else (),
             directions=self.directions,
+            unplaced=tuple(unplaced),
         )
 
     def _read_free(
-        self, free: list[tuple[int, str]], found: dict[str, list[str]], seen: dict[str, int], unknown: list[str]
+        self,
+        free: list[tuple[int, str]],
+        found: dict[str, list[str]],
+        seen: dict[str, int],
+        unknown: list[str],
+        unplaced: list[str],
     ) -> dict[str, list[str]]:
-        """Add the free-English sentences' classes to `found` and `seen`; return the denied classes."""
+        """Add the free-English sentences' classes to `found` and `seen`, their unknown and unplaced words to
+        `unknown` and `unplaced`; return the denied classes."""
         reading = self._free.read(free)
         denied: dict[str, list[str]] = {}
         said: set[tuple[int, str]] = set()
@@ -201,6 +214,7 @@ class HintReader:
                 seen[direction] = seen.get(direction, 0) + 1
             found.setdefault(direction, []).extend(st.classes)
         unknown.extend(reading.unknown_words)
+        unplaced.extend(reading.unplaced)
         return {d: [c for c in names if c not in found.get(d, ())] for d, names in denied.items()}
 
     def _sentences(self, text: str) -> list[str]:

@@ -5,12 +5,13 @@ texts per query of tests/data/free_text_val_full.jsonl:
 (a) the query's five template sentences joined, (b) the hand-written free description that says everything the
 hints say, (c) the hand-written casual one (tests/data/free_text_val_casual.jsonl: a few salient things per
 direction, one direction left out). It prints and saves (docs/results/free_text_val.json) SR@5/10/25 m of each,
-how many texts the reader refused, and per text the read_as line, the unknown words, the error in metres and how
-the reading differs from the template's (per direction, the classes missed and the classes added; "nothing" or
-"not said" where the template says otherwise). A casual text names only true things, so what it is read as
-beyond the template (read_beyond_template: a class the template lacks there, "nothing" against classes) is a
-misreading; what it leaves out is by design. Each "line" is the 1-based line of runs/data/helsinki/
-queries_val.jsonl. Not a test: figures are reported, never asserted.
+how many texts the reader refused, and per text the read_as line, the unknown words, the class words it could not
+place (no direction read for them), the error in metres and how the reading differs from the template's (per
+direction, the classes missed and the classes added; "nothing" or "not said" where the template says otherwise).
+A casual text names only true things, so what it is read as beyond the template (read_beyond_template: a class
+the template lacks there, "nothing" against classes) is a misreading; what it leaves out is by design. Each
+"line" is the 1-based line of runs/data/helsinki/queries_val.jsonl. Not a test: figures are reported, never
+asserted.
 """
 
 from __future__ import annotations
@@ -98,6 +99,7 @@ def _run(localizer: Localizer, text: str, position: list[float], gold: dict[str,
         "text": text,
         "read_as": answer.hints.read_as(),
         "unknown_words": list(answer.hints.unknown_words),
+        "unplaced_words": list(answer.hints.unplaced),
         "error_m": round(float(np.hypot(answer.x_m - position[0], answer.y_m - position[1])), 2),
         "said": read,
     }
@@ -127,6 +129,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "read_unlike_template": sum(1 for r in rows if r.get("differs")),
         "read_beyond_template": sum(1 for r in rows if _beyond(r.get("differs", {}))),
         "with_unknown_words": sum(1 for r in rows if r.get("unknown_words")),
+        "with_unplaced_words": sum(1 for r in rows if r.get("unplaced_words")),
     }
 
 
@@ -207,10 +210,10 @@ def main() -> None:
                 continue
             differs = r.get("differs", {})
             misread = _beyond(differs) if name == "casual" else bool(differs)
-            if misread or r.get("unknown_words") or "refused" in r:
+            if misread or r.get("unknown_words") or r.get("unplaced_words") or "refused" in r:
                 print(
                     f"line {row['line']} {name}: {r.get('refused') or differs} "
-                    f"unknown={r.get('unknown_words')} error_m={r['error_m']}"
+                    f"unknown={r.get('unknown_words')} unplaced={r.get('unplaced_words')} error_m={r['error_m']}"
                 )
 
 

@@ -51,7 +51,7 @@ def test_english_in_the_first_person_keeps_english_meaning() -> None:
 def test_north_of_a_landmark_without_a_speaker_places_nothing_and_says_so() -> None:
     got = READER.read("There is a road to the east. North of the church there is a tree.")
     assert got.classes == ((), (), (), (), ("road",))
-    assert "tree" in got.unknown_words
+    assert "tree" in got.unplaced and "tree" not in got.unknown_words
 
 
 def test_several_directions_in_one_clause() -> None:
@@ -64,7 +64,7 @@ def test_left_and_right_need_a_stated_facing() -> None:
     assert _classes("On my left is a shop. I'm facing east.")[N] == ("shop",)
     assert _classes("With my back to the north, I see a church in front of me.")[S] == ("building",)
     got = READER.read("On my left a shop. A road to the north.")
-    assert got.classes[N] == ("road",) and got.classes[W] == got.classes[E] == () and "shop" in got.unknown_words
+    assert got.classes[N] == ("road",) and got.classes[W] == got.classes[E] == () and got.unplaced == ("shop",)
 
 
 @pytest.mark.parametrize(
@@ -194,3 +194,39 @@ def test_any_soup_of_grammar_words_is_read_or_refused(parts: list[str]) -> None:
         return
     names = set(MANIFEST["classes"])  # type: ignore[arg-type]
     assert all(set(c) <= names for c in got.classes) and got.read_as().startswith("read as: ")
+
+
+def test_a_class_named_where_no_direction_can_be_read_is_reported_apart_from_unknown_words() -> None:
+    got = READER.read("I'm at a crosswalk with traffic lights, a bus stop north of me. On my left a hedge.")
+    assert got.classes[T] == ("crossing",) and got.classes[N] == ("bus stop",)
+    assert got.unplaced == ("traffic lights", "hedge") and got.unknown_words == ()
+    # named twice, once with a direction: placed, not reported
+    got = READER.read("I'm on a footpath next to a river; the river is to my east.")
+    assert got.classes[E] == ("water",) and got.unplaced == ()
+    with pytest.raises(UsageError, match="no direction read for: hedge"):
+        READER.read("There is a hedge on my left.")
+
+
+def test_a_bracket_of_compass_words_clarifies_the_direction_before_it() -> None:
+    got = _classes("There is a hedge to my left (west) and a fence on my right (east); I'm on a gravel path.")
+    assert got[W] == ("hedge",) and got[E] == ("fence",) and got[T] == ("path",)
+    assert _classes("A shop (north-east) and a bar [south].")[N:] == (("shop",), ("bar",), (), ("shop",))
+    assert _classes("a shop to the north (near the lake)")[N] == ("shop",)
+
+
+def test_the_speaker_beside_a_thing_stands_on_what_follows() -> None:
+    got = READER.read("I am standing next to a bus shelter on a main road; shops to the north.")
+    assert got.classes[T] == ("road",) and got.classes[N] == ("shop",) and got.unplaced == ("bus shelter",)
+    assert _classes("I'm standing next to a shop on the north side.")[T] == ()
+
+
+def test_a_thing_right_beside_the_speakers_ground_is_underfoot_unless_a_direction_says_where() -> None:
+    # "on top of" covers the few metres around the speaker: the road beside the pavement is in it
+    assert _classes("I'm on the pavement next to the road. A bus stop to the north.")[:2] == (
+        ("path", "road"),
+        ("bus stop",),
+    )
+    assert _classes("I'm on a path by the road.")[T] == ("path", "road")
+    got = _classes("I'm on the road next to a building to the north.")
+    assert got[T] == ("road",) and got[N] == ("building",)
+    assert READER.read("I'm on the road across from a park.").unplaced == ("park",)  # across: not close

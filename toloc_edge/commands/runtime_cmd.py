@@ -173,6 +173,7 @@ def _warn(record: dict[str, Any]) -> None:
         "missing_hints": "not said (no evidence either way)",
         "merged_hints": "repeated hints merged",
         "unknown_words": "unknown words ignored",
+        "unplaced_words": "named where no direction can be read (say it by the compass, or your facing), left out",
         "dropped_classes": "classes beyond the per-hint cap dropped",
     }
     for key, words in notes.items():

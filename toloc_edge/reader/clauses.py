@@ -13,6 +13,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass, field
 
+from toloc_edge.reader import words as w
 from toloc_edge.reader.items import Item
 
 _SPLIT_JOINERS = frozenset({"and", "with", "but", "while", "whereas", "plus", "then", "also", "whilst"})
@@ -175,7 +176,7 @@ def owners(chunk: Chunk) -> list[tuple[Item, Item | None]]:
         if (
             before
             and before[-1].bind_after
-            and not before[-1].dirs
+            and (not before[-1].dirs or before[-1].text in w.BESIDE_WORDS)
             and after
             and _next_dir(dirs, before[-1]) is after[0]
         ):

@@ -32,10 +32,13 @@ class Statement:
 
 @dataclass
 class FreeReading:
-    """The statements of the free sentences of a text in text order, and the words that could not be used."""
+    """The statements of the free sentences of a text in text order, the words that name no class, and the class
+    words named where no direction can be read ("on my left" with no facing, "next to a river", "north of the
+    church"), as written, unless the text places their class elsewhere."""
 
     statements: list[Statement]
     unknown_words: list[str]
+    unplaced: list[str] = field(default_factory=list)
 
 
 class FreeReader:
@@ -55,6 +58,7 @@ class FreeReader:
         faced = facings([t for row in toks for t in row])
         statements: list[Statement] = []
         unknown: list[str] = []
+        unplaced_classes: list[Item] = []
         heading: Item | None = None
         last_dir: Item | None = None
         rest: list[tuple[int, list[Item]]] = []
@@ -70,19 +74,22 @@ class FreeReader:
             else:
                 heading = _heading(chunks(items))
                 last_dir = next((it for it in reversed(items) if it.kind == "D" and it.dirs), last_dir)
-            unknown.extend(it.text for it in unplaced if it.kind in {"C", "U"})
+            unknown.extend(it.text for it in unplaced if it.kind == "U")
+            unplaced_classes.extend(it for it in unplaced if it.kind == "C")
             for target, owned in groups:
                 unknown.extend(it.text for it in owned if it.kind == "U")
                 if target.dirs == REST:
                     rest.append((index, owned))
                 elif not target.dirs:
-                    unknown.extend(it.text for it in owned if it.kind == "C")
+                    unplaced_classes.extend(it for it in owned if it.kind == "C")
                 else:
                     statements.extend(_statements(index, target.dirs, owned))
         said = {s.direction for s in statements if s.classes or s.empty}
         for index, owned in rest:
             statements.extend(_statements(index, tuple(d for d in ALL if d not in said), owned))
-        return FreeReading(statements, unknown)
+        placed = {c for st in statements for c in (*st.classes, *st.denied)}
+        unplaced_words = [it.text for it in unplaced_classes if it.cls not in placed]
+        return FreeReading(statements, unknown, list(dict.fromkeys(unplaced_words)))
 
 
 def _heading(parts: list[Chunk]) -> Item | None:

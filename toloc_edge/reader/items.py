@@ -53,9 +53,32 @@ class Item:
 
 
 def tokens(sentence: str) -> list[str]:
-    """Lower-case words and separator marks; apostrophes dropped ("i'm" -> "im"), inner dashes as spaces."""
+    """Lower-case words and separator marks; apostrophes dropped ("i'm" -> "im"), inner dashes as spaces; a
+    bracket that holds only compass words is unwrapped ("to my left (west)")."""
     text = _INNER_DASH.sub(" ", _APOSTROPHES.sub("", sentence.casefold()))
-    return _TOKEN.findall(text)
+    return _unwrap_compass(_TOKEN.findall(text))
+
+
+_BRACKETS = {"(": ")", "[": "]"}
+_COMPASS_JOINS = frozenset({"and", "or", "/", "-"})
+
+
+def _unwrap_compass(toks: list[str]) -> list[str]:
+    """The tokens with a bracket of compass words only ("(west)", "(north-east)") read as if unbracketed, so that
+    it joins the direction it clarifies: "a hedge to my left (west)" with no facing stated reads as west."""
+    out: list[str] = []
+    i = 0
+    while i < len(toks):
+        close = _BRACKETS.get(toks[i])
+        end = toks.index(close, i + 1) if close is not None and close in toks[i + 1 : i + 5] else -1
+        inner = toks[i + 1 : end] if end > 0 else []
+        if inner and inner[0] in w.CARDINAL_WORDS and all(t in w.CARDINAL_WORDS or t in _COMPASS_JOINS for t in inner):
+            out.extend(inner)
+            i = end + 1
+            continue
+        out.append(toks[i])
+        i += 1
+    return out
 
 
 def facings(toks: list[str]) -> list[tuple[int, str]]:
@@ -150,7 +173,9 @@ class ItemReader:
                 step = around[1]
             elif tok in w.BESIDE_WORDS and (beside := _beside(toks, i)):
                 if beside[1] != "back":
-                    out.append(Item("D", i, tok, dirs=(), bind_after=beside[1] == "object"))
+                    # "I'm on the pavement next to the road": what is underfoot reaches a few metres around
+                    close = beside[1] == "object" and tok in _CLOSE_BY and _after_underfoot(out)
+                    out.append(Item("D", i, tok, dirs=(TOP,) if close else (), bind_after=beside[1] == "object"))
                 step = beside[0]
             elif tok in w.EMPTY_WORDS or (negated and tok in {"anything", "thing", "much"}):
                 out.append(Item("E", i, tok))
@@ -340,7 +365,20 @@ def _underfoot(toks: list[str], i: int, out: list[Item]) -> int | None:
         return None  # "at the edge of a lake": beside the lake, not on it
     if all(t in {"and", "but", "so"} for t in toks[:i]) or (out and out[-1].weak and out[-1].pos >= i - 3):
         return 1
-    return 1 if any(t in _SPEAKERS for t in _since_content(toks, out, i)) else None
+    return 1 if any(t in _SPEAKERS for t in _since_content(toks, out, i)) or _beside_the_speaker(toks, out, i) else None
+
+
+def _beside_the_speaker(toks: list[str], out: list[Item], i: int) -> bool:
+    """Whether the preposition at i follows the speaker beside a thing: "I'm standing next to a bus shelter on
+    the main road" (the speaker is on the road)."""
+    if len(out) < 2 or out[-1].kind != "C":
+        return False
+    thing, beside = out[-1], out[-2]
+    if not (beside.kind == "D" and not beside.dirs and beside.bind_after and beside.text in w.BESIDE_WORDS):
+        return False
+    if any(t not in w.FILLER for t in toks[thing.pos + len(thing.text.split()) : i]):
+        return False
+    return any(t in _SPEAKERS for t in _since_content(toks, out[:-2], beside.pos))
 
 
 def _around(toks: list[str], i: int) -> tuple[tuple[str, ...], int] | None:
@@ -364,6 +402,19 @@ def _around(toks: list[str], i: int) -> tuple[tuple[str, ...], int] | None:
     ):
         return REST, 2 if nxt in {"directions", "direction", "sides", "side", "ways"} else 1
     return None
+
+
+# words that put a thing right beside the speaker's ground: within the few metres the underfoot sentence covers
+_CLOSE_BY = frozenset({"next", "by", "beside", "alongside", "against", "adjacent", "close"})
+
+
+def _after_underfoot(out: list[Item]) -> bool:
+    """Whether the items so far end in an underfoot phrase and its classes ("I'm on the pavement")."""
+    last_dir = next((k for k in range(len(out) - 1, -1, -1) if out[k].kind in {"D", "S"}), None)
+    if last_dir is None or out[last_dir].kind != "D" or out[last_dir].dirs != (TOP,):
+        return False
+    tail = out[last_dir + 1 :]
+    return bool(tail) and all(it.kind == "C" or (it.kind == "J" and it.text == "and") for it in tail)
 
 
 def _beside(toks: list[str], i: int) -> tuple[int, str] | None:
