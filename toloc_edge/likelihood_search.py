@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from toloc_edge.likelihood import ObserverLikelihood, Statement
-from toloc_edge.place_search import CLUSTER_LINK_M, DescriptionIndex, Place, SearchResult, place_labels
+from toloc_edge.place_search import CLUSTER_LINK_M, DescriptionIndex, Place, SearchResult, place_count
 from toloc_edge.posterior import posterior_modes, within_radius
 
 # cells whose log-likelihood lies within this many nats of the best carry the posterior (e^-12: negligible)
@@ -495,18 +495,21 @@ def search_likelihood(
     sizes = index.cell_counts[selection.kept]
     kept_xy = index.cells_of(selection.kept)
     kept_tied = selection.kept_loglik >= best - TIE_NATS
-    # the tied cells are among the kept ones (expanded once) unless the tie alone passes MAX_MODE_CELLS
-    if np.count_nonzero(kept_tied) == selection.tied_count:
-        tied_xy = np.compress(np.repeat(kept_tied, sizes), kept_xy, axis=0)
-    else:
-        tied_xy = index.cells_of(selection.tied())
-    place_count = int(place_labels(tied_xy, CLUSTER_LINK_M).max()) + 1
+    # the tied cells: those of the kept ones (expanded once), and where the tie alone passes MAX_MODE_CELLS those of
+    # the others too (in another order: only their count, clusters and spread are read)
+    tied_xy = np.compress(np.repeat(kept_tied, sizes), kept_xy, axis=0)
+    if np.count_nonzero(kept_tied) < selection.tied_count:
+        is_kept = np.zeros(index.descriptions, dtype=bool)
+        is_kept[selection.kept] = True
+        tied = selection.tied()
+        tied_xy = np.concatenate([tied_xy, index.cells_of(np.compress(~is_kept[tied], tied))])
+    places_fitting = place_count(tied_xy, CLUSTER_LINK_M)
     span = np.array([np.ptp(tied_xy[:, 0]), np.ptp(tied_xy[:, 1])])  # per column: axis 0 of [n, 2] is slow
     lattice_m = index.grid.grid_m if index.grid is not None else None
     weights = np.exp(selection.kept_loglik - best)
     modes = posterior_modes(kept_xy, np.repeat(weights, sizes), CONFIDENCE_RADIUS_M, max_places, lattice_m)
     logits = np.log(modes.mass)
-    if prior is not None and place_count > 1 and len(logits) > 1:
+    if prior is not None and places_fitting > 1 and len(logits) > 1:
         p = np.asarray(prior(modes.xy), dtype=np.float64)
         logits = logits + (p - p.max()) / temperature
     order = np.argsort(-logits, kind="stable")
@@ -518,14 +521,14 @@ def search_likelihood(
     picked_by = (
         "only place"
         if len(places) == 1
-        else ("learned prior" if prior is not None and place_count > 1 else "posterior mass")
+        else ("learned prior" if prior is not None and places_fitting > 1 else "posterior mass")
     )
     return SearchResult(
         (places[0].x_m, places[0].y_m),
         best,
         len(tied_xy),
         places,
-        place_count,
+        places_fitting,
         float(np.hypot(span[0], span[1])),
         picked_by,
         mass_near=float(modes.mass[order[0]]) / selection.total,

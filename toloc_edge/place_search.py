@@ -237,9 +237,29 @@ def place_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
     hooking and pointer jumping: no Python loop over cells, no coarsening)."""
     if len(xy) == 0:
         return np.zeros(0, dtype=np.int64)
+    parent, inverse = _bucket_roots(xy, link_m)
+    roots = parent[inverse]
+    first = np.full(len(parent), len(roots), dtype=np.int64)  # each root's first cell (len: no cell)
+    first[roots[::-1]] = np.arange(len(roots) - 1, -1, -1)  # the last write, the lowest cell, wins
+    used = np.flatnonzero(first < len(roots))
+    rank = np.empty(len(parent), dtype=np.int64)
+    rank[used[np.argsort(first[used], kind="stable")]] = np.arange(len(used))
+    return rank[roots]
+
+
+def place_count(xy: np.ndarray, link_m: float) -> int:
+    """How many places the cells [n, 2] form (place_labels(xy, link_m).max() + 1), without labelling each cell."""
+    if len(xy) == 0:
+        return 0
+    parent, _ = _bucket_roots(xy, link_m)
+    return int(np.count_nonzero(parent == np.arange(len(parent))))
+
+
+def _bucket_roots(xy: np.ndarray, link_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(each occupied bucket's root bucket [B], each cell's bucket [n]) of place_labels' components."""
     # per column: numpy's axis-0 reductions of [n, 2] arrays are some 20x slower
     if np.ptp(xy[:, 0]) < link_m and np.ptp(xy[:, 1]) < link_m:  # every bucket touches every other: one place
-        return np.zeros(len(xy), dtype=np.int64)
+        return np.zeros(1, dtype=np.int64), np.zeros(len(xy), dtype=np.int64)
     buckets = np.floor(xy / link_m).astype(np.int64)
     buckets -= np.array([buckets[:, 0].min(), buckets[:, 1].min()])
     width = int(buckets[:, 1].max()) + 3  # a margin so that neighbours' keys never wrap a row
@@ -269,13 +289,7 @@ def place_labels(xy: np.ndarray, link_m: float) -> np.ndarray:
             if np.array_equal(grand, parent):
                 break
             parent = grand
-    roots = parent[inverse]
-    first = np.full(len(unique), len(roots), dtype=np.int64)  # each root's first cell (len: no cell)
-    first[roots[::-1]] = np.arange(len(roots) - 1, -1, -1)  # the last write, the lowest cell, wins
-    used = np.flatnonzero(first < len(roots))
-    rank = np.empty(len(unique), dtype=np.int64)
-    rank[used[np.argsort(first[used], kind="stable")]] = np.arange(len(used))
-    return rank[roots]
+    return parent, inverse
 
 
 def _unique_keys(keys: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:

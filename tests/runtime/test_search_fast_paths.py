@@ -11,7 +11,7 @@ from toloc_edge.hint_match import encode
 from toloc_edge.likelihood import ObserverLikelihood, Statement
 from toloc_edge.likelihood_search import DescriptionScorer
 from toloc_edge.observer import default_search_styles
-from toloc_edge.place_search import CLUSTER_LINK_M, DescriptionIndex, place_labels
+from toloc_edge.place_search import CLUSTER_LINK_M, DescriptionIndex, place_count, place_labels
 from toloc_edge.posterior import posterior_modes
 
 CLASSES = ("building", "road", "path", "tree", "bench", "grass", "park", "street lamp")
@@ -67,6 +67,17 @@ def test_place_labels_are_the_same_through_a_dense_array_or_a_sort(monkeypatch: 
     monkeypatch.setattr(place_search, "_DENSE_KEYS_ANYWAY", 0)
     np.testing.assert_array_equal(dense, place_labels(xy, CLUSTER_LINK_M))
     assert dense.max() >= 1
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_count_of_places_is_that_of_their_labels_in_any_cell_order(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(0.0, 60.0 + 200.0 * seed, size=(300 + 500 * seed, 2))
+    count = place_count(xy, CLUSTER_LINK_M)
+    assert (
+        count == place_labels(xy, CLUSTER_LINK_M).max() + 1 == place_count(xy[rng.permutation(len(xy))], CLUSTER_LINK_M)
+    )
+    assert place_count(xy[:1], CLUSTER_LINK_M) == 1 and place_count(xy[:0], CLUSTER_LINK_M) == 0
 
 
 def test_one_named_direction_is_mixed_per_list_exactly_as_per_description() -> None:
