@@ -26,6 +26,7 @@ import numpy as np
 from export.bundle_bands import GridMerger, TownMap, covering_tiles, draw_band, encode, kept_tiles
 from export.bundle_payload import EncodedTiles, manifest_fields, write_tile_bundle
 from export.bundle_plan import BAND_BUDGET_BYTES, Plan, available_memory_bytes, check_fits, element_extents, plan_build
+from export.calibrate import shipped_confidence
 from export.package_reader import DEFAULT_PACKAGE_DIR, MAP_TOWER_GRAPH, TEXT_GRAPH, TOA_GRAPH, read_model_package
 from export.text_prefix import fixed_prefix_ids
 from export.tokenizer import HintTokenizer
@@ -192,6 +193,11 @@ def build_town_bundle(
         "skipped_tiles": len(plan.centres_xy) - len(tiles.tile_ids),
         "source": {"file": osm_path.name},
     }
+    confidence = shipped_confidence(package_dir)
+    if confidence is not None:
+        fields["confidence"] = confidence  # the shipped fit, made for this model's search (bundle calibrate refits)
+    else:
+        announce(f"note: no confidence fit for the model in {package_dir}: fit one with 'toloc-edge bundle calibrate'")
     graphs = {name: package.graph(name) for name in (TEXT_GRAPH, TOA_GRAPH)}
     write_tile_bundle(out, fields, tiles, graphs, package.tokenizer_json, quantize, prefix, description)
     progress("write", 1, 1)
@@ -212,5 +218,6 @@ def build_town_bundle(
         "bundle_bytes": out.stat().st_size,
         "quantize": quantize,
         "rerank_grid_m": rerank_grid_m,
+        "confidence": "the shipped bundle's fit" if confidence is not None else None,
         **({} if distributed is None else {"distributed": distributed}),
     }

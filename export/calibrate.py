@@ -13,10 +13,12 @@ import numpy as np
 
 from export.bundle_writer import write_bundle
 from export.evaluate_bundle import evaluate_bundle
+from export.package_reader import DEFAULT_PACKAGE_DIR
 from toloc_edge.bundle import schema
 from toloc_edge.bundle.reader import open_bundle
 from toloc_edge.errors import InputFileError
 from toloc_edge.place_search import PRIOR_OFF_TEMPERATURE
+from toloc_edge.shipped import DEFAULT_BUNDLE
 
 L2 = 1e-3
 TEMPERATURES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, PRIOR_OFF_TEMPERATURE)
@@ -106,6 +108,16 @@ def calibrate_bundle(
     }
     write_with_confidence(bundle_path, entry, out)
     return {"confidence": entry, "fit_share_within_10m": round(float(within.mean()), 4)}
+
+
+def shipped_confidence(package_dir: Path) -> dict[str, Any] | None:
+    """The shipped bundle's confidence fit, for a bundle built with the model it belongs to (the default model
+    package: the fit reads that model's search); None for another model, or where no shipped bundle is installed."""
+    if Path(package_dir).resolve() != DEFAULT_PACKAGE_DIR.resolve() or not DEFAULT_BUNDLE.is_file():
+        return None
+    with open_bundle(DEFAULT_BUNDLE) as bundle:
+        entry = bundle.manifest.get("confidence")
+    return dict(entry) if isinstance(entry, dict) else None
 
 
 def copy_confidence(source: Path, bundle_path: Path, out: Path) -> dict[str, Any]:

@@ -111,6 +111,12 @@ def test_bundle_build_gives_the_torch_exports_top5(built: dict) -> None:
     assert compared >= 0.9 * QUERIES
 
 
+def test_a_bundle_of_another_model_has_no_confidence_fit_until_calibrated(built: dict) -> None:
+    assert built["report"]["confidence"] is None  # the shipped fit belongs to the shipped model's search
+    with open_bundle(built["root"] / "ort.tolb") as bundle:
+        assert "confidence" not in bundle.manifest
+
+
 def test_empty_windows_are_skipped_and_counted(built: dict) -> None:
     report = built["report"]
     with open_bundle(built["root"] / "ort.tolb") as bundle:

@@ -17,6 +17,7 @@ pytest.importorskip("dask.distributed")
 from dask.distributed import Client, LocalCluster
 
 from export.bundle_build import build_town_bundle
+from toloc_edge import Localizer
 
 CROP = Path(__file__).resolve().parents[1] / "data" / "helsinki_crop.osm.pbf"
 GRID_M = 4.0  # a coarser description grid than the default 2 m: a quarter of the cells, the same band logic
@@ -51,6 +52,10 @@ def test_two_local_workers_write_the_one_process_bundle(tmp_path: Path, one_proc
     assert any(line.startswith("distributed: ") and "GiB" in line for line in lines)
     assert (tmp_path / "two.tolb").read_bytes() == one_process
     assert sorted(p.name for p in tmp_path.iterdir()) == ["two.tolb"]
+    # built with the shipped model, the bundle carries the shipped bundle's confidence fit and states it
+    assert report["confidence"] == "the shipped bundle's fit"
+    found = Localizer.open(tmp_path / "two.tolb").localize("The pose is on top of road. The pose is north of building.")
+    assert found.confidence_10m is not None and 0.0 <= found.confidence_10m <= 1.0
 
 
 def test_a_worker_killed_mid_build_costs_only_its_tasks(tmp_path: Path, one_process: bytes) -> None:
