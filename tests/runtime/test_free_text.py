@@ -212,6 +212,16 @@ def test_a_bracket_of_compass_words_clarifies_the_direction_before_it() -> None:
     assert got[W] == ("hedge",) and got[E] == ("fence",) and got[T] == ("path",)
     assert _classes("A shop (north-east) and a bar [south].")[N:] == (("shop",), ("bar",), (), ("shop",))
     assert _classes("a shop to the north (near the lake)")[N] == ("shop",)
+    got = _classes("A big parking lot in front of me to the north, behind me (south) is a supermarket.")
+    assert got[N] == ("parking",) and got[S] == ("shop",)
+
+
+def test_a_thing_on_one_side_of_the_street_lies_that_way() -> None:
+    got = _classes("I'm on a street corner, there's a cafe on the north side of the street and a shop to the east")
+    assert got[T] == ("road",) and got[N] == ("restaurant",) and got[E] == ("shop",)
+    assert _classes("I'm on the north side of the park.")[S] == ("park",)  # the speaker's side: the park lies south
+    with pytest.raises(UsageError, match="no direction read for: tree, church"):  # a landmark's side places nothing
+        READER.read("North side of the church: a tree.")
 
 
 def test_the_speaker_beside_a_thing_stands_on_what_follows() -> None:

@@ -50,7 +50,10 @@ AFTER_WITH = Item("D", -1, "with")
 
 def merge_directions(items: list[Item]) -> list[Item]:
     """Join direction items with nothing between them but "and"/"or" (or commas before a colon): "north and
-    west: road". An unreadable direction next to a readable one gives way to it ("behind me to the south")."""
+    west: road". An unreadable direction next to a readable one gives way to it ("behind me to the south"); such
+    neighbours are joined first, so that "in front of me to the north, behind me to the south" is two
+    directions, not a list of three."""
+    items = _join_adjacent(items)
     out: list[Item] = []
     i = 0
     while i < len(items):
@@ -77,6 +80,22 @@ def merge_directions(items: list[Item]) -> list[Item]:
             continue
         out.append(_joined(group))
         i = j
+    return out
+
+
+def _join_adjacent(items: list[Item]) -> list[Item]:
+    """Each run of mergeable direction items with nothing between them joined into one (_joined)."""
+    out: list[Item] = []
+    run: list[Item] = []
+    for item in [*items, None]:
+        if item is not None and item.kind == "D" and _mergeable(item):
+            run.append(item)
+            continue
+        if run:
+            out.append(_joined(run) if len(run) > 1 else run[0])
+            run = []
+        if item is not None:
+            out.append(item)
     return out
 
 

@@ -53,32 +53,9 @@ class Item:
 
 
 def tokens(sentence: str) -> list[str]:
-    """Lower-case words and separator marks; apostrophes dropped ("i'm" -> "im"), inner dashes as spaces; a
-    bracket that holds only compass words is unwrapped ("to my left (west)")."""
+    """Lower-case words and separator marks; apostrophes dropped ("i'm" -> "im"), inner dashes as spaces."""
     text = _INNER_DASH.sub(" ", _APOSTROPHES.sub("", sentence.casefold()))
-    return _unwrap_compass(_TOKEN.findall(text))
-
-
-_BRACKETS = {"(": ")", "[": "]"}
-_COMPASS_JOINS = frozenset({"and", "or", "/", "-"})
-
-
-def _unwrap_compass(toks: list[str]) -> list[str]:
-    """The tokens with a bracket of compass words only ("(west)", "(north-east)") read as if unbracketed, so that
-    it joins the direction it clarifies: "a hedge to my left (west)" with no facing stated reads as west."""
-    out: list[str] = []
-    i = 0
-    while i < len(toks):
-        close = _BRACKETS.get(toks[i])
-        end = toks.index(close, i + 1) if close is not None and close in toks[i + 1 : i + 5] else -1
-        inner = toks[i + 1 : end] if end > 0 else []
-        if inner and inner[0] in w.CARDINAL_WORDS and all(t in w.CARDINAL_WORDS or t in _COMPASS_JOINS for t in inner):
-            out.extend(inner)
-            i = end + 1
-            continue
-        out.append(toks[i])
-        i += 1
-    return out
+    return _TOKEN.findall(text)
 
 
 def facings(toks: list[str]) -> list[tuple[int, str]]:
@@ -160,7 +137,7 @@ class ItemReader:
                 out.append(Item("D", i, tok, dirs=hit[0], weak=True))
                 step = hit[1] - i
             elif dirs := cardinal(toks, i):
-                step = self._cardinal(toks, i, dirs, out)
+                step = self._cardinal(toks, lex, i, dirs, out)
             elif (rel := self._relative(toks, i, faced, offset, out)) is not None:
                 step = rel
             elif tok in _TOP_HEADINGS and i + 1 < len(toks) and toks[i + 1] in {":", "-"}:
@@ -195,23 +172,38 @@ class ItemReader:
             elif tok not in w.FILLER and tok not in w.STANDING_VERBS and not tok.isdigit():
                 out.append(Item("U", i, tok))
             i += step
-        return _except(out)
+        return _except(_bracketed(out))
 
-    def _cardinal(self, toks: list[str], i: int, dirs: tuple[str, ...], out: list[Item]) -> int:
-        """A cardinal word: plain, "north of me", or "I am north of X" (X lies south); returns tokens used."""
+    def _cardinal(self, toks: list[str], lex: list[str | None], i: int, dirs: tuple[str, ...], out: list[Item]) -> int:
+        """A cardinal word: plain, "north of me", "a cafe on the north side of the street" (the way one stands
+        by: north), or "I am north of X" (X lies south); returns tokens used."""
         j = i + 1
-        if j < len(toks) and toks[j] in {"side", "part", "end", "edge", "half"}:
+        side = j < len(toks) and toks[j] in {"side", "part", "end", "edge", "half"}
+        if side:
             j += 1
         if j < len(toks) and toks[j] in {"of", "from"}:
             if j + 1 < len(toks) and toks[j + 1] in w.OF_SELF:
                 out.append(Item("D", i, toks[i], dirs=dirs))
                 return j + 2 - i
             speaker = _speaker_before(toks, out, i) or _speaker_carried(out)
+            way = self._way_after(toks, lex, j + 1) if side and not speaker else 0
+            if way:
+                out.append(Item("D", i, toks[i], dirs=dirs))
+                return j + 1 + way - i
             flipped = tuple(w.OPPOSITE[d] for d in dirs) if speaker else ()
             out.append(Item("D", i, toks[i], dirs=flipped, bind_after=True, speaker=speaker))
             return j + 1 - i
         out.append(Item("D", i, toks[i], dirs=dirs))
         return 1
+
+    def _way_after(self, toks: list[str], lex: list[str | None], k: int) -> int:
+        """Tokens used by "the street" (an article, then a way one stands by: road, path, cycleway, busway) at k,
+        or 0."""
+        start = k
+        if k < len(toks) and toks[k] in {"the", "a", "this", "that", "my"}:
+            k += 1
+        hit = self.lexicon.match(lex, k) if k < len(toks) else None
+        return k + hit[1] - start if hit is not None and hit[0] in _WAYS else 0
 
     def _relative(
         self, toks: list[str], i: int, faced: list[tuple[int, str]], offset: int, out: list[Item]
@@ -266,6 +258,8 @@ class ItemReader:
 
 
 _FACING_SKIP = {"to", "towards", "toward", "the", "due", "straight", "roughly"}
+# the ways a person stands on or by: "on the north side of the street" places a thing north of the speaker
+_WAYS = frozenset({"road", "path", "cycleway", "busway"})
 
 
 def _orientation(toks: list[str], i: int) -> int:
@@ -302,6 +296,35 @@ def _since_content(toks: list[str], out: list[Item], i: int) -> list[str]:
 def _speaker_before(toks: list[str], out: list[Item], i: int) -> bool:
     """Whether the clause so far has the speaker as its subject ("I'm standing just north of ...")."""
     return any(t in w.FIRST_PERSON for t in _since_content(toks, out, i))
+
+
+def _bracketed(items: list[Item]) -> list[Item]:
+    """A bracket that holds only a direction says which way the thing or direction just before it lies: "a hedge
+    to my left (west)" (no facing stated), "a shop (north)"; the brackets go, so that it joins what it clarifies."""
+    out: list[Item] = []
+    k = 0
+    while k < len(items):
+        opening = items[k]
+        if (
+            opening.kind == "S"
+            and opening.text in {"(", "["}
+            and out
+            and out[-1].kind in {"C", "D"}
+            and k + 2 < len(items)
+            and items[k + 1].kind == "D"
+            and items[k + 1].dirs
+            and items[k + 2].kind == "S"
+            and items[k + 2].text in {")", "]"}
+        ):
+            if out[-1].kind == "D":
+                out[-1].dirs, out[-1].weak, out[-1].bind_after = items[k + 1].dirs, False, False
+            else:
+                out.append(items[k + 1])
+            k += 3
+            continue
+        out.append(opening)
+        k += 1
+    return out
 
 
 def _except(items: list[Item]) -> list[Item]:
