@@ -240,3 +240,9 @@ def test_a_thing_right_beside_the_speakers_ground_is_underfoot_unless_a_directio
     got = _classes("I'm on the road next to a building to the north.")
     assert got[T] == ("road",) and got[N] == ("building",)
     assert READER.read("I'm on the road across from a park.").unplaced == ("park",)  # across: not close
+
+
+def test_a_one_letter_direction_ends_a_list_of_them() -> None:
+    got = _classes("Road under me, building N, nothing S, trees W, shop E")
+    assert got[W] == ("tree",) and got[E] == ("shop",)
+    assert READER.read("I'm at gate E").unknown_words == ("e",)  # no other letter direction: a name, not east

@@ -95,14 +95,29 @@ def cardinal(toks: list[str], i: int) -> tuple[str, ...]:
     dirs = w.CARDINAL_WORDS.get(tok)
     if dirs:
         return dirs
-    if tok in w.LETTER_DIRECTIONS and (
-        (i + 1 < len(toks) and toks[i + 1] in _LETTER_NEXT) or (i > 0 and toks[i - 1] in _LETTER_PREV)
-    ):
+    if tok in w.LETTER_DIRECTIONS and (_letter_in_place(toks, i) or _last_of_letter_list(toks, i)):
         return w.LETTER_DIRECTIONS[tok]
     after_the = i > 0 and toks[i - 1] in {"the", "to", "my"}
     if (len(tok) >= 5 or (len(tok) == 4 and after_the)) and tok.isalpha() and tok not in w.FILLER:
         return _cardinal_typo(tok)
     return ()
+
+
+def _letter_in_place(toks: list[str], i: int) -> bool:
+    """Whether a one-letter direction at i stands where one does: before a colon, comma or "and" ("N: road"),
+    after "to the" ("to the S")."""
+    return (i + 1 < len(toks) and toks[i + 1] in _LETTER_NEXT) or (i > 0 and toks[i - 1] in _LETTER_PREV)
+
+
+def _last_of_letter_list(toks: list[str], i: int) -> bool:
+    """ "building N, nothing S, shop E": the sentence's last word, after a word, where the sentence names another
+    direction by one letter."""
+    return (
+        i == len(toks) - 1
+        and i > 0
+        and toks[i - 1].isalpha()
+        and any(t in w.LETTER_DIRECTIONS and _letter_in_place(toks, k) for k, t in enumerate(toks[:i]))
+    )
 
 
 def _cardinal_typo(tok: str) -> tuple[str, ...]:
