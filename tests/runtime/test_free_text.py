@@ -246,3 +246,10 @@ def test_a_one_letter_direction_ends_a_list_of_them() -> None:
     got = _classes("Road under me, building N, nothing S, trees W, shop E")
     assert got[W] == ("tree",) and got[E] == ("shop",)
     assert READER.read("I'm at gate E").unknown_words == ("e",)  # no other letter direction: a name, not east
+
+
+def test_a_thing_in_between_lies_in_no_one_direction_and_distances_are_no_unknown_words() -> None:
+    got = READER.read("Shops to the north and to the south, a road in between.")
+    assert got.classes[N] == got.classes[S] == ("shop",) and got.unplaced == ("road",)
+    got = READER.read("I am on the grass, a playground about 10 m north and a cafe 20 metres to the east.")
+    assert got.classes[N] == ("playground",) and got.classes[E] == ("restaurant",) and got.unknown_words == ()

@@ -458,7 +458,8 @@ def _after_underfoot(out: list[Item]) -> bool:
 def _beside(toks: list[str], i: int) -> tuple[int, str] | None:
     """(tokens used, what) of a word like "next", "near", "opposite": "object" when it places a thing beside
     another ("next to a bench"), "self" when beside the speaker ("next to me": no direction), "back" when beside
-    what was just named ("across it"); None when it places nothing ("nearby")."""
+    what was just named ("across it"), "middle" for a thing between the things named ("a road in between": in no
+    one direction); None when it places nothing ("nearby")."""
     j = i + 1
     if toks[i] in {"next", "close", "adjacent"}:
         if j >= len(toks) or toks[j] not in {"to", "by"}:
@@ -467,6 +468,8 @@ def _beside(toks: list[str], i: int) -> tuple[int, str] | None:
     elif toks[i] == "across" and j < len(toks) and toks[j] == "from":
         j += 1
     nxt = toks[j] if j < len(toks) else ""
+    if toks[i] == "between" and (not nxt or nxt in _SEPARATORS or nxt in _BACK_REFERENCES):
+        return (j + 1 - i if nxt in _BACK_REFERENCES else j - i), "middle"  # "a road in between": no one direction
     if nxt in w.OF_SELF:
         return j + 1 - i, "self"
     if nxt in _BACK_REFERENCES:

@@ -107,5 +107,6 @@ FILLER = frozenset(
     lies lie lying sits stands runs run running goes go going leads lead leading stretches stretching
     passes passing crosses begins starts ends opens open closed shut closes
     me mine myself ourselves itself themselves yourself
+    metre metres meter meters km kilometre kilometres feet ft yard yards pace paces
     m s t d ll ve re""".split()  # noqa: SIM905 (a word list reads best as text)
 )
