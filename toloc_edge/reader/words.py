@@ -108,5 +108,6 @@ FILLER = frozenset(
     passes passing crosses begins starts ends opens open closed shut closes
     me mine myself ourselves itself themselves yourself
     metre metres meter meters km kilometre kilometres feet ft yard yards pace paces
+    partly partially mostly mainly largely continues continue continued continuing again further
     m s t d ll ve re""".split()  # noqa: SIM905 (a word list reads best as text)
 )
