@@ -23,7 +23,8 @@ from toloc_edge.shipped import DEFAULT_BUNDLE
 L2 = 1e-3
 TEMPERATURES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, PRIOR_OFF_TEMPERATURE)
 SWEEP_QUERIES = 2000
-FIT_QUERIES_PER_OBSERVER = 1000
+# the fit sees every query of the fitting split under each observer (0: all; Helsinki select holds 2,194)
+FIT_QUERIES_PER_OBSERVER = 0
 # the observers whose descriptions the fit sees: careful and careless, short and long (maps.observer presets)
 CALIBRATION_OBSERVERS = ("full", "nearest-3", "drop", "casual", "mix")
 NEWTON_STEPS = 50
