@@ -44,14 +44,22 @@ def _uptime() -> str:
 
 
 def _linked(src: Path, folder: Path) -> Path:
-    """`src` inside `folder` (a hard link where the file system allows, else a copy)."""
+    """`src` inside `folder` (a hard link where the file system allows, else a copy), replacing whatever an earlier
+    run left there under that name unless it is the same file (a stale copy would be measured instead)."""
     dst = folder / src.name
+    if dst.exists() and not (os.path.samefile(src, dst) or _same_bytes(src, dst)):
+        dst.unlink()
     if not dst.exists():
         try:
             os.link(src, dst)
         except OSError:
             shutil.copy(src, dst)
     return dst
+
+
+def _same_bytes(a: Path, b: Path) -> bool:
+    """Whether two files hold the same bytes (a copy made where hard links fail)."""
+    return a.stat().st_size == b.stat().st_size and a.read_bytes() == b.read_bytes()
 
 
 def _queries(data: Path, count: int) -> tuple[list[str], np.ndarray]:
