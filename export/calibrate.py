@@ -116,15 +116,19 @@ def shipped_confidence(package_dir: Path) -> dict[str, Any] | None:
     package: the fit reads that model's search); None for another model, or where no shipped bundle is installed."""
     if Path(package_dir).resolve() != DEFAULT_PACKAGE_DIR.resolve() or not DEFAULT_BUNDLE.is_file():
         return None
-    with open_bundle(DEFAULT_BUNDLE) as bundle:
+    return confidence_of(DEFAULT_BUNDLE)
+
+
+def confidence_of(bundle_path: Path) -> dict[str, Any] | None:
+    """A bundle's fitted confidence entry, or None when it carries none."""
+    with open_bundle(bundle_path) as bundle:
         entry = bundle.manifest.get("confidence")
     return dict(entry) if isinstance(entry, dict) else None
 
 
 def copy_confidence(source: Path, bundle_path: Path, out: Path) -> dict[str, Any]:
     """Give a bundle the confidence fitted for another (e.g. an unseen city's bundle the training city's fit)."""
-    with open_bundle(source) as bundle:
-        entry = bundle.manifest.get("confidence")
+    entry = confidence_of(source)
     if entry is None:
         raise InputFileError(f"{source} carries no fitted confidence; run 'toloc-edge bundle calibrate' on it first")
     write_with_confidence(bundle_path, entry, out)

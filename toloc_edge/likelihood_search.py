@@ -298,13 +298,7 @@ class DescriptionScorer:
         if int(cells[lists].sum()) <= MAX_MODE_CELLS:
             kept = np.flatnonzero(within[ids])
             return Selection(best, total, kept, per_list[ids[kept]], tied_count, tied)
-        span = best - float(values.min())
-        scale = (_SELECTION_BINS - 1) / span if span > 0 else 0.0
-        bins = np.minimum(((best - values) * scale).astype(np.intp), _SELECTION_BINS - 1)
-        cells_before = np.concatenate(
-            [[0], np.cumsum(np.bincount(bins, weights=cells[lists], minlength=_SELECTION_BINS))]
-        )
-        last = int(np.searchsorted(cells_before, MAX_MODE_CELLS, side="right")) - 1
+        bins, last, room = _selection_bins(values, best, cells[lists])
         # each candidate list's rank among the distinct likelihoods, best first: equal likelihoods share a rank
         distinct, rank = np.unique(-values, return_inverse=True)
         list_rank = np.zeros(len(per_list), dtype=np.uint16 if len(distinct) <= 1 << 16 else np.int64)
@@ -317,7 +311,7 @@ class DescriptionScorer:
         kept_mask = of_desc == 1
         in_last = np.flatnonzero(of_desc == 2)
         in_last = in_last[np.argsort(list_rank[ids[in_last]], kind="stable")]
-        fits = np.cumsum(self.index.cell_counts[in_last]) <= MAX_MODE_CELLS - int(cells_before[last])
+        fits = np.cumsum(self.index.cell_counts[in_last]) <= room
         if last == 0:
             fits[0] = True  # the likeliest description alone holds more: it is kept whole
         kept_mask[in_last[fits]] = True
@@ -568,21 +562,29 @@ def _heaviest(loglik: np.ndarray, sizes: np.ndarray) -> np.ndarray:
     total = int(sizes.sum())
     if total <= MAX_MODE_CELLS:
         return np.arange(len(loglik))
-    best = float(loglik.max())
-    span = best - float(loglik.min())
-    scale = (_SELECTION_BINS - 1) / span if span > 0 else 0.0
-    bins = np.minimum(((best - loglik) * scale).astype(np.intp), _SELECTION_BINS - 1)
-    cells_before = np.concatenate([[0], np.cumsum(np.bincount(bins, weights=sizes, minlength=_SELECTION_BINS))])
-    last = int(np.searchsorted(cells_before, MAX_MODE_CELLS, side="right")) - 1  # the bin where they pass it
+    bins, last, room = _selection_bins(loglik, float(loglik.max()), sizes)
     kept = bins < last
     in_last = np.flatnonzero(bins == last)
     in_last = in_last[np.argsort(-loglik[in_last], kind="stable")]
-    fits = np.cumsum(sizes[in_last]) <= MAX_MODE_CELLS - int(cells_before[last])
+    fits = np.cumsum(sizes[in_last]) <= room
     if last == 0:
         fits[0] = True  # the likeliest description alone holds more: it is kept whole
     kept[in_last[fits]] = True
     kept_at = np.flatnonzero(kept)
     return kept_at[np.argsort(-loglik[kept_at], kind="stable")]
+
+
+def _selection_bins(loglik: np.ndarray, best: float, cells: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """The likelihood bins of _heaviest's rule, one home for descriptions and for lists: each value's bin below
+    `best` (_SELECTION_BINS equal bins, each bin's members less likely than any earlier bin's), the bin where the
+    values' `cells`, bin after bin, pass MAX_MODE_CELLS, and how many cells that bin's likeliest members may still
+    hold."""
+    span = best - float(loglik.min())
+    scale = (_SELECTION_BINS - 1) / span if span > 0 else 0.0
+    bins = np.minimum(((best - loglik) * scale).astype(np.intp), _SELECTION_BINS - 1)
+    cells_before = np.concatenate([[0], np.cumsum(np.bincount(bins, weights=cells, minlength=_SELECTION_BINS))])
+    last = int(np.searchsorted(cells_before, MAX_MODE_CELLS, side="right")) - 1
+    return bins, last, MAX_MODE_CELLS - int(cells_before[last])
 
 
 def explains(index: DescriptionIndex, statement: Statement, description: int) -> bool:
