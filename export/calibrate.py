@@ -25,8 +25,9 @@ TEMPERATURES = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, PRIOR_OFF_TEMPERATURE)
 SWEEP_QUERIES = 2000
 # the fit sees every query of the fitting split under each observer (0: all; Helsinki select holds 2,194)
 FIT_QUERIES_PER_OBSERVER = 0
-# the observers whose descriptions the fit sees: careful and careless, short and long (maps.observer presets)
-CALIBRATION_OBSERVERS = ("full", "nearest-3", "drop", "casual", "mix")
+# the observers whose descriptions the fit sees: careful and careless, short and long, and the tersest speakers, who
+# name one or two things a direction (maps.observer presets)
+CALIBRATION_OBSERVERS = ("full", "nearest-3", "drop", "casual", "mix", "omit-one", "nearest-1", "nearest-2")
 NEWTON_STEPS = 50
 
 

@@ -33,6 +33,10 @@ from toloc_edge.place_search import (
 if TYPE_CHECKING:
     from toloc_edge.retrieval import Descriptors
 
+# a text naming fewer classes than this in all (one or two a direction) is a terse one (chosen on Helsinki select
+# by two-fold cross-validation of the fit's ECE, 4-16 tried: export.calibrate)
+TERSE_NAMED_CLASSES = 8
+
 
 class SearchPath:
     """The place search of one bundle; thread-safe once built (the index is created under a lock).
@@ -162,11 +166,13 @@ class SearchPath:
 
 
 def confidence_features(found: SearchResult) -> np.ndarray:
-    """What the 10 m confidence is fitted on (schema.CONFIDENCE_FEATURES; a fit of SHORT_CONFIDENCE_FEATURES reads
-    the first five): bias, the logit of the posterior mass within 10 m of the answer, the log of the places that
-    fit equally and of their spread, the answer's share, and how much the text names with how well the best cell
-    explains it per class named (the broad observer's posterior is too sure of a short listing and too unsure of
-    one with a wrong class in it: these tell them apart)."""
+    """What the 10 m confidence is fitted on (schema.CONFIDENCE_FEATURES; an older fit reads the first seven or
+    five): bias, the logit of the posterior mass within 10 m of the answer, the log of the places that fit equally
+    and of their spread, the answer's share, how much the text names with how well the best cell explains it per
+    class named (the broad observer's posterior is too sure of a short listing and too unsure of one with a wrong
+    class in it: these tell them apart), and how far the text falls short of TERSE_NAMED_CLASSES (one or two
+    things a direction leave most of a town in play, however peaked the posterior: a log alone does not bend
+    that far)."""
     mass = min(max(found.mass_near, 1e-6), 1.0 - 1e-6)
     named = found.named_classes
     return np.array(
@@ -178,6 +184,7 @@ def confidence_features(found: SearchResult) -> np.ndarray:
             found.places[0].share,
             np.log1p(named),
             found.score / max(named, 1),
+            max(0.0, TERSE_NAMED_CLASSES - named),
         ],
         dtype=np.float64,
     )

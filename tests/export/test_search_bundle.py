@@ -142,7 +142,7 @@ def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: di
     report = calibrate_bundle(exported["bundle"], exported["data_dir"], "train", out, select_split="val",
                               observers=observers)  # fmt: skip
     assert report["confidence"]["features"] == list(schema.CONFIDENCE_FEATURES)
-    assert len(report["confidence"]["weights"]) == 7 and report["confidence"]["observers"] == list(observers)
+    assert len(report["confidence"]["weights"]) == 8 and report["confidence"]["observers"] == list(observers)
     assert report["confidence"]["temperature_chosen_on"]["split"] == "val"
     assert report["confidence"]["fitted_on"]["split"] == "train"
     # The bias is not regularized, so on the queries it was fitted on the mean confidence is the share within 10 m.
@@ -158,15 +158,22 @@ def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: di
     copy_confidence(out, exported["bundle"], copied)
     with open_bundle(copied) as bundle:
         assert bundle.manifest["confidence"] == report["confidence"]
-    # a bundle calibrated before the fit knew how much a text names keeps its confidence, from the first five
-    short = {**report["confidence"], "features": list(schema.SHORT_CONFIDENCE_FEATURES)}
-    short["weights"] = report["confidence"]["weights"][:5]
-    write_with_confidence(exported["bundle"], short, exported["root"] / "short.tolb")
+    # a bundle calibrated before the fit knew how much a text names (the first five), or before it knew the terse
+    # speaker (the first seven), keeps its confidence
     hints, _ = read_queries(exported["data_dir"], "train", None, 1)
-    answer = Localizer.open(exported["root"] / "short.tolb").localize(" ".join(hints[0]))
-    assert answer.search is not None
-    expected = 1.0 / (1.0 + np.exp(-(np.array(short["weights"]) @ confidence_features(answer.search)[:5])))
-    assert answer.confidence_10m == pytest.approx(expected)
+    for names in (schema.SHORT_CONFIDENCE_FEATURES, schema.NAMED_CONFIDENCE_FEATURES):
+        older = {
+            **report["confidence"],
+            "features": list(names),
+            "weights": report["confidence"]["weights"][: len(names)],
+        }
+        write_with_confidence(exported["bundle"], older, exported["root"] / "older.tolb")
+        answer = Localizer.open(exported["root"] / "older.tolb").localize(" ".join(hints[0]))
+        assert answer.search is not None
+        expected = 1.0 / (
+            1.0 + np.exp(-(np.array(older["weights"]) @ confidence_features(answer.search)[: len(names)]))
+        )
+        assert answer.confidence_10m == pytest.approx(expected)
 
 
 @pytest.mark.parametrize("oracle", [False, True])

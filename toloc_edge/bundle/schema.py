@@ -132,10 +132,13 @@ CONFIDENCE_FEATURES = (
     "answer_share",
     "log1p_named_classes",
     "loglik_per_named_class",
+    "named_classes_short_of_terse",
 )
+# the fit before the terse speaker's feature (shipped until the fit saw nearest-1/2 texts): still used as fitted
+NAMED_CONFIDENCE_FEATURES = CONFIDENCE_FEATURES[:7]
 # the likelihood search's first fit (without how much the text names and how well it fits): still used as fitted
 SHORT_CONFIDENCE_FEATURES = CONFIDENCE_FEATURES[:5]
 # the fits the search states a confidence from
-USABLE_CONFIDENCE_FEATURES = (CONFIDENCE_FEATURES, SHORT_CONFIDENCE_FEATURES)
+USABLE_CONFIDENCE_FEATURES = (CONFIDENCE_FEATURES, NAMED_CONFIDENCE_FEATURES, SHORT_CONFIDENCE_FEATURES)
 # the features of the Jaccard search's fit (bundles before the observer model): still readable, not used
 LEGACY_CONFIDENCE_FEATURES = ("bias", "log_place_count", "log1p_spread_m", "answer_share", "score")

@@ -23,9 +23,10 @@ def calibrate(
     out: Path = typer.Option(None, "--out", help="Bundle to write [default: overwrite BUNDLE]."),
     threads: int = typer.Option(1, "--threads", min=1, help="onnxruntime intra-op threads."),
     observers: str = typer.Option(
-        "full,nearest-3,drop,casual,mix",
+        None,
         "--observers",
-        help="Comma-separated observer presets whose descriptions (of the split's positions) the fit sees.",
+        help="Comma-separated observer presets whose descriptions (of the split's positions) the fit sees "
+        "[default: export.calibrate's careful, careless and terse ones; the report lists them].",
     ),
     weights_from: Path = typer.Option(
         None,
@@ -43,7 +44,9 @@ def calibrate(
     elif data is None:
         raise UsageError("bundle calibrate needs --data DIR (queries to fit on) or --weights-from BUNDLE")
     else:
-        names = tuple(name.strip() for name in observers.split(",") if name.strip())
+        names = calibrate_mod.CALIBRATION_OBSERVERS
+        if observers is not None:
+            names = tuple(name.strip() for name in observers.split(",") if name.strip())
         preset = import_build_module("maps.observer", "maps").preset
         try:
             for name in names or ("",):
