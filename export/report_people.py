@@ -59,7 +59,8 @@ def observer_table(results_dir: Path) -> list[str]:
         "the default path (the observer likelihood with the bundle's own broad styles, not told who wrote them) "
         "beside the oracle (`oracle --bundle --observer`: the same search space scored with the true observer's "
         "parameters) and the learned path (`--method toa`). `bash tools/measure_observers.sh`; confidence: the "
-        "bundle's fit (select split, five observers), its expected calibration error over ten bins (in brackets, "
+        "bundle's fit (select split, eight observers: these six and the terse `nearest-1`, `nearest-2`), its "
+        "expected calibration error over ten bins (in brackets, "
         "where the JSON has it: the ECE a perfectly calibrated confidence shows on as many queries by chance).",
         "",
         "| data | observer | queries | SR@5 m | SR@10 m | SR@25 m | confidence ECE | oracle SR@10 m | "

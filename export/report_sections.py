@@ -128,7 +128,8 @@ def calibration_section(results_dir: Path) -> list[str]:
             lines = [
                 "## Confidence",
                 "",
-                "P(answer within 10 m), fitted on Helsinki select-region queries said by five observers (`toloc-edge "
+                "P(answer within 10 m), fitted on Helsinki select-region queries said by eight observers (the "
+                "presets, terse `nearest-1` and `nearest-2` among them; `toloc-edge "
                 "bundle calibrate --split select --select-split select`: the weights, and the prior's temperature, "
                 "off included, chosen there; nothing fitted on Helsinki val or Monaco), measured on the dataset's "
                 "own (generator) sentences of:",
