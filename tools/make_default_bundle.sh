@@ -32,7 +32,8 @@ $T model package runs/train_cont3/best.pt --out export/models/default
 # Deployment: the torch-free build with the shipped package (12.5 m grid, so a position is at most 6.25 m from its
 # nearest tile centre in each axis; 2 m description grid over the 25 m grid's windows; PQ memory of 4 codes a
 # token), then the 10 m confidence and the prior's temperature (off included) fitted and chosen on Helsinki
-# select-region queries said by five observer presets (nothing fitted on val, the reported split).
+# select-region queries said by eight observer presets, the terse among them (nothing fitted on val, the
+# reported split).
 $T bundle build maps/data/helsinki.osm.pbf --model export/models/default --out runs/default_raw.tolb \
     --grid-stride-m 12.5 --quantize pq4
 $T bundle calibrate runs/default_raw.tolb --data runs/data/helsinki --split select --select-split select \

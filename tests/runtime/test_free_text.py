@@ -164,6 +164,23 @@ def test_the_contract_accepts_the_lexicon_and_refuses_a_broken_one() -> None:
             _check_templates({**MANIFEST, "lexicon": broken})
 
 
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("a bank to the north, the river bank to the south", {N: ("building",), S: ("water",)}),
+        ("I am on the town square with a hospital to the east", {T: ("road",), E: ("building",)}),
+        ("a clock tower to the west and a tower to the east", {W: ("clock",), E: ("building",)}),
+        ("standing on a plaza, the cathedral north of me", {T: ("road",), N: ("building",)}),
+        ("bikes parked to the west, a bike lane to the east", {W: ("bicycle parking",), E: ("cycleway",)}),
+        ("on the footbridge, a road bridge to the north", {T: ("path",), N: ("road",)}),
+    ],
+)
+def test_everyday_places_read_as_what_the_map_draws_them_as(text: str, expected: dict[int, tuple[str, ...]]) -> None:
+    classes = _classes(text)
+    for direction, named in expected.items():
+        assert classes[direction] == named, text
+
+
 def test_every_lexicon_phrase_reads_as_its_class() -> None:
     for cls, phrases in lexicon_manifest()["classes"].items():  # type: ignore[union-attr]
         for phrase in phrases:
