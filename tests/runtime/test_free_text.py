@@ -181,6 +181,23 @@ def test_everyday_places_read_as_what_the_map_draws_them_as(text: str, expected:
         assert classes[direction] == named, text
 
 
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("grass everywhere except to the north", {N: (), S: ("grass",), W: ("grass",), E: ("grass",)}),
+        ("Surrounded by buildings except to the west where there is a park.",
+         {N: ("building",), S: ("building",), W: ("park",), E: ("building",)}),
+        ("Surrounded by buildings and trees, except to the west.",
+         {N: ("building", "tree"), W: (), E: ("building", "tree")}),
+        ("trees all around, apart from the east where there is water", {S: ("tree",), E: ("water",)}),
+    ],
+)  # fmt: skip
+def test_an_exception_takes_its_direction_out_of_all_around(text: str, expected: dict[int, tuple[str, ...]]) -> None:
+    classes = _classes(text)
+    for direction, named in expected.items():
+        assert classes[direction] == named, text
+
+
 def test_every_lexicon_phrase_reads_as_its_class() -> None:
     for cls, phrases in lexicon_manifest()["classes"].items():  # type: ignore[union-attr]
         for phrase in phrases:

@@ -343,12 +343,19 @@ def _bracketed(items: list[Item]) -> list[Item]:
 
 
 def _except(items: list[Item]) -> list[Item]:
-    """ "grass everywhere except to the north": every direction but the excepted ones."""
-    for k, item in enumerate(items[:-2]):
-        nxt, then = items[k + 1], items[k + 2]
-        excepting = item.kind == "D" and item.dirs == ALL and nxt.kind == "X" and nxt.text in {"except", "but", "apart"}
-        if excepting and then.kind == "D" and then.dirs:
-            item.dirs = tuple(d for d in ALL if d not in then.dirs)
+    """ "grass everywhere except to the north", "surrounded by buildings except to the west": every direction but
+    the excepted ones; the things named before the exception belong to the every-direction word, so the exception
+    ends their clause."""
+    for k, item in enumerate(items[1:-1], start=1):
+        then = items[k + 1]
+        if not (item.kind == "X" and item.text in {"except", "but", "apart"} and then.kind == "D" and then.dirs):
+            continue
+        back = k - 1
+        while back > 0 and (items[back].kind in {"C", "J"} or (items[back].kind, items[back].text) == ("S", ",")):
+            back -= 1
+        if items[back].kind == "D" and items[back].dirs == ALL:
+            items[back].dirs = tuple(d for d in ALL if d not in then.dirs)
+            item.kind = "S"  # what was named before the exception is not in the excepted direction
     return items
 
 
