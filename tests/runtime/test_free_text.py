@@ -198,6 +198,25 @@ def test_an_exception_takes_its_direction_out_of_all_around(text: str, expected:
         assert classes[direction] == named, text
 
 
+@pytest.mark.parametrize(
+    ("text", "where", "named", "beside"),
+    [
+        ("I am at the edge of the park, a road to the south", S, ("road",), "park"),
+        ("I am at the corner of the street with shops to the north", N, ("shop",), "street"),
+        ("I stand at the end of the road, buildings north.", N, ("building",), "road"),
+    ],
+)
+def test_the_speaker_at_the_edge_of_a_thing_is_beside_it_in_no_said_direction(
+    text: str, where: int, named: tuple[str, ...], beside: str
+) -> None:
+    got = READER.read(text)
+    assert got.classes[where] == named and got.unplaced == (beside,)
+
+
+def test_a_thing_at_the_edge_of_another_keeps_its_direction() -> None:
+    assert _classes("a bench at the edge of the park to the north")[N] == ("bench", "park")
+
+
 def test_every_lexicon_phrase_reads_as_its_class() -> None:
     for cls, phrases in lexicon_manifest()["classes"].items():  # type: ignore[union-attr]
         for phrase in phrases:

@@ -157,6 +157,10 @@ class ItemReader:
                 step = rel
             elif tok in _TOP_HEADINGS and i + 1 < len(toks) and toks[i + 1] in {":", "-"}:
                 out.append(Item("D", i, tok, dirs=(TOP,)))
+            elif (part := _speaker_at_part(toks, i, out)) is not None:
+                # "I'm at the edge of the park": beside the park, in no direction the words give
+                out.append(Item("D", i, tok, bind_after=True))
+                step = part
             elif (top := _underfoot(toks, i, out)) is not None:
                 out.append(Item("D", i, tok, dirs=(TOP,), bind_after=tok in w.UNDERFOOT_PREPOSITIONS))
                 step = top
@@ -357,6 +361,15 @@ def _except(items: list[Item]) -> list[Item]:
             items[back].dirs = tuple(d for d in ALL if d not in then.dirs)
             item.kind = "S"  # what was named before the exception is not in the excepted direction
     return items
+
+
+def _speaker_at_part(toks: list[str], i: int, out: list[Item]) -> int | None:
+    """Tokens of "at the edge of", "at the corner of" ... at i when the speaker stands there, or None."""
+    if toks[i] not in w.UNDERFOOT_PREPOSITIONS or not _beside_part(toks, i + 1):
+        return None
+    if not any(t in _SPEAKERS for t in _since_content(toks, out, i)):
+        return None
+    return 4 if toks[i + 1] in {"the", "a", "an"} else 3
 
 
 def _beside_part(toks: list[str], j: int) -> bool:
