@@ -40,14 +40,31 @@ def split_manifest(data: bytes) -> tuple[dict, int]:
 
 
 def rewrite_manifest(data: bytes, manifest: object, length_field: int | None = None) -> bytes:
-    """Re-encode the manifest (checksum honest) in place; payloads keep their offsets if it still fits."""
-    raw = msgpack.packb(manifest, use_bin_type=True)
+    """Re-encode the manifest (checksum honest) in place; payloads keep their offsets if it still fits, else all
+    of them move on by whole alignment steps, their offsets in a well-formed payload table with them (so the edit
+    is the only lie, whatever slack the manifest had)."""
     _, old_len = split_manifest(data)
     body = data[data_start(old_len) :]
-    pad = max(0, data_start(old_len) - s.PREFIX_BYTES - len(raw))
+    start = data_start(old_len)
+    raw = msgpack.packb(manifest, use_bin_type=True)
+    while data_start(len(raw)) > start and _payload_table(manifest):
+        step = data_start(len(raw)) - start
+        start += step
+        manifest = {**manifest, "payloads": [{**e, "offset": e["offset"] + step} for e in manifest["payloads"]]}
+        raw = msgpack.packb(manifest, use_bin_type=True)
+    pad = max(0, start - s.PREFIX_BYTES - len(raw))
     length = len(raw) if length_field is None else length_field
     header = s.MAGIC + struct.pack("<Q", length) + hashlib.sha256(raw).digest()
     return header + raw + b"\0" * pad + body
+
+
+def _payload_table(manifest: object) -> bool:
+    """Whether the manifest has a payload table whose offsets can be moved (a list of entries with int offsets)."""
+    entries = manifest.get("payloads") if isinstance(manifest, dict) else None
+    return isinstance(entries, list) and all(
+        isinstance(e, dict) and isinstance(e.get("offset"), int) and not isinstance(e.get("offset"), bool)
+        for e in entries
+    )
 
 
 def truncations(data: bytes) -> list[Mutation]:
