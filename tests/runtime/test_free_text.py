@@ -217,6 +217,20 @@ def test_a_thing_at_the_edge_of_another_keeps_its_direction() -> None:
     assert _classes("a bench at the edge of the park to the north")[N] == ("bench", "park")
 
 
+@pytest.mark.parametrize(
+    ("text", "top", "unplaced"),
+    [
+        ("Walking along a cycle path, a hedge to the west.", ("cycleway",), ()),
+        ("I am cycling along the bike lane; buildings west", ("cycleway",), ()),
+        ("I walk along the river, trees north", (), ("river",)),
+        ("a fence runs along the north side", (), ()),
+    ],
+)
+def test_a_speaker_moving_along_a_way_is_on_it(text: str, top: tuple[str, ...], unplaced: tuple[str, ...]) -> None:
+    got = READER.read(text)
+    assert got.classes[T] == top and got.unplaced == unplaced
+
+
 def test_every_lexicon_phrase_reads_as_its_class() -> None:
     for cls, phrases in lexicon_manifest()["classes"].items():  # type: ignore[union-attr]
         for phrase in phrases:

@@ -157,6 +157,9 @@ class ItemReader:
                 step = rel
             elif tok in _TOP_HEADINGS and i + 1 < len(toks) and toks[i + 1] in {":", "-"}:
                 out.append(Item("D", i, tok, dirs=(TOP,)))
+            elif tok == "along" and (along := self._speaker_along(toks, lex, i, out)) is not None:
+                # "walking along a cycle path": on it; "I walk along the river": beside it
+                out.append(Item("D", i, tok, dirs=along, bind_after=True))
             elif (part := _speaker_at_part(toks, i, out)) is not None:
                 # "I'm at the edge of the park": beside the park, in no direction the words give
                 out.append(Item("D", i, tok, bind_after=True))
@@ -192,6 +195,17 @@ class ItemReader:
                 out.append(Item("U", i, tok))
             i += step
         return _except(_bracketed(out))
+
+    def _speaker_along(self, toks: list[str], lex: list[str | None], i: int, out: list[Item]) -> tuple[str, ...] | None:
+        """Where the thing lies that the speaker moves along (at i: "along"): underfoot for a way one moves on,
+        no said direction for anything else; None when the speaker is not the one moving along it."""
+        if not any(t in _SPEAKERS or t in _MOVING for t in _since_content(toks, out, i)):
+            return None
+        j = i + 1 + (i + 1 < len(toks) and toks[i + 1] in {"the", "a", "an", "this", "that"})
+        hit = self.lexicon.match(lex, j) if j < len(toks) else None
+        if hit is None:
+            return None
+        return (TOP,) if hit[0] in _MOVED_ON else ()
 
     def _cardinal(self, toks: list[str], lex: list[str | None], i: int, dirs: tuple[str, ...], out: list[Item]) -> int:
         """A cardinal word: plain, "north of me", "a cafe on the north side of the street" (the way one stands
@@ -400,6 +414,12 @@ _SPEAKERS = w.FIRST_PERSON | {
     "located",
     "positioned",
 }
+
+
+# verbs of a speaker on the move ("cycling along the bike lane"), and the ways one moves along on
+_MOVING = frozenset({"walking", "walk", "cycling", "cycle", "riding", "ride", "driving", "drive", "going", "heading",
+                     "strolling", "running", "jogging", "moving", "biking", "wandering"})  # fmt: skip
+_MOVED_ON = frozenset({"road", "path", "cycleway", "busway"})
 
 
 def _underfoot(toks: list[str], i: int, out: list[Item]) -> int | None:
