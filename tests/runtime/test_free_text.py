@@ -231,6 +231,14 @@ def test_a_speaker_moving_along_a_way_is_on_it(text: str, top: tuple[str, ...], 
     assert got.classes[T] == top and got.unplaced == unplaced
 
 
+@pytest.mark.parametrize(
+    "text", ["im on the road theres a building north", "I'm on the road there is a building north and trees south"]
+)
+def test_a_run_on_starts_a_new_statement_at_there_is(text: str) -> None:
+    classes = _classes(text)
+    assert classes[T] == ("road",) and classes[N] == ("building",)
+
+
 def test_every_lexicon_phrase_reads_as_its_class() -> None:
     for cls, phrases in lexicon_manifest()["classes"].items():  # type: ignore[union-attr]
         for phrase in phrases:

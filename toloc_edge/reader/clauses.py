@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from toloc_edge.reader import words as w
 from toloc_edge.reader.items import Item
 
-_SPLIT_JOINERS = frozenset({"and", "with", "but", "while", "whereas", "plus", "then", "also", "whilst"})
+_SPLIT_JOINERS = frozenset({"and", "with", "but", "while", "whereas", "plus", "then", "also", "whilst", "there"})
 _MERGE_JOINERS = frozenset({"and", "or"})
 
 

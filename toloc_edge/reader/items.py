@@ -189,6 +189,9 @@ class ItemReader:
                 negated = False
             elif tok in w.CLAUSE_JOINERS or tok == "which":
                 out.append(Item("J", i, tok))
+            elif tok == "theres" or (tok == "there" and i + 1 < len(toks) and toks[i + 1] in _BE):
+                # "I'm on the road there's a building north": a run-on's new statement
+                out.append(Item("J", i, "there"))
             elif (compound := self.lexicon.compound(tok)) is not None:
                 out.append(Item("C", i, tok, cls=compound))
             elif tok not in w.FILLER and tok not in w.STANDING_VERBS and not tok.isdigit():
@@ -420,6 +423,7 @@ _SPEAKERS = w.FIRST_PERSON | {
 _MOVING = frozenset({"walking", "walk", "cycling", "cycle", "riding", "ride", "driving", "drive", "going", "heading",
                      "strolling", "running", "jogging", "moving", "biking", "wandering"})  # fmt: skip
 _MOVED_ON = frozenset({"road", "path", "cycleway", "busway"})
+_BE = frozenset({"is", "are", "was", "were", "s", "re"})
 
 
 def _underfoot(toks: list[str], i: int, out: list[Item]) -> int | None:
