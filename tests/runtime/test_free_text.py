@@ -239,6 +239,12 @@ def test_a_run_on_starts_a_new_statement_at_there_is(text: str) -> None:
     assert classes[T] == ("road",) and classes[N] == ("building",)
 
 
+def test_one_letter_directions_may_open_terse_sentences() -> None:
+    classes = _classes("On road. N building. S road, tree. W path. E building, street lamp.")
+    assert classes == (("road",), ("building",), ("road", "tree"), ("path",), ("building", "street lamp"))
+    assert _classes("S Main Street is to the north")[N] == ("road",)  # a street's name, not a heading
+
+
 def test_every_lexicon_phrase_reads_as_its_class() -> None:
     for cls, phrases in lexicon_manifest()["classes"].items():  # type: ignore[union-attr]
         for phrase in phrases:

@@ -95,7 +95,9 @@ def cardinal(toks: list[str], i: int) -> tuple[str, ...]:
     dirs = w.CARDINAL_WORDS.get(tok)
     if dirs:
         return dirs
-    if tok in w.LETTER_DIRECTIONS and (_letter_in_place(toks, i) or _last_of_letter_list(toks, i)):
+    if tok in w.LETTER_DIRECTIONS and (
+        _letter_in_place(toks, i) or _last_of_letter_list(toks, i) or _letter_heading(toks, i)
+    ):
         return w.LETTER_DIRECTIONS[tok]
     after_the = i > 0 and toks[i - 1] in {"the", "to", "my"}
     if (len(tok) >= 5 or (len(tok) == 4 and after_the)) and tok.isalpha() and tok not in w.FILLER:
@@ -107,6 +109,12 @@ def _letter_in_place(toks: list[str], i: int) -> bool:
     """Whether a one-letter direction at i stands where one does: before a colon, comma or "and" ("N: road"),
     after "to the" ("to the S")."""
     return (i + 1 < len(toks) and toks[i + 1] in _LETTER_NEXT) or (i > 0 and toks[i - 1] in _LETTER_PREV)
+
+
+def _letter_heading(toks: list[str], i: int) -> bool:
+    """ "N building. S road, tree.": a one-letter direction that opens a sentence, a word after it, in a sentence
+    that names no direction in words ("S Main Street is to the north" is a street's name)."""
+    return i == 0 and len(toks) > 1 and toks[1].isalpha() and not any(t in w.CARDINAL_WORDS for t in toks[1:])
 
 
 def _last_of_letter_list(toks: list[str], i: int) -> bool:
