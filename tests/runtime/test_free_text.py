@@ -100,6 +100,13 @@ def test_small_typos_are_read_and_ambiguous_ones_are_not_guessed() -> None:
     assert got.classes[W] == () and "streat" in got.unknown_words and got.classes[E] == ("bench",)
 
 
+def test_a_short_word_is_read_through_one_swap_of_neighbouring_letters_only() -> None:
+    assert _classes("im on the raod, a tere to the north")[:2] == (("road",), ("tree",))
+    got = READER.read("flower pots to the west, a shop to the east")  # "pots" is a word, not "post" mistyped
+    assert got.classes[W] == () and "pots" in got.unknown_words and got.classes[E] == ("shop",)
+    assert "raed" in READER.read("a raed to the north, a road south").unknown_words  # no swap gives a word
+
+
 def test_nothing_open_and_denied_classes() -> None:
     got = READER.read("a road to the north, nothing to the west, open to the east, no buildings to the south")
     assert got.classes == ((), ("road",), (), (), ())

@@ -3,8 +3,9 @@
 Built once per bundle from the manifest's templates.lexicon (maps/lexicon.py writes it); a bundle without one is
 read with its class names alone. A word is looked up as written, then as a singular ("benches" -> "bench",
 "lorries" -> "lorry"), then, when it is no known English word and long enough, as the one lexicon word within a
-small edit distance (jellyfish's Damerau-Levenshtein: "sidewlak" -> "sidewalk"). A typo that lies as near to two
-lexicon words is left unknown, never guessed.
+small edit distance (jellyfish's Damerau-Levenshtein: "sidewlak" -> "sidewalk"); a four-letter word only as two
+neighbouring letters swapped ("raod" -> "road"). A typo that lies as near to two lexicon words is left unknown,
+never guessed.
 """
 
 from __future__ import annotations
@@ -17,6 +18,9 @@ from toloc_edge.reader.words import FILLER, SCENE_NOUNS
 
 # the shortest word a typo is corrected in, and the edit distance allowed by word length
 MIN_TYPO_CHARS = 5
+# English words one neighbour swap away from a short lexicon word: never read as its typo ("flower pots")
+SWAP_LOOKALIKES = frozenset({"pots", "polo", "bran", "fats", "lien", "mats", "seta", "sing", "mali", "mani",
+                             "foto", "bere"})  # fmt: skip
 LONG_WORD_CHARS = 9
 
 
@@ -58,9 +62,21 @@ class Lexicon:
         word = self._singular(token)
         if word in self.vocabulary:
             return word, False
-        if len(token) < MIN_TYPO_CHARS or token in FILLER or token in SCENE_NOUNS or not token.isalpha():
+        if token in FILLER or token in SCENE_NOUNS or not token.isalpha() or len(token) < MIN_TYPO_CHARS - 1:
             return None, False
+        if len(token) < MIN_TYPO_CHARS:
+            return (None, False) if token in SWAP_LOOKALIKES else (self._swapped(token), True)
         return next((hit for form in (token, *_singulars(token)) if (hit := self._typo(form))), None), True
+
+    def _swapped(self, token: str) -> str | None:
+        """A short word's one typo read: two neighbouring letters after the first swapped ("raod" -> "road"),
+        when exactly one lexicon word results."""
+        hits = {
+            swapped
+            for k in range(1, len(token) - 1)
+            if (swapped := token[:k] + token[k + 1] + token[k] + token[k + 2 :]) != token and swapped in self.vocabulary
+        }
+        return hits.pop() if len(hits) == 1 else None
 
     def _singular(self, token: str) -> str:
         """The token's singular when the lexicon writes one ("benches" -> "bench"), else the token."""
