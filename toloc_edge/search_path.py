@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from toloc_edge.retrieval import Descriptors
 
 # a text naming fewer classes than this in all (one or two a direction) is a terse one (chosen on Helsinki select
-# by two-fold cross-validation of the fit's ECE, 4-16 tried: export.calibrate)
+# by two-fold cross-validation of the fit's ECE, 4-16 tried: tools/terse_threshold_cv.py)
 TERSE_NAMED_CLASSES = 8
 
 

@@ -212,11 +212,10 @@ class ItemReader:
         no said direction for anything else; None when the speaker is not the one moving along it."""
         if not any(t in _SPEAKERS or t in _MOVING for t in _since_content(toks, out, i)):
             return None
-        j = i + 1 + (i + 1 < len(toks) and toks[i + 1] in {"the", "a", "an", "this", "that"})
-        hit = self.lexicon.match(lex, j) if j < len(toks) else None
+        hit = self._thing_after(toks, lex, i + 1)
         if hit is None:
             return None
-        return (TOP,) if hit[0] in _MOVED_ON else ()
+        return (TOP,) if hit[0] in _WAYS else ()
 
     def _cardinal(self, toks: list[str], lex: list[str | None], i: int, dirs: tuple[str, ...], out: list[Item]) -> int:
         """A cardinal word: plain, "north of me", "a cafe on the north side of the street" (the way one stands
@@ -243,11 +242,14 @@ class ItemReader:
     def _way_after(self, toks: list[str], lex: list[str | None], k: int) -> int:
         """Tokens used by "the street" (an article, then a way one stands by: road, path, cycleway, busway) at k,
         or 0."""
-        start = k
-        if k < len(toks) and toks[k] in {"the", "a", "this", "that", "my"}:
-            k += 1
-        hit = self.lexicon.match(lex, k) if k < len(toks) else None
-        return k + hit[1] - start if hit is not None and hit[0] in _WAYS else 0
+        hit = self._thing_after(toks, lex, k)
+        return hit[1] if hit is not None and hit[0] in _WAYS else 0
+
+    def _thing_after(self, toks: list[str], lex: list[str | None], k: int) -> tuple[str, int] | None:
+        """(class, tokens used) of "the street", "a cycle path" (an article, then a class) at k, or None."""
+        start = k + (k < len(toks) and toks[k] in _ARTICLES)
+        hit = self.lexicon.match(lex, start) if start < len(toks) else None
+        return None if hit is None else (hit[0], start + hit[1] - k)
 
     def _relative(
         self, toks: list[str], i: int, faced: list[tuple[int, str]], offset: int, out: list[Item]
@@ -302,8 +304,10 @@ class ItemReader:
 
 
 _FACING_SKIP = {"to", "towards", "toward", "the", "due", "straight", "roughly"}
-# the ways a person stands on or by: "on the north side of the street" places a thing north of the speaker
+# the ways a person stands on, by or moves along: "on the north side of the street" places a thing north of the
+# speaker, "walking along a cycle path" puts the speaker on it
 _WAYS = frozenset({"road", "path", "cycleway", "busway"})
+_ARTICLES = frozenset({"the", "a", "an", "this", "that", "my"})
 
 
 def _orientation(toks: list[str], i: int) -> int:
@@ -427,10 +431,9 @@ _SPEAKERS = w.FIRST_PERSON | {
 }
 
 
-# verbs of a speaker on the move ("cycling along the bike lane"), and the ways one moves along on
+# verbs of a speaker on the move ("cycling along the bike lane")
 _MOVING = frozenset({"walking", "walk", "cycling", "cycle", "riding", "ride", "driving", "drive", "going", "heading",
                      "strolling", "running", "jogging", "moving", "biking", "wandering"})  # fmt: skip
-_MOVED_ON = frozenset({"road", "path", "cycleway", "busway"})
 _BE = frozenset({"is", "are", "was", "were", "s", "re"})
 
 
