@@ -12,6 +12,7 @@ point, not anywhere 10 m from the truth); a refined mode within 1.5 radii of a h
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -27,6 +28,9 @@ _FLAT_TOP = 0.02
 _SAME_MASS = 1e-9
 # buckets looked at when picking modes (the heaviest by their stencil sums)
 _MODE_POOL = 4096
+# buckets refined in one batch per mode still wanted (a vague or loose text's refined points often fall within the
+# separation of a heavier one: 12 buckets refined for 5 modes on average under the `mix` observer)
+_BATCH_PER_MODE = 4
 # squared distances within this relative margin of the radius' square are settled by hypot
 _UNSURE = 1e-9
 # the stencil sums go through a dense array of every bucket in the box while it holds at most this many per bucket
@@ -72,17 +76,19 @@ def posterior_modes(
     masses, counts = [], []
     separation_m = _SEPARATION_RADII * radius_m
     while len(points) < max_modes and free.any():
-        # the next buckets in turn, as many as modes are still wanted (which buckets come next does not depend on
-        # what their refinement gives, so they are refined together; no more than that many can be taken)
+        # the next buckets in turn, _BATCH_PER_MODE for each mode still wanted (which buckets come next does not
+        # depend on what their refinement gives, so they are refined together, in one batch where a refined point
+        # often lands within the separation of a heavier one; each is settled only when its turn comes, and none
+        # once enough modes are found: the same modes as refining one bucket at a time)
         chosen: list[int] = []
-        while len(chosen) < max_modes - len(points) and free.any():
+        while len(chosen) < _BATCH_PER_MODE * (max_modes - len(points)) and free.any():
             i = int(np.flatnonzero(free)[0])
             # a bucket within a radius: the same mode (whole bucket numbers: their squares are exact)
             offset = pool_xy - pool_xy[i]
             free &= offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] > _BUCKETS_PER_RADIUS**2
             chosen.append(int(buckets[pool[i]]))
         if lattice_m is None:
-            refined = [_refine(flat, xy, weight, bucket, width, radius_m) for bucket in chosen]
+            refined = (_refine(flat, xy, weight, bucket, width, radius_m) for bucket in chosen)
         else:
             refined = _refine_on_lattice(flat, xy, weight, np.array(chosen), width, radius_m, lattice_m)
         for point, mass, count in refined:
@@ -91,6 +97,8 @@ def posterior_modes(
             points.append(point)
             masses.append(mass)
             counts.append(count)
+            if len(points) == max_modes:
+                break
     by_mass = np.argsort(-np.array(masses), kind="stable")
     return Modes(np.array(points)[by_mass], np.array(masses)[by_mass], np.array(counts, dtype=np.int64)[by_mass])
 
@@ -194,11 +202,12 @@ def _refine_on_lattice(
     width: int,
     radius_m: float,
     lattice_m: float,
-) -> list[tuple[np.ndarray, float, int]]:
+) -> Iterator[tuple[np.ndarray, float, int]]:
     """_refine of several buckets at once, for cells on a square grid of spacing `lattice_m`: each bucket's disc
     cells laid on its own small dense patch (one array for all), each candidate's discs gathered at the grid
     offsets that lie within them (some 80 and 20 at 2 m), the best candidate per bucket found by segment
-    reductions; the same sums, in the same order, as one bucket at a time."""
+    reductions; the same sums, in the same order, as one bucket at a time. Each bucket is settled (_settle) as
+    it is asked for, in order."""
     local, starts, is_candidate, in_disc = _neighbourhood(flat, buckets, width)
     local_xy, local_weight = np.take(xy, local, axis=0), weight[local]
     owner = np.repeat(np.arange(len(buckets)), np.diff(starts))
@@ -229,22 +238,18 @@ def _refine_on_lattice(
     top = np.flatnonzero(score == np.maximum.reduceat(score, cand_starts)[cand_owner])
     best = top[np.searchsorted(cand_owner[top], np.arange(len(buckets)))]  # the first of each bucket's best
     disc_starts = np.searchsorted(owner[disc_at], np.arange(len(buckets) + 1))
-    out = []
     for b in range(len(buckets)):
         cells = slice(int(starts[b]), int(starts[b + 1]))
         discs = disc_at[disc_starts[b] : disc_starts[b + 1]]
-        out.append(
-            _settle(
-                local_xy[cells],
-                local_weight[cells],
-                np.take(local_xy, discs, axis=0),
-                local_weight[discs],
-                local_xy[cand_at[best[b]]],
-                (float(enough[b]), float(mass[best[b]]), float(inner[best[b]])),
-                radius_m,
-            )
+        yield _settle(
+            local_xy[cells],
+            local_weight[cells],
+            np.take(local_xy, discs, axis=0),
+            local_weight[discs],
+            local_xy[cand_at[best[b]]],
+            (float(enough[b]), float(mass[best[b]]), float(inner[best[b]])),
+            radius_m,
         )
-    return out
 
 
 def _settle(
