@@ -349,19 +349,22 @@ class DescriptionScorer:
 
     def score(self, statement: Statement, desc: np.ndarray) -> np.ndarray:
         """[m] float64 log P(statement | description) of the descriptions `desc`, as log_likelihoods scores them,
-        from the terms of only the lists they use (a walk's belief: the cost follows the cells in play)."""
+        from the terms of only the lists they use, held compactly (a walk's belief: the cost and the memory follow
+        the cells in play, not the index's lists)."""
         desc = np.asarray(desc, dtype=np.int64)
-        parts = {}
+        lik = self.likelihood
+        near_gain = lik.near_gains()
+        total = np.repeat(lik.log_weights[:, None], len(desc), axis=1)
         for d in statement.stated:
             entries = self.index.table.direction_entries(d)
-            used = np.unique(self.index.local_ids[d][desc]).astype(np.int64)
+            used, inverse = np.unique(self.index.local_ids[d][desc], return_inverse=True)
             named, denied = statement.named[d], statement.denied[d]
-            terms, lacking = self.likelihood.entry_terms(d, named, denied, entries.start + used)
-            full_terms = np.zeros((terms.shape[0], entries.stop - entries.start))
-            full_lacking = np.zeros(entries.stop - entries.start, dtype=np.int64)
-            full_terms[:, used], full_lacking[used] = terms, lacking
-            parts[d] = (full_terms, full_lacking)
-        return self._mixture(statement, parts, desc)
+            terms, lacking = lik.entry_terms(d, named, denied, entries.start + used.astype(np.int64))
+            total += terms[:, inverse.ravel()]
+            near = self._near_count(statement, d, desc) if lacking.any() else None
+            if near is not None:
+                total += near_gain[:, None] * near[None, :]
+        return _logsumexp(total)
 
     def _near_count(self, statement: Statement, d: int, desc: np.ndarray | None) -> np.ndarray | None:
         """[m] float32 how many of the classes named in direction d each description lacks there but sees in a

@@ -32,8 +32,10 @@ MIN_CELL_MASS = 1e-7
 KIDNAP_PRIOR = 1e-3
 # a place (cells linked within CLUSTER_LINK_M) holding at least this share of the belief is one that still fits
 PLACE_MIN_SHARE = 0.01
-# belief cells moved at once by predict
-_PREDICT_CHUNK = 1024
+# moves (belief cells x kernel offsets) made at once by predict
+_PREDICT_MOVES = 1 << 14
+# predict takes the belief's cells in bands of this many grid rows (64 m at 2 m)
+_BAND_ROWS = 32
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -89,6 +91,11 @@ class GridFilter:
         out[self.index.cells] = np.repeat(np.arange(self.index.descriptions, dtype=np.int32), self.index.cell_counts)
         return out
 
+    @cached_property
+    def standable(self) -> np.ndarray:
+        """[rows * cols] bool: the cells that carry a description (built once)."""
+        return self.cell_description >= 0
+
     def descriptions_of(self, cells: np.ndarray) -> np.ndarray:
         """[n] the description of each (standable) cell."""
         return self.cell_description[cells].astype(np.int64)
@@ -104,32 +111,41 @@ class GridFilter:
     def predict(self, belief: Belief, kernel: Kernel) -> Belief:
         """The belief after a move: each cell's mass spread over the kernel's offsets, kept on standable cells of
         the grid (the walker stands somewhere), renormalised. A move that leaves no standable cell keeps the
-        belief where it was. Cells go through in chunks, so memory stays near a chunk times the kernel."""
-        top = float(belief.log_mass.max())
-        parts = [
-            self._spread(
-                belief.cells[lo : lo + _PREDICT_CHUNK], belief.log_mass[lo : lo + _PREDICT_CHUNK] - top, kernel
-            )
-            for lo in range(0, len(belief.cells), _PREDICT_CHUNK)
-        ]
-        target = np.concatenate([p[0] for p in parts])
-        if len(target) == 0:
+        belief where it was.
+
+        The cells go through in bands of _BAND_ROWS grid rows (ascending cells: each band a slice), each band's
+        mass added into a dense window of the grid rows its moves reach; a row no later band can reach is read
+        out, its standable cells that receive at least MIN_CELL_MASS of the belief kept, and dropped from the
+        window. Memory stays near the window (some 40 rows of the grid) plus the moved belief, whatever the
+        belief's spread: a belief over much of the map received each target from many chunks of cells, and held
+        them all at once, negligible ones too."""
+        cols = self.grid.cols
+        rows = belief.cells // cols
+        reach = (int(kernel.offsets[:, 0].min()), int(kernel.offsets[:, 0].max()))
+        mass = np.exp(belief.log_mass - float(belief.log_mass.max()))
+        window = _RowWindow(self.grid.rows, cols, self.standable, MIN_CELL_MASS * float(mass.sum()))
+        chunk = max(1, _PREDICT_MOVES // len(kernel.log_p))
+        bands = np.flatnonzero(np.diff(rows // _BAND_ROWS)) + 1
+        for lo, hi in zip(np.concatenate([[0], bands]), np.concatenate([bands, [len(rows)]]), strict=True):
+            window.settle_below(int(rows[lo]) + reach[0])
+            window.reach(int(rows[lo]) + reach[0], int(rows[hi - 1]) + reach[1] + 1)
+            for at in range(lo, hi, chunk):
+                part = slice(at, min(at + chunk, hi))
+                window.add(*self._spread(belief.cells[part], mass[part], kernel))
+        window.settle_below(self.grid.rows)
+        cells, summed = window.settled()
+        if len(cells) == 0:
             return belief
-        cells, inverse = np.unique(target, return_inverse=True)
-        summed = np.bincount(inverse, weights=np.concatenate([p[1] for p in parts]), minlength=len(cells))
         return self._normalised(cells, np.log(summed))
 
-    def _spread(self, cells: np.ndarray, log_mass: np.ndarray, kernel: Kernel) -> tuple[np.ndarray, np.ndarray]:
-        """(distinct standable target cells, the mass each receives) of some cells moved by the kernel."""
+    def _spread(self, cells: np.ndarray, mass: np.ndarray, kernel: Kernel) -> tuple[np.ndarray, np.ndarray]:
+        """(target cells, the mass each move brings there) of some cells, their masses `mass`, moved by the
+        kernel: the moves that stay on the grid (a target may repeat)."""
         rows, cols = np.divmod(cells, self.grid.cols)
         r = rows[:, None] + kernel.offsets[None, :, 0]
         c = cols[:, None] + kernel.offsets[None, :, 1]
         inside = (r >= 0) & (r < self.grid.rows) & (c >= 0) & (c < self.grid.cols)
-        target = (r * self.grid.cols + c)[inside]
-        mass = np.exp(log_mass[:, None] + kernel.log_p[None, :])[inside]
-        keep = self.cell_description[target] >= 0
-        target, inverse = np.unique(target[keep], return_inverse=True)
-        return target, np.bincount(inverse, weights=mass[keep], minlength=len(target))
+        return (r * self.grid.cols + c)[inside], (mass[:, None] * np.exp(kernel.log_p)[None, :])[inside]
 
     def update(self, belief: Belief, cell_loglik: np.ndarray) -> tuple[Belief, float]:
         """(the belief weighed by the cells' log-likelihoods [n] of a text, log P(text | belief))."""
@@ -188,3 +204,45 @@ class GridFilter:
         keep = log_mass >= math.log(MIN_CELL_MASS)
         cells, log_mass = cells[keep], log_mass[keep]
         return Belief(cells, log_mass - logsumexp(log_mass))
+
+
+class _RowWindow:
+    """The moved mass of a predict on the grid rows still open (a dense [rows, cols] window), and the standable
+    cells of the rows already read out that received at least `least_mass` (ascending)."""
+
+    def __init__(self, grid_rows: int, cols: int, standable: np.ndarray, least_mass: float) -> None:
+        self.grid_rows, self.cols, self.standable, self.least_mass = grid_rows, cols, standable, least_mass
+        self.row0 = 0
+        self.mass = np.zeros((0, cols))
+        self._cells: list[np.ndarray] = []
+        self._mass: list[np.ndarray] = []
+
+    def settle_below(self, row: int) -> None:
+        """Read out the open rows above `row` (no later move reaches them)."""
+        row = min(max(row, self.row0), self.row0 + len(self.mass))
+        done = self.mass[: row - self.row0].ravel()
+        at = np.flatnonzero(done >= self.least_mass)
+        cells = self.row0 * self.cols + at
+        keep = self.standable[cells]
+        self._cells.append(cells[keep])
+        self._mass.append(done[at[keep]])
+        self.mass = self.mass[row - self.row0 :]
+        self.row0 = row
+
+    def reach(self, first: int, stop: int) -> None:
+        """Open rows up to `stop` (clipped to the grid), from `first` where no row is open."""
+        first, stop = max(first, 0), min(stop, self.grid_rows)
+        if len(self.mass) == 0:
+            self.row0 = max(first, self.row0)
+        grow = stop - self.row0 - len(self.mass)
+        if grow > 0:
+            self.mass = np.concatenate([self.mass, np.zeros((grow, self.cols))])
+
+    def add(self, targets: np.ndarray, mass: np.ndarray) -> None:
+        """Add moves (target cells, mass) that land on open rows."""
+        added = np.bincount(targets - self.row0 * self.cols, weights=mass, minlength=self.mass.size)
+        self.mass += added.reshape(self.mass.shape)
+
+    def settled(self) -> tuple[np.ndarray, np.ndarray]:
+        """(cells, mass) read out so far, ascending."""
+        return np.concatenate(self._cells), np.concatenate(self._mass)

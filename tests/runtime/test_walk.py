@@ -12,7 +12,7 @@ from maps.templates import sentence
 from toloc_edge.errors import UsageError
 from toloc_edge.motion import MAX_MOVE_M, MotionModel, check_move, parse_moved
 from toloc_edge.runtime import Localizer
-from toloc_edge.walk import GridFilter
+from toloc_edge.walk import MIN_CELL_MASS, Belief, GridFilter
 from toloc_edge.walk_path import Step
 
 
@@ -78,6 +78,32 @@ def test_the_predicted_belief_stays_normalised_on_standable_cells(shipped: Local
     assert math.isclose(float(belief.mass.sum()), 1.0, rel_tol=1e-9)
     assert np.all(grid_filter.cell_description[belief.cells] >= 0)
     assert np.all(np.diff(belief.cells) > 0)
+
+
+@pytest.mark.parametrize("moved", [(25.0, -10.0), (-30.0, 40.0), (0.0, 0.0)])
+def test_a_belief_spread_over_the_map_moves_as_each_cell_moved_alone(
+    shipped: Localizer, moved: tuple[float, float]
+) -> None:
+    # the reference: every cell's mass moved offset by offset, summed per standable target cell, cells receiving
+    # under MIN_CELL_MASS of the mass before the move dropped, renormalised
+    grid_filter = GridFilter(shipped.index())
+    rng = np.random.default_rng(7)
+    standable = np.flatnonzero(grid_filter.standable)
+    cells = np.sort(rng.choice(standable, 3000, replace=False))  # scattered over every row band of the grid
+    log_mass = rng.normal(0.0, 3.0, len(cells))
+    log_mass -= np.log(np.exp(log_mass).sum())
+    kernel = MotionModel().kernel(moved, grid_filter.grid.grid_m)
+    moved_belief = grid_filter.predict(Belief(cells, log_mass), kernel)
+    rows, cols = np.divmod(cells, grid_filter.grid.cols)
+    r = (rows[:, None] + kernel.offsets[None, :, 0]).ravel()
+    c = (cols[:, None] + kernel.offsets[None, :, 1]).ravel()
+    mass = (np.exp(log_mass)[:, None] * np.exp(kernel.log_p)[None, :]).ravel()
+    on_grid = (r >= 0) & (r < grid_filter.grid.rows) & (c >= 0) & (c < grid_filter.grid.cols)
+    target = (r * grid_filter.grid.cols + c)[on_grid]
+    summed = np.bincount(target, weights=mass[on_grid], minlength=grid_filter.grid.rows * grid_filter.grid.cols)
+    kept = np.flatnonzero(grid_filter.standable & (summed >= MIN_CELL_MASS))
+    assert np.array_equal(moved_belief.cells, kept)
+    assert np.allclose(moved_belief.mass, summed[kept] / summed[kept].sum(), rtol=1e-9, atol=0.0)
 
 
 def test_scoring_given_descriptions_equals_the_search_scores(shipped: Localizer) -> None:
