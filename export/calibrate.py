@@ -128,19 +128,27 @@ def confidence_of(bundle_path: Path) -> dict[str, Any] | None:
 
 
 def copy_confidence(source: Path, bundle_path: Path, out: Path) -> dict[str, Any]:
-    """Give a bundle the confidence fitted for another (e.g. an unseen city's bundle the training city's fit)."""
+    """Give a bundle the confidence fitted for another (e.g. an unseen city's bundle the training city's fit), with
+    the observer styles of the search it was fitted for: a fit holds only for the likelihood that made its features."""
     entry = confidence_of(source)
     if entry is None:
         raise InputFileError(f"{source} carries no fitted confidence; run 'toloc-edge bundle calibrate' on it first")
-    write_with_confidence(bundle_path, entry, out)
-    return {"confidence": entry, "copied_from": str(source)}
+    with open_bundle(source) as bundle:
+        observer = bundle.manifest.get("observer")
+    write_with_confidence(bundle_path, entry, out, observer)
+    return {"confidence": entry, "copied_from": str(source), "observer_copied": observer is not None}
 
 
-def write_with_confidence(bundle_path: Path, entry: dict[str, Any], out: Path) -> None:
-    """Write the bundle again, its manifest carrying the confidence entry (every payload unchanged)."""
+def write_with_confidence(
+    bundle_path: Path, entry: dict[str, Any], out: Path, observer: dict[str, Any] | None = None
+) -> None:
+    """Write the bundle again, its manifest carrying the confidence entry (and, where given, these observer
+    styles; every payload unchanged)."""
     with open_bundle(bundle_path) as bundle:
         fields = {k: v for k, v in bundle.manifest.items() if k not in schema.WRITER_KEYS}
         fields["confidence"] = entry
+        if observer is not None:
+            fields["observer"] = observer
         arrays, blobs = {}, {}
         for name in bundle.names():
             if bundle.payload(name).kind == schema.KIND_ARRAY:

@@ -155,9 +155,15 @@ def test_calibrated_bundle_reports_a_confidence_and_its_reliability(exported: di
     assert queries == report["confidence"]["fitted_on"]["queries"]
     assert mean_confidence == pytest.approx(report["fit_share_within_10m"], abs=1e-3)
     copied = exported["root"] / "copied.tolb"
-    copy_confidence(out, exported["bundle"], copied)
+    styled = exported["root"] / "styled.tolb"
+    with open_bundle(out) as bundle:
+        styles = dict(bundle.manifest["observer"])
+    styles["styles"] = [{**styles["styles"][0], "shuffle": 0.5}]  # a fit made for other styles than the target's
+    write_with_confidence(out, report["confidence"], styled, styles)
+    copy_confidence(styled, exported["bundle"], copied)
     with open_bundle(copied) as bundle:
         assert bundle.manifest["confidence"] == report["confidence"]
+        assert bundle.manifest["observer"] == styles  # the fit travels with the likelihood it was made for
     # a bundle calibrated before the fit knew how much a text names (the first five), or before it knew the terse
     # speaker (the first seven), keeps its confidence
     hints, _ = read_queries(exported["data_dir"], "train", None, 1)

@@ -31,8 +31,8 @@ def calibrate(
     weights_from: Path = typer.Option(
         None,
         "--weights-from",
-        help=f"Copy the fit of this bundle instead (e.g. for a city never trained on); '{SHIPPED_NAME}': the one "
-        "shipped in the package.",
+        help="Copy the fit of this bundle instead, with the observer styles it was fitted for (e.g. for a city "
+        f"never trained on); '{SHIPPED_NAME}': the one shipped in the package.",
     ),
 ) -> None:
     """Fit P(answer within 10 m) on the split's queries and store it in the bundle's manifest."""
