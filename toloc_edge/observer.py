@@ -160,7 +160,10 @@ class Style:
 def default_search_styles() -> list[Style]:
     """The broad observer family the search assumes when it is not told who wrote a description (every bundle's
     manifest carries it; bundles without one get this): a careful lister, a short one and a loose one, each with
-    room for every imperfection at a low rate. Written down, not fitted: no split's queries chose them."""
+    room for every imperfection at a low rate. Written down, not fitted: a coordinate search on Helsinki select
+    (tools/fit_search_styles: every probability and decay of each style moved up and down, judged by SR@10 over
+    the eight calibration observers) found no move worth more than noise, the best +0.34 points of that mean
+    (docs/results/search_styles_fit_select.json), so they stay as written."""
     careful = ObserverParams(
         "careful",
         keep_first=0.98,
