@@ -87,6 +87,7 @@ def posterior_modes(
             offset = pool_xy - pool_xy[i]
             free &= offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] > _BUCKETS_PER_RADIUS**2
             chosen.append(int(buckets[pool[i]]))
+        refined: Iterator[tuple[np.ndarray, float, int]]
         if lattice_m is None:
             refined = (_refine(flat, xy, weight, bucket, width, radius_m) for bucket in chosen)
         else:
