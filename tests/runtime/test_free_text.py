@@ -197,6 +197,10 @@ def test_everyday_places_read_as_what_the_map_draws_them_as(text: str, expected:
         ("Surrounded by buildings and trees, except to the west.",
          {N: ("building", "tree"), W: (), E: ("building", "tree")}),
         ("trees all around, apart from the east where there is water", {S: ("tree",), E: ("water",)}),
+        ("On the road. Buildings everywhere else except the west.",
+         {N: ("building",), S: ("building",), W: (), E: ("building",)}),
+        ("On the road. A park to the north, buildings everywhere else but the east.",
+         {N: ("park",), S: ("building",), W: ("building",), E: ()}),
     ],
 )  # fmt: skip
 def test_an_exception_takes_its_direction_out_of_all_around(text: str, expected: dict[int, tuple[str, ...]]) -> None:

@@ -61,7 +61,7 @@ class FreeReader:
         unplaced_classes: list[Item] = []
         heading: Item | None = None
         last_dir: Item | None = None
-        rest: list[tuple[int, list[Item]]] = []
+        rest: list[tuple[int, list[Item], tuple[str, ...]]] = []
         for (index, _), row, offset in zip(sentences, toks, offsets, strict=True):
             items = merge_directions(self._items.items(row, faced, offset))
             if not any(it.kind in {"C", "D", "E"} for it in items):
@@ -78,15 +78,15 @@ class FreeReader:
             unplaced_classes.extend(it for it in unplaced if it.kind == "C")
             for target, owned in groups:
                 unknown.extend(it.text for it in owned if it.kind == "U")
-                if target.dirs == REST:
-                    rest.append((index, owned))
+                if target.dirs[:1] == REST:
+                    rest.append((index, owned, target.dirs[1:]))
                 elif not target.dirs:
                     unplaced_classes.extend(it for it in owned if it.kind == "C")
                 else:
                     statements.extend(_statements(index, target.dirs, owned))
         said = {s.direction for s in statements if s.classes or s.empty}
-        for index, owned in rest:
-            statements.extend(_statements(index, tuple(d for d in ALL if d not in said), owned))
+        for index, owned, excepted in rest:
+            statements.extend(_statements(index, tuple(d for d in ALL if d not in said and d not in excepted), owned))
         placed = {c for st in statements for c in (*st.classes, *st.denied)}
         unplaced_words = [it.text for it in unplaced_classes if it.cls not in placed]
         return FreeReading(statements, unknown, list(dict.fromkeys(unplaced_words)))

@@ -19,7 +19,8 @@ from toloc_edge.reader.lexicon import Lexicon
 
 TOP = "top"
 ALL = (w.NORTH, w.SOUTH, w.WEST, w.EAST)
-REST = ("rest",)  # the directions not said elsewhere in the text, resolved at the end
+# the directions not said elsewhere in the text, resolved at the end; ("rest", d, ...): less the excepted d, ...
+REST = ("rest",)
 _TOKEN = re.compile(r"[^\W_]+|[,:;()\[\]{}<>|*•–—-]|[/&+]")
 _INNER_DASH = re.compile(r"(?<=\w)[-‐‑](?=\w)")
 _APOSTROPHES = re.compile(r"['’‘`´]")
@@ -377,8 +378,8 @@ def _bracketed(items: list[Item]) -> list[Item]:
 
 def _except(items: list[Item]) -> list[Item]:
     """ "grass everywhere except to the north", "surrounded by buildings except to the west": every direction but
-    the excepted ones; the things named before the exception belong to the every-direction word, so the exception
-    ends their clause."""
+    the excepted ones ("buildings everywhere else except the west": every direction not said but those); the things
+    named before the exception belong to the every-direction word, so the exception ends their clause."""
     for k, item in enumerate(items[1:-1], start=1):
         then = items[k + 1]
         if not (item.kind == "X" and item.text in {"except", "but", "apart"} and then.kind == "D" and then.dirs):
@@ -389,6 +390,9 @@ def _except(items: list[Item]) -> list[Item]:
         if items[back].kind == "D" and items[back].dirs == ALL:
             items[back].dirs = tuple(d for d in ALL if d not in then.dirs)
             item.kind = "S"  # what was named before the exception is not in the excepted direction
+        elif items[back].kind == "D" and items[back].dirs[:1] == REST:
+            items[back].dirs = (*items[back].dirs, *then.dirs)  # the directions not said, less the excepted
+            item.kind = "S"
     return items
 
 
@@ -482,6 +486,8 @@ def _around(toks: list[str], i: int) -> tuple[tuple[str, ...], int] | None:
     prev = toks[i - 1] if i > 0 else ""
     if tok == "around" and (prev == "all" or nxt in {"me", "us"}):
         return ALL, 2 if nxt in {"me", "us"} else 1
+    if tok in {"everywhere", "anywhere"} and nxt == "else":
+        return REST, 2
     if tok in {"surrounded", "everywhere", "anywhere"}:
         return ALL, 2 if nxt == "by" else 1
     if tok in {"all", "every", "each"} and nxt in {"sides", "side", "directions", "direction", "round"}:
