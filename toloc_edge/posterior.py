@@ -12,6 +12,7 @@ point, not anywhere 10 m from the truth); a refined mode within 1.5 radii of a h
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import lru_cache
@@ -28,8 +29,8 @@ _FLAT_TOP = 0.02
 _SAME_MASS = 1e-9
 # buckets looked at when picking modes (the heaviest by their stencil sums)
 _MODE_POOL = 4096
-# buckets refined in one batch per mode still wanted (a vague or loose text's refined points often fall within the
-# separation of a heavier one: 12 buckets refined for 5 modes on average under the `mix` observer)
+# at most this many buckets refined in one round per mode still wanted (a loose text's refined points often fall
+# within the separation of a heavier one: 12 buckets refined in 4.4 rounds for 5 modes on average under `mix`)
 _BATCH_PER_MODE = 4
 # squared distances within this relative margin of the radius' square are settled by hypot
 _UNSURE = 1e-9
@@ -75,13 +76,16 @@ def posterior_modes(
     points: list[np.ndarray] = []
     masses, counts = [], []
     separation_m = _SEPARATION_RADII * radius_m
+    per_mode = 1.0
     while len(points) < max_modes and free.any():
-        # the next buckets in turn, _BATCH_PER_MODE for each mode still wanted (which buckets come next does not
-        # depend on what their refinement gives, so they are refined together, in one batch where a refined point
-        # often lands within the separation of a heavier one; each is settled only when its turn comes, and none
-        # once enough modes are found: the same modes as refining one bucket at a time)
+        # the next buckets in turn, as many as modes are still wanted, and after a round where some refined points
+        # fell within the separation of a heavier one (they often do again), as many more as that round needed per
+        # mode found (at most _BATCH_PER_MODE): which buckets come next does not depend on what their refinement
+        # gives, so they are refined together; each is settled only when its turn comes, and none once enough modes
+        # are found (the same modes as one bucket at a time)
         chosen: list[int] = []
-        while len(chosen) < _BATCH_PER_MODE * (max_modes - len(points)) and free.any():
+        wanted = math.ceil(per_mode * (max_modes - len(points)))
+        while len(chosen) < wanted and free.any():
             i = int(np.flatnonzero(free)[0])
             # a bucket within a radius: the same mode (whole bucket numbers: their squares are exact)
             offset = pool_xy - pool_xy[i]
@@ -92,6 +96,7 @@ def posterior_modes(
             refined = (_refine(flat, xy, weight, bucket, width, radius_m) for bucket in chosen)
         else:
             refined = _refine_on_lattice(flat, xy, weight, np.array(chosen), width, radius_m, lattice_m)
+        found = len(points)
         for point, mass, count in refined:
             if points and np.min(np.hypot(*(np.array(points) - point).T)) <= separation_m:
                 continue
@@ -100,6 +105,7 @@ def posterior_modes(
             counts.append(count)
             if len(points) == max_modes:
                 break
+        per_mode = min(float(_BATCH_PER_MODE), len(chosen) / max(len(points) - found, 1))
     by_mass = np.argsort(-np.array(masses), kind="stable")
     return Modes(np.array(points)[by_mass], np.array(masses)[by_mass], np.array(counts, dtype=np.int64)[by_mass])
 
