@@ -73,16 +73,21 @@ def observer_table(results_dir: Path) -> list[str]:
 
 def every_query_table(results_dir: Path) -> list[str]:
     """The default path on every query of each city's split under each observer (tools/summarize_observers.py's
-    JSON), where the 600-query table above is a sample: the figures an issue's floor is held to."""
+    JSON), where the 600-query table above is a sample: the figures an issue's floor is held to, beside each
+    observer's oracle on the same queries where its JSON (observers_all_CITY_oracle.json) is there."""
     rows = []
     for city, label in CITIES:
         record = _load(results_dir / f"observers_all_{city}.json")
+        oracle = _load(results_dir / f"observers_all_{city}_oracle.json")
+        limits = {} if oracle is None else {(r["observer"], r["queries"]): r["SR@10m"] for r in oracle["rows"]}
         for row in [] if record is None else record["rows"]:
             chance = row.get("ece_if_calibrated")
             ece = "-" if row["ece_10m"] is None else f"{row['ece_10m']:.3f}"
+            limit = limits.get((row["observer"], row["queries"]))
+            beside = f"{limit:.2f} | {row['SR@10m'] / limit:.3f}" if limit else "- | -"
             rows.append(
                 f"| {label} | {row['observer']} | {row['queries']:,} | {row['SR@5m']:.2f} | {row['SR@10m']:.2f} | "
-                f"{row['SR@25m']:.2f} | {ece}{'' if chance is None else f' ({chance:.3f})'} |"
+                f"{row['SR@25m']:.2f} | {ece}{'' if chance is None else f' ({chance:.3f})'} | {beside} |"
             )
     if not rows:
         return []
@@ -90,12 +95,15 @@ def every_query_table(results_dir: Path) -> list[str]:
         "### Every query of the split",
         "",
         "The same observers on every Helsinki val query and on 4,000 Monaco queries (evenly spaced), default path "
-        "only (`toloc-edge evaluate --bundle B --data D --split S --observer PRESET --out F`, summed up by "
+        "(`toloc-edge evaluate --bundle B --data D --split S --observer PRESET --out F`, summed up by "
         "`python -m tools.summarize_observers`): the table above samples 600. In brackets: the ECE a perfectly "
-        "calibrated confidence shows on as many queries by chance.",
+        "calibrated confidence shows on as many queries by chance. Beside it, the oracle on the same queries and "
+        "search space (`toloc-edge oracle D --bundle B --split S --observer PRESET [--limit 4000]`): what any "
+        "search could do with those words.",
         "",
-        "| data | observer | queries | SR@5 m | SR@10 m | SR@25 m | confidence ECE |",
-        "|---|---|---|---|---|---|---|",
+        "| data | observer | queries | SR@5 m | SR@10 m | SR@25 m | confidence ECE | oracle SR@10 m | "
+        "default / oracle |",
+        "|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
     ]
