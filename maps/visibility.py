@@ -120,7 +120,8 @@ def _nearest_kernel(
 
     Each ray is walked outwards; once it meets a building, the rest of that radial bin is still seen and the
     ray stops after it (`next_bin_start[k]`: the first sample of the bin after sample k's). Samples are visited
-    in increasing k, so the first hit of a class is its nearest."""
+    in increasing k, so the first hit of a class is its nearest, and a sample with the same code and direction as
+    the last non-empty one is skipped."""
     n = bases.shape[0]
     sectors, k_count = flat_offsets.shape
     out = np.full((n, num_directions, num_classes), never, dtype=np.int64)
@@ -132,10 +133,16 @@ def _nearest_kernel(
             directions = sample_direction[v]
             k_stop = k_count
             k = 0
+            last_code = 0
+            last_d = -1
             while k < k_stop:
                 code = codes[base + offsets[k]]
-                if code != 0:
+                # a sample that repeats the last non-empty one in the same direction adds nothing: its classes
+                # are already seen nearer (runs of one road or area along a ray: a quarter of the walk's time)
+                if code != 0 and (code != last_code or directions[k] != last_d):
                     d = directions[k]
+                    last_code = code
+                    last_d = d
                     area = code & 7
                     if area > 0:
                         if area == building and k_stop == k_count:
@@ -157,11 +164,13 @@ def seen_classes(packed: PackedRaster, positions_xy: np.ndarray, polar: PolarGri
 
     Returns (seen [n, 5, 49] bool, nearest_sample [n, 5, 49] int: radial sample index, meaningful where seen).
     A compiled ray walk (numba, both cores): about 20x the vectorized numpy gathers it replaced, which a test
-    keeps as the reference (and 1.2-1.5x the first compiled walk, which tested every sample against the stop).
+    keeps as the reference (and 1.2-1.5x the first compiled walk, which tested every sample against the stop);
+    skipping repeated codes and 32-bit offsets took a one-process Helsinki build to 0.77x its CPU seconds
+    (docs/results/build_pair_ray_skip_repeats.json).
     """
     never = polar.samples_per_ray
     width = packed.codes.shape[1]
-    flat_offsets = (polar.pixel_offsets[..., 0] * width + polar.pixel_offsets[..., 1]).astype(np.int64)
+    flat_offsets = (polar.pixel_offsets[..., 0] * width + polar.pixel_offsets[..., 1]).astype(np.int32)
     nearest = _nearest_kernel(
         packed.codes.ravel(),
         _pixel_bases(packed, np.asarray(positions_xy, dtype=np.float64).reshape(-1, 2), polar),
