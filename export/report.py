@@ -231,9 +231,10 @@ def render_examples(rows: list[dict[str, Any]], figures_dir: Path, per_row: int 
 def extra_sections(results_dir: Path, figures: Path) -> list[str]:
     """Descriptions as people give them (observer presets, walks, free English), learning curve, training-city
     ablation, nearest-3 listing, model sizing, the 10 m confidence's reliability, the cross-city table, bundle
-    build costs, the four towns as one region and the projection to a country's mapped urban area."""
+    build costs, the four towns as one region (queries and walks) and the projection to a country's mapped urban
+    area."""
     from export.report_people import every_query_table, free_text_table, observer_table, walks_table
-    from export.report_region import four_towns_table, projection_table
+    from export.report_region import four_towns_table, projection_table, region_walks_table
     from export.report_sections import (
         ablation_table,
         bundle_build_table,
@@ -258,6 +259,7 @@ def extra_sections(results_dir: Path, figures: Path) -> list[str]:
         cross_city_table(results_dir),
         bundle_build_table(results_dir),
         four_towns_table(results_dir),
+        region_walks_table(results_dir),
         projection_table(results_dir),
     ):
         parts += section

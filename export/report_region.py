@@ -1,7 +1,7 @@
 """The region sections of docs/RESULTS.md (issue 28.4): Helsinki val on the Helsinki bundle alone and on the four
 shipped towns as one region index, and a linear projection of build CPU, disk and query time to a country's
-mapped urban area. Every figure is read from docs/results/ (tools/region_bench.py's, tools/region_near_bench.py's
-and `bundle build`'s JSON);
+mapped urban area. Every figure is read from docs/results/ (tools/region_bench.py's, tools/region_near_bench.py's,
+tools/region_walk_bench.py's and `bundle build`'s JSON);
 a section is left out while its files do not exist."""
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from typing import Any
 
 FOUR_TOWNS = "region_four_towns.json"
 FOUR_TOWNS_NEAR = "region_four_towns_near.json"
+FOUR_TOWN_WALKS = "region_walks_four_towns.json"
 REGION_BENCHES = ("region_helsinki_monaco.json", "region_helsinki_monaco_kotka.json", FOUR_TOWNS)
 TOWNS = ("helsinki", "monaco", "kotka", "boras")
 # A shard's file stem -> the town whose `bundle build` figures it shares (the shipped bundle is Helsinki's).
@@ -79,6 +80,42 @@ def four_towns_table(results_dir: Path) -> list[str]:
         f" queries with several shards fitting equally: {region['queries_with_several_shards_fitting']}; opening"
         f" the index: {region['open_index_ms']:.2f} ms.",
         *_bound_line(bench),
+        "",
+    ]
+    return lines
+
+
+def region_walks_table(results_dir: Path) -> list[str]:
+    """Helsinki val walks fused on the Helsinki bundle alone and over the four-town region index."""
+    bench = _load(results_dir / FOUR_TOWN_WALKS)
+    if not bench:
+        return []
+    lines = [
+        "### Walks over the region",
+        "",
+        f"`{bench['command']}`: {bench['walks']} walks of `evaluate --walks` (Helsinki val, the `{bench['observer']}`",
+        "observer, 5 % odometry noise, steps of 15-30 m) tracked on the Helsinki bundle alone and over the",
+        "four-town region index. Over the region a walk starts in every shard, each weighted by its summed",
+        "likelihood of the first text, and each later step weighs every shard by how well its belief explains the",
+        "step; the heaviest shard answers, its confidence times its share. A region answer counts for SR@10 only",
+        f"when the Helsinki shard gives it. {bench['machine']['cpu']}, {bench['machine']['cores']} cores, load",
+        f"average {_load_average(bench)} before; step ms over the region: every shard's step together.",
+        "",
+        "| after | bundle | SR@10 | ECE (10 bins) | mean confidence | answered by another town | shards in play"
+        " | step p50 ms |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for k in bench["helsinki_alone"]:
+        for name, label in (("helsinki_alone", "Helsinki alone"), ("region", "four-town region")):
+            row = bench[name][k]
+            lines.append(
+                f"| {k} | {label} | {row['sr10']:.1f} | {row['ece_10m']:.4f} | {row['mean_confidence_10m']:.3f} | "
+                f"{100 * row['answered_elsewhere_share']:.1f} % | {row['shards_in_play_mean']:.2f} | "
+                f"{row['step_ms_p50']:.1f} |"
+            )
+    lines += [
+        "",
+        f"The region's single query on each walk's first text: SR@10 {bench['region_single_query_sr10']:.1f}.",
         "",
     ]
     return lines

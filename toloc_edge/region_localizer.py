@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import TracebackType
@@ -37,8 +37,11 @@ from toloc_edge.answer import Answer
 from toloc_edge.bundle.region import RegionIndex, Shard, open_shard, read_index
 from toloc_edge.errors import BundleError, UsageError
 from toloc_edge.likelihood_search import TIE_NATS
+from toloc_edge.motion import MotionModel
+from toloc_edge.region_walk import RegionWalk
 from toloc_edge.runtime import BATCH_ERRORS, Localizer, PreparedQuery
 from toloc_edge.sessions import DEFAULT_THREADS
+from toloc_edge.walk_path import Step, WalkStep
 
 EARTH_RADIUS_KM = 6371.0088
 # what SearchResult.picked_by says when the shard with the most tied positions was chosen among equal shards
@@ -258,9 +261,20 @@ class RegionLocalizer:
                 out.append(exc)
         return out
 
-    def walk(self, motion: object = None) -> Any:
-        """Walks are answered on one bundle only, for now: UsageError."""
-        raise UsageError("a walk over a region index is not supported yet; give one shard's bundle")
+    def track(self, steps: Iterable[Step | dict[str, Any]], motion: MotionModel | None = None) -> Iterator[WalkStep]:
+        """Fuse a walk over the region (toloc_edge.region_walk), as Localizer.track does on one bundle; each step
+        also names the shard that answers and the shards still in play."""
+        return self.walk(motion).track(steps)
+
+    def walk(self, motion: MotionModel | None = None) -> RegionWalk:
+        """A new walk over the region to feed step by step (RegionWalk.step)."""
+        if self.closed:
+            raise UsageError("this Localizer is closed; open the region index again")
+        return RegionWalk(self, motion)
+
+    def shard_localizers(self) -> dict[str, Localizer]:
+        """Every usable shard's Localizer by shard id (opened on first need)."""
+        return {shard.id: localizer for shard, localizer in self._usable()}
 
     def _usable(self) -> list[tuple[Shard, Localizer]]:
         """The selected shards that open, in index order, each opened on first need (a bad one is refused or,

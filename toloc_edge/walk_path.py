@@ -15,9 +15,10 @@ as it should costs only the cells in play.
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -103,9 +104,23 @@ class WalkStep:
     hints: Hints
     search: SearchResult | None
     time_ms: float
+    # log P(text | the belief before it); where the step started the walk, the log of the sum over the map's
+    # standable cells of P(text | cell) (its evidence under a prior of one per cell: what compares two maps)
+    log_evidence: float | None = None
+    shard: str | None = None  # over a region index: the shard that answers
+    shard_shares: tuple[tuple[str, float], ...] = ()  # ... and every shard still in play, with its probability
 
     def to_dict(self) -> dict[str, Any]:
-        """The step as `localize --walk` prints it (JSON-ready, floats rounded, no timing)."""
+        """The step as `localize --walk` prints it (JSON-ready, floats rounded, no timing; over a region index
+        also the answering shard and the shards still in play)."""
+        region = (
+            {}
+            if self.shard is None
+            else {
+                "shard": self.shard,
+                "shards_in_play": [{"shard": k, "share": round(v, 4)} for k, v in self.shard_shares],
+            }
+        )
         return {
             "step": self.step,
             "lat_deg": round(self.lat_deg, 7),
@@ -122,6 +137,7 @@ class WalkStep:
             "belief_cells": self.cells,
             "places": place_records(self.places, self.place_latlon),
             "hints": list(self.hints.sentences),
+            **region,
         }
 
 
@@ -160,15 +176,16 @@ class Tracker:
         """Fuse one more step into this walk and answer it (UsageError for a text without a hint)."""
         start = time.perf_counter()
         hints = self.read(step.text)
-        self.belief, checked, lost, search = self._step(self.belief, hints, step.moved_m)
+        self.belief, checked, lost, search, evidence = self._step(self.belief, hints, step.moved_m)
         self.steps_done += 1
-        return self._answer(self.steps_done, step, hints, (checked, lost), search, start)
+        answered = self._answer(self.steps_done, step, hints, (checked, lost), search, start)
+        return replace(answered, log_evidence=evidence)
 
     def _step(
         self, belief: Belief | None, hints: Hints, moved_m: tuple[float, float] | None
-    ) -> tuple[Belief, bool, bool, SearchResult | None]:
+    ) -> tuple[Belief, bool, bool, SearchResult | None, float]:
         """(the belief after this step, whether the map was searched, whether the text fit nowhere near the
-        belief, the single search when the walk starts here)."""
+        belief, the single search when the walk starts here, the step's log-evidence as WalkStep states it)."""
         scorer = self.search_path.scorer()
         statement = self.search_path.statement(hints)
         if belief is not None:
@@ -177,15 +194,21 @@ class Tracker:
             desc, inverse = np.unique(self.filter.descriptions_of(predicted.cells), return_inverse=True)
             posterior, evidence = self.filter.update(predicted, scorer.score(statement, desc)[inverse])
             if evidence >= CHECK_NATS_PER_DIRECTION * max(len(statement.stated), 1):
-                return posterior, False, False, None
+                return posterior, False, False, None, evidence
             terms = scorer.terms(statement)
             cand, loglik = scorer.log_likelihoods(statement, terms=terms)
-            if not self.filter.lost(evidence, self.filter.map_evidence(cand, loglik)):
-                return posterior, True, False, None
-            return self.filter.start(cand, loglik), True, True, self.find(hints, terms)
+            map_evidence = self.filter.map_evidence(cand, loglik)
+            if not self.filter.lost(evidence, map_evidence):
+                return posterior, True, False, None, evidence
+            return self.filter.start(cand, loglik), True, True, self.find(hints, terms), self._summed(map_evidence)
         terms = scorer.terms(statement)  # made once: the map's likelihoods and the single search share them
         cand, loglik = scorer.log_likelihoods(statement, terms=terms)
-        return self.filter.start(cand, loglik), True, False, self.find(hints, terms)
+        started = self._summed(self.filter.map_evidence(cand, loglik))
+        return self.filter.start(cand, loglik), True, False, self.find(hints, terms), started
+
+    def _summed(self, map_evidence: float) -> float:
+        """log of the sum over the map's standable cells of P(text | cell), from the mean (GridFilter.map_evidence)."""
+        return map_evidence + math.log(len(self.filter.index.cells))
 
     def _answer(
         self,

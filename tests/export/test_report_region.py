@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from export.report_region import TOWNS, four_towns_table, projection_table
+from export.report_region import TOWNS, four_towns_table, projection_table, region_walks_table
 
 
 def _bench(shards: list[str], alone_p50: float, exhaustive_p50: float, bounded_p50: float) -> dict:
@@ -88,3 +88,35 @@ def test_the_four_town_table_shows_the_exhaustive_scan_beside_the_bound(tmp_path
     lines = four_towns_table(_results(tmp_path))
     assert any(line.startswith("| four-town region, `--exhaustive` | 90.00") for line in lines)
     assert any("1.20 of 4 with the bound" in line and "0 of 10" in line for line in lines)
+
+
+def _walk_row(sr10: float, elsewhere: float, shards: float) -> dict:
+    return {
+        "sr10": sr10,
+        "ece_10m": 0.03,
+        "mean_confidence_10m": sr10 / 100,
+        "answered_elsewhere_share": elsewhere,
+        "shards_in_play_mean": shards,
+        "step_ms_p50": 5.0,
+    }
+
+
+def test_the_region_walk_table_puts_each_step_count_alone_and_over_the_region(tmp_path: Path) -> None:
+    assert region_walks_table(tmp_path) == []
+    bench = {
+        "command": "python -m tools.region_walk_bench",
+        "walks": 20,
+        "observer": "casual",
+        "helsinki_alone": {"1": _walk_row(60.0, 0.0, 1.0), "3": _walk_row(95.0, 0.0, 1.0)},
+        "region": {"1": _walk_row(50.0, 0.25, 3.5), "3": _walk_row(95.0, 0.0, 1.2)},
+        "region_single_query_sr10": 50.0,
+        "machine": {"cpu": "test cpu", "cores": "2", "uptime_before": "up, load average: 1.50, 1.00, 0.50"},
+    }
+    (tmp_path / "region_walks_four_towns.json").write_text(json.dumps(bench))
+    rows = [line for line in region_walks_table(tmp_path) if line.startswith("| 1 ") or line.startswith("| 3 ")]
+    assert rows == [
+        "| 1 | Helsinki alone | 60.0 | 0.0300 | 0.600 | 0.0 % | 1.00 | 5.0 |",
+        "| 1 | four-town region | 50.0 | 0.0300 | 0.500 | 25.0 % | 3.50 | 5.0 |",
+        "| 3 | Helsinki alone | 95.0 | 0.0300 | 0.950 | 0.0 % | 1.00 | 5.0 |",
+        "| 3 | four-town region | 95.0 | 0.0300 | 0.950 | 0.0 % | 1.20 | 5.0 |",
+    ]

@@ -14,11 +14,13 @@ from types import SimpleNamespace
 import pytest
 
 from tests.runtime.conftest import REPO, run_cli
+from tests.runtime.test_walk import straight_walk, text_at
 from toloc_edge.answer import Answer
 from toloc_edge.bundle.region import read_index, write_index
 from toloc_edge.grid_payload import GRID_BLOB
 from toloc_edge.region_localizer import RegionLocalizer, combine_answers
 from toloc_edge.runtime import Localizer
+from toloc_edge.walk_path import Step
 from tools.bundle_mutations import rewrite_manifest, split_manifest
 
 QUERY = (
@@ -189,3 +191,61 @@ def test_exhaustive_gives_the_same_answer(region: Path) -> None:
     _, bounded = _json("--bundle", str(region))
     _, every = _json("--bundle", str(region), "--exhaustive")
     assert bounded == every and every["searched_shards"] == 2
+
+
+def _walk_on(localizer: Localizer, steps: int) -> list[Step]:
+    """A straight walk east over a shard's own grid, each step its own description, 20 m apart."""
+    cells = straight_walk(localizer, steps, 10)
+    return [Step(text_at(localizer, c), None if k == 0 else (20.0, 0.0)) for k, c in enumerate(cells)]
+
+
+def test_a_walk_over_a_region_keeps_every_shard_that_fits_in_play(region: Path, shard_files: Path) -> None:
+    # the two shards hold the same map: every step fits both as well, so each answer is half as sure as the same
+    # walk on one shard alone, and says which shards are still in play
+    alone = Localizer.open(shard_files / "crop.tolb")
+    steps = _walk_on(alone, 4)
+    expected = list(alone.track(steps))
+    with RegionLocalizer.open(region) as over_region:
+        first = over_region.localize(steps[0].text)
+        answers = list(over_region.track(steps))
+    assert [a.step for a in answers] == [1, 2, 3, 4]
+    assert (answers[0].lat_deg, answers[0].lon_deg) == pytest.approx((first.lat_deg, first.lon_deg), abs=1e-9)
+    assert answers[0].confidence_10m == pytest.approx(first.confidence_10m)
+    for got, want in zip(answers, expected, strict=True):
+        assert got.shard == "crop" and [s for s, _ in got.shard_shares] == ["crop", "far"]
+        assert [share for _, share in got.shard_shares] == pytest.approx([0.5, 0.5])
+        assert (got.x_m, got.y_m) == pytest.approx((want.x_m, want.y_m), abs=1e-9)
+        assert got.confidence_10m == pytest.approx(want.confidence_10m / 2)
+        assert got.started == want.started and not got.lost
+    record = answers[-1].to_dict()
+    assert record["shard"] == "crop" and [s["shard"] for s in record["shards_in_play"]] == ["crop", "far"]
+
+
+def test_a_region_walk_step_that_fits_no_shard_starts_again_from_the_region(region: Path, shard_files: Path) -> None:
+    alone = Localizer.open(shard_files / "crop.tolb")
+    first, second = _walk_on(alone, 2)
+    elsewhere = "The pose is on top of water. The pose is north of water. The pose is south of water."
+    with RegionLocalizer.open(region) as over_region:
+        walk = over_region.walk()
+        walk.step(first)
+        jumped = walk.step(Step(elsewhere, second.moved_m))
+        again = over_region.localize(elsewhere)
+    assert jumped.lost and jumped.started and jumped.step == 2
+    assert (jumped.lat_deg, jumped.lon_deg) == pytest.approx((again.lat_deg, again.lon_deg), abs=1e-9)
+
+
+def test_localize_walk_over_a_region_index_streams_the_shards_in_play(
+    region: Path, shard_files: Path, tmp_path: Path
+) -> None:
+    alone = Localizer.open(shard_files / "crop.tolb")
+    lines = [
+        json.dumps({"text": s.text} if s.moved_m is None else {"text": s.text, "moved_m": list(s.moved_m)})
+        for s in _walk_on(alone, 3)
+    ]
+    walk_file = tmp_path / "walk.jsonl"
+    walk_file.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    done = run_cli("localize", "--bundle", str(region), "--walk", str(walk_file))
+    assert done.returncode == 0, done.stderr
+    records = [json.loads(line) for line in done.stdout.splitlines()]
+    assert [r["step"] for r in records] == [1, 2, 3]
+    assert all(r["shard"] == "crop" and len(r["shards_in_play"]) == 2 for r in records)
