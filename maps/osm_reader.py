@@ -173,8 +173,9 @@ class _Tally:
 
     def add(self, obj: Any, frame: LocalFrame) -> None:
         """Type one pyosmium object and count it."""
-        self.edges.add(obj, {t.k: t.v for t in obj.tags}, frame)
-        reading = _element_of(obj, frame)
+        tags = {t.k: t.v for t in obj.tags}
+        self.edges.add(obj, tags, frame)
+        reading = _element_of(obj, tags, frame)
         self._keep(reading)
         if obj.is_area() and obj.from_way():
             if reading.typed:
@@ -224,9 +225,8 @@ class _Reading(NamedTuple):
     hidden: str | None = None
 
 
-def _element_of(obj: Any, frame: LocalFrame) -> _Reading:
-    """Type one pyosmium object, with the surface rule that hides it, if any."""
-    tags = {t.k: t.v for t in obj.tags}
+def _element_of(obj: Any, tags: dict[str, str], frame: LocalFrame) -> _Reading:
+    """Type one pyosmium object (its tags read once, `tags`), with the surface rule that hides it, if any."""
     if not tags:
         return _Reading(None, False)
     if obj.is_node():

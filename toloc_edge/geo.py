@@ -11,6 +11,7 @@ numpy only, so the on-device runtime and the build side share this module.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -49,6 +50,7 @@ class LocalFrame:
     origin_lat_deg: float
     origin_lon_deg: float
 
+    @cached_property
     def _rotation(self) -> np.ndarray:
         lat = np.radians(self.origin_lat_deg)
         lon = np.radians(self.origin_lon_deg)
@@ -56,6 +58,7 @@ class LocalFrame:
         so, co = np.sin(lon), np.cos(lon)
         return np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]])
 
+    @cached_property
     def _origin_ecef(self) -> np.ndarray:
         return _geodetic_to_ecef(np.asarray(self.origin_lat_deg), np.asarray(self.origin_lon_deg), np.asarray(0.0))
 
@@ -64,7 +67,7 @@ class LocalFrame:
         lat = np.asarray(lat_deg, dtype=np.float64)
         lon = np.asarray(lon_deg, dtype=np.float64)
         ecef = _geodetic_to_ecef(lat, lon, np.zeros_like(lat))
-        enu = (ecef - self._origin_ecef()) @ self._rotation().T
+        enu = (ecef - self._origin_ecef) @ self._rotation.T
         return enu[..., :2]
 
     def to_latlon(self, xy_m: np.ndarray) -> np.ndarray:
@@ -80,13 +83,13 @@ class LocalFrame:
         up = -(xy[..., 0] ** 2 + xy[..., 1] ** 2) / (2.0 * r_approx)
         enu = np.stack([xy[..., 0], xy[..., 1], up], axis=-1)
         for _ in range(2):
-            ecef = enu @ self._rotation() + self._origin_ecef()
+            ecef = enu @ self._rotation + self._origin_ecef
             lat, lon = _ecef_to_geodetic(ecef)
             back = self.to_xy(lat, lon)
             enu = enu.copy()
             enu[..., 0] += xy[..., 0] - back[..., 0]
             enu[..., 1] += xy[..., 1] - back[..., 1]
-        ecef = enu @ self._rotation() + self._origin_ecef()
+        ecef = enu @ self._rotation + self._origin_ecef
         lat, lon = _ecef_to_geodetic(ecef)
         return np.stack([lat, lon], axis=-1)
 
