@@ -23,6 +23,10 @@ from maps.taxonomy import AREA, NODE_CLASSES, NODE_RADIUS_M
 from toloc_edge.geo import RasterGrid
 
 PX_PER_M = 4.0
+# a pixel centre this close (pixels) to a polygon's edge crossing, or a vertex this close to its row, is decided by
+# shapely (_fill_polygon); the scanline decides the rest, as shapely would
+_NEAR_PX = 1e-6
+_UNSURE = 2
 
 DRAW_ORDER = (
     ("forest", "park", "grass", "water", "parking", "playground", "building"),
@@ -67,8 +71,58 @@ def _fill_polygon(canvas: np.ndarray, grid: RasterGrid, polygon: Polygon, value:
     xs = grid.pixel_centre_xy(np.stack([np.full_like(cols, r0), cols], axis=-1))[:, 0]
     ys = grid.pixel_centre_xy(np.stack([rows, np.full_like(rows, c0)], axis=-1))[:, 1]
     shapely.prepare(shape)
-    inside = shapely.contains_xy(shape, xs[None, :], ys[:, None])
-    canvas[r0:r1, c0:c1][inside] = value
+    if shape.geom_type != "Polygon":  # made valid: a collection, whose insides shapely decides
+        inside = shapely.contains_xy(shape, xs[None, :], ys[:, None])
+        canvas[r0:r1, c0:c1][inside] = value
+        return
+    rings = [shape.exterior.coords, *(h.coords for h in shape.interiors)]
+    edges = np.concatenate([_ring_edges(grid, np.asarray(ring)) for ring in rings])
+    state = _scanline(edges, r0, r1, c0, c1)
+    # a centre next to a crossing or on a vertex's row is decided by shapely, in metres, as every centre once was
+    unsure_r, unsure_c = np.nonzero(state == _UNSURE)
+    state[unsure_r, unsure_c] = shapely.contains_xy(shape, xs[unsure_c], ys[unsure_r])
+    canvas[r0:r1, c0:c1][state == 1] = value
+
+
+def _ring_edges(grid: RasterGrid, ring_xy: np.ndarray) -> np.ndarray:
+    """[n - 1, 4] the edges (u0, v0, u1, v1) of a closed ring in pixel coordinates (integer = pixel centre)."""
+    uv = _to_pixels(grid, ring_xy[:, :2])
+    return np.concatenate([uv[:-1], uv[1:]], axis=1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _scanline(edges: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+    """uint8 [r1 - r0, c1 - c0]: 1 where a pixel centre lies inside the rings' edges (even-odd: a valid polygon's
+    interior), 0 outside, _UNSURE within _NEAR_PX of a crossing or on the row of a vertex (there the rounding
+    of pixel coordinates could decide otherwise than the exact test)."""
+    out = np.zeros((r1 - r0, c1 - c0), dtype=np.uint8)
+    crossings = np.empty(edges.shape[0])
+    for r in range(r0, r1):
+        row = out[r - r0]
+        count = 0
+        on_vertex = False
+        for e in range(edges.shape[0]):
+            u0, v0, u1, v1 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
+            if abs(v0 - r) < _NEAR_PX:
+                on_vertex = True
+                break
+            if (v0 <= r < v1) or (v1 <= r < v0):
+                crossings[count] = u0 + (r - v0) * (u1 - u0) / (v1 - v0)
+                count += 1
+        if on_vertex:
+            row[:] = _UNSURE
+            continue
+        xs = np.sort(crossings[:count])
+        for k in range(0, count - 1, 2):
+            lo = max(math.ceil(xs[k]), c0)
+            hi = min(math.floor(xs[k + 1]), c1 - 1)
+            for c in range(lo, hi + 1):
+                row[c - c0] = 1
+        for k in range(count):
+            c = round(xs[k])
+            if c0 <= c < c1 and abs(c - xs[k]) < _NEAR_PX:
+                row[c - c0] = _UNSURE
+    return out
 
 
 @numba.njit(cache=True, nogil=True)

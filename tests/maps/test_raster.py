@@ -56,6 +56,31 @@ def test_hole_keeps_what_lies_beneath_it() -> None:
     assert int((raster[0] == raster_value("grass")[1]).sum()) == 80 * 80 - 16 * 16
 
 
+@pytest.mark.parametrize(
+    "exterior, holes",
+    [
+        # vertices and edges exactly on pixel centres and their rows: the cases the scanline leaves to shapely
+        ([(0.125, 0.125), (10.125, 0.125), (10.125, 10.125), (0.125, 10.125)], ()),
+        (
+            [(-9.875, -3.0), (0.125, -13.0), (10.125, -3.0), (0.125, 7.0)],
+            ([(-2.0, -3.0), (2.125, -3.0), (0.0, 0.125)],),
+        ),
+        # a concave, jagged ring off the lattice, with a hole touching nothing
+        (
+            [(-20.3, -7.1), (15.7, -19.9), (3.3, -2.2), (18.1, 16.4), (-4.4, 3.3), (-17.7, 21.2)],
+            ([(1.1, -9.9), (4.4, -8.8), (2.0, -6.1)],),
+        ),
+    ],
+)
+def test_an_area_covers_exactly_the_pixels_whose_centre_shapely_puts_inside(exterior: list, holes: tuple) -> None:
+    raster = rasterize([_area("grass", exterior, holes)], GRID)
+    rows, cols = np.mgrid[0 : GRID.rows, 0 : GRID.cols]
+    centres = GRID.pixel_centre_xy(np.stack([rows.ravel(), cols.ravel()], axis=-1))
+    shape = shapely.Polygon(exterior, list(holes))
+    inside = shapely.contains_xy(shape, centres[:, 0], centres[:, 1]).reshape(GRID.rows, GRID.cols)
+    assert inside.any() and np.array_equal(raster[0] > 0, inside)
+
+
 def test_road_is_drawn_wider_than_fence() -> None:
     road = _way("road", [(-20.0, 10.0), (20.0, 10.0)], width_m=6.0)
     fence = _way("fence", [(-20.0, -10.0), (20.0, -10.0)], width_m=0.5)
