@@ -21,9 +21,8 @@ from collections.abc import Iterable, Iterator
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
-from toloc_edge.errors import UsageError
 from toloc_edge.motion import MotionModel
-from toloc_edge.walk_path import Step, Tracker, WalkStep, step_of_record
+from toloc_edge.walk_path import Step, Tracker, WalkStep, track_steps
 
 if TYPE_CHECKING:
     from toloc_edge.region_localizer import RegionLocalizer
@@ -42,13 +41,8 @@ class RegionWalk:
         self.steps_done = 0
 
     def track(self, steps: Iterable[Step | dict[str, Any]]) -> Iterator[WalkStep]:
-        """One WalkStep per step, as each is answered; a step that cannot be read raises UsageError naming its
-        number (the steps already answered stay answered)."""
-        for raw in steps:
-            try:
-                yield self.step(raw if isinstance(raw, Step) else step_of_record(raw))
-            except UsageError as exc:
-                raise UsageError(f"step {self.steps_done + 1}: {exc}") from None
+        """One WalkStep per step, as each is answered (toloc_edge.walk_path.track_steps)."""
+        return track_steps(self, steps)
 
     def step(self, step: Step) -> WalkStep:
         """Fuse one more step into this walk and answer it (UsageError for a text without a hint); its time_ms is

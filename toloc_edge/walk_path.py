@@ -19,7 +19,7 @@ import math
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -141,6 +141,24 @@ class WalkStep:
         }
 
 
+class StepFuser(Protocol):
+    """What fuses a walk step by step: one bundle's Tracker or a region's RegionWalk."""
+
+    steps_done: int
+
+    def step(self, step: Step) -> WalkStep: ...
+
+
+def track_steps(walk: StepFuser, steps: Iterable[Step | dict[str, Any]]) -> Iterator[WalkStep]:
+    """One WalkStep per step of `walk`, as each is answered; a step that cannot be read raises UsageError naming
+    its number (the steps already answered stay answered)."""
+    for raw in steps:
+        try:
+            yield walk.step(raw if isinstance(raw, Step) else step_of_record(raw))
+        except UsageError as exc:
+            raise UsageError(f"step {walk.steps_done + 1}: {exc}") from None
+
+
 class Tracker:
     """One walk on one search path, step by step; `find` is the single search of parsed hints and, where made
     already, their per-list terms (the façade's, so the first step answers as `localize` does)."""
@@ -164,13 +182,8 @@ class Tracker:
         self.steps_done = 0
 
     def track(self, steps: Iterable[Step | dict[str, Any]]) -> Iterator[WalkStep]:
-        """One WalkStep per step, as each is answered; a step that cannot be read raises UsageError naming its
-        number (the steps already answered stay answered)."""
-        for raw in steps:
-            try:
-                yield self.step(raw if isinstance(raw, Step) else step_of_record(raw))
-            except UsageError as exc:
-                raise UsageError(f"step {self.steps_done + 1}: {exc}") from None
+        """One WalkStep per step, as each is answered (track_steps)."""
+        return track_steps(self, steps)
 
     def step(self, step: Step) -> WalkStep:
         """Fuse one more step into this walk and answer it (UsageError for a text without a hint)."""

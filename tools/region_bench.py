@@ -91,14 +91,21 @@ def _summary(answers: list[Answer], ms: list[float], hits: list[bool]) -> dict[s
     }
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def region_arguments(description: str) -> argparse.ArgumentParser:
+    """The options a Helsinki-against-region bench shares: the Helsinki bundle, the other towns' shards, the
+    Helsinki dataset, the folder the index is joined in and the JSON out."""
+    ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--helsinki", type=Path, default=Path("toloc_edge/data/default.tolb"))
     ap.add_argument("--shard", type=Path, action="append", required=True, help="another town's bundle")
     ap.add_argument("--data", type=Path, default=Path("runs/data/helsinki"))
-    ap.add_argument("--queries", type=int, default=500)
     ap.add_argument("--workdir", type=Path, default=Path("runs/dev/region"))
     ap.add_argument("--out", type=Path, required=True)
+    return ap
+
+
+def main() -> None:
+    ap = region_arguments(__doc__.splitlines()[0])
+    ap.add_argument("--queries", type=int, default=500)
     args = ap.parse_args()
     args.workdir.mkdir(parents=True, exist_ok=True)
     shards = [_linked(p, args.workdir) for p in (args.helsinki, *args.shard)]

@@ -13,12 +13,10 @@ every shard's step together), CPU and load; and the region's single-query SR@10 
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,7 +28,7 @@ from toloc_edge.bundle.region import write_index
 from toloc_edge.region_localizer import RegionLocalizer
 from toloc_edge.runtime import Localizer
 from toloc_edge.walk_path import WalkStep
-from tools.region_bench import _linked, _machine, _uptime
+from tools.region_bench import _linked, _machine, _uptime, region_arguments
 
 HIT_M = 10.0
 
@@ -59,15 +57,10 @@ def _scored(tracks: list[list[WalkStep]], truth: list[np.ndarray], helsinki_id: 
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--helsinki", type=Path, default=Path("toloc_edge/data/default.tolb"))
-    ap.add_argument("--shard", type=Path, action="append", required=True, help="another town's bundle")
-    ap.add_argument("--data", type=Path, default=Path("runs/data/helsinki"))
+    ap = region_arguments(__doc__.splitlines()[0])
     ap.add_argument("--walks", type=int, default=200)
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--observer", default="casual")
-    ap.add_argument("--workdir", type=Path, default=Path("runs/dev/region"))
-    ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     args.workdir.mkdir(parents=True, exist_ok=True)
     shards = [_linked(p, args.workdir) for p in (args.helsinki, *args.shard)]
