@@ -166,19 +166,24 @@ class GridMerger:
         """(flat cell index, list keys, the band's lists) of the cells of the band's block whose centre lies in the
         band's strip (the first band's reaches up to the map's edge, the last one's down to it); the merger is not
         changed, so a band may be described anywhere (export.bundle_dask)."""
-        grid = build_description_grid(town, self.grid_m, window_centres_xy)
-        row_off = round((self.y_max_m - grid.y_max_m) / self.grid_m)
-        col_off = round((grid.x_min_m - self.x_min_m) / self.grid_m)
+        row_off = round((self.y_max_m - town.grid.y_max_m) / self.grid_m)
+        col_off = round((town.grid.x_min_m - self.x_min_m) / self.grid_m)
+
+        def owned(rows: int, cols: int) -> np.ndarray:
+            """[rows, cols] the band's grid cells that are its own (only they are described)."""
+            gi, gj = np.arange(rows) + row_off, np.arange(cols) + col_off
+            centre_from_top_m = (gi + 0.5) * self.grid_m - row_shift_m(self.stride_m)
+            own_row = gi < self.rows
+            if band.row0 > 0:
+                own_row &= centre_from_top_m >= band.row0 * self.stride_m
+            if band.row1 < self.layout_rows:
+                own_row &= centre_from_top_m < band.row1 * self.stride_m
+            return own_row[:, None] & (gj < self.cols)[None, :]
+
+        grid = build_description_grid(town, self.grid_m, window_centres_xy, keep=owned)
         i, j = np.nonzero(grid.cells >= 0)
-        gi, gj = i + row_off, j + col_off
-        centre_from_top_m = (gi + 0.5) * self.grid_m - row_shift_m(self.stride_m)
-        own = (gi < self.rows) & (gj < self.cols)
-        if band.row0 > 0:
-            own &= centre_from_top_m >= band.row0 * self.stride_m
-        if band.row1 < self.layout_rows:
-            own &= centre_from_top_m < band.row1 * self.stride_m
         band_keys = list_keys(grid.lists)
-        return gi[own] * self.cols + gj[own], band_keys[grid.descriptions[grid.cells[i[own], j[own]]]], grid.lists
+        return (i + row_off) * self.cols + j + col_off, band_keys[grid.descriptions[grid.cells[i, j]]], grid.lists
 
     def payload(self) -> tuple[bytes, dict[str, Any]]:
         """The merged grid as the bundle stores it (grid_payload.pack_grid), ordered as one build would be."""

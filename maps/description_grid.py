@@ -95,12 +95,15 @@ def build_description_grid(
     tile_centres_xy: np.ndarray | None = None,
     listing: Listing | None = None,
     progress: Callable[[int, int], None] | None = None,
+    keep: Callable[[int, int], np.ndarray] | None = None,
 ) -> DescriptionGrid:
     """Describe the candidate cells of a grid_m grid over the dataset's raster (see the module docstring).
 
     With tile_centres_xy only cells inside some tile's window are candidates (the runtime searches no
     farther); `listing` defaults to the full one: every visible class, nearest first, which the search's observer
-    likelihood needs whatever listing a dataset's queries were written with."""
+    likelihood needs whatever listing a dataset's queries were written with. `keep(rows, cols)`: a [rows, cols]
+    bool mask of the grid's cells that may be candidates (a band of a bundle build describes only its own strip,
+    not the margins its rays read)."""
     listing = listing or DEFAULT_LISTING
     cols = int(np.ceil(ds.grid.cols / ds.grid.px_per_m / grid_m))
     rows = int(np.ceil(ds.grid.rows / ds.grid.px_per_m / grid_m))
@@ -114,6 +117,8 @@ def build_description_grid(
     )
     centres = empty.cell_centres_xy().reshape(-1, 2)
     candidate = standable_positions(ds, centres)
+    if keep is not None:
+        candidate &= keep(rows, cols).ravel()
     if tile_centres_xy is not None:
         candidate &= _inside_windows((rows, cols), empty, np.asarray(tile_centres_xy), TILE_SIZE_M / 2.0).ravel()
     to_describe = np.flatnonzero(candidate & _mapped_nearby(ds, rows, cols, grid_m).ravel())
