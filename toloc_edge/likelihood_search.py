@@ -13,7 +13,7 @@ import itertools
 import math
 import threading
 from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from typing import Any
@@ -352,19 +352,16 @@ class DescriptionScorer:
         from the terms of only the lists they use, held compactly (a walk's belief: the cost and the memory follow
         the cells in play, not the index's lists)."""
         desc = np.asarray(desc, dtype=np.int64)
-        lik = self.likelihood
-        near_gain = lik.near_gains()
-        total = np.repeat(lik.log_weights[:, None], len(desc), axis=1)
-        for d in statement.stated:
-            entries = self.index.table.direction_entries(d)
-            used, inverse = np.unique(self.index.local_ids[d][desc], return_inverse=True)
-            named, denied = statement.named[d], statement.denied[d]
-            terms, lacking = lik.entry_terms(d, named, denied, entries.start + used.astype(np.int64))
-            total += terms[:, inverse.ravel()]
-            near = self._near_count(statement, d, desc) if lacking.any() else None
-            if near is not None:
-                total += near_gain[:, None] * near[None, :]
-        return _logsumexp(total)
+
+        def compact() -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+            for d in statement.stated:
+                entries = self.index.table.direction_entries(d)
+                used, inverse = np.unique(self.index.local_ids[d][desc], return_inverse=True)
+                named, denied = statement.named[d], statement.denied[d]
+                terms, lacking = self.likelihood.entry_terms(d, named, denied, entries.start + used.astype(np.int64))
+                yield d, terms, lacking, inverse.ravel()
+
+        return self._styles_mixed(statement, desc, compact())
 
     def _near_count(self, statement: Statement, d: int, desc: np.ndarray | None) -> np.ndarray | None:
         """[m] float32 how many of the classes named in direction d each description lacks there but sees in a
@@ -391,15 +388,28 @@ class DescriptionScorer:
         directions' terms (and the neighbouring-direction term), logsumexp over the styles with their weights.
         One stated direction without that term depends on the list only: where the descriptions outnumber the
         lists, each list is mixed once and gathered (the same arithmetic per column)."""
-        lik, ids = self.likelihood, self.index.local_ids
+        ids = self.index.local_ids
         if len(parts) == 1:
             ((d, (terms, lacking)),) = parts.items()
             if terms.shape[1] < len(desc) and not (lacking.any() and self._near_applies(statement, d)):
                 return self._per_list(terms)[ids[d][desc]]
+        columns = ((d, terms, lacking, ids[d][desc]) for d, (terms, lacking) in parts.items())
+        return self._styles_mixed(statement, desc, columns)
+
+    def _styles_mixed(
+        self,
+        statement: Statement,
+        desc: np.ndarray,
+        columns: Iterable[tuple[int, np.ndarray, np.ndarray, np.ndarray]],
+    ) -> np.ndarray:
+        """[m] logsumexp over the styles of each style's log weight plus, per stated direction d, its terms
+        [styles, E] at the descriptions' columns [m] (with the neighbouring-direction term where lists lack a
+        named class): `columns` yields (d, terms, lacking, columns)."""
+        lik = self.likelihood
         near_gain = lik.near_gains()
         total = np.repeat(lik.log_weights[:, None], len(desc), axis=1)
-        for d, (terms, lacking) in parts.items():
-            total += terms[:, ids[d][desc]]
+        for d, terms, lacking, at in columns:
+            total += terms[:, at]
             near = self._near_count(statement, d, desc) if lacking.any() else None
             if near is not None:
                 total += near_gain[:, None] * near[None, :]
