@@ -99,7 +99,8 @@ def region_walks_table(results_dir: Path) -> list[str]:
         "likelihood of the first text, and each later step weighs every shard by how well its belief explains the",
         "step; the heaviest shard answers, its confidence times its share. A region answer counts for SR@10 only",
         f"when the Helsinki shard gives it. {bench['machine']['cpu']}, {bench['machine']['cores']} cores, load",
-        f"average {_load_average(bench)} before; step ms over the region: every shard's step together.",
+        f"average {_load_average(bench)} before; step ms over the region: every shard's step together (each shard in"
+        " play fuses the step, only the answering one runs the single search and sums up its belief).",
         "",
         "| after | bundle | SR@10 | ECE (10 bins) | mean confidence | answered by another town | shards in play"
         " | step p50 ms |",

@@ -9,8 +9,9 @@ SHARD_MIN_SHARE of the total leave the walk, and the heaviest shard answers, its
 chance that the walker is in that shard at all). A shard whose belief the step does not fit (lost) leaves the
 walk; when every shard's does, the walk starts again in every shard from that description, and says so. A walk
 that crosses from one shard into another is lost there and starts again, the shard it entered among the rest.
-Starting costs one search of every shard (not bounded as a single region query is: a walk needs the likelihood
-mass of each, not only the best description).
+Starting costs the likelihood of the text over every shard's map (not bounded as a single region query is: a
+walk needs the likelihood mass of each, not only the best description); only the answering shard runs the single
+search and sums up its belief (Tracker.fuse, then Tracker.answer).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 from toloc_edge.motion import MotionModel
-from toloc_edge.walk_path import Step, Tracker, WalkStep, track_steps
+from toloc_edge.walk_path import Fused, Step, Tracker, WalkStep, track_steps
 
 if TYPE_CHECKING:
     from toloc_edge.region_localizer import RegionLocalizer
@@ -48,46 +49,41 @@ class RegionWalk:
         """Fuse one more step into this walk and answer it (UsageError for a text without a hint); its time_ms is
         that of every shard's step together."""
         start = time.perf_counter()
-        stepped = {shard: (walk.step(step), log_weight) for shard, (walk, log_weight) in self.walks.items()}
-        kept = {shard: (answered, log_weight) for shard, (answered, log_weight) in stepped.items() if not answered.lost}
+        fused = {shard: walk.fuse(step) for shard, (walk, _) in self.walks.items()}
+        kept = [shard for shard, f in fused.items() if not f.lost]
         if kept:
-            log_weights = {
-                shard: log_weight + (0.0 if answered.log_evidence is None else answered.log_evidence)
-                for shard, (answered, log_weight) in kept.items()
+            self.walks = {
+                shard: (self.walks[shard][0], self.walks[shard][1] + fused[shard].log_evidence) for shard in kept
             }
-            answers = {shard: answered for shard, (answered, _) in kept.items()}
-            self.walks = {shard: (self.walks[shard][0], log_weights[shard]) for shard in kept}
-            out = self._answer(answers, log_weights, step)
+            out = self._answer(fused)
         else:
             out = self._start(step, lost=bool(self.walks))
         self.steps_done += 1
-        return replace(out, step=self.steps_done, time_ms=(time.perf_counter() - start) * 1e3)
+        return replace(out, step=self.steps_done, moved_m=step.moved_m, time_ms=(time.perf_counter() - start) * 1e3)
 
     def _start(self, step: Step, lost: bool) -> WalkStep:
         """The walk from this description alone, in every usable shard, each weighted by its evidence."""
-        self.walks, answers = {}, {}
+        self.walks, fused = {}, {}
         for shard, localizer in self.region.shard_localizers().items():
             walk = localizer.walk(self.motion)
-            answers[shard] = walk.step(Step(step.text, None))
-            evidence = answers[shard].log_evidence
-            self.walks[shard] = (walk, -math.inf if evidence is None else evidence)
-        log_weights = {shard: log_weight for shard, (_, log_weight) in self.walks.items()}
-        return replace(self._answer(answers, log_weights, step), lost=lost, started=True)
+            fused[shard] = walk.fuse(Step(step.text, None))
+            self.walks[shard] = (walk, fused[shard].log_evidence)
+        return replace(self._answer(fused), lost=lost, started=True)
 
-    def _answer(self, answers: dict[str, WalkStep], log_weights: dict[str, float], step: Step) -> WalkStep:
-        """The heaviest shard's step, its confidence times the shard's share; shards below SHARD_MIN_SHARE leave."""
-        top = max(log_weights.values())
-        total = sum(math.exp(v - top) for v in log_weights.values())
-        shares = {shard: math.exp(v - top) / total for shard, v in log_weights.items()}
+    def _answer(self, fused: dict[str, Fused]) -> WalkStep:
+        """The heaviest shard's answer (the only shard that answers), its confidence times the shard's share;
+        shards below SHARD_MIN_SHARE leave."""
+        top = max(log_weight for _, log_weight in self.walks.values())
+        total = sum(math.exp(log_weight - top) for _, log_weight in self.walks.values())
+        shares = {shard: math.exp(log_weight - top) / total for shard, (_, log_weight) in self.walks.items()}
         for shard in [s for s, share in shares.items() if share < SHARD_MIN_SHARE]:
-            self.walks.pop(shard, None)
+            self.walks.pop(shard)
             shares.pop(shard)
         order = sorted(shares, key=lambda s: -shares[s])  # stable: the region's order among equal shares
-        best = answers[order[0]]
+        best = self.walks[order[0]][0].answer(fused[order[0]])
         return replace(
             best,
             confidence_10m=best.confidence_10m * shares[order[0]],
-            moved_m=step.moved_m,
             shard=order[0],
             shard_shares=tuple((shard, shares[shard]) for shard in order),
         )

@@ -18,7 +18,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -141,6 +141,21 @@ class WalkStep:
         }
 
 
+@dataclass(frozen=True)
+class Fused:
+    """One step fused into a walk's belief, not yet answered (Tracker.fuse): its text read, whether the map was
+    searched and the text fit nowhere near the belief, the text's per-list terms where the walk started there
+    (None elsewhere), the step's log-evidence, and when the step began (perf_counter seconds)."""
+
+    step: Step
+    hints: Hints
+    checked: bool
+    lost: bool
+    start_terms: StatementTerms | None
+    log_evidence: float
+    t0: float
+
+
 class StepFuser(Protocol):
     """What fuses a walk step by step: one bundle's Tracker or a region's RegionWalk."""
 
@@ -187,18 +202,28 @@ class Tracker:
 
     def step(self, step: Step) -> WalkStep:
         """Fuse one more step into this walk and answer it (UsageError for a text without a hint)."""
+        return self.answer(self.fuse(step))
+
+    def fuse(self, step: Step) -> Fused:
+        """Fuse one more step into the belief without answering it (UsageError for a text without a hint): what a
+        region's walk does in every shard, answering only from the heaviest (`answer`)."""
         start = time.perf_counter()
         hints = self.read(step.text)
-        self.belief, checked, lost, search, evidence = self._step(self.belief, hints, step.moved_m)
+        self.belief, checked, lost, terms, evidence = self._step(self.belief, hints, step.moved_m)
         self.steps_done += 1
-        answered = self._answer(self.steps_done, step, hints, (checked, lost), search, start)
-        return replace(answered, log_evidence=evidence)
+        return Fused(step, hints, checked, lost, terms, evidence, start)
+
+    def answer(self, fused: Fused) -> WalkStep:
+        """The WalkStep of the step fused last (`fused`): where the walk started there, the single search too."""
+        search = None if fused.start_terms is None else self.find(fused.hints, fused.start_terms)
+        return self._answer(fused, search)
 
     def _step(
         self, belief: Belief | None, hints: Hints, moved_m: tuple[float, float] | None
-    ) -> tuple[Belief, bool, bool, SearchResult | None, float]:
+    ) -> tuple[Belief, bool, bool, StatementTerms | None, float]:
         """(the belief after this step, whether the map was searched, whether the text fit nowhere near the
-        belief, the single search when the walk starts here, the step's log-evidence as WalkStep states it)."""
+        belief, the text's per-list terms where the walk starts here (its single search reuses them), the step's
+        log-evidence as WalkStep states it)."""
         scorer = self.search_path.scorer()
         statement = self.search_path.statement(hints)
         if belief is not None:
@@ -213,25 +238,17 @@ class Tracker:
             map_evidence = self.filter.map_evidence(cand, loglik)
             if not self.filter.lost(evidence, map_evidence):
                 return posterior, True, False, None, evidence
-            return self.filter.start(cand, loglik), True, True, self.find(hints, terms), self._summed(map_evidence)
+            return self.filter.start(cand, loglik), True, True, terms, self._summed(map_evidence)
         terms = scorer.terms(statement)  # made once: the map's likelihoods and the single search share them
         cand, loglik = scorer.log_likelihoods(statement, terms=terms)
         started = self._summed(self.filter.map_evidence(cand, loglik))
-        return self.filter.start(cand, loglik), True, False, self.find(hints, terms), started
+        return self.filter.start(cand, loglik), True, False, terms, started
 
     def _summed(self, map_evidence: float) -> float:
         """log of the sum over the map's standable cells of P(text | cell), from the mean (GridFilter.map_evidence)."""
         return map_evidence + math.log(len(self.filter.index.cells))
 
-    def _answer(
-        self,
-        number: int,
-        step: Step,
-        hints: Hints,
-        checked_lost: tuple[bool, bool],
-        search: SearchResult | None,
-        start: float,
-    ) -> WalkStep:
+    def _answer(self, fused: Fused, search: SearchResult | None) -> WalkStep:
         """The WalkStep of the belief: the search's answer where the walk starts, else the belief's own."""
         assert self.belief is not None
         summary = self.filter.summary(self.belief, None if search is None else search.position_xy)
@@ -241,7 +258,7 @@ class Tracker:
         xy = np.array([summary.position_xy] + [(p.x_m, p.y_m) for p in summary.places], dtype=np.float64)
         latlon = [(float(lat), float(lon)) for lat, lon in self.frame.to_latlon(xy)]
         return WalkStep(
-            step=number,
+            step=self.steps_done,
             lat_deg=latlon[0][0],
             lon_deg=latlon[0][1],
             x_m=summary.position_xy[0],
@@ -252,13 +269,14 @@ class Tracker:
             place_count=summary.place_count,
             spread_m=summary.spread_m,
             cells=summary.cells,
-            lost=checked_lost[1],
-            map_checked=checked_lost[0],
+            lost=fused.lost,
+            map_checked=fused.checked,
             started=search is not None,
-            moved_m=step.moved_m,
-            hints=hints,
+            moved_m=fused.step.moved_m,
+            hints=fused.hints,
             search=search,
-            time_ms=(time.perf_counter() - start) * 1e3,
+            time_ms=(time.perf_counter() - fused.t0) * 1e3,
+            log_evidence=fused.log_evidence,
         )
 
 

@@ -20,7 +20,7 @@ from toloc_edge.bundle.region import read_index, write_index
 from toloc_edge.grid_payload import GRID_BLOB
 from toloc_edge.region_localizer import RegionLocalizer, combine_answers
 from toloc_edge.runtime import Localizer
-from toloc_edge.walk_path import Step
+from toloc_edge.walk_path import Fused, Step, Tracker, WalkStep
 from tools.bundle_mutations import rewrite_manifest, split_manifest
 
 QUERY = (
@@ -219,6 +219,26 @@ def test_a_walk_over_a_region_keeps_every_shard_that_fits_in_play(region: Path, 
         assert got.started == want.started and not got.lost
     record = answers[-1].to_dict()
     assert record["shard"] == "crop" and [s["shard"] for s in record["shards_in_play"]] == ["crop", "far"]
+
+
+def test_a_region_walk_answers_each_step_from_one_shard_only(
+    region: Path, shard_files: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # every shard in play fuses the step; only the answering one runs the single search and sums up its belief
+    alone = Localizer.open(shard_files / "crop.tolb")
+    steps = _walk_on(alone, 3)
+    answered: list[int] = []
+    answer = Tracker.answer
+
+    def counted(self: Tracker, fused: Fused) -> WalkStep:
+        answered.append(fused.step.moved_m is None)
+        return answer(self, fused)
+
+    monkeypatch.setattr(Tracker, "answer", counted)
+    with RegionLocalizer.open(region) as over_region:
+        answers = list(over_region.track(steps))
+    assert all(len(a.shard_shares) == 2 for a in answers)
+    assert len(answered) == len(steps)
 
 
 def test_a_region_walk_step_that_fits_no_shard_starts_again_from_the_region(region: Path, shard_files: Path) -> None:
