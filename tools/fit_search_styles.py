@@ -11,6 +11,12 @@ prior where places tie), answers the split's positions as each of export.calibra
 move (each probability of each style up or down by STEP, each decay by DECAY_STEP) from the written-down styles,
 two trials at a time (one process a core); then the improving moves, best first, are combined while the mean
 keeps rising. Only the selection split is read: the figures reported on Helsinki val and Monaco are not.
+
+    python -m tools.fit_search_styles --added-styles docs/results/search_styles_terse_candidates.json \
+        --out docs/results/search_styles_terse_select.json
+
+tries instead each style of the file (a JSON list of {"weight": ..., "name": ..., ObserverParams' fields}) added to
+the written-down ones, one at a time, with no search.
 """
 
 from __future__ import annotations
@@ -101,6 +107,35 @@ def combine(spec: list[dict[str, Any]], named_moves: list[tuple[str, list[dict[s
     return out
 
 
+def _try_added(args: argparse.Namespace) -> None:
+    """Each style of args.added_styles added to the written-down ones, judged as the coordinate search judges."""
+    start = time.time()
+    base = _spec_of(default_search_styles())
+    added = json.loads(args.added_styles.read_text(encoding="utf-8"))
+    _styles_of(added)  # every entry must be a style before any trial runs
+    specs = [base, *([*base, style] for style in added)]
+    init = (str(args.data), args.split, args.queries, str(args.bundle))
+    with ProcessPoolExecutor(args.workers, initializer=_init, initargs=init) as pool:
+        rows = list(pool.map(trial, specs))
+    trials = [{"added": None if i == 0 else added[i - 1], "sr10": row} for i, row in enumerate(rows)]
+    for t in trials:
+        print(f"{'written-down' if t['added'] is None else t['added']['name']}: {t['sr10']}", flush=True)
+    report = {
+        "command": f"python -m tools.fit_search_styles --added-styles {args.added_styles} --split {args.split} "
+        f"--queries {args.queries} --out {args.out}",
+        "objective": "mean over the calibration observers of the default path's SR@10 on the split",
+        "observers": list(CALIBRATION_OBSERVERS),
+        "split": args.split,
+        "queries_per_observer": args.queries,
+        "written_down": base,
+        "trials": trials,
+        "seconds": round(time.time() - start, 1),
+        "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("runs/data/helsinki"))
@@ -108,8 +143,12 @@ def main() -> None:
     parser.add_argument("--queries", type=int, default=400, help="queries per observer, evenly spaced")
     parser.add_argument("--bundle", type=Path, default=Path("toloc_edge/data/default.tolb"))
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--added-styles", type=Path, help="JSON list of styles, each tried added to the written-down")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
+    if args.added_styles is not None:
+        _try_added(args)
+        return
     start = time.time()
     base = _spec_of(default_search_styles())
     log: list[dict[str, Any]] = []
