@@ -37,14 +37,28 @@ def _sha256(out: Path) -> str:
     return digest.hexdigest()
 
 
+def _cpu_jiffies() -> list[int]:
+    """The machine's CPU time counters (/proc/stat's first line: user, nice, system, idle, iowait, irq, softirq,
+    steal, ...), to tell how much of a run's time the hypervisor gave to other guests (steal)."""
+    with open("/proc/stat", encoding="ascii") as fh:
+        return [int(v) for v in fh.readline().split()[1:]]
+
+
+def _steal_share(before: list[int], after: list[int]) -> float:
+    """Share of the machine's CPU time between two readings that the hypervisor kept for other guests."""
+    spent = [b - a for a, b in zip(before, after, strict=True)]
+    return round(spent[7] / max(sum(spent[:8]), 1), 3)
+
+
 def _build(extracts: list[Path], out: Path, workers: int | None) -> dict[str, Any]:
     """One CLI build: its wall seconds, its CPU seconds (the CLI and every process it started and waited for: the
     dask workers), the cores that kept busy on average, the load around it, the output's sha256 and the build's own
-    report."""
+    report; and the share of the machine's CPU time stolen by the hypervisor meanwhile (a shared host's steal makes
+    the wall time longer without more CPU seconds)."""
     command = [sys.executable, "-m", "toloc_edge", "bundle", "build", *map(str, extracts), "--out", str(out)]
     if workers is not None:
         command += ["--workers", str(workers)]
-    before = _uptime()
+    before, jiffies = _uptime(), _cpu_jiffies()
     used0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True)
@@ -60,6 +74,7 @@ def _build(extracts: list[Path], out: Path, workers: int | None) -> dict[str, An
         "cores_busy": round(cpu_s / wall_s, 3),
         "uptime_before": before,
         "uptime_after": _uptime(),
+        "steal_share": _steal_share(jiffies, _cpu_jiffies()),
         "sha256": _sha256(out),
         "report": json.loads(done.stdout.strip().splitlines()[-1]),
     }
@@ -96,12 +111,15 @@ def main() -> None:
         "order": [*order, *([] if args.no_one_process else ["one process"])],
         "runs": runs,
         "wall_s_by_workers": walls,
-        "two_over_one_workers": round(sum(walls[2]) / sum(walls[1]), 3),
+        # None where --order leaves 1 or 2 workers out
+        "two_over_one_workers": round(sum(walls[2]) / sum(walls[1]), 3) if walls[1] and walls[2] else None,
         # the ratio 2 workers would reach by keeping every core busy the whole time, from the CPU seconds 1 worker
         # needed: a floor below it asks 2 workers for less CPU work than 1, not better parallelism
         "two_over_one_if_every_core_busy": round(
             sum(r["cpu_s"] for r in runs if r["workers"] == 1) / sum(walls[1]) / len(os.sched_getaffinity(0)), 3
-        ),
+        )
+        if walls[1]
+        else None,
         "bundles_identical_to_one_process" if not args.no_one_process else "bundles_identical_to_each_other": all(
             r["sha256"] == runs[-1]["sha256"] for r in runs
         ),
