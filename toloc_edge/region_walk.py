@@ -11,7 +11,9 @@ walk; when every shard's does, the walk starts again in every shard from that de
 that crosses from one shard into another is lost there and starts again, the shard it entered among the rest.
 Starting costs the likelihood of the text over every shard's map (not bounded as a single region query is: a
 walk needs the likelihood mass of each, not only the best description); only the answering shard runs the single
-search and sums up its belief (Tracker.fuse, then Tracker.answer).
+search and sums up its belief (Tracker.fuse, then Tracker.answer). Later steps run a shard's lost test (the text
+over its whole map) heaviest shard first, and not at all for a shard that a shard keeping the walk already
+outweighs below SHARD_MIN_SHARE: it leaves either way.
 """
 
 from __future__ import annotations
@@ -49,12 +51,19 @@ class RegionWalk:
         """Fuse one more step into this walk and answer it (UsageError for a text without a hint); its time_ms is
         that of every shard's step together."""
         start = time.perf_counter()
-        fused = {shard: walk.fuse(step) for shard, (walk, _) in self.walks.items()}
-        kept = [shard for shard, f in fused.items() if not f.lost]
+        pending = {shard: walk.fuse_pending(step) for shard, (walk, _) in self.walks.items()}
+        weights = {shard: self.walks[shard][1] + pending[shard].log_evidence for shard in pending}
+        fused: dict[str, Fused] = {}
+        top = None  # the weight of the heaviest shard that keeps the walk (not lost), once one is found
+        for shard in sorted(weights, key=lambda s: -weights[s]):
+            if top is not None and weights[shard] < top + math.log(SHARD_MIN_SHARE):
+                continue  # it leaves whatever its lost test would say: its share is below SHARD_MIN_SHARE
+            fused[shard] = pending[shard].finish()
+            if top is None and not fused[shard].lost:
+                top = weights[shard]
+        kept = [shard for shard in self.walks if shard in fused and not fused[shard].lost]
         if kept:
-            self.walks = {
-                shard: (self.walks[shard][0], self.walks[shard][1] + fused[shard].log_evidence) for shard in kept
-            }
+            self.walks = {shard: (self.walks[shard][0], weights[shard]) for shard in kept}
             out = self._answer(fused)
         else:
             out = self._start(step, lost=bool(self.walks))

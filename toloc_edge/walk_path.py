@@ -156,6 +156,15 @@ class Fused:
     t0: float
 
 
+@dataclass(frozen=True)
+class PendingStep:
+    """A step fused up to its lost test (Tracker.fuse_pending): its log-evidence under the belief (where the walk
+    starts there: the map's summed), and `finish`, which completes the fusion and keeps the belief."""
+
+    log_evidence: float
+    finish: Callable[[], Fused]
+
+
 class StepFuser(Protocol):
     """What fuses a walk step by step: one bundle's Tracker or a region's RegionWalk."""
 
@@ -207,42 +216,49 @@ class Tracker:
     def fuse(self, step: Step) -> Fused:
         """Fuse one more step into the belief without answering it (UsageError for a text without a hint): what a
         region's walk does in every shard, answering only from the heaviest (`answer`)."""
+        return self.fuse_pending(step).finish()
+
+    def fuse_pending(self, step: Step) -> PendingStep:
+        """The step's log-evidence under the belief, and the call that completes its fusion (the lost test where
+        the text fits the belief poorly, then the belief kept): a region's walk drops, unfinished, a shard the
+        others already outweigh a millionfold, without its lost test."""
         start = time.perf_counter()
         hints = self.read(step.text)
-        self.belief, checked, lost, terms, evidence = self._step(self.belief, hints, step.moved_m)
-        self.steps_done += 1
-        return Fused(step, hints, checked, lost, terms, evidence, start)
+        scorer = self.search_path.scorer()
+        statement = self.search_path.statement(hints)
+
+        def done(belief: Belief, checked: bool, lost: bool, terms: StatementTerms | None, evidence: float) -> Fused:
+            self.belief = belief
+            self.steps_done += 1
+            return Fused(step, hints, checked, lost, terms, evidence, start)
+
+        if self.belief is None:
+            terms = scorer.terms(statement)  # made once: the map's likelihoods and the single search share them
+            cand, loglik = scorer.log_likelihoods(statement, terms=terms)
+            started = self._summed(self.filter.map_evidence(cand, loglik))
+            return PendingStep(started, lambda: done(self.filter.start(cand, loglik), True, False, terms, started))
+        grid_m = self.filter.grid.grid_m
+        predicted = self.filter.predict(self.belief, self.motion.kernel(step.moved_m or (0.0, 0.0), grid_m))
+        desc, inverse = np.unique(self.filter.descriptions_of(predicted.cells), return_inverse=True)
+        posterior, evidence = self.filter.update(predicted, scorer.score(statement, desc)[inverse])
+        if evidence >= CHECK_NATS_PER_DIRECTION * max(len(statement.stated), 1):
+            return PendingStep(evidence, lambda: done(posterior, False, False, None, evidence))
+
+        def checked() -> Fused:
+            """The lost test: the text's likelihood over the whole map against the belief's."""
+            terms = scorer.terms(statement)
+            cand, loglik = scorer.log_likelihoods(statement, terms=terms)
+            map_evidence = self.filter.map_evidence(cand, loglik)
+            if not self.filter.lost(evidence, map_evidence):
+                return done(posterior, True, False, None, evidence)
+            return done(self.filter.start(cand, loglik), True, True, terms, self._summed(map_evidence))
+
+        return PendingStep(evidence, checked)
 
     def answer(self, fused: Fused) -> WalkStep:
         """The WalkStep of the step fused last (`fused`): where the walk started there, the single search too."""
         search = None if fused.start_terms is None else self.find(fused.hints, fused.start_terms)
         return self._answer(fused, search)
-
-    def _step(
-        self, belief: Belief | None, hints: Hints, moved_m: tuple[float, float] | None
-    ) -> tuple[Belief, bool, bool, StatementTerms | None, float]:
-        """(the belief after this step, whether the map was searched, whether the text fit nowhere near the
-        belief, the text's per-list terms where the walk starts here (its single search reuses them), the step's
-        log-evidence as WalkStep states it)."""
-        scorer = self.search_path.scorer()
-        statement = self.search_path.statement(hints)
-        if belief is not None:
-            grid_m = self.filter.grid.grid_m
-            predicted = self.filter.predict(belief, self.motion.kernel(moved_m or (0.0, 0.0), grid_m))
-            desc, inverse = np.unique(self.filter.descriptions_of(predicted.cells), return_inverse=True)
-            posterior, evidence = self.filter.update(predicted, scorer.score(statement, desc)[inverse])
-            if evidence >= CHECK_NATS_PER_DIRECTION * max(len(statement.stated), 1):
-                return posterior, False, False, None, evidence
-            terms = scorer.terms(statement)
-            cand, loglik = scorer.log_likelihoods(statement, terms=terms)
-            map_evidence = self.filter.map_evidence(cand, loglik)
-            if not self.filter.lost(evidence, map_evidence):
-                return posterior, True, False, None, evidence
-            return self.filter.start(cand, loglik), True, True, terms, self._summed(map_evidence)
-        terms = scorer.terms(statement)  # made once: the map's likelihoods and the single search share them
-        cand, loglik = scorer.log_likelihoods(statement, terms=terms)
-        started = self._summed(self.filter.map_evidence(cand, loglik))
-        return self.filter.start(cand, loglik), True, False, terms, started
 
     def _summed(self, map_evidence: float) -> float:
         """log of the sum over the map's standable cells of P(text | cell), from the mean (GridFilter.map_evidence)."""

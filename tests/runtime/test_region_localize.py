@@ -19,8 +19,9 @@ from toloc_edge.answer import Answer
 from toloc_edge.bundle.region import read_index, write_index
 from toloc_edge.grid_payload import GRID_BLOB
 from toloc_edge.region_localizer import RegionLocalizer, combine_answers
+from toloc_edge.region_walk import RegionWalk
 from toloc_edge.runtime import Localizer
-from toloc_edge.walk_path import Fused, Step, Tracker, WalkStep
+from toloc_edge.walk_path import Fused, PendingStep, Step, Tracker, WalkStep
 from tools.bundle_mutations import rewrite_manifest, split_manifest
 
 QUERY = (
@@ -239,6 +240,36 @@ def test_a_region_walk_answers_each_step_from_one_shard_only(
         answers = list(over_region.track(steps))
     assert all(len(a.shard_shares) == 2 for a in answers)
     assert len(answered) == len(steps)
+
+
+def test_a_region_walk_skips_the_lost_test_of_a_shard_outweighed_a_millionfold(shard_files: Path) -> None:
+    # heaviest first: a lost shard leaves, the next keeps the walk, and a shard it outweighs by more than
+    # 1 / SHARD_MIN_SHARE leaves without its lost test (the text over its whole map): it would leave either way
+    alone = Localizer.open(shard_files / "crop.tolb")
+    first = _walk_on(alone, 1)[0]
+    answered = next(iter(alone.track([first])))
+    finished: list[str] = []
+
+    class Shard:
+        def __init__(self, name: str, log_evidence: float, lost: bool = False) -> None:
+            self.name, self.log_evidence, self.lost = name, log_evidence, lost
+
+        def fuse_pending(self, step: Step) -> PendingStep:
+            return PendingStep(self.log_evidence, lambda: self.finish(step))
+
+        def finish(self, step: Step) -> Fused:
+            finished.append(self.name)
+            return Fused(step, answered.hints, True, self.lost, None, self.log_evidence, 0.0)
+
+        def answer(self, fused: Fused) -> WalkStep:
+            return answered
+
+    walk = RegionWalk(None)  # type: ignore[arg-type]
+    shards = [Shard("near", -2.0), Shard("far", -30.0), Shard("best", -1.0), Shard("jumped", 5.0, lost=True)]
+    walk.walks = {shard.name: (shard, 0.0) for shard in shards}  # type: ignore[misc]
+    out = walk.step(Step(first.text, (20.0, 0.0)))
+    assert finished == ["jumped", "best", "near"]
+    assert out.shard == "best" and [name for name, _ in out.shard_shares] == ["best", "near"]
 
 
 def test_a_region_walk_step_that_fits_no_shard_starts_again_from_the_region(region: Path, shard_files: Path) -> None:
