@@ -184,20 +184,26 @@ def bundle_build_table(results_dir: Path) -> list[str]:
         "`toloc-edge bundle build CITY.osm.pbf --out CITY.tolb` with the shipped model (onnxruntime, no torch).",
         "",
         "| extract | box km2 | mapped km2 | tiles kept | bundle MB | wall s | peak RSS MiB | s per mapped km2 | "
-        "CPU-s per mapped km2 | MB per mapped km2 | CPU | load average |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "CPU-s per mapped km2 | MB per mapped km2 | CPU | load average | steal % |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for city, r in records:
         rep = r["report"]
         per = r.get("per_mapped_km2", {})
         machine = r.get("machine", {})
         load = machine.get("load_average_before", ["?"])[0]
+        steal = machine.get("steal_share")
         lines.append(
             f"| {city} | {rep['box_km2']:.2f} | {rep['mapped_km2']:.2f} | {rep['tiles_kept']:,} | "
             f"{rep['bundle_bytes'] / 1e6:.1f} | {r['wall_s']:.0f} | {r['peak_rss_mib']:.0f} | "
             f"{per.get('wall_s', 0):.1f} | {per.get('cpu_s', 0):.1f} | {per.get('bundle_mib', 0) * 1.048576:.1f} | "
-            f"{machine.get('cpu', '?')} | {load} |"
+            f"{machine.get('cpu', '?')} | {load} | {'-' if steal is None else f'{100 * steal:.1f}'} |"
         )
+    lines += [
+        "",
+        "Steal: the share of the machine's CPU time the host's hypervisor kept for other guests during the build",
+        "(tools.cpu_steal); these shared VMs read 0-28 % within one afternoon: compare builds of one sitting only.",
+    ]
     return [*lines, ""]
 
 

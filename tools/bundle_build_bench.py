@@ -3,7 +3,8 @@
     python -m tools.bundle_build_bench maps/data/monaco.osm.pbf --out docs/results/bundle_build_monaco.json
 
 Runs the CLI under /usr/bin/time -v (wall clock, CPU share, maximum resident set) and records the machine's
-load average before and after, since these 2-core machines are shared.
+load average before and after and the hypervisor's steal share meanwhile (tools.cpu_steal), since these 2-core
+machines are shared.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from tools.cpu_steal import cpu_jiffies, steal_share
 
 _TIME_FIELDS = {
     "wall_clock": r"Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (\S+)",
@@ -47,9 +50,9 @@ def run(osm: Path, extra: list[str]) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "town.tolb"
         cli = [sys.executable, "-m", "toloc_edge", "bundle", "build", str(osm), "--out", str(out), *extra]
-        load_before = os.getloadavg()
+        load_before, jiffies = os.getloadavg(), cpu_jiffies()
         done = subprocess.run(["/usr/bin/time", "-v", *cli], capture_output=True, text=True, check=False)
-        load_after = os.getloadavg()
+        load_after, steal = os.getloadavg(), steal_share(jiffies, cpu_jiffies())
     if done.returncode != 0:
         raise SystemExit(f"bundle build failed ({done.returncode}): {done.stderr.strip().splitlines()[-1]}")
     timing = {k: re.search(p, done.stderr).group(1) for k, p in _TIME_FIELDS.items()}  # type: ignore[union-attr]
@@ -76,6 +79,7 @@ def run(osm: Path, extra: list[str]) -> dict:
             "cores": os.cpu_count(),
             "load_average_before": [round(x, 2) for x in load_before],
             "load_average_after": [round(x, 2) for x in load_after],
+            "steal_share": steal,
         },
     }
 

@@ -20,6 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tools.cpu_steal import cpu_jiffies, steal_share
+
 ORDER = (1, 2, 2, 1)
 
 
@@ -37,19 +39,6 @@ def _sha256(out: Path) -> str:
     return digest.hexdigest()
 
 
-def _cpu_jiffies() -> list[int]:
-    """The machine's CPU time counters (/proc/stat's first line: user, nice, system, idle, iowait, irq, softirq,
-    steal, ...), to tell how much of a run's time the hypervisor gave to other guests (steal)."""
-    with open("/proc/stat", encoding="ascii") as fh:
-        return [int(v) for v in fh.readline().split()[1:]]
-
-
-def _steal_share(before: list[int], after: list[int]) -> float:
-    """Share of the machine's CPU time between two readings that the hypervisor kept for other guests."""
-    spent = [b - a for a, b in zip(before, after, strict=True)]
-    return round(spent[7] / max(sum(spent[:8]), 1), 3)
-
-
 def _build(extracts: list[Path], out: Path, workers: int | None) -> dict[str, Any]:
     """One CLI build: its wall seconds, its CPU seconds (the CLI and every process it started and waited for: the
     dask workers), the cores that kept busy on average, the load around it, the output's sha256 and the build's own
@@ -58,7 +47,7 @@ def _build(extracts: list[Path], out: Path, workers: int | None) -> dict[str, An
     command = [sys.executable, "-m", "toloc_edge", "bundle", "build", *map(str, extracts), "--out", str(out)]
     if workers is not None:
         command += ["--workers", str(workers)]
-    before, jiffies = _uptime(), _cpu_jiffies()
+    before, jiffies = _uptime(), cpu_jiffies()
     used0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True)
@@ -74,7 +63,7 @@ def _build(extracts: list[Path], out: Path, workers: int | None) -> dict[str, An
         "cores_busy": round(cpu_s / wall_s, 3),
         "uptime_before": before,
         "uptime_after": _uptime(),
-        "steal_share": _steal_share(jiffies, _cpu_jiffies()),
+        "steal_share": steal_share(jiffies, cpu_jiffies()),
         "sha256": _sha256(out),
         "report": json.loads(done.stdout.strip().splitlines()[-1]),
     }
