@@ -107,6 +107,23 @@ def combine(spec: list[dict[str, Any]], named_moves: list[tuple[str, list[dict[s
     return out
 
 
+def _write_report(args: argparse.Namespace, start: float, fields: dict[str, Any]) -> None:
+    """args.out: the command (the options given), what was judged and on what, `fields`, seconds and machine."""
+    options = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "out" and v is not None)
+    report = {
+        "command": f"python -m tools.fit_search_styles {options} --out {args.out}",
+        "objective": "mean over the calibration observers of the default path's SR@10 on the split",
+        "observers": list(CALIBRATION_OBSERVERS),
+        "split": args.split,
+        "queries_per_observer": args.queries,
+        **fields,
+        "seconds": round(time.time() - start, 1),
+        "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+
+
 def _try_added(args: argparse.Namespace) -> None:
     """Each style of args.added_styles added to the written-down ones, judged as the coordinate search judges."""
     start = time.time()
@@ -120,20 +137,7 @@ def _try_added(args: argparse.Namespace) -> None:
     trials = [{"added": None if i == 0 else added[i - 1], "sr10": row} for i, row in enumerate(rows)]
     for t in trials:
         print(f"{'written-down' if t['added'] is None else t['added']['name']}: {t['sr10']}", flush=True)
-    report = {
-        "command": f"python -m tools.fit_search_styles --added-styles {args.added_styles} --split {args.split} "
-        f"--queries {args.queries} --out {args.out}",
-        "objective": "mean over the calibration observers of the default path's SR@10 on the split",
-        "observers": list(CALIBRATION_OBSERVERS),
-        "split": args.split,
-        "queries_per_observer": args.queries,
-        "written_down": base,
-        "trials": trials,
-        "seconds": round(time.time() - start, 1),
-        "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+    _write_report(args, start, {"written_down": base, "trials": trials})
 
 
 def main() -> None:
@@ -181,22 +185,9 @@ def main() -> None:
             note("combined: " + " + ".join(n for n, _ in [*taken, improving[k]]), candidate, row)
             if row["mean"] >= best_row["mean"] + MIN_GAIN:
                 best_spec, best_row, taken = candidate, row, [*taken, improving[k]]
-    report = {
-        "command": "python -m tools.fit_search_styles "
-        + " ".join(f"--{k} {v}" for k, v in vars(args).items() if k != "out")
-        + f" --out {args.out}",
-        "objective": "mean over the calibration observers of the default path's SR@10 on the split",
-        "observers": list(CALIBRATION_OBSERVERS),
-        "split": args.split,
-        "queries_per_observer": args.queries,
-        "written_down": {"styles": base, "sr10": base_row},
-        "fitted": {"styles": best_spec, "sr10": best_row, "moves": [n for n, _ in taken]},
-        "trials": log,
-        "seconds": round(time.time() - start, 1),
-        "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+    written_down = {"styles": base, "sr10": base_row}
+    fitted = {"styles": best_spec, "sr10": best_row, "moves": [n for n, _ in taken]}
+    _write_report(args, start, {"written_down": written_down, "fitted": fitted, "trials": log})
 
 
 if __name__ == "__main__":
