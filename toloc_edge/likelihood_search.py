@@ -178,7 +178,7 @@ class DescriptionScorer:
             return math.inf
         total = np.zeros(self.index.descriptions, dtype=np.float32)
         for d in stated:
-            total += np.take(self.list_bound(d, terms.best_style[d], terms.parts[d][1]), self._wide_ids[d])
+            total += gather(self.list_bound(d, terms.best_style[d], terms.parts[d][1]), self._wide_ids[d])
         return min(float(total.max()) + _FLOAT32_SLACK_NATS * len(stated), terms.best_bound)
 
     def log_likelihoods(
@@ -216,8 +216,8 @@ class DescriptionScorer:
             descriptions `desc`; for every description (`desc` None) that term is bounded by the list's lacking
             classes instead (a gather from the lists, not a pass over every description's neighbours)."""
             if desc is None:
-                return np.take(self.list_bound(d, best_style[d], parts[d][1]), ids[d])
-            value = np.take(best_style[d], ids[d][desc])
+                return gather(self.list_bound(d, best_style[d], parts[d][1]), ids[d])
+            value = gather(best_style[d], gather(ids[d], desc))
             near_count = self._near_count(statement, d, desc)
             return value if near_count is None else value + near * near_count
 
@@ -257,8 +257,8 @@ class DescriptionScorer:
         per_list = self._per_list(terms)
         best = float(per_list[self._used_lists(d)].max())
         ids = self._wide_ids[d]
-        cand = np.flatnonzero((per_list >= best - cutoff_nats)[ids])
-        return cand, per_list[ids[cand]]
+        cand = np.flatnonzero(gather(per_list >= best - cutoff_nats, ids))
+        return cand, gather(per_list, gather(ids, cand))
 
     def select(self, statement: Statement, terms: StatementTerms | None = None) -> Selection:
         """The statement's Selection. A statement about one direction only, without the neighbouring-direction
@@ -293,11 +293,11 @@ class DescriptionScorer:
         tied_count = int(descriptions[tie].sum())
 
         def tied() -> np.ndarray:
-            return np.flatnonzero(tie[ids])
+            return np.flatnonzero(gather(tie, ids))
 
         if int(cells[lists].sum()) <= MAX_MODE_CELLS:
-            kept = np.flatnonzero(within[ids])
-            return Selection(best, total, kept, per_list[ids[kept]], tied_count, tied)
+            kept = np.flatnonzero(gather(within, ids))
+            return Selection(best, total, kept, gather(per_list, gather(ids, kept)), tied_count, tied)
         bins, last, room = _selection_bins(values, best, cells[lists])
         # each candidate list's rank among the distinct likelihoods, best first: equal likelihoods share a rank
         distinct, rank = np.unique(-values, return_inverse=True)
@@ -307,7 +307,7 @@ class DescriptionScorer:
         part = np.zeros(len(per_list), dtype=np.uint8)
         part[lists[bins < last]] = 1
         part[lists[bins == last]] = 2
-        of_desc = part[ids]
+        of_desc = gather(part, ids)
         kept_mask = of_desc == 1
         in_last = np.flatnonzero(of_desc == 2)
         in_last = in_last[np.argsort(list_rank[ids[in_last]], kind="stable")]
@@ -317,7 +317,7 @@ class DescriptionScorer:
         kept_mask[in_last[fits]] = True
         kept_at = np.flatnonzero(kept_mask)
         kept = kept_at[np.argsort(list_rank[ids[kept_at]], kind="stable")]
-        return Selection(best, total, kept, per_list[ids[kept]], tied_count, tied)
+        return Selection(best, total, kept, gather(per_list, gather(ids, kept)), tied_count, tied)
 
     def _list_counts(self, d: int) -> tuple[np.ndarray, np.ndarray]:
         """([E_d] cells, [E_d] descriptions) that use each list of direction d (made once per direction)."""
@@ -369,7 +369,7 @@ class DescriptionScorer:
         if not self._near_applies(statement, d):
             return None
         q_mask = _class_mask(statement.named[d] or ())
-        near_only = self._near_only[d] if desc is None else self._near_only[d][desc]
+        near_only = self._near_only[d] if desc is None else gather(self._near_only[d], desc)
         return np.bitwise_count(near_only & q_mask).astype(np.float32)
 
     def _near_applies(self, statement: Statement, d: int) -> bool:
@@ -388,12 +388,12 @@ class DescriptionScorer:
         directions' terms (and the neighbouring-direction term), logsumexp over the styles with their weights.
         One stated direction without that term depends on the list only: where the descriptions outnumber the
         lists, each list is mixed once and gathered (the same arithmetic per column)."""
-        ids = self.index.local_ids
+        ids = self._wide_ids
         if len(parts) == 1:
             ((d, (terms, lacking)),) = parts.items()
             if terms.shape[1] < len(desc) and not (lacking.any() and self._near_applies(statement, d)):
-                return self._per_list(terms)[ids[d][desc]]
-        columns = ((d, terms, lacking, ids[d][desc]) for d, (terms, lacking) in parts.items())
+                return gather(self._per_list(terms), gather(ids[d], desc))
+        columns = ((d, terms, lacking, gather(ids[d], desc)) for d, (terms, lacking) in parts.items())
         return self._styles_mixed(statement, desc, columns)
 
     def _styles_mixed(
@@ -409,7 +409,7 @@ class DescriptionScorer:
         near_gain = lik.near_gains()
         total = np.repeat(lik.log_weights[:, None], len(desc), axis=1)
         for d, terms, lacking, at in columns:
-            total += terms[:, at]
+            total += gather(terms, at, axis=1)
             near = self._near_count(statement, d, desc) if lacking.any() else None
             if near is not None:
                 total += near_gain[:, None] * near[None, :]
@@ -468,6 +468,13 @@ def _leaders(part: np.ndarray) -> np.ndarray:
     if len(near_top) <= _LEADERS:
         return near_top
     return near_top[np.argpartition(-part[near_top], _LEADERS - 1)[:_LEADERS]]
+
+
+def gather(values: np.ndarray, at: np.ndarray, axis: int | None = None) -> np.ndarray:
+    """np.take(values, at, axis) of indices that lie within `values` (a loaded index's ids are checked against its
+    table: toloc_edge.grid_payload): numpy's "wrap" mode then takes the same elements without the per-index check
+    of the default mode, some 1.6x faster over a description per element (and 5x faster than `values[:, at]`)."""
+    return np.take(values, at, axis=axis, mode="wrap")
 
 
 def _logsumexp(total: np.ndarray) -> np.ndarray:
