@@ -32,6 +32,8 @@ _MODE_POOL = 4096
 # at most this many buckets refined in one round per mode still wanted (a loose text's refined points often fall
 # within the separation of a heavier one: 12 buckets refined in 4.4 rounds for 5 modes on average under `mix`)
 _BATCH_PER_MODE = 4
+# a skipped refinement's point is surely within the separation: rounding of a centroid stays far below this
+_SURELY_M = 1e-6
 # squared distances within this relative margin of the radius' square are settled by hypot
 _UNSURE = 1e-9
 # the stencil sums go through a dense array of every bucket in the box while it holds at most this many per bucket
@@ -91,14 +93,19 @@ def posterior_modes(
             offset = pool_xy - pool_xy[i]
             free &= offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] > _BUCKETS_PER_RADIUS**2
             chosen.append(int(buckets[pool[i]]))
-        refined: Iterator[tuple[np.ndarray, float, int]]
+        refined: Iterator[Refinement]
         if lattice_m is None:
             refined = (_refine(flat, xy, weight, bucket, width, radius_m) for bucket in chosen)
         else:
             refined = _refine_on_lattice(flat, xy, weight, np.array(chosen), width, radius_m, lattice_m)
         found = len(points)
-        for point, mass, count in refined:
-            if points and np.min(np.hypot(*(np.array(points) - point).T)) <= separation_m:
+        for refinement in refined:
+            # the settled point lies within half a radius of the best candidate (the centroid of cells within half a
+            # radius of it, or that candidate): one that near a heavier mode falls within its separation anyway
+            if points and _nearest(points, refinement.best_xy) <= separation_m - radius_m / 2 - _SURELY_M:
+                continue
+            point, mass, count = refinement.settle()
+            if points and _nearest(points, point) <= separation_m:
                 continue
             points.append(point)
             masses.append(mass)
@@ -186,10 +193,9 @@ def _neighbourhood(
 
 def _refine(
     flat: np.ndarray, xy: np.ndarray, weight: np.ndarray, bucket: int, width: int, radius_m: float
-) -> tuple[np.ndarray, float, int]:
-    """The point near a bucket with (within _FLAT_TOP) the most exact mass within the radius (see _settle), for
-    cells anywhere: each candidate's discs by the distance of every pair. (The point, its mass within the radius,
-    the cells within the radius.)"""
+) -> Refinement:
+    """The refinement of a bucket (the point near it with, within _FLAT_TOP, the most exact mass within the
+    radius: Refinement.settle), for cells anywhere: each candidate's discs by the distance of every pair."""
     local, _, is_candidate, in_disc = _neighbourhood(flat, np.array([bucket]), width)
     local_xy, local_weight = np.take(xy, local, axis=0), weight[local]
     candidates = np.compress(is_candidate, local_xy, axis=0)
@@ -198,7 +204,7 @@ def _refine(
     enough = (1.0 - _FLAT_TOP) * float(mass.max())
     best = int(np.argmax(np.where(mass >= enough, inner, -np.inf)))
     best_masses = (enough, float(mass[best]), float(inner[best]))
-    return _settle(local_xy, local_weight, disc_xy, disc_weight, candidates[best], best_masses, radius_m)
+    return Refinement(local_xy, local_weight, disc_xy, disc_weight, candidates[best], best_masses, radius_m)
 
 
 def _refine_on_lattice(
@@ -209,12 +215,12 @@ def _refine_on_lattice(
     width: int,
     radius_m: float,
     lattice_m: float,
-) -> Iterator[tuple[np.ndarray, float, int]]:
+) -> Iterator[Refinement]:
     """_refine of several buckets at once, for cells on a square grid of spacing `lattice_m`: each bucket's disc
     cells laid on its own small dense patch (one array for all), each candidate's discs gathered at the grid
     offsets that lie within them (some 80 and 20 at 2 m), the best candidate per bucket found by segment
-    reductions; the same sums, in the same order, as one bucket at a time. Each bucket is settled (_settle) as
-    it is asked for, in order."""
+    reductions; the same sums, in the same order, as one bucket at a time. The buckets' refinements in order,
+    each settled only if asked (Refinement.settle)."""
     local, starts, is_candidate, in_disc = _neighbourhood(flat, buckets, width)
     local_xy, local_weight = np.take(xy, local, axis=0), weight[local]
     owner = np.repeat(np.arange(len(buckets)), np.diff(starts))
@@ -248,7 +254,7 @@ def _refine_on_lattice(
     for b in range(len(buckets)):
         cells = slice(int(starts[b]), int(starts[b + 1]))
         discs = disc_at[disc_starts[b] : disc_starts[b + 1]]
-        yield _settle(
+        yield Refinement(
             local_xy[cells],
             local_weight[cells],
             np.take(local_xy, discs, axis=0),
@@ -259,33 +265,43 @@ def _refine_on_lattice(
         )
 
 
-def _settle(
-    local_xy: np.ndarray,
-    local_weight: np.ndarray,
-    disc_xy: np.ndarray,
-    disc_weight: np.ndarray,
-    best_xy: np.ndarray,
-    best_masses: tuple[float, float, float],
-    radius_m: float,
-) -> tuple[np.ndarray, float, int]:
-    """A refinement's end: the best of a bucket's candidates (of those that hold within _FLAT_TOP of the most mass
-    within the radius, the one with the most within half the radius: the sharpest point of a flat top, an exact
-    match rather than a point 8 m beside it; `best_masses`: that share of the most, its mass within the radius and
-    its mass within half of it), moved to the centroid of that inner mass where the centroid holds as much of both
-    (a block of equally likely cells answers at its centre). (The point, its mass within the radius, the cells
-    within the radius.)"""
-    enough, best_mass, best_inner = best_masses
-    to_best = disc_xy - best_xy
-    near = within_radius(to_best[:, 0], to_best[:, 1], radius_m / 2)
-    centroid = disc_weight[near] @ np.compress(near, disc_xy, axis=0) / disc_weight[near].sum()
-    offset = local_xy - centroid
-    at_centroid = within_radius(offset[:, 0], offset[:, 1], radius_m)
-    centroid_mass = float(local_weight[at_centroid].sum())
-    centroid_inner = float(local_weight[within_radius(offset[:, 0], offset[:, 1], radius_m / 2)].sum())
-    # the centroid's discs often hold exactly the cells of the candidate's: a tie, however the sums round
-    if centroid_mass >= enough and centroid_inner >= (1.0 - _SAME_MASS) * best_inner:
-        return centroid, centroid_mass, int(at_centroid.sum())
-    return best_xy.copy(), best_mass, int(within_radius(to_best[:, 0], to_best[:, 1], radius_m).sum())
+@dataclass(frozen=True, eq=False, repr=False)
+class Refinement:
+    """A bucket's best candidate `best_xy` (of those that hold within _FLAT_TOP of the most mass within the radius,
+    the one with the most within half the radius: the sharpest point of a flat top, an exact match rather than a
+    point 8 m beside it; `best_masses`: that share of the most, its mass within the radius and its mass within
+    half of it), with the cells around it (`local_*`) and those that may lie in its discs (`disc_*`)."""
+
+    local_xy: np.ndarray
+    local_weight: np.ndarray
+    disc_xy: np.ndarray
+    disc_weight: np.ndarray
+    best_xy: np.ndarray
+    best_masses: tuple[float, float, float]
+    radius_m: float
+
+    def settle(self) -> tuple[np.ndarray, float, int]:
+        """The refined point: the best candidate moved to the centroid of its inner mass where the centroid holds
+        as much of both (a block of equally likely cells answers at its centre), so always within half a radius
+        of it. (The point, its mass within the radius, the cells within the radius.)"""
+        enough, best_mass, best_inner = self.best_masses
+        radius_m, disc_xy, disc_weight = self.radius_m, self.disc_xy, self.disc_weight
+        to_best = disc_xy - self.best_xy
+        near = within_radius(to_best[:, 0], to_best[:, 1], radius_m / 2)
+        centroid = disc_weight[near] @ np.compress(near, disc_xy, axis=0) / disc_weight[near].sum()
+        offset = self.local_xy - centroid
+        at_centroid = within_radius(offset[:, 0], offset[:, 1], radius_m)
+        centroid_mass = float(self.local_weight[at_centroid].sum())
+        centroid_inner = float(self.local_weight[within_radius(offset[:, 0], offset[:, 1], radius_m / 2)].sum())
+        # the centroid's discs often hold exactly the cells of the candidate's: a tie, however the sums round
+        if centroid_mass >= enough and centroid_inner >= (1.0 - _SAME_MASS) * best_inner:
+            return centroid, centroid_mass, int(at_centroid.sum())
+        return self.best_xy.copy(), best_mass, int(within_radius(to_best[:, 0], to_best[:, 1], radius_m).sum())
+
+
+def _nearest(points: list[np.ndarray], xy: np.ndarray) -> float:
+    """The distance from `xy` to the nearest of `points` (metres)."""
+    return float(np.min(np.hypot(*(np.array(points) - xy).T)))
 
 
 def _disc_masses(
