@@ -73,13 +73,13 @@ def posterior_modes(
     bucket_mass = np.add.reduceat(weight, run_starts)
     near_mass = _near_mass(buckets, bucket_mass, width, rows * width)
     pool = _heaviest_first(near_mass, _MODE_POOL)
-    pool_xy = np.stack(np.divmod(buckets[pool], width), axis=1).astype(np.float64)
-    free = np.ones(len(pool), dtype=bool)
+    spread = _spread(buckets[pool].tolist(), width)
+    pending = next(spread, None)
     points: list[np.ndarray] = []
     masses, counts = [], []
     separation_m = _SEPARATION_RADII * radius_m
     per_mode = 1.0
-    while len(points) < max_modes and free.any():
+    while len(points) < max_modes and pending is not None:
         # the next buckets in turn, as many as modes are still wanted, and after a round where some refined points
         # fell within the separation of a heavier one (they often do again), as many more as that round needed per
         # mode found (at most _BATCH_PER_MODE): which buckets come next does not depend on what their refinement
@@ -87,12 +87,9 @@ def posterior_modes(
         # are found (the same modes as one bucket at a time)
         chosen: list[int] = []
         wanted = math.ceil(per_mode * (max_modes - len(points)))
-        while len(chosen) < wanted and free.any():
-            i = int(np.flatnonzero(free)[0])
-            # a bucket within a radius: the same mode (whole bucket numbers: their squares are exact)
-            offset = pool_xy - pool_xy[i]
-            free &= offset[:, 0] * offset[:, 0] + offset[:, 1] * offset[:, 1] > _BUCKETS_PER_RADIUS**2
-            chosen.append(int(buckets[pool[i]]))
+        while len(chosen) < wanted and pending is not None:
+            chosen.append(pending)
+            pending = next(spread, None)
         refined: Iterator[Refinement]
         if lattice_m is None:
             refined = (_refine(flat, xy, weight, bucket, width, radius_m) for bucket in chosen)
@@ -115,6 +112,18 @@ def posterior_modes(
         per_mode = min(float(_BATCH_PER_MODE), len(chosen) / max(len(points) - found, 1))
     by_mass = np.argsort(-np.array(masses), kind="stable")
     return Modes(np.array(points)[by_mass], np.array(masses)[by_mass], np.array(counts, dtype=np.int64)[by_mass])
+
+
+def _spread(buckets: list[int], width: int) -> Iterator[int]:
+    """The buckets (flat keys in rows of `width`, heaviest first) in turn, each skipped that lies within a radius
+    of one given before (the same mode): the keys of a given bucket's stencil are taken (whole bucket numbers, and
+    the keys' margin keeps a stencil from wrapping across rows)."""
+    offsets = [dx * width + dy for dx, dy in _stencil()]
+    taken: set[int] = set()
+    for bucket in buckets:
+        if bucket not in taken:
+            taken.update([bucket + offset for offset in offsets])
+            yield bucket
 
 
 def _heaviest_first(values: np.ndarray, count: int) -> np.ndarray:
