@@ -296,10 +296,15 @@ class Tracker:
         )
 
 
-def read_steps(lines: Iterable[str]) -> Iterator[tuple[int, Step]]:
-    """(line number, step) of JSON lines (blank lines skipped); a line that is not a step raises UsageError
-    with its number."""
+def read_steps(lines: Iterable[str | bytes]) -> Iterator[tuple[int, Step]]:
+    """(line number, step) of JSON lines (blank lines skipped; lines of bytes must be UTF-8); a line that is not
+    a step raises UsageError with its number."""
     for number, line in enumerate(lines, start=1):
+        if isinstance(line, bytes):
+            try:
+                line = line.decode("utf-8")
+            except UnicodeDecodeError:
+                raise UsageError(f"line {number}: not UTF-8 text") from None
         if not line.strip():
             continue
         try:

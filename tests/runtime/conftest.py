@@ -28,7 +28,10 @@ def localizer(bundle_path: Path) -> Localizer:
     return Localizer.open(bundle_path)
 
 
-def run_cli(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
-    """Run `toloc-edge ARGS` in a fresh interpreter, as a user would."""
+def run_cli(*args: str, stdin: str | None = None, stdin_bytes: bytes | None = None) -> subprocess.CompletedProcess[str]:
+    """Run `toloc-edge ARGS` in a fresh interpreter, as a user would (`stdin_bytes`: raw bytes on stdin)."""
     cmd = [sys.executable, "-c", "from toloc_edge.cli import main; main()", *args]
-    return subprocess.run(cmd, input=stdin, capture_output=True, text=True, cwd=REPO, check=False, timeout=120)
+    if stdin_bytes is None:
+        return subprocess.run(cmd, input=stdin, capture_output=True, text=True, cwd=REPO, check=False, timeout=120)
+    done = subprocess.run(cmd, input=stdin_bytes, capture_output=True, cwd=REPO, check=False, timeout=120)
+    return subprocess.CompletedProcess(done.args, done.returncode, done.stdout.decode(), done.stderr.decode())

@@ -35,6 +35,16 @@ def test_a_bad_line_exits_2_naming_it_and_keeps_the_steps_before_it(tmp_path: Pa
     assert [json.loads(line)["step"] for line in done.stdout.splitlines()] == [1, 2]
 
 
+def test_a_line_that_is_not_utf8_is_refused_with_its_number_from_a_file_and_from_stdin(tmp_path: Path) -> None:
+    path = tmp_path / "walk.jsonl"
+    path.write_bytes(json.dumps({"text": TEXT}).encode() + b'\n{"text": "north of a building \xff"}\n')
+    for args, stdin in ((("--walk", str(path)), None), (("--walk", "-"), path.read_bytes())):
+        done = run_cli("localize", *args, stdin_bytes=stdin)
+        assert done.returncode == 2, done.stderr
+        assert done.stderr.strip() == "error: line 2: not UTF-8 text"
+        assert [json.loads(line)["step"] for line in done.stdout.splitlines()] == [1]
+
+
 def test_absurd_motion_and_a_step_without_text_are_refused_with_their_line(tmp_path: Path) -> None:
     for bad, word in (
         (json.dumps({"text": TEXT, "moved_m": [1e7, 0]}), "limit"),

@@ -271,7 +271,8 @@ def _walk(localizer: Any, path: Path, as_geojson: bool) -> None:
     from toloc_edge.walk_path import read_steps
 
     try:
-        lines = sys.stdin if str(path) == "-" else open(path, encoding="utf-8")  # noqa: SIM115 (closed below)
+        # bytes, each line decoded by read_steps: a line that is not UTF-8 is refused with its number
+        lines = sys.stdin.buffer if str(path) == "-" else open(path, "rb")  # noqa: SIM115 (closed below)
     except OSError as exc:
         raise UsageError(f"cannot read the walk {path}: {exc.strerror}") from None
     tracker, answered = localizer.walk(), []
@@ -285,7 +286,7 @@ def _walk(localizer: Any, path: Path, as_geojson: bool) -> None:
             if not as_geojson:
                 typer.echo(json_line(result.to_dict()))
     finally:
-        if lines is not sys.stdin:
+        if lines is not sys.stdin.buffer:
             lines.close()
         if as_geojson:
             typer.echo(json_line(walk_geojson(answered)))
