@@ -32,6 +32,9 @@ _MODE_POOL = 4096
 # at most this many buckets refined in one round per mode still wanted (a loose text's refined points often fall
 # within the separation of a heavier one: 12 buckets refined in 4.4 rounds for 5 modes on average under `mix`)
 _BATCH_PER_MODE = 4
+# ... and this many in the first round: refining a bucket in a batch costs far less than another round, and a
+# bucket refined but not needed is never settled (the same modes; posterior 0.88x on `mix`, 0.92x on full listings)
+_FIRST_BATCH_PER_MODE = 3
 # a skipped refinement's point is surely within the separation: rounding of a centroid stays far below this
 _SURELY_M = 1e-6
 # squared distances within this relative margin of the radius' square are settled by hypot
@@ -78,13 +81,13 @@ def posterior_modes(
     points: list[np.ndarray] = []
     masses, counts = [], []
     separation_m = _SEPARATION_RADII * radius_m
-    per_mode = 1.0
+    per_mode = float(_FIRST_BATCH_PER_MODE)
     while len(points) < max_modes and pending is not None:
-        # the next buckets in turn, as many as modes are still wanted, and after a round where some refined points
-        # fell within the separation of a heavier one (they often do again), as many more as that round needed per
-        # mode found (at most _BATCH_PER_MODE): which buckets come next does not depend on what their refinement
-        # gives, so they are refined together; each is settled only when its turn comes, and none once enough modes
-        # are found (the same modes as one bucket at a time)
+        # the next buckets in turn, _FIRST_BATCH_PER_MODE per mode still wanted, and after a round where some refined
+        # points fell within the separation of a heavier one (they often do again), as many per mode as that round
+        # needed per mode found (at most _BATCH_PER_MODE): which buckets come next does not depend on what their
+        # refinement gives, so they are refined together; each is settled only when its turn comes, and none once
+        # enough modes are found (the same modes as one bucket at a time)
         chosen: list[int] = []
         wanted = math.ceil(per_mode * (max_modes - len(points)))
         while len(chosen) < wanted and pending is not None:
