@@ -238,7 +238,8 @@ def _refine_on_lattice(
     owner = np.repeat(np.arange(len(buckets)), np.diff(starts))
     reach = int(radius_m // lattice_m) + 1
     # grid steps from the lowest cell read: whole numbers, whatever the origin (cells lie on the grid)
-    steps = np.rint((local_xy - local_xy.min(axis=0)) / lattice_m).astype(np.int64)
+    low = np.array([local_xy[:, 0].min(), local_xy[:, 1].min()])  # per column: axis 0 of [n, 2] is slow
+    steps = np.rint((local_xy - low) / lattice_m).astype(np.int64)
     cand_at = np.flatnonzero(is_candidate)
     cand_owner = owner[cand_at]
     cand_starts = np.searchsorted(cand_owner, np.arange(len(buckets)))
@@ -256,8 +257,8 @@ def _refine_on_lattice(
     patch[(base + at[:, 0] * side + at[:, 1])[inside]] = local_weight[disc_at][inside]
     spot = cand_owner * side * side + spots[:, 0] * side + spots[:, 1]
     disc, half = _lattice_offsets(radius_m, lattice_m, reach)
-    mass = patch[spot[:, None] + (disc[:, 0] * side + disc[:, 1])[None, :]].sum(axis=1)
-    inner = patch[spot[:, None] + (half[:, 0] * side + half[:, 1])[None, :]].sum(axis=1)
+    mass = np.take(patch, spot[:, None] + (disc[:, 0] * side + disc[:, 1])[None, :]).sum(axis=1)
+    inner = np.take(patch, spot[:, None] + (half[:, 0] * side + half[:, 1])[None, :]).sum(axis=1)
     enough = (1.0 - _FLAT_TOP) * np.maximum.reduceat(mass, cand_starts)
     score = np.where(mass >= enough[cand_owner], inner, -np.inf)
     top = np.flatnonzero(score == np.maximum.reduceat(score, cand_starts)[cand_owner])
@@ -298,17 +299,25 @@ class Refinement:
         of it. (The point, its mass within the radius, the cells within the radius.)"""
         enough, best_mass, best_inner = self.best_masses
         radius_m, disc_xy, disc_weight = self.radius_m, self.disc_xy, self.disc_weight
-        to_best = disc_xy - self.best_xy
-        near = within_radius(to_best[:, 0], to_best[:, 1], radius_m / 2)
+        (bx, by), best_sq = _offsets(disc_xy, self.best_xy)
+        near = within_radius(bx, by, radius_m / 2, best_sq)
         centroid = disc_weight[near] @ np.compress(near, disc_xy, axis=0) / disc_weight[near].sum()
-        offset = self.local_xy - centroid
-        at_centroid = within_radius(offset[:, 0], offset[:, 1], radius_m)
+        (cx, cy), centroid_sq = _offsets(self.local_xy, centroid)
+        at_centroid = within_radius(cx, cy, radius_m, centroid_sq)
         centroid_mass = float(self.local_weight[at_centroid].sum())
-        centroid_inner = float(self.local_weight[within_radius(offset[:, 0], offset[:, 1], radius_m / 2)].sum())
+        centroid_inner = float(self.local_weight[within_radius(cx, cy, radius_m / 2, centroid_sq)].sum())
         # the centroid's discs often hold exactly the cells of the candidate's: a tie, however the sums round
         if centroid_mass >= enough and centroid_inner >= (1.0 - _SAME_MASS) * best_inner:
             return centroid, centroid_mass, int(at_centroid.sum())
-        return self.best_xy.copy(), best_mass, int(within_radius(to_best[:, 0], to_best[:, 1], radius_m).sum())
+        return self.best_xy.copy(), best_mass, int(within_radius(bx, by, radius_m, best_sq).sum())
+
+
+def _offsets(xy: np.ndarray, point: np.ndarray) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """((dx, dy), dx * dx + dy * dy) of the points `xy` [n, 2] from `point`: the squares within_radius would make,
+    made once for the radius and half of it."""
+    offset = xy - point
+    dx, dy = offset[:, 0], offset[:, 1]
+    return (dx, dy), dx * dx + dy * dy
 
 
 def _nearest(points: list[np.ndarray], xy: np.ndarray) -> float:
