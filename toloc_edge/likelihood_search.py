@@ -49,30 +49,47 @@ MAX_MODE_CELLS = 1 << 15
 # likelihood bins below the best by which _heaviest finds the likeliest MAX_MODE_CELLS cells without a sort
 _SELECTION_BINS = 1 << 12
 # the terms of the directional sentences scored lately are kept within this many bytes in all, whatever the number
-# of indexes (a region's shards share it; some 500 KB a sentence on the default bundle: its 29,000 lists a
-# direction, three styles): a repeated sentence is not scored again
-TERMS_CACHE_BYTES = 24 << 20
+# of indexes (a region's shards share it; some 610 KB a sentence on the default bundle: its 29,000 lists a
+# direction, three styles, each list's best style and bound): a repeated sentence is not scored again
+TERMS_CACHE_BYTES = 30 << 20
+
+
+@dataclass(frozen=True, eq=False)
+class DirectionTerms:
+    """One stated direction's sentence over an index's lists (read-only arrays): `terms` [styles, E_d] float32
+    each list's term per style, `lacking` [E_d] how many named classes each list lacks, `best_style` [E_d] each
+    list's best style, `bound` [E_d] each list's bound (DescriptionScorer.list_bound), `most` the largest bound,
+    `lacks` whether any list lacks a named class."""
+
+    terms: np.ndarray
+    lacking: np.ndarray
+    best_style: np.ndarray
+    bound: np.ndarray
+    most: float
+    lacks: bool
+
+    @property
+    def nbytes(self) -> int:
+        """The bytes its arrays hold (a bound that is the best style itself counts once)."""
+        extra = self.bound.nbytes if self.bound is not self.best_style else 0
+        return self.terms.nbytes + self.lacking.nbytes + self.best_style.nbytes + extra
 
 
 @dataclass(frozen=True, eq=False)
 class StatementTerms:
-    """A statement's per-list terms over one index (DescriptionScorer.terms): `parts[d]` ([styles, E_d] terms, [E_d]
-    named classes each list lacks), `best_style[d]` [E_d] each list's best style, `most[d]` the direction's best
-    list bound (DescriptionScorer.list_bound)."""
+    """A statement's per-list terms over one index (DescriptionScorer.terms), per stated direction."""
 
     statement: Statement
-    parts: dict[int, tuple[np.ndarray, np.ndarray]]
-    best_style: dict[int, np.ndarray]
-    most: dict[int, float]
+    directions: dict[int, DirectionTerms]
 
     @property
     def best_bound(self) -> float:
         """An upper bound of the best log-likelihood of any description of the index: each stated direction at
         its best list, each at its best style (the styles' weights sum to one), widened for float32 rounding;
         +inf when nothing is stated (every description then scores the same)."""
-        if not self.most:
+        if not self.directions:
             return math.inf
-        return sum(self.most.values()) + _FLOAT32_SLACK_NATS * len(self.most)
+        return sum(t.most for t in self.directions.values()) + _FLOAT32_SLACK_NATS * len(self.directions)
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,27 +156,22 @@ class DescriptionScorer:
         """Every list's exact terms per style in each stated direction (likelihood.direction_terms), with each
         direction's best list: one pass over the lists, O(lists), before any description is gathered; a
         direction's sentence seen lately is not scored again (DirectionTermsCache)."""
-        parts, best_style, most = {}, {}, {}
-        for d in statement.stated:
-            parts[d], best_style[d], most[d] = self._direction(d, statement.named[d], statement.denied[d])
-        return StatementTerms(statement, parts, best_style, most)
+        directions = {d: self._direction(d, statement.named[d], statement.denied[d]) for d in statement.stated}
+        return StatementTerms(statement, directions)
 
-    def _direction(
-        self, d: int, named: tuple[int, ...] | None, denied: tuple[int, ...]
-    ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, float]:
-        """One stated direction's (terms, lacking), its lists' best style and the direction's best list bound,
-        read-only, from the cache or made and kept."""
+    def _direction(self, d: int, named: tuple[int, ...] | None, denied: tuple[int, ...]) -> DirectionTerms:
+        """One stated direction's DirectionTerms, from the cache or made and kept."""
         key = (self._token, d, named, denied)
         kept = self._cache.get(key)
         if kept is not None:
             return kept
         terms, lacking = self.likelihood.direction_terms(d, named, denied)
         best_style = terms.max(axis=0)
-        most = float(self.list_bound(d, best_style, lacking).max())
-        for array in (terms, lacking, best_style):
+        bound = self.list_bound(d, best_style, lacking)
+        for array in (terms, lacking, best_style, bound):
             array.flags.writeable = False
-        nbytes = terms.nbytes + lacking.nbytes + best_style.nbytes
-        return self._cache.put(key, ((terms, lacking), best_style, most), nbytes)
+        made = DirectionTerms(terms, lacking, best_style, bound, float(bound.max()), bool(lacking.any()))
+        return self._cache.put(key, made, made.nbytes)
 
     def list_bound(self, d: int, best_style: np.ndarray, lacking: np.ndarray) -> np.ndarray:
         """[E_d] float32 each list's bound in direction d, the one home of it: its best style with every class it
@@ -178,7 +190,7 @@ class DescriptionScorer:
             return math.inf
         total = np.zeros(self.index.descriptions, dtype=np.float32)
         for d in stated:
-            total += gather(self.list_bound(d, terms.best_style[d], terms.parts[d][1]), self._wide_ids[d])
+            total += gather(terms.directions[d].bound, self._wide_ids[d])
         return min(float(total.max()) + _FLOAT32_SLACK_NATS * len(stated), terms.best_bound)
 
     def log_likelihoods(
@@ -201,14 +213,14 @@ class DescriptionScorer:
             raise ValueError("the terms were made for another statement")
         lik = self.likelihood
         stated = statement.stated
-        parts, best_style, most = terms.parts, terms.best_style, terms.most
+        dirs = terms.directions
         if not stated:
             everything = np.arange(self.index.descriptions)
-            return everything, self._mixture(statement, parts, everything)
+            return everything, self._mixture(statement, dirs, everything)
         if len(stated) == 1 and not self._near_applies(statement, stated[0]):
-            return self._of_one_list(stated[0], parts[stated[0]][0], cutoff_nats)
+            return self._of_one_list(stated[0], dirs[stated[0]].terms, cutoff_nats)
         near = np.float32(lik.near_gains().max())
-        order = sorted(stated, key=lambda d: -len(best_style[d]))
+        order = sorted(stated, key=lambda d: -len(dirs[d].best_style))
         ids = self._wide_ids
 
         def added(d: int, desc: np.ndarray | None) -> np.ndarray:
@@ -216,21 +228,21 @@ class DescriptionScorer:
             descriptions `desc`; for every description (`desc` None) that term is bounded by the list's lacking
             classes instead (a gather from the lists, not a pass over every description's neighbours)."""
             if desc is None:
-                return gather(self.list_bound(d, best_style[d], parts[d][1]), ids[d])
-            value = gather(best_style[d], gather(ids[d], desc))
+                return gather(dirs[d].bound, ids[d])
+            value = gather(dirs[d].best_style, gather(ids[d], desc))
             near_count = self._near_count(statement, d, desc)
             return value if near_count is None else value + near * near_count
 
         def floor_of(desc: np.ndarray) -> float:
             """What no description within the cutoff of the best falls below: the best exact score among `desc`
             (a lower bound of the best), less the cutoff."""
-            return float(self._mixture(statement, parts, desc).max()) - cutoff_nats - _FLOAT32_SLACK_NATS
+            return float(self._mixture(statement, dirs, desc).max()) - cutoff_nats - _FLOAT32_SLACK_NATS
 
         part = added(order[0], None)
         if len(order) > 1:
             part += added(order[1], None)
         floor = floor_of(_leaders(part))
-        rest = sum(most[d] for d in order[2:])
+        rest = sum(dirs[d].most for d in order[2:])
         cand = np.flatnonzero(part >= floor - rest)
         if len(cand) * _LOOSE_SHARE > len(part):  # a loose text (a wrong class, a silent direction): every bound now
             for d in order[2:]:
@@ -241,12 +253,12 @@ class DescriptionScorer:
             part = part[cand]
             for d in order[2:]:
                 part += added(d, cand)
-                rest -= most[d]
+                rest -= dirs[d].most
                 if len(cand) > _RAISE_FLOOR_ABOVE:  # the first leaders, ranked by two directions, may lie far below
                     floor = max(floor, floor_of(cand[_leaders(part)]))
                 keep = part >= floor - rest
                 cand, part = cand[keep], part[keep]
-        loglik = self._mixture(statement, parts, cand)
+        loglik = self._mixture(statement, dirs, cand)
         within = loglik >= loglik.max() - cutoff_nats
         return cand[within], loglik[within]
 
@@ -271,7 +283,7 @@ class DescriptionScorer:
             raise ValueError("the terms were made for another statement")
         stated = statement.stated
         if len(stated) == 1 and not self._near_applies(statement, stated[0]):
-            return self._select_by_list(stated[0], terms.parts[stated[0]][0])
+            return self._select_by_list(stated[0], terms.directions[stated[0]].terms)
         cand, loglik = self.log_likelihoods(statement, terms=terms)
         return _select_among(cand, loglik, self.index.cell_counts[cand])
 
@@ -353,13 +365,13 @@ class DescriptionScorer:
         the cells in play, not the index's lists)."""
         desc = np.asarray(desc, dtype=np.int64)
 
-        def compact() -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        def compact() -> Iterator[tuple[int, np.ndarray, bool, np.ndarray]]:
             for d in statement.stated:
                 entries = self.index.table.direction_entries(d)
                 used, inverse = np.unique(self.index.local_ids[d][desc], return_inverse=True)
                 named, denied = statement.named[d], statement.denied[d]
                 terms, lacking = self.likelihood.entry_terms(d, named, denied, entries.start + used.astype(np.int64))
-                yield d, terms, lacking, inverse.ravel()
+                yield d, terms, bool(lacking.any()), inverse.ravel()
 
         return self._styles_mixed(statement, desc, compact())
 
@@ -381,36 +393,34 @@ class DescriptionScorer:
     def _near_gains_anything(self) -> bool:
         return bool(np.any(self.likelihood.near_gains() > 0))
 
-    def _mixture(
-        self, statement: Statement, parts: dict[int, tuple[np.ndarray, np.ndarray]], desc: np.ndarray
-    ) -> np.ndarray:
+    def _mixture(self, statement: Statement, dirs: dict[int, DirectionTerms], desc: np.ndarray) -> np.ndarray:
         """[m] float64 log P(statement | description) of the descriptions `desc`: each style's sum of its
         directions' terms (and the neighbouring-direction term), logsumexp over the styles with their weights.
         One stated direction without that term depends on the list only: where the descriptions outnumber the
         lists, each list is mixed once and gathered (the same arithmetic per column)."""
         ids = self._wide_ids
-        if len(parts) == 1:
-            ((d, (terms, lacking)),) = parts.items()
-            if terms.shape[1] < len(desc) and not (lacking.any() and self._near_applies(statement, d)):
-                return gather(self._per_list(terms), gather(ids[d], desc))
-        columns = ((d, terms, lacking, gather(ids[d], desc)) for d, (terms, lacking) in parts.items())
+        if len(dirs) == 1:
+            ((d, one),) = dirs.items()
+            if one.terms.shape[1] < len(desc) and not (one.lacks and self._near_applies(statement, d)):
+                return gather(self._per_list(one.terms), gather(ids[d], desc))
+        columns = ((d, t.terms, t.lacks, gather(ids[d], desc)) for d, t in dirs.items())
         return self._styles_mixed(statement, desc, columns)
 
     def _styles_mixed(
         self,
         statement: Statement,
         desc: np.ndarray,
-        columns: Iterable[tuple[int, np.ndarray, np.ndarray, np.ndarray]],
+        columns: Iterable[tuple[int, np.ndarray, bool, np.ndarray]],
     ) -> np.ndarray:
         """[m] logsumexp over the styles of each style's log weight plus, per stated direction d, its terms
         [styles, E] at the descriptions' columns [m] (with the neighbouring-direction term where lists lack a
-        named class): `columns` yields (d, terms, lacking, columns)."""
+        named class): `columns` yields (d, terms, whether any of its lists lacks a named class, columns)."""
         lik = self.likelihood
         near_gain = lik.near_gains()
         total = np.repeat(lik.log_weights[:, None], len(desc), axis=1)
-        for d, terms, lacking, at in columns:
+        for d, terms, lacks, at in columns:
             total += gather(terms, at, axis=1)
-            near = self._near_count(statement, d, desc) if lacking.any() else None
+            near = self._near_count(statement, d, desc) if lacks else None
             if near is not None:
                 total += near_gain[:, None] * near[None, :]
         return _logsumexp(total)

@@ -53,9 +53,7 @@ def _statement(named: list[list[int] | None], denied: list[list[int]] | None = N
 
 def _all_descriptions(scorer: DescriptionScorer, statement: Statement) -> np.ndarray:
     """Brute force: every description scored exactly (what pruning must agree with)."""
-    lik = scorer.likelihood
-    parts = {d: lik.direction_terms(d, statement.named[d], statement.denied[d]) for d in statement.stated}
-    return scorer._mixture(statement, parts, np.arange(scorer.index.descriptions))
+    return scorer._mixture(statement, scorer.terms(statement).directions, np.arange(scorer.index.descriptions))
 
 
 def test_a_direction_not_mentioned_adds_nothing_while_nothing_there_is_evidence() -> None:
@@ -130,11 +128,15 @@ def test_a_sentence_scored_again_equals_its_first_scoring_whatever_the_cache_kee
         np.testing.assert_array_equal(got[1], want[1])
         terms, fresh_terms = cached.terms(statement), fresh.terms(statement)
         assert terms.best_bound == fresh_terms.best_bound
-        for d, (kept, lacking) in terms.parts.items():
-            np.testing.assert_array_equal(kept, fresh_terms.parts[d][0])
-            np.testing.assert_array_equal(lacking, fresh_terms.parts[d][1])
+        for d, kept in terms.directions.items():
+            fresh_kept = fresh_terms.directions[d]
+            for name in ("terms", "lacking", "best_style", "bound"):
+                np.testing.assert_array_equal(getattr(kept, name), getattr(fresh_kept, name))
+            assert (kept.most, kept.lacks) == (fresh_kept.most, fresh_kept.lacks)
             with pytest.raises(ValueError):  # what the cache hands out cannot be changed by its users
-                kept[0, 0] = 0.0
+                kept.terms[0, 0] = 0.0
+            with pytest.raises(ValueError):
+                kept.bound[0] = 0.0
 
 
 def test_scorers_sharing_one_cache_each_get_their_own_index_terms() -> None:

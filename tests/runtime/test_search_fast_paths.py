@@ -104,7 +104,9 @@ def test_one_named_direction_is_mixed_per_list_exactly_as_per_description() -> N
                 total += lik.near_gains()[:, None] * near[None, :]
             top = total.max(axis=0)
             by_description = top + np.log(np.exp(total - top).sum(axis=0))
-            np.testing.assert_array_equal(scorer._mixture(statement, {d: (terms, lacking)}, every), by_description)
+            np.testing.assert_array_equal(
+                scorer._mixture(statement, scorer.terms(statement).directions, every), by_description
+            )
 
 
 @pytest.mark.parametrize("seed", range(4))
