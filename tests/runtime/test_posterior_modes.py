@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from toloc_edge import posterior
 from toloc_edge.posterior import posterior_modes
 
 
@@ -73,3 +74,27 @@ def test_a_block_of_cells_that_every_disc_holds_whole_answers_at_its_weighted_ce
     modes = posterior_modes(xy, weight, 10.0, 1)
     np.testing.assert_allclose(modes.xy[0], weight[:6] @ block / weight[:6].sum(), atol=1e-9)
     assert modes.cells[0] == 6
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_batched_and_skipped_refinements_give_the_modes_of_one_bucket_at_a_time(
+    seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # blobs of cells a few radii apart, so that many refined points fall within the separation of a heavier mode
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(0, 120, size=(rng.integers(3, 9), 2))
+    xy = np.concatenate(
+        [_grid(2.0 * np.round(x / 2), 2.0 * np.round(y / 2), int(rng.integers(2, 9))) for x, y in centres]
+    )
+    xy = np.unique(xy, axis=0)
+    weight = rng.uniform(0.0, 1.0, len(xy)) ** 4
+    for lattice_m in (2.0, None):
+        fast = posterior_modes(xy, weight, 10.0, 5, lattice_m)
+        with monkeypatch.context() as patched:  # one bucket a round, every refinement settled
+            patched.setattr(posterior, "_FIRST_BATCH_PER_MODE", 1)
+            patched.setattr(posterior, "_BATCH_PER_MODE", 1)
+            patched.setattr(posterior, "_SURELY_M", np.inf)
+            slow = posterior_modes(xy, weight, 10.0, 5, lattice_m)
+        np.testing.assert_array_equal(fast.xy, slow.xy)
+        np.testing.assert_array_equal(fast.mass, slow.mass)
+        np.testing.assert_array_equal(fast.cells, slow.cells)
