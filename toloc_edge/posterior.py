@@ -10,7 +10,7 @@ modes, and each mode is refined to the cell of its 3 x 3 buckets with the most e
 point, not anywhere 10 m from the truth); a refined mode within 1.5 radii of a heavier one is dropped.
 Known limit: a chosen bucket sets aside every bucket within a radius but refines among its 3 x 3 only, so a
 heavier cell two buckets away can be missed (one in 985 Helsinki val full-listing posteriors, two in 910 under
-`mix`: tools/posterior_mode_check.py; docs/RUNTIME.md has the two fixes tried).
+`mix`: tools/posterior_mode_check.py; docs/RUNTIME.md has the fixes tried).
 """
 
 from __future__ import annotations
