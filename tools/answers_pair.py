@@ -67,6 +67,8 @@ def main() -> None:
     if args.worker is not None:
         worker(args.worker, args.split, args.limit)
         return
+    from tools.report_io import print_and_save  # here: a worker runs this file beside a baseline tree's tools
+
     if args.baseline_tree is None or not args.queries:
         parser.error("give --baseline-tree and at least one --queries")
     report = {
@@ -76,10 +78,7 @@ def main() -> None:
         "datasets": compare(args.baseline_tree, args.queries, args.split, args.limit),
         "command": " ".join(["python -m tools.answers_pair", *sys.argv[1:]]),
     }
-    text = json.dumps(report, indent=1, sort_keys=True)
-    print(text)
-    if args.out:
-        args.out.write_text(text + "\n", encoding="utf-8")
+    print_and_save(report, args.out)
 
 
 if __name__ == "__main__":

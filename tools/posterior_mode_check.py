@@ -24,6 +24,7 @@ import numpy as np
 
 import toloc_edge.likelihood_search as search
 from toloc_edge.runtime import Localizer
+from tools.report_io import print_and_save
 
 # rows of the brute force's distance matrix at a time
 _CHUNK = 512
@@ -104,10 +105,7 @@ def main() -> None:
         f"--max-cells {args.max_cells}" + (f" --out {args.out}" if args.out else "")
     )
     report["seconds"] = round(time.perf_counter() - t0, 1)
-    text = json.dumps(report, indent=1, sort_keys=True)
-    print(text)
-    if args.out:
-        args.out.write_text(text + "\n", encoding="utf-8")
+    print_and_save(report, args.out)
 
 
 if __name__ == "__main__":
