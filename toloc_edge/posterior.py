@@ -124,7 +124,7 @@ def _spread(buckets: list[int], width: int) -> Iterator[int]:
     """The buckets (flat keys in rows of `width`, heaviest first) in turn, each skipped that lies within a radius
     of one given before (the same mode): the keys of a given bucket's stencil are taken (whole bucket numbers, and
     the keys' margin keeps a stencil from wrapping across rows)."""
-    offsets = [dx * width + dy for dx, dy in _stencil()]
+    offsets = _stencil_keys(width)
     taken: set[int] = set()
     for bucket in buckets:
         if bucket not in taken:
@@ -157,7 +157,7 @@ def _near_mass(buckets: np.ndarray, bucket_mass: np.ndarray, width: int, size: i
     """[B] each bucket's stencil sum: the mass of the buckets whose centres lie within the radius of its centre,
     added in stencil order (`buckets` sorted flat keys below `size`, rows of `width`). Through a dense array of
     every bucket where that stays small (an absent bucket adds an exact 0), else by binary search."""
-    offsets = [dx * width + dy for dx, dy in _stencil()]
+    offsets = _stencil_keys(width)
     near_mass = np.zeros(len(buckets))
     if size <= _DENSE_BUCKETS_PER_BUCKET * len(buckets) + _DENSE_BUCKETS_ANYWAY:
         dense = np.zeros(size)
@@ -173,10 +173,12 @@ def _near_mass(buckets: np.ndarray, bucket_mass: np.ndarray, width: int, size: i
     return near_mass
 
 
-def _stencil() -> list[tuple[int, int]]:
-    """Bucket offsets whose centres lie within the radius of a bucket's centre."""
+@lru_cache(maxsize=64)
+def _stencil_keys(width: int) -> list[int]:
+    """The flat-key offsets (rows of `width`) of the buckets whose centres lie within the radius of a bucket's
+    centre, in stencil order: the stencil sums and the buckets a chosen one sets aside share them."""
     r = _BUCKETS_PER_RADIUS
-    return [(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1) if dx * dx + dy * dy <= r * r]
+    return [dx * width + dy for dx in range(-r, r + 1) for dy in range(-r, r + 1) if dx * dx + dy * dy <= r * r]
 
 
 def _rows_around(flat: np.ndarray, buckets: np.ndarray, width: int, reach: int) -> tuple[np.ndarray, np.ndarray]:
